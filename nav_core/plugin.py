@@ -1,0 +1,199 @@
+"""The plugin API: a node declares typed ports and a ``Params`` model, and implements ``process``.
+
+A stage::
+
+    from pydantic import Field
+    from nav_core.plugin import Plugin, PluginParams, Input, Output
+    from schemas.messages import Image, Mask
+
+    class Threshold(Plugin):
+        '''Colour threshold (Tsalatsanis 2007, Eq. 1-3).'''
+
+        class Params(PluginParams):
+            space: str = Field("ycbcr", description="colour space")
+
+        image = Input(Image)                 # fifo, bound 4, required
+        mask = Output(Mask)
+
+        def process(self, image: Image) -> dict:
+            return {"mask": Mask(header=image.header, data=...)}
+
+``process`` receives one keyword argument per input port (``None`` for an optional input with no
+data yet) and returns a dict ``{output_port: message}`` (ports left out emit nothing) or ``None``.
+It must not block or sleep: rates belong to the executor.
+
+A source is a plugin with ``source = True``: the executor calls it once per tick (lockstep) or at
+``rate_hz()`` (real time), with its inputs (typically ``latest`` feedback such as a velocity
+command). A source ends its stream by raising :class:`EndOfStream`.
+
+Lifecycle: ``__init__`` is cheap and pure (it only stores params); ``setup()`` opens hardware,
+files and transports; ``teardown()`` must be idempotent and leave hardware safe (a motion sink
+sends zero velocity). ``report(dir)`` may write files into a run's report directory and returns
+keys for ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, ClassVar, Literal
+
+from pydantic import BaseModel, ConfigDict
+
+from schemas.messages import Message
+
+
+class PluginParams(BaseModel):
+    """Base of every plugin's ``Params``: unknown keys are errors, values are frozen."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class NoParams(PluginParams):
+    """A plugin without parameters."""
+
+
+class EndOfStream(Exception):
+    """Raised by a source whose data is exhausted (end of a file, a replay, a folder)."""
+
+
+class StopPipeline(Exception):
+    """Raised by any node to end the run normally (goal reached, mission done)."""
+
+
+class PluginDefinitionError(TypeError):
+    """A plugin class is malformed (untyped port, process() not matching its inputs...)."""
+
+
+Policy = Literal["fifo", "latest"]
+
+
+@dataclass(frozen=True)
+class Input:
+    """An input port.
+
+    Parameters
+    ----------
+    type : Message subclass accepted on this port.
+    policy : ``"fifo"`` keeps up to ``depth`` messages (oldest dropped and counted); ``"latest"``
+        keeps only the newest, is not consumed when read, does not trigger the node, and breaks
+        cycles (feedback edges such as motion -> simulator must be ``latest``).
+    depth : bound of a fifo queue.
+    required : a node does not run until every required input has data.
+    sync : name of a sync group; inputs in one group are delivered together, matched by the
+        plugin's ``sync_by`` (``"seq"`` or ``"stamp"`` within ``sync_tolerance_ns``).
+    """
+
+    type: type[Message]
+    policy: Policy = "fifo"
+    depth: int = 4
+    required: bool = True
+    sync: str | None = None
+    description: str = ""
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class Output:
+    """An output port carrying messages of ``type``."""
+
+    type: type[Message]
+    description: str = ""
+    name: str = ""
+
+
+@dataclass
+class Context:
+    """What a node may know about the run it is part of (never the other nodes)."""
+
+    pipeline: str = ""
+    node_id: str = ""
+    robot: dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
+    base_dir: Path = field(default_factory=Path.cwd)
+    report_dir: Path | None = None
+    executor: str = "lockstep"
+    clock_ns: Callable[[], int] = lambda: 0
+
+    def resolve(self, path: str | Path) -> Path:
+        """A path relative to the pipeline file's folder."""
+        p = Path(path).expanduser()
+        return p if p.is_absolute() else (self.base_dir / p)
+
+
+class Plugin:
+    """Base class of every node (stage, source or sink)."""
+
+    Params: ClassVar[type[PluginParams]] = NoParams
+    source: ClassVar[bool] = False
+    sync_by: ClassVar[Literal["seq", "stamp"]] = "seq"
+    sync_tolerance_ns: ClassVar[int] = 0
+    inputs: ClassVar[dict[str, Input]] = {}
+    outputs: ClassVar[dict[str, Output]] = {}
+
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        ins = dict(getattr(cls, "inputs", {}))
+        outs = dict(getattr(cls, "outputs", {}))
+        for name, val in list(vars(cls).items()):
+            if isinstance(val, Input):
+                ins[name] = Input(**{**val.__dict__, "name": name})
+            elif isinstance(val, Output):
+                outs[name] = Output(**{**val.__dict__, "name": name})
+        cls.inputs = ins
+        cls.outputs = outs
+
+    def __init__(self, params: PluginParams | dict | None = None, context: Context | None = None):
+        if params is None or isinstance(params, dict):
+            params = self.Params(**(params or {}))
+        self.params = params
+        self.ctx = context or Context()
+
+    # lifecycle ---------------------------------------------------------------------------------
+    def setup(self) -> None:
+        """Open hardware, files, transports. Called once before the first ``process``."""
+
+    def process(self, **inputs: Message | None) -> dict[str, Message] | None:
+        raise PluginDefinitionError(f"{type(self).__name__} does not implement process()")
+
+    def teardown(self) -> None:
+        """Release resources; must be idempotent and leave actuators stopped."""
+
+    def rate_hz(self) -> float:
+        """Rate of a source under the real-time executor."""
+        return float(getattr(self.params, "rate_hz", 10.0))
+
+    def report(self, report_dir: Path) -> dict[str, Any]:
+        """Write this node's report files into ``report_dir``; return keys for summary.json."""
+        return {}
+
+
+def check_plugin_class(cls: Any) -> list[str]:
+    """Problems with a plugin class (empty if it is well formed)."""
+    problems: list[str] = []
+    if not (isinstance(cls, type) and issubclass(cls, Plugin)):
+        return [f"{cls!r} is not a navflow Plugin subclass"]
+    if not (isinstance(cls.Params, type) and issubclass(cls.Params, BaseModel)):
+        problems.append("Params is not a pydantic model")
+    for kind, ports in (("input", cls.inputs), ("output", cls.outputs)):
+        for name, port in ports.items():
+            if not (isinstance(port.type, type) and issubclass(port.type, Message)):
+                problems.append(f"{kind} port {name!r} is not typed with a message model")
+    if cls.process is Plugin.process:
+        problems.append("process() is not implemented")
+    else:
+        sig = inspect.signature(cls.process)
+        params = [p for p in sig.parameters.values() if p.name != "self"]
+        if not any(p.kind is p.VAR_KEYWORD for p in params):
+            names = {p.name for p in params}
+            missing = set(cls.inputs) - names
+            extra = {p.name for p in params if p.default is p.empty} - set(cls.inputs)
+            if missing:
+                problems.append(f"process() lacks parameters for inputs {sorted(missing)}")
+            if extra:
+                problems.append(f"process() requires {sorted(extra)} which are not input ports")
+    for name, port in cls.inputs.items():
+        if port.policy == "fifo" and port.depth < 1:
+            problems.append(f"input {name!r}: fifo depth must be >= 1")
+    return problems

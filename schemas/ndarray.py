@@ -1,0 +1,85 @@
+"""pydantic v2 field type for numpy arrays with dtype and shape checks.
+
+Usage::
+
+    from schemas.ndarray import NDArray
+    class Image(Message):
+        data: NDArray["uint8", (None, None, 3)]       # H x W x 3
+        depth: NDArray["float32", (None, None)]        # H x W
+
+``None`` in a shape means "any length"; a tuple of shapes means "any of these" (for example a mono
+or a colour image). Arrays are stored as given (no copy) when they already have the right dtype;
+a list or an array of another dtype is converted only if the conversion is lossless (``same_kind``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import GetCoreSchemaHandler, GetJsonSchemaHandler
+from pydantic_core import core_schema
+
+Shape = tuple[int | None, ...]
+
+
+@dataclass(frozen=True)
+class ArraySpec:
+    """dtype and allowed shapes of an array field."""
+
+    dtype: str
+    shapes: tuple[Shape, ...]
+
+    def describe(self) -> str:
+        def one(s: Shape) -> str:
+            return "(" + ", ".join("N" if d is None else str(d) for d in s) + ")"
+
+        return f"{self.dtype} {' or '.join(one(s) for s in self.shapes)}"
+
+    def check(self, value: Any) -> np.ndarray:
+        arr = value if isinstance(value, np.ndarray) else np.asarray(value)
+        want = np.dtype(self.dtype)
+        if arr.dtype != want:
+            if arr.size and not np.can_cast(arr.dtype, want, casting="same_kind"):
+                raise ValueError(f"array dtype {arr.dtype} cannot be stored as {want}")
+            arr = arr.astype(want)
+        for s in self.shapes:
+            if arr.ndim == len(s) and all(d is None or d == n for d, n in zip(s, arr.shape)):
+                return arr
+        raise ValueError(f"array shape {arr.shape} does not match {self.describe()}")
+
+    # pydantic hooks ---------------------------------------------------------------------------
+    def __get_pydantic_core_schema__(self, source: Any, handler: GetCoreSchemaHandler):
+        return core_schema.no_info_plain_validator_function(
+            self.check,
+            serialization=core_schema.plain_serializer_function_ser_schema(
+                lambda a: a.tolist(), when_used="json"
+            ),
+        )
+
+    def __get_pydantic_json_schema__(self, schema, handler: GetJsonSchemaHandler):
+        return {"type": "array", "description": f"numpy array, {self.describe()}"}
+
+
+class _NDArrayFactory:
+    """``NDArray[dtype, shape]`` or ``NDArray[dtype, (shape1, shape2)]``."""
+
+    def __getitem__(self, item: tuple[str, Any]) -> Any:
+        dtype, shape = item
+        if shape and isinstance(shape[0], tuple):
+            shapes = tuple(tuple(s) for s in shape)
+        else:
+            shapes = (tuple(shape),)
+        return Annotated[np.ndarray, ArraySpec(str(np.dtype(dtype)), shapes)]
+
+
+NDArray = _NDArrayFactory()
+
+
+def array_spec(annotation: Any) -> ArraySpec | None:
+    """The ArraySpec of an ``NDArray[...]`` annotation, or None."""
+    for meta in getattr(annotation, "__metadata__", ()):
+        if isinstance(meta, ArraySpec):
+            return meta
+    return None
