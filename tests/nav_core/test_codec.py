@@ -1,0 +1,221 @@
+"""Property tests of the wire codec: exact round trips of every message type, and only DecodeError on corruption."""
+
+from __future__ import annotations
+
+import struct
+import typing
+import zlib
+
+import annotated_types
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+from pydantic import BaseModel
+
+from nav_core.codec import FORMAT_VERSION, MAGIC, DecodeError, decode, encode
+from schemas.messages import MESSAGE_TYPES, Header, Image, Mask, StereoPair, Twist
+from schemas.ndarray import ArraySpec
+
+SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def _scalar_strategy(field) -> st.SearchStrategy:
+    ann = field.annotation
+    lo = next((m.ge for m in field.metadata if isinstance(m, annotated_types.Ge)), None)
+    gt = next((m.gt for m in field.metadata if isinstance(m, annotated_types.Gt)), None)
+    if ann is int:
+        return st.integers(min_value=lo if lo is not None else (gt + 1 if gt is not None else None))
+    if ann is float:
+        if lo is not None or gt is not None:
+            return st.floats(min_value=lo if lo is not None else gt, exclude_min=gt is not None, allow_nan=False)
+        return st.floats(allow_nan=True, allow_infinity=True)
+    return st.from_type(ann)
+
+
+def _array_strategy(spec: ArraySpec) -> st.SearchStrategy:
+    def shape_for(s):
+        return st.tuples(*[st.integers(0, 6) if d is None else st.just(d) for d in s])
+
+    shapes = st.one_of(*[shape_for(s) for s in spec.shapes])
+    dtype = np.dtype(spec.dtype)
+    return shapes.flatmap(lambda shp: hnp.arrays(dtype, shp))
+
+
+def model_strategy(cls: type[BaseModel]) -> st.SearchStrategy:
+    fields = {}
+    for name, field in cls.model_fields.items():
+        spec = next((m for m in field.metadata if isinstance(m, ArraySpec)), None)
+        if spec is not None:
+            fields[name] = _array_strategy(spec)
+        elif isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel):
+            fields[name] = model_strategy(field.annotation)
+        else:
+            fields[name] = _scalar_strategy(field)
+    return st.fixed_dictionaries(fields).map(lambda d: cls.model_validate(d))
+
+
+def assert_same(a, b, path="msg"):
+    """Exact equality: same types, arrays equal incl. dtype and shape, floats NaN-aware."""
+    assert type(a) is type(b), f"{path}: {type(a)} != {type(b)}"
+    if isinstance(a, BaseModel):
+        for name in type(a).model_fields:
+            assert_same(getattr(a, name), getattr(b, name), f"{path}.{name}")
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and a.shape == b.shape, f"{path}: {a.dtype}{a.shape} != {b.dtype}{b.shape}"
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind in "fc"), path
+    elif isinstance(a, float):
+        assert (np.isnan(a) and np.isnan(b)) or a == b, f"{path}: {a} != {b}"
+    elif isinstance(a, (tuple, list)):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same(x, y, f"{path}[{i}]")
+    elif isinstance(a, dict):
+        assert a.keys() == b.keys(), path
+        for k in a:
+            assert_same(a[k], b[k], f"{path}[{k!r}]")
+    else:
+        assert a == b, f"{path}: {a!r} != {b!r}"
+
+
+ALL_TYPES = sorted(MESSAGE_TYPES)
+
+
+@pytest.mark.parametrize("name", ALL_TYPES)
+def test_every_type_round_trips(name):
+    cls = MESSAGE_TYPES[name]
+
+    @SETTINGS
+    @given(model_strategy(cls))
+    def check(msg):
+        buf = encode(msg)
+        assert buf[:3] == MAGIC and buf[3] == FORMAT_VERSION
+        out = decode(buf)
+        assert_same(msg, out)
+        for _, value in out:
+            if isinstance(value, np.ndarray):
+                assert not value.flags.writeable
+
+    check()
+
+
+def test_arrays_are_zero_copy_views_and_aligned():
+    img = Image(data=np.arange(240 * 320 * 3, dtype=np.uint8).reshape(240, 320, 3))
+    buf = encode(img)
+    out = decode(buf)
+    assert out.data.base is not None and not out.data.flags.owndata
+    (hlen,) = struct.unpack_from("<I", buf, 4)
+    start = (12 + hlen + 7) & ~7
+    assert bytes(buf[start : start + 16]) == img.data.tobytes()[:16]
+
+
+def test_non_contiguous_and_nested_arrays():
+    base = np.random.default_rng(1).integers(0, 256, (8, 10, 3), dtype=np.uint8)
+    pair = StereoPair(
+        header=Header(seq=5, stamp_ns=-7, frame_id="rig"),
+        left=Image(header=Header(seq=1), data=base[:, ::2]),
+        right=Image(data=base[::2, :, 1]),
+    )
+    out = decode(encode(pair))
+    assert_same(pair, out)
+    assert out.left.data.flags.c_contiguous
+
+
+def test_mask_labels_keep_int_keys():
+    m = Mask(data=np.zeros((2, 2), np.uint8), labels={1: "red", 255: "blue"})
+    assert decode(encode(m)).labels == {1: "red", 255: "blue"}
+
+
+@pytest.mark.parametrize("src", [bytearray, memoryview])
+def test_accepts_other_buffers(src):
+    img = Image(data=np.ones((3, 4), np.uint8))
+    out = decode(src(encode(img)))
+    assert_same(img, out)
+    assert not out.data.flags.writeable
+
+
+def _reencode(buf: bytes, mutate) -> bytes:
+    """Rewrite the JSON header of an encoded message (valid CRC), keeping the data section."""
+    import json
+
+    (hlen,) = struct.unpack_from("<I", buf, 4)
+    meta = json.loads(buf[12 : 12 + hlen])
+    data = buf[(12 + hlen + 7) & ~7 :]
+    mutate(meta)
+    head = json.dumps(meta).encode()
+    pre = struct.pack("<3sBII", MAGIC, FORMAT_VERSION, len(head), zlib.crc32(head)) + head
+    return pre + bytes(-len(pre) % 8) + data
+
+
+@pytest.mark.parametrize(
+    "mutate, words",
+    [
+        (lambda m: m.__setitem__("v", 99), "schema_version"),
+        (lambda m: m.__setitem__("t", "NoSuchType"), "unknown message type"),
+        (lambda m: m["a"][0].__setitem__(1, "|i1"), "dtype int8"),
+        (lambda m: m["a"][0].__setitem__(2, [5, 5]), "needs"),
+        (lambda m: m["a"][0].__setitem__(2, [1, 30, 3]), "shape"),
+        (lambda m: m["a"][0].__setitem__(3, 8), "beyond"),
+        (lambda m: m["a"].clear(), "missing"),
+        (lambda m: m["s"].__setitem__("extra", 1), "validate"),
+        (lambda m: m["s"]["header"].__setitem__("seq", -1), "validate"),
+        (lambda m: m["a"][0].__setitem__(1, "O"), "cannot travel"),
+        (lambda m: m["a"][0].__setitem__(2, [0, 10**40, 3]), "shape"),
+    ],
+)
+def test_semantic_corruption_is_named(mutate, words):
+    buf = encode(Image(data=np.zeros((4, 5, 3), np.uint8)))
+    with pytest.raises(DecodeError, match=words):
+        decode(_reencode(buf, mutate))
+
+
+def test_wrong_version_and_magic():
+    buf = bytearray(encode(Twist(v=1.0)))
+    bad = bytes(buf[:3]) + bytes([FORMAT_VERSION + 1]) + bytes(buf[4:])
+    with pytest.raises(DecodeError, match="format version"):
+        decode(bad)
+    with pytest.raises(DecodeError, match="magic"):
+        decode(b"XYZ" + bytes(buf[3:]))
+    with pytest.raises(DecodeError, match="bytes-like"):
+        decode(12)  # type: ignore[arg-type]
+
+
+SAMPLES = [
+    Twist(header=Header(seq=3, stamp_ns=10, frame_id="base"), v=0.5, omega=-0.1),
+    Image(data=np.random.default_rng(0).integers(0, 256, (6, 8, 3), dtype=np.uint8)),
+    StereoPair(left=Image(data=np.zeros((4, 4, 3), np.uint8)), right=Image(data=np.ones((4, 4, 3), np.uint8))),
+    MESSAGE_TYPES["SonarScan"](
+        ranges=np.linspace(0, 1, 8), poses=np.zeros((8, 3)), valid=np.ones(8, bool), fire_time_ns=np.arange(8)
+    ),
+]
+
+
+@pytest.mark.parametrize("msg", SAMPLES, ids=lambda m: type(m).__name__)
+@SETTINGS
+@given(data=st.data())
+def test_truncation_raises_decode_error_only(msg, data):
+    buf = encode(msg)
+    cut = data.draw(st.integers(0, len(buf) - 1))
+    with pytest.raises(DecodeError):
+        decode(buf[:cut])
+
+
+@pytest.mark.parametrize("msg", SAMPLES, ids=lambda m: type(m).__name__)
+@SETTINGS
+@given(data=st.data())
+def test_byte_flips_raise_decode_error_or_decode(msg, data):
+    orig = encode(msg)
+    buf = bytearray(orig)
+    flips = data.draw(st.lists(st.tuples(st.integers(0, len(buf) - 1), st.integers(1, 255)), min_size=1, max_size=4))
+    for i, x in flips:
+        buf[i] ^= x
+    (hlen,) = struct.unpack_from("<I", orig, 4)
+    touched_header = buf[: 12 + hlen] != orig[: 12 + hlen]
+    try:
+        out = decode(bytes(buf))
+    except DecodeError:
+        return
+    # a flip can only go unnoticed in the (unchecksummed) array payload or the alignment padding
+    assert not touched_header
+    assert type(out) is type(msg)
