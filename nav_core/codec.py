@@ -9,6 +9,7 @@ Layout of one encoded message (all integers little-endian)::
     8       4     u32 CRC-32 of the header bytes
     12      H     header: compact UTF-8 JSON (see below)
     ...           zero padding to the next multiple of 8 -> start of the data section D
+                  (no padding and no data section when the message has no arrays)
     D + off nbytes  raw C-order bytes of each array, every ``off`` a multiple of 8
 
 The header is a small self-describing JSON object::
@@ -149,7 +150,7 @@ def encode(msg: Message) -> bytes:
     ).encode()
     parts: list[Any] = [_PREFIX.pack(MAGIC, FORMAT_VERSION, len(head), zlib.crc32(head)), head]
     pos = _PREFIX.size + len(head)
-    data_start = _align(pos)
+    data_start = _align(pos) if views else pos
     parts.append(_PAD[: data_start - pos])
     pos = data_start
     for off, nbytes, arr in views:
@@ -275,7 +276,9 @@ def _decode(buf: bytes | bytearray | memoryview) -> Message:
     if not isinstance(layout, list):
         raise _fail("array layout is not a list")
     data_start = _align(_PREFIX.size + hlen)
-    data = mv[data_start:] if data_start <= n else mv[n:]
+    if layout and n < data_start:
+        raise _fail(f"{n}-byte payload ends before its data section at byte {data_start} (truncated?)")
+    data = mv[data_start:]
     arrays: dict[str, np.ndarray] = {}
     for entry in layout:
         path, dtype, shape, off, nbytes = _check_layout(entry, len(data))
