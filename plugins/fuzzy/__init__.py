@@ -1,0 +1,1 @@
+"""Fuzzy inference: a general Mamdani engine and table-style 1-D estimators."""
