@@ -1,0 +1,298 @@
+"""``navflow`` command line. Heavy imports (numba, cv2, zenoh, mujoco) happen inside commands.
+
+Exit codes: 0 success, 1 the run failed (a node raised, a producer was lost), 2 the pipeline or the
+command line is wrong (every problem printed, one per line, as file:line:col: node 'id' field: msg).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+EPILOG = """examples:
+  navflow check pipelines/atrv_rotated.yaml
+  navflow run pipelines/atrv_rotated.yaml --set threshold.params.space=hsi --report runs/hsi
+  navflow run pipelines/split.yaml --host onboard
+  navflow describe colour.threshold
+  navflow graph pipelines/atrv_rotated.yaml > graph.mmd
+"""
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="navflow", description="YAML dataflow pipelines for vision-based robot "
+                                "navigation (simulator by default).", epilog=EPILOG,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = p.add_subparsers(dest="cmd", metavar="COMMAND")
+
+    r = sub.add_parser("run", help="run a pipeline")
+    r.add_argument("pipeline")
+    r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a value, e.g. threshold.params.space=hsi (repeatable)")
+    r.add_argument("--host", help="run only the nodes placed on this host, over zenoh")
+    r.add_argument("--executor", choices=["lockstep", "realtime", "zenoh"], help="override the pipeline's executor")
+    g = r.add_mutually_exclusive_group()
+    g.add_argument("--frames", type=int, help="stop after N ticks / source frames")
+    g.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (sim time under lockstep)")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--report", metavar="DIR", help="write summary.json and node reports here")
+    r.add_argument("--peer-timeout", type=float, default=30.0, help="seconds to wait for remote producers")
+
+    c = sub.add_parser("check", help="validate pipelines without running them")
+    c.add_argument("pipelines", nargs="+")
+    c.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+
+    sub.add_parser("plugins", help="list registered plugins and load errors")
+    d = sub.add_parser("describe", help="ports and params of a plugin")
+    d.add_argument("plugin")
+    s = sub.add_parser("schema", help="print the pipeline JSON Schema")
+    s.add_argument("--write", action="store_true", help="write schemas/pipeline.schema.json")
+    gr = sub.add_parser("graph", help="print the wired graph as Mermaid or DOT")
+    gr.add_argument("pipeline")
+    gr.add_argument("--format", choices=["mermaid", "dot"], default="mermaid")
+    gr.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    sub.add_parser("warmup", help="compile (and cache) every numba kernel once")
+    rp = sub.add_parser("reproduce", help="reproduce a paper's experiments (see `navflow reproduce --list`)")
+    rp.add_argument("study", nargs="?")
+    rp.add_argument("args", nargs=argparse.REMAINDER)
+    rp.add_argument("--list", action="store_true")
+    return p
+
+
+def _err(msg: str) -> None:
+    print(f"navflow: error: {msg}", file=sys.stderr)
+
+
+def cmd_check(args) -> int:
+    from nav_core.errors import PipelineError
+    from nav_core.graph import load_graph
+
+    bad = 0
+    for path in args.pipelines:
+        try:
+            g = load_graph(path, args.overrides)
+        except PipelineError as e:
+            bad += 1
+            for prob in e.problems:
+                print(prob, file=sys.stderr)
+        else:
+            print(f"{path}: ok ({len(g.nodes)} nodes, {len(g.edges)} edges)")
+    return 2 if bad else 0
+
+
+def cmd_run(args) -> int:
+    from nav_core.errors import PipelineError
+    from nav_core.graph import load_graph
+    from nav_core.run import run_graph
+
+    try:
+        graph = load_graph(args.pipeline, args.overrides)
+    except PipelineError as e:
+        for prob in e.problems:
+            print(prob, file=sys.stderr)
+        return 2
+    try:
+        if args.host is not None and args.host not in graph.spec.hosts:
+            _err(f"host {args.host!r} is not declared in {args.pipeline} "
+                 f"(hosts: {', '.join(graph.spec.hosts) or 'none'})")
+            return 2
+        result = run_graph(graph, executor=args.executor, host=args.host, frames=args.frames,
+                           duration_s=args.duration, seed=args.seed, report_dir=args.report)
+    except (ValueError, OSError) as e:
+        _err(str(e))
+        return 2
+    line = f"{graph.name}: {result.reason} after {result.ticks} ticks ({result.wall_s:.2f} s)"
+    keys = [k for k in ("goal_reached", "collisions", "path_length_m", "min_clearance_m", "sim_time_s")
+            if k in result.summary]
+    if keys:
+        line += " | " + ", ".join(f"{k}={result.summary[k]:.3g}" if isinstance(result.summary[k], float)
+                                  else f"{k}={result.summary[k]}" for k in keys)
+    print(line, file=sys.stderr if result.exit_code else sys.stdout)
+    if args.report:
+        print(f"report: {Path(args.report) / 'summary.json'}")
+    return result.exit_code
+
+
+def cmd_plugins(args) -> int:
+    from nav_core.registry import default_registry
+
+    reg = default_registry()
+    recs = reg.all_records()
+    width = max((len(r.name) for r in recs), default=10)
+    for r in recs:
+        if r.ok:
+            doc = (r.cls.__doc__ or "").strip().splitlines()[0] if r.cls.__doc__ else ""
+            print(f"{r.name:<{width}}  {doc}")
+    errs = [r for r in recs if not r.ok]
+    if errs:
+        print("\nunusable plugins:")
+        for r in errs:
+            print(f"{r.name:<{width}}  ERROR {r.error}")
+    return 0
+
+
+def _type_str(ann) -> str:
+    s = getattr(ann, "__name__", None) or str(ann)
+    return s.replace("typing.", "")
+
+
+def cmd_describe(args) -> int:
+    from nav_core.registry import default_registry
+
+    reg = default_registry()
+    if args.plugin not in reg:
+        _err(f"unknown plugin {args.plugin!r}; see `navflow plugins`")
+        return 2
+    rec = reg.record(args.plugin)
+    if not rec.ok:
+        _err(f"plugin {args.plugin!r} is unusable: {rec.error}")
+        return 1
+    cls = rec.cls
+    print(f"{rec.name}  ({rec.target}){'  [source]' if cls.source else ''}")
+    if cls.__doc__:
+        print("\n" + "\n".join("  " + ln.strip() for ln in cls.__doc__.strip().splitlines()))
+    print("\ninputs:")
+    for n, p in cls.inputs.items():
+        extra = f"{p.policy}" + (f"[{p.depth}]" if p.policy == "fifo" else "")
+        extra += ", required" if p.required else ", optional"
+        extra += f", sync={p.sync}" if p.sync else ""
+        print(f"  {n}: {p.type.__name__} ({extra})  {p.description}")
+    if not cls.inputs:
+        print("  (none)")
+    print("outputs:")
+    for n, p in cls.outputs.items():
+        print(f"  {n}: {p.type.__name__}  {p.description}")
+    if not cls.outputs:
+        print("  (none)")
+    print("params:")
+    fields = cls.Params.model_fields
+    for n, f in fields.items():
+        default = "required" if f.is_required() else repr(f.get_default(call_default_factory=True))
+        print(f"  {n}: {_type_str(f.annotation)} = {default}  {f.description or ''}")
+    if not fields:
+        print("  (none)")
+    return 0
+
+
+def cmd_schema(args) -> int:
+    from schemas.pipeline import SCHEMA_PATH, json_schema_text
+
+    text = json_schema_text()
+    if args.write:
+        SCHEMA_PATH.write_text(text)
+        print(f"wrote {SCHEMA_PATH}")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def cmd_graph(args) -> int:
+    from nav_core.errors import PipelineError
+    from nav_core.graph import load_graph
+
+    try:
+        g = load_graph(args.pipeline, args.overrides)
+    except PipelineError as e:
+        for prob in e.problems:
+            print(prob, file=sys.stderr)
+        return 2
+    print(render_graph(g, args.format))
+    return 0
+
+
+def render_graph(g, fmt: str = "mermaid") -> str:
+    lines = []
+    if fmt == "mermaid":
+        lines.append("flowchart LR")
+        for nid, n in g.nodes.items():
+            shape = ("[/", "/]") if n.is_source else ("[", "]")
+            lines.append(f'  {nid}{shape[0]}"{nid}<br/><small>{n.plugin}</small>"{shape[1]}')
+        for e in g.edges:
+            arrow = "-.->" if e.policy == "latest" else "-->"
+            lines.append(f'  {e.src} {arrow}|"{e.src_port}→{e.dst_port}: {e.type_name}"| {e.dst}')
+    else:
+        lines.append(f'digraph "{g.name}" {{\n  rankdir=LR;')
+        for nid, n in g.nodes.items():
+            lines.append(f'  "{nid}" [label="{nid}\\n{n.plugin}", shape={"invhouse" if n.is_source else "box"}];')
+        for e in g.edges:
+            style = ", style=dashed" if e.policy == "latest" else ""
+            lines.append(f'  "{e.src}" -> "{e.dst}" [label="{e.src_port}→{e.dst_port}\\n{e.type_name}"{style}];')
+        lines.append("}")
+    return "\n".join(lines)
+
+
+def cmd_warmup(args) -> int:
+    import importlib
+    import time
+
+    from nav_core.registry import default_registry
+
+    reg = default_registry()
+    seen: set[str] = set()
+    t_all = time.perf_counter()
+    failed = 0
+    for rec in reg.all_records():
+        if not rec.ok:
+            continue
+        mod = rec.cls.__module__
+        if mod in seen:
+            continue
+        seen.add(mod)
+        fn = getattr(importlib.import_module(mod), "warmup", None)
+        if fn is None:
+            continue
+        t0 = time.perf_counter()
+        try:
+            fn()
+        except Exception as e:
+            failed += 1
+            _err(f"warmup of {mod} failed: {type(e).__name__}: {e}")
+            continue
+        print(f"{mod}: {time.perf_counter() - t0:.2f} s")
+    print(f"warm-up done in {time.perf_counter() - t_all:.1f} s")
+    return 1 if failed else 0
+
+
+def cmd_reproduce(args) -> int:
+    from importlib.metadata import entry_points
+
+    eps = {ep.name: ep for ep in entry_points(group="navflow.reproduce")}
+    if args.list or not args.study:
+        for name in sorted(eps):
+            print(name)
+        return 0 if args.list else 2
+    if args.study not in eps:
+        _err(f"unknown study {args.study!r} (known: {', '.join(sorted(eps)) or 'none'})")
+        return 2
+    return int(eps[args.study].load()(args.args) or 0)
+
+
+COMMANDS = {"run": cmd_run, "check": cmd_check, "plugins": cmd_plugins, "describe": cmd_describe,
+            "schema": cmd_schema, "graph": cmd_graph, "warmup": cmd_warmup, "reproduce": cmd_reproduce}
+
+
+def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if not args.cmd:
+        parser.print_help()
+        return 2
+    try:
+        return COMMANDS[args.cmd](args)
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        return 0
+    except Exception as e:
+        if args.debug:
+            raise
+        _err(f"{type(e).__name__}: {e} (run with --debug for the traceback)")
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,220 @@
+"""What every executor shares: per-input queues with their policies, sync groups, metrics, results.
+
+An :class:`InputQueue` holds what arrived on one input port:
+
+* ``fifo`` — up to ``depth`` messages; when full the oldest is dropped and counted;
+* ``latest`` — the newest message only; reading does not consume it (it stays until replaced), it
+  never triggers the node, and an unread value that gets replaced counts as dropped.
+
+A node is *ready* when every required input has data and at least one triggering (fifo) input has
+a new message — or always, for a source. Inputs in one sync group are taken together: heads are
+matched by ``seq`` (or by stamp within the plugin's tolerance); older unmatched heads are dropped.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nav_core.graph import Graph, Node
+from nav_core.plugin import Context, Input, Plugin
+from schemas.messages import Message
+
+
+class InputQueue:
+    __slots__ = ("spec", "buf", "dropped", "received", "fresh")
+
+    def __init__(self, spec: Input):
+        self.spec = spec
+        self.buf: deque[Message] = deque()
+        self.dropped = 0
+        self.received = 0
+        self.fresh = False  # latest: value not yet read
+
+    def push(self, msg: Message) -> None:
+        self.received += 1
+        if self.spec.policy == "latest":
+            if self.fresh:
+                self.dropped += 1
+            self.buf.clear()
+            self.buf.append(msg)
+            self.fresh = True
+        else:
+            if len(self.buf) >= self.spec.depth:
+                self.buf.popleft()
+                self.dropped += 1
+            self.buf.append(msg)
+
+    @property
+    def has_data(self) -> bool:
+        return bool(self.buf)
+
+    def peek(self) -> Message | None:
+        return self.buf[0] if self.buf else None
+
+    def take(self) -> Message | None:
+        if not self.buf:
+            return None
+        if self.spec.policy == "latest":
+            self.fresh = False
+            return self.buf[-1]
+        return self.buf.popleft()
+
+
+@dataclass
+class NodeStats:
+    calls: int = 0
+    msgs_in: int = 0
+    msgs_out: int = 0
+    errors: int = 0
+    times: list[float] = field(default_factory=list)
+
+    def summary(self, queues: dict[str, InputQueue]) -> dict[str, Any]:
+        t = np.asarray(self.times) if self.times else np.zeros(0)
+        return {
+            "calls": self.calls,
+            "msgs_in": self.msgs_in,
+            "msgs_out": self.msgs_out,
+            "dropped": sum(q.dropped for q in queues.values()),
+            "dropped_per_input": {k: q.dropped for k, q in queues.items()},
+            "proc_ms_mean": float(t.mean() * 1e3) if t.size else 0.0,
+            "proc_ms_p99": float(np.percentile(t, 99) * 1e3) if t.size else 0.0,
+            "proc_ms_max": float(t.max() * 1e3) if t.size else 0.0,
+        }
+
+
+@dataclass
+class RunResult:
+    """How a run ended. ``exit_code`` 0 = normal end (frames/duration reached, end of stream,
+    StopPipeline), 1 = a node failed or a producer was lost."""
+
+    reason: str
+    exit_code: int
+    ticks: int
+    wall_s: float
+    metrics: dict[str, dict[str, Any]]
+    summary: dict[str, Any] = field(default_factory=dict)
+    error_node: str | None = None
+
+
+class NodeRuntime:
+    """A plugin instance with its input queues and counters (executor-private)."""
+
+    def __init__(self, node: Node, plugin: Plugin):
+        self.node = node
+        self.plugin = plugin
+        self.queues: dict[str, InputQueue] = {p: InputQueue(node.cls.inputs[p]) for p in node.inputs}
+        self.stats = NodeStats()
+        self.ended = False
+        self.lock = threading.Lock()
+        groups: dict[str, list[str]] = {}
+        for p in node.inputs:
+            g = node.cls.inputs[p].sync
+            if g:
+                groups.setdefault(g, []).append(p)
+        self.sync_groups = [ports for ports in groups.values() if len(ports) > 1]
+        self.triggers = [p for p, q in self.queues.items() if q.spec.policy == "fifo"]
+
+    def push(self, port: str, msg: Message) -> None:
+        with self.lock:
+            self.queues[port].push(msg)
+
+    def _sync_ready(self) -> bool:
+        for ports in self.sync_groups:
+            qs = [self.queues[p] for p in ports]
+            while all(q.has_data for q in qs):
+                keys = [self._key(q.peek()) for q in qs]
+                target = max(keys)
+                if all(self._match(k, target) for k in keys):
+                    break
+                for q, k in zip(qs, keys):
+                    if not self._match(k, target):
+                        q.buf.popleft()
+                        q.dropped += 1
+            else:
+                return False
+        return True
+
+    def _key(self, msg: Message) -> int:
+        return msg.header.seq if self.node.cls.sync_by == "seq" else msg.header.stamp_ns
+
+    def _match(self, k: int, target: int) -> bool:
+        if self.node.cls.sync_by == "seq":
+            return k == target
+        return target - k <= self.node.cls.sync_tolerance_ns
+
+    def ready(self) -> bool:
+        """True when the node should run now (caller holds no lock)."""
+        with self.lock:
+            if self.node.is_source:
+                return not self.ended and all(
+                    q.has_data for q in self.queues.values() if q.spec.required)
+            if not any(self.queues[p].has_data for p in self.triggers):
+                return False
+            for p, q in self.queues.items():
+                if q.spec.required and not q.has_data:
+                    return False
+            return self._sync_ready()
+
+    def take_inputs(self) -> dict[str, Message | None]:
+        with self.lock:
+            args: dict[str, Message | None] = {p: None for p in self.node.cls.inputs}
+            for p, q in self.queues.items():
+                msg = q.take()
+                if msg is not None:
+                    self.stats.msgs_in += 1
+                args[p] = msg
+            return args
+
+    def call(self, args: dict[str, Message | None]) -> dict[str, Message]:
+        t0 = time.perf_counter()
+        out = self.plugin.process(**args)
+        self.stats.times.append(time.perf_counter() - t0)
+        self.stats.calls += 1
+        if not out:
+            return {}
+        outs = self.node.cls.outputs
+        for port, msg in out.items():
+            if port not in outs:
+                raise TypeError(f"node {self.node.id!r} emitted on unknown output {port!r}")
+            if not isinstance(msg, outs[port].type):
+                raise TypeError(f"node {self.node.id!r} output {port!r} must be {outs[port].type.__name__}, "
+                                f"got {type(msg).__name__}")
+        self.stats.msgs_out += len(out)
+        return out
+
+
+def make_context(graph: Graph, node: Node, seed: int, report_dir: Path | None, executor: str,
+                 clock_ns) -> Context:
+    return Context(pipeline=graph.name, node_id=node.id, robot=graph.robot, seed=seed, base_dir=graph.base_dir,
+                   report_dir=report_dir, executor=executor, clock_ns=clock_ns)
+
+
+def instantiate(graph: Graph, ids: list[str], seed: int, report_dir: Path | None, executor: str,
+                clock_ns) -> dict[str, NodeRuntime]:
+    rts = {}
+    for nid in ids:
+        node = graph.nodes[nid]
+        # each node's seed differs but is a pure function of the run seed and the node id
+        nseed = (seed * 1_000_003 + sum((i + 1) * ord(c) for i, c in enumerate(nid))) % (2**31)
+        ctx = make_context(graph, node, nseed if seed is not None else 0, report_dir, executor, clock_ns)
+        ctx.seed = nseed
+        rts[nid] = NodeRuntime(node, node.cls(node.params, ctx))
+    return rts
+
+
+def metrics_of(rts: dict[str, NodeRuntime]) -> dict[str, dict[str, Any]]:
+    return {nid: rt.stats.summary(rt.queues) for nid, rt in rts.items()}
+
+
+def finite_or_none(x: Any) -> Any:
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x

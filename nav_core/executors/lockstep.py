@@ -1,0 +1,134 @@
+"""The lockstep executor: one logical clock, nodes run in topological order each tick.
+
+Per tick: the logical clock advances by ``1 / clock.rate_hz``; every source whose required inputs
+have data runs once; then every other node runs once per ready set of inputs, in topological
+order, so messages flow down the graph within the tick. ``latest`` edges that close a loop (motion
+-> simulator) carry the previous tick's value. Nothing here reads the wall clock or a thread
+scheduler: the same graph, inputs and seed give bit-identical outputs.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Callable
+
+from nav_core.executors.base import NodeRuntime, RunResult, instantiate, metrics_of
+from nav_core.graph import Graph
+from nav_core.plugin import EndOfStream, StopPipeline
+from schemas.messages import Message
+
+
+class NodeFailed(Exception):
+    def __init__(self, node: str, exc: BaseException):
+        self.node, self.exc = node, exc
+        super().__init__(f"node '{node}' failed: {type(exc).__name__}: {exc}")
+
+
+class LockstepExecutor:
+    name = "lockstep"
+
+    def __init__(self, graph: Graph, seed: int = 0, report_dir: Path | None = None,
+                 on_output: Callable[[str, str, Message], None] | None = None):
+        self.graph = graph
+        self.seed = seed
+        self.dt_ns = int(round(1e9 / graph.spec.clock.rate_hz))
+        self.tick = 0
+        self.on_output = on_output
+        self.rts: dict[str, NodeRuntime] = instantiate(graph, graph.order, seed, report_dir, self.name,
+                                                        self.now_ns)
+        self._consumers = {(e.src, e.src_port): [] for e in graph.edges}
+        for e in graph.edges:
+            self._consumers[(e.src, e.src_port)].append((e.dst, e.dst_port))
+
+    def now_ns(self) -> int:
+        return self.tick * self.dt_ns
+
+    def _deliver(self, src: str, out: dict[str, Message]) -> None:
+        for port, msg in out.items():
+            if self.on_output is not None:
+                self.on_output(src, port, msg)
+            for dst, dport in self._consumers.get((src, port), ()):
+                self.rts[dst].push(dport, msg)
+
+    def _run_node(self, nid: str, rt: NodeRuntime) -> None:
+        try:
+            out = rt.call(rt.take_inputs())
+        except (EndOfStream, StopPipeline):
+            raise
+        except Exception as e:
+            rt.stats.errors += 1
+            raise NodeFailed(nid, e) from e
+        self._deliver(nid, out)
+
+    def step(self) -> bool:
+        """Run one tick. Returns False (and counts no tick) once every source has ended."""
+        sources = [rt for rt in self.rts.values() if rt.node.is_source]
+        if sources and all(rt.ended for rt in sources):
+            return False
+        emitted = False
+        for nid in self.graph.order:
+            rt = self.rts[nid]
+            if rt.node.is_source:
+                if not rt.ended and rt.ready():
+                    try:
+                        self._run_node(nid, rt)
+                        emitted = True
+                    except EndOfStream:
+                        rt.ended = True
+            else:
+                guard = 0
+                while rt.ready():
+                    self._run_node(nid, rt)
+                    guard += 1
+                    if guard > 10_000:
+                        raise NodeFailed(nid, RuntimeError("node ran 10000 times in one tick (feedback storm?)"))
+        if sources and not emitted and all(rt.ended for rt in sources):
+            return False
+        self.tick += 1
+        return True
+
+    def run(self, frames: int | None = None, duration_s: float | None = None,
+            progress: Callable[[int, int | None], None] | None = None) -> RunResult:
+        limit = frames
+        if duration_s is not None:
+            limit = int(round(duration_s * 1e9 / self.dt_ns))
+            limit = min(limit, frames) if frames is not None else limit
+        t0 = time.perf_counter()
+        reason, code, err_node = "", 0, None
+        started: list[NodeRuntime] = []
+        try:
+            for nid in self.graph.order:
+                rt = self.rts[nid]
+                try:
+                    rt.plugin.setup()
+                except Exception as e:
+                    raise NodeFailed(nid, e) from e
+                started.append(rt)
+            while True:
+                if limit is not None and self.tick >= limit:
+                    reason = f"{'duration' if duration_s is not None else 'frames'} limit reached ({self.tick} ticks)"
+                    break
+                if not self.step():
+                    reason = "end of stream"
+                    break
+                if not self.graph.order:
+                    reason = "empty pipeline"
+                    break
+                if progress is not None:
+                    progress(self.tick, limit)
+        except StopPipeline as e:
+            reason = f"stopped: {e}" if str(e) else "stopped"
+        except NodeFailed as e:
+            reason, code, err_node = str(e), 1, e.node
+        except KeyboardInterrupt:
+            reason, code = "interrupted", 130
+        finally:
+            for rt in reversed(started):
+                try:
+                    rt.plugin.teardown()
+                except Exception as e:  # teardown must not mask the run's own outcome
+                    if code == 0:
+                        reason, code, err_node = f"node '{rt.node.id}' teardown failed: {e}", 1, rt.node.id
+        return RunResult(reason, code, self.tick, time.perf_counter() - t0, metrics_of(self.rts),
+                         error_node=err_node)

@@ -1,0 +1,229 @@
+"""The real-time executor: every node on its own thread, driven by its inputs; sources at their rate.
+
+Queues follow each input's declared policy (``latest`` ring of one, bounded ``fifo``) and count what
+they drop. A node that raises stops the whole pipeline (so every motion sink's ``teardown`` stops
+the robot) and the run exits non-zero. With a :class:`Transport` (the zenoh executor), only the
+nodes placed on this host run here: outputs with consumers elsewhere are published, inputs fed from
+elsewhere are subscribed, and the loss of a remote producer stops the run with an error.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+from typing import Callable, Protocol
+
+from nav_core.executors.base import NodeRuntime, RunResult, instantiate, metrics_of
+from nav_core.graph import Graph
+from nav_core.plugin import EndOfStream, StopPipeline
+from schemas.messages import Message
+
+
+class Transport(Protocol):
+    """What the executor needs from an inter-process transport (see nav_core.transport)."""
+
+    def open(self, pipeline: str, host: str) -> None: ...
+    def publisher(self, node: str, port: str) -> Callable[[Message], None]: ...
+    def subscribe(self, node: str, port: str, deliver: Callable[[Message], None]) -> None: ...
+    def announce(self, node: str) -> None: ...
+    def watch(self, node: str, on_lost: Callable[[str], None],
+              on_alive: Callable[[str], None] | None = None) -> None: ...
+    def wait_for_peers(self, nodes: list[str], timeout_s: float) -> list[str]: ...
+    def close(self) -> None: ...
+
+
+def host_of(graph: Graph, node_id: str) -> str | None:
+    """Where a node runs: its ``host``, else the first declared host (None if none are declared)."""
+    h = graph.nodes[node_id].host
+    if h is None and graph.spec.hosts:
+        h = next(iter(graph.spec.hosts))
+    return h
+
+
+class RealtimeExecutor:
+    name = "realtime"
+
+    def __init__(self, graph: Graph, seed: int = 0, report_dir: Path | None = None,
+                 host: str | None = None, transport: Transport | None = None, peer_timeout_s: float = 30.0,
+                 on_output: Callable[[str, str, Message], None] | None = None):
+        self.graph = graph
+        self.host = host
+        self.transport = transport
+        self.peer_timeout_s = peer_timeout_s
+        self.on_output = on_output
+        local = [n for n in graph.order if host is None or host_of(graph, n) == host]
+        if host is not None and not local:
+            raise ValueError(f"no node of pipeline {graph.name!r} is placed on host {host!r}")
+        self._t0 = time.monotonic_ns()
+        self.rts: dict[str, NodeRuntime] = instantiate(graph, local, seed, report_dir, self.name, self.now_ns)
+        self._wake = {nid: threading.Event() for nid in self.rts}
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._reason: str | None = None
+        self._code = 0
+        self._err_node: str | None = None
+        self._emitted = {nid: 0 for nid in self.rts if self.rts[nid].node.is_source}
+        self._busy = {nid: False for nid in self.rts}
+        # routing: (src, port) -> local consumers, and remote publishers
+        self._local: dict[tuple[str, str], list[tuple[str, str]]] = {}
+        self._remote: dict[tuple[str, str], Callable[[Message], None]] = {}
+        self.remote_producers: set[str] = set()
+        for e in graph.edges:
+            if e.dst in self.rts and e.src in self.rts:
+                self._local.setdefault((e.src, e.src_port), []).append((e.dst, e.dst_port))
+            elif e.dst in self.rts:
+                self.remote_producers.add(e.src)
+
+    def now_ns(self) -> int:
+        return time.monotonic_ns() - self._t0
+
+    # stopping -------------------------------------------------------------------------------
+    def stop(self, reason: str, code: int = 0, node: str | None = None) -> None:
+        with self._lock:
+            if self._reason is None:
+                self._reason, self._code, self._err_node = reason, code, node
+        self._stop.set()
+        for ev in self._wake.values():
+            ev.set()
+
+    # delivery -------------------------------------------------------------------------------
+    def _push_local(self, dst: str, port: str, msg: Message) -> None:
+        self.rts[dst].push(port, msg)
+        self._wake[dst].set()
+
+    def _deliver(self, src: str, out: dict[str, Message]) -> None:
+        for port, msg in out.items():
+            if self.on_output is not None:
+                self.on_output(src, port, msg)
+            for dst, dport in self._local.get((src, port), ()):
+                self._push_local(dst, dport, msg)
+            pub = self._remote.get((src, port))
+            if pub is not None:
+                pub(msg)
+
+    def _run_once(self, nid: str, rt: NodeRuntime) -> None:
+        self._busy[nid] = True
+        try:
+            out = rt.call(rt.take_inputs())
+            self._deliver(nid, out)
+        finally:
+            self._busy[nid] = False
+
+    # threads --------------------------------------------------------------------------------
+    def _source_loop(self, nid: str, rt: NodeRuntime, max_emits: int | None) -> None:
+        period = 1.0 / max(rt.plugin.rate_hz(), 1e-6)
+        nxt = time.monotonic()
+        while not self._stop.is_set():
+            if rt.ready():
+                self._run_once(nid, rt)
+                self._emitted[nid] += 1
+                if max_emits is not None and self._emitted[nid] >= max_emits:
+                    rt.ended = True
+                    return
+            nxt += period
+            delay = nxt - time.monotonic()
+            if delay < -period:  # fell behind: do not try to catch up with a burst
+                nxt = time.monotonic()
+            elif delay > 0:
+                self._stop.wait(delay)
+
+    def _stage_loop(self, nid: str, rt: NodeRuntime) -> None:
+        wake = self._wake[nid]
+        while not self._stop.is_set():
+            wake.wait(0.2)
+            wake.clear()
+            while not self._stop.is_set() and rt.ready():
+                self._run_once(nid, rt)
+
+    def _guard(self, nid: str, fn: Callable[[], None]) -> None:
+        try:
+            fn()
+        except EndOfStream:
+            self.rts[nid].ended = True
+        except StopPipeline as e:
+            self.stop(f"stopped: {e}" if str(e) else "stopped")
+        except Exception as e:
+            self.rts[nid].stats.errors += 1
+            self.stop(f"node '{nid}' failed: {type(e).__name__}: {e}", 1, nid)
+
+    def _idle(self) -> bool:
+        """All local sources ended and nothing left to process."""
+        for nid, rt in self.rts.items():
+            if rt.node.is_source and not rt.ended:
+                return False
+            if self._busy[nid] or (not rt.node.is_source and rt.ready()):
+                return False
+        return not self.remote_producers
+
+    def _on_lost(self, node: str) -> None:
+        self.stop(f"producer '{node}' (host {host_of(self.graph, node)}) was lost", 1, node)
+
+    def run(self, frames: int | None = None, duration_s: float | None = None,
+            progress: Callable[[int, int | None], None] | None = None) -> RunResult:
+        t0 = time.perf_counter()
+        started: list[NodeRuntime] = []
+        threads: list[threading.Thread] = []
+        try:
+            if self.transport is not None:
+                self.transport.open(self.graph.name, self.host or "")
+                for e in self.graph.edges:
+                    if e.src in self.rts and e.dst not in self.rts and (e.src, e.src_port) not in self._remote:
+                        self._remote[(e.src, e.src_port)] = self.transport.publisher(e.src, e.src_port)
+                    if e.dst in self.rts and e.src not in self.rts:
+                        self.transport.subscribe(e.src, e.src_port,
+                                                 lambda m, d=e.dst, p=e.dst_port: self._push_local(d, p, m))
+            for nid, rt in self.rts.items():
+                try:
+                    rt.plugin.setup()
+                except Exception as e:
+                    self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid)
+                    break
+                started.append(rt)
+            if self.transport is not None and not self._stop.is_set():
+                for nid in self.rts:
+                    self.transport.announce(nid)
+                missing = self.transport.wait_for_peers(sorted(self.remote_producers), self.peer_timeout_s)
+                if missing:
+                    self.stop(f"remote producers not found within {self.peer_timeout_s:g} s: {', '.join(missing)}", 1)
+                for src in sorted(self.remote_producers):
+                    self.transport.watch(src, self._on_lost)
+            if not self._stop.is_set():
+                for nid, rt in self.rts.items():
+                    if rt.node.is_source:
+                        fn = (lambda n=nid, r=rt: self._source_loop(n, r, frames))
+                    else:
+                        fn = (lambda n=nid, r=rt: self._stage_loop(n, r))
+                    th = threading.Thread(target=self._guard, args=(nid, fn), name=f"navflow:{nid}", daemon=True)
+                    threads.append(th)
+                    th.start()
+            deadline = None if duration_s is None else time.monotonic() + duration_s
+            while not self._stop.is_set():
+                self._stop.wait(0.02)
+                if deadline is not None and time.monotonic() >= deadline:
+                    self.stop(f"duration limit reached ({duration_s:g} s)")
+                elif self._idle():
+                    self._stop.wait(0.02)  # let in-flight deliveries land before the final check
+                    if self._idle():
+                        ended = frames is not None and all(v >= frames for v in self._emitted.values())
+                        self.stop(f"frames limit reached ({frames})" if ended else "end of stream")
+                if progress is not None and frames:
+                    progress(min(self._emitted.values(), default=0), frames)
+        except KeyboardInterrupt:
+            self.stop("interrupted", 130)
+        finally:
+            self._stop.set()
+            for ev in self._wake.values():
+                ev.set()
+            for th in threads:
+                th.join(timeout=5.0)
+            for rt in reversed(started):
+                try:
+                    rt.plugin.teardown()
+                except Exception as e:  # keep tearing the others down; report the first failure
+                    self.stop(f"node '{rt.node.id}' teardown failed: {e}", 1, rt.node.id)
+            if self.transport is not None:
+                self.transport.close()
+        ticks = max(self._emitted.values(), default=0)
+        return RunResult(self._reason or "stopped", self._code, ticks, time.perf_counter() - t0,
+                         metrics_of(self.rts), error_node=self._err_node)

@@ -1,0 +1,252 @@
+"""Build a typed, validated graph from a pipeline document — before anything runs.
+
+``load_graph(path, overrides)`` returns a :class:`Graph` or raises :class:`PipelineError` with
+every problem at once, each as ``file:line:col: node 'id' field: message``:
+unknown plugin, unknown port, output type not accepted by the input, required input unconnected,
+a cycle without a ``latest`` edge to break it, params that fail their model, an undeclared host,
+a malformed or missing robot profile.
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from nav_core.errors import Mark, PipelineError, Problem
+from nav_core.loader import Document, _merge, load_document, parse_yaml
+from nav_core.plugin import Input, Plugin, PluginParams
+from nav_core.registry import Registry, default_registry
+from schemas.pipeline import PipelineSpec
+
+
+@dataclass(frozen=True)
+class Edge:
+    src: str
+    src_port: str
+    dst: str
+    dst_port: str
+    type_name: str
+    policy: str
+
+    def __str__(self) -> str:
+        return f"{self.src}/{self.src_port} -> {self.dst}/{self.dst_port}"
+
+
+@dataclass
+class Node:
+    id: str
+    plugin: str
+    cls: type[Plugin]
+    params: PluginParams
+    host: str | None
+    inputs: dict[str, tuple[str, str]]  # port -> (src node, src port)
+
+    @property
+    def is_source(self) -> bool:
+        return bool(self.cls.source)
+
+
+@dataclass
+class Graph:
+    spec: PipelineSpec
+    nodes: dict[str, Node]
+    edges: list[Edge]
+    order: list[str]  # topological order (latest edges ignored where they close a cycle)
+    robot: dict[str, Any] = field(default_factory=dict)
+    base_dir: Path = field(default_factory=Path.cwd)
+    document: Document | None = None
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    def consumers(self, node: str, port: str) -> list[Edge]:
+        return [e for e in self.edges if e.src == node and e.src_port == port]
+
+    def placed_on(self, host: str | None) -> list[str]:
+        """Nodes that run on ``host`` (all of them when host is None)."""
+        return [n for n in self.order if host is None or self.nodes[n].host in (None, host)]
+
+
+def _loc_field(loc: tuple) -> str:
+    return ".".join(str(x) for x in loc)
+
+
+def _pydantic_problems(err: ValidationError, doc: Document, prefix: tuple[str, ...], node: str | None,
+                       field_prefix: str = "") -> list[Problem]:
+    out = []
+    for e in err.errors():
+        loc = tuple(str(x) for x in e["loc"])
+        fld = field_prefix + _loc_field(loc) if (field_prefix or loc) else None
+        msg = e["msg"]
+        if e["type"] == "extra_forbidden":
+            msg = "unknown field (not in the model); check the spelling"
+        elif e["type"] == "missing":
+            msg = "field required"
+        elif "input" in e and not isinstance(e["input"], (dict, list)):
+            msg = f"{msg} (got {e['input']!r})"
+        out.append(Problem(doc.mark(*prefix, *loc), msg, node, fld))
+    return out
+
+
+def _resolve_robot(spec_robot: Any, doc: Document, base: Path, problems: list[Problem]) -> dict[str, Any]:
+    """The robot profile as a validated plain dict (empty when the pipeline names none)."""
+    if spec_robot is None:
+        return {}
+    data: dict[str, Any]
+    if isinstance(spec_robot, str):
+        spec_robot = {"profile": spec_robot}
+    overrides = dict(spec_robot)
+    prof = overrides.pop("profile", None)
+    data = {}
+    if prof is not None:
+        ppath = base / prof
+        if not ppath.is_file():
+            problems.append(Problem(doc.mark("robot", "profile") or doc.mark("robot"),
+                                    f"robot profile {prof!r} not found (looked for {ppath})", None, "robot"))
+            return {}
+        try:
+            data, _ = parse_yaml(ppath.read_text(), str(prof))
+        except PipelineError as e:
+            problems.extend(e.problems)
+            return {}
+    data = _merge(data or {}, overrides)
+    try:
+        from schemas.robot import RobotProfile
+    except ImportError:
+        return data
+    try:
+        return RobotProfile.model_validate(data).model_dump()
+    except ValidationError as e:
+        problems.extend(_pydantic_problems(e, doc, ("robot",), None, "robot."))
+        return {}
+
+
+def build_graph(doc: Document, registry: Registry | None = None) -> Graph:
+    """Validate a loaded document and wire it into a Graph (raises PipelineError)."""
+    registry = registry or default_registry()
+    problems: list[Problem] = []
+    try:
+        spec = PipelineSpec.model_validate(doc.data)
+    except ValidationError as e:
+        raise PipelineError(_pydantic_problems(e, doc, (), None)) from None
+    base = doc.path.parent if doc.path else Path.cwd()
+    robot = _resolve_robot(spec.robot, doc, base, problems)
+
+    nodes: dict[str, Node] = {}
+    for nid, ns in spec.nodes.items():
+        m = doc.mark("nodes", nid)
+        if "/" in nid or not nid:
+            problems.append(Problem(m, "node ids must be non-empty and contain no '/'", nid))
+        if ns.host is not None and ns.host not in spec.hosts:
+            declared = ", ".join(sorted(spec.hosts)) or "none declared"
+            problems.append(Problem(doc.mark("nodes", nid, "host"),
+                                    f"host {ns.host!r} is not declared under hosts: ({declared})", nid, "host"))
+        if ns.plugin not in registry:
+            near = difflib.get_close_matches(ns.plugin, registry.names(), n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else "; see `navflow plugins`"
+            problems.append(Problem(doc.mark("nodes", nid, "plugin"), f"unknown plugin {ns.plugin!r}{hint}",
+                                    nid, "plugin"))
+            continue
+        rec = registry.record(ns.plugin)
+        if not rec.ok:
+            problems.append(Problem(doc.mark("nodes", nid, "plugin"), f"plugin {ns.plugin!r} is unusable: {rec.error}",
+                                    nid, "plugin"))
+            continue
+        cls = rec.cls
+        try:
+            params = cls.Params.model_validate(ns.params)
+        except ValidationError as e:
+            problems.extend(_pydantic_problems(e, doc, ("nodes", nid, "params"), nid, "params."))
+            params = None
+        nodes[nid] = Node(nid, ns.plugin, cls, params, ns.host, {})  # type: ignore[arg-type]
+
+    edges: list[Edge] = []
+    for nid, node in nodes.items():
+        ns = spec.nodes[nid]
+        for port, ref in ns.inputs.items():
+            m = doc.mark("nodes", nid, "inputs", port)
+            if port not in node.cls.inputs:
+                known = ", ".join(node.cls.inputs) or "none"
+                problems.append(Problem(m, f"unknown input port {port!r} of plugin {node.plugin!r} (inputs: {known})",
+                                        nid, f"inputs.{port}"))
+                continue
+            if not isinstance(ref, str) or ref.count("/") != 1:
+                problems.append(Problem(m, f"expected 'node/port', got {ref!r}", nid, f"inputs.{port}"))
+                continue
+            src, sport = ref.split("/")
+            if src not in spec.nodes:
+                problems.append(Problem(m, f"no node {src!r} in this pipeline", nid, f"inputs.{port}"))
+                continue
+            if src not in nodes:
+                continue  # its own problem is already reported
+            outs = nodes[src].cls.outputs
+            if sport not in outs:
+                known = ", ".join(outs) or "none"
+                problems.append(Problem(m, f"node {src!r} has no output {sport!r} (outputs: {known})",
+                                        nid, f"inputs.{port}"))
+                continue
+            inp: Input = node.cls.inputs[port]
+            otype = outs[sport].type
+            if not issubclass(otype, inp.type):
+                problems.append(Problem(m, f"type mismatch: {src}/{sport} emits {otype.__name__}, input {port!r} "
+                                           f"accepts {inp.type.__name__}", nid, f"inputs.{port}"))
+                continue
+            node.inputs[port] = (src, sport)
+            edges.append(Edge(src, sport, nid, port, otype.__name__, inp.policy))
+        for port, inp in node.cls.inputs.items():
+            if inp.required and port not in ns.inputs:
+                problems.append(Problem(doc.mark("nodes", nid), f"required input {port!r} "
+                                        f"({inp.type.__name__}) is not connected", nid, f"inputs.{port}"))
+
+    order, cycle = _toposort(list(nodes), edges)
+    if cycle:
+        path = " -> ".join(cycle + [cycle[0]])
+        problems.append(Problem(doc.mark("nodes", cycle[0]), f"cycle without a 'latest' input to break it: {path}",
+                                cycle[0]))
+    if problems:
+        raise PipelineError(problems)
+    return Graph(spec, nodes, edges, order, robot, base, doc)
+
+
+def _toposort(ids: list[str], edges: list[Edge]) -> tuple[list[str], list[str] | None]:
+    """Order nodes so producers come first; ``latest`` edges do not constrain the order.
+
+    Returns (order, None) or (partial order, a cycle of fifo edges).
+    """
+    succ: dict[str, list[str]] = {i: [] for i in ids}
+    indeg = {i: 0 for i in ids}
+    for e in edges:
+        if e.policy == "latest":
+            continue
+        succ[e.src].append(e.dst)
+        indeg[e.dst] += 1
+    ready = [i for i in ids if indeg[i] == 0]
+    order: list[str] = []
+    while ready:
+        n = ready.pop(0)
+        order.append(n)
+        for s in succ[n]:
+            indeg[s] -= 1
+            if indeg[s] == 0:
+                ready.append(s)
+    if len(order) == len(ids):
+        return order, None
+    # find one cycle among the remaining nodes for the message
+    rest = [i for i in ids if i not in order]
+    start = rest[0]
+    seen: list[str] = []
+    cur = start
+    while cur not in seen:
+        seen.append(cur)
+        cur = next(s for s in succ[cur] if s in rest)
+    return order, seen[seen.index(cur):]
+
+
+def load_graph(path: str | Path, overrides: list[str] | None = None, registry: Registry | None = None) -> Graph:
+    """Load, merge, override and validate a pipeline file."""
+    return build_graph(load_document(path, overrides), registry)

@@ -1,0 +1,214 @@
+"""Load pipeline YAML into plain data while keeping every value's file:line:col.
+
+``load_document(path, overrides)`` returns a :class:`Document`: the merged data (after ``include:``
+and ``--set`` overrides) and ``marks``, a map from a key path such as ``("nodes", "cam", "params",
+"fps")`` to the :class:`~nav_core.errors.Mark` of that value (or of its key, for mappings).
+
+Includes: ``include: [base.yaml, ...]`` (paths relative to the including file) are loaded first, in
+order, and the including file's mapping is deep-merged on top (mappings merge, everything else is
+replaced). A node can be removed by setting it to ``null``.
+
+Overrides: ``--set a.b.c=value`` parses ``value`` as YAML and sets it at that path. A first
+component that is a node id is read as ``nodes.<id>``, so ``--set threshold.params.space=hsi``
+works.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from nav_core.errors import Mark, PipelineError, Problem
+
+KeyPath = tuple[str, ...]
+
+
+@dataclass
+class Document:
+    data: dict[str, Any]
+    marks: dict[KeyPath, Mark] = field(default_factory=dict)
+    path: Path | None = None
+    files: list[Path] = field(default_factory=list)
+
+    def mark(self, *path: str) -> Mark | None:
+        """The mark of ``path``, or of its nearest ancestor that has one."""
+        p = tuple(path)
+        while p:
+            if p in self.marks:
+                return self.marks[p]
+            p = p[:-1]
+        return self.marks.get((), None)
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate keys (a common silent YAML mistake)."""
+
+
+def _mark(file: str, m: yaml.Mark) -> Mark:
+    return Mark(file, m.line + 1, m.column + 1)
+
+
+def _construct(node: yaml.Node, file: str, path: KeyPath, marks: dict, problems: list) -> Any:
+    marks[path] = _mark(file, node.start_mark)
+    if isinstance(node, yaml.MappingNode):
+        out: dict[str, Any] = {}
+        for knode, vnode in node.value:
+            key = _Loader.construct_scalar(_Loader(""), knode) if isinstance(knode, yaml.ScalarNode) else None
+            if key is None or not isinstance(knode, yaml.ScalarNode):
+                problems.append(Problem(_mark(file, knode.start_mark), "mapping keys must be plain scalars"))
+                continue
+            key = str(key)
+            if key in out:
+                problems.append(Problem(_mark(file, knode.start_mark), f"duplicate key {key!r}"))
+                continue
+            out[key] = _construct(vnode, file, path + (key,), marks, problems)
+            # point a mapping value's errors at its key, which is where the user looks
+            if isinstance(vnode, (yaml.MappingNode, yaml.SequenceNode)):
+                marks[path + (key,)] = _mark(file, knode.start_mark)
+        return out
+    if isinstance(node, yaml.SequenceNode):
+        return [_construct(v, file, path + (str(i),), marks, problems) for i, v in enumerate(node.value)]
+    loader = _Loader("")
+    return loader.construct_object(node, deep=True)
+
+
+def parse_yaml(text: str, file: str) -> tuple[Any, dict[KeyPath, Mark]]:
+    """Parse YAML text into data and marks. Raises PipelineError on syntax errors."""
+    try:
+        root = yaml.compose(text, Loader=_Loader)
+    except yaml.MarkedYAMLError as e:
+        m = e.problem_mark or e.context_mark
+        where = _mark(file, m) if m else Mark(file, 1, 1)
+        raise PipelineError([Problem(where, f"YAML syntax error: {e.problem or e.context}")]) from None
+    except yaml.YAMLError as e:
+        raise PipelineError([Problem(Mark(file, 1, 1), f"YAML error: {e}")]) from None
+    marks: dict[KeyPath, Mark] = {}
+    problems: list[Problem] = []
+    if root is None:
+        return {}, {(): Mark(file, 1, 1)}
+    try:
+        data = _construct(root, file, (), marks, problems)
+    except yaml.YAMLError as e:
+        m = getattr(e, "problem_mark", None)
+        raise PipelineError([Problem(_mark(file, m) if m else Mark(file, 1, 1), f"YAML error: {e}")]) from None
+    if problems:
+        raise PipelineError(problems)
+    return data, marks
+
+
+def _merge(base: Any, top: Any, path: KeyPath = ()) -> Any:
+    """Deep-merge ``top`` over ``base``: mappings merge, anything else is replaced.
+
+    A node set to ``null`` in an including file removes the included node.
+    """
+    if not (isinstance(base, dict) and isinstance(top, dict)):
+        return top
+    out = dict(base)
+    for k, v in top.items():
+        if v is None and path == ("nodes",):
+            out.pop(k, None)
+        else:
+            out[k] = _merge(out[k], v, path + (k,)) if k in out else v
+    return out
+
+
+def _display(path: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+def load_document(path: str | Path, overrides: list[str] | None = None, _stack: tuple[Path, ...] = ()) -> Document:
+    """Load a pipeline YAML file with its includes and ``--set`` overrides applied."""
+    path = Path(path)
+    disp = _display(path)
+    if not path.is_file():
+        raise PipelineError([Problem(None, f"pipeline file {disp!r} not found")])
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise PipelineError([Problem(None, f"cannot read pipeline file {disp!r}: {e}")]) from None
+    data, marks = parse_yaml(text, disp)
+    if not isinstance(data, dict):
+        raise PipelineError([Problem(marks.get(()), "a pipeline file must be a mapping (name:, nodes:, ...)")])
+    files = [path]
+    includes = data.pop("include", None) or []
+    if isinstance(includes, str):
+        includes = [includes]
+    merged: dict[str, Any] = {}
+    mmarks: dict[KeyPath, Mark] = {}
+    problems: list[Problem] = []
+    for i, inc in enumerate(includes if isinstance(includes, list) else []):
+        imark = marks.get(("include", str(i))) or marks.get(("include",))
+        if not isinstance(inc, str):
+            problems.append(Problem(imark, "include entries must be file paths"))
+            continue
+        ipath = (path.parent / inc)
+        if ipath.resolve() in {p.resolve() for p in _stack + (path,)}:
+            problems.append(Problem(imark, f"include cycle: {inc!r} includes itself"))
+            continue
+        if not ipath.is_file():
+            problems.append(Problem(imark, f"included file {inc!r} not found (looked for {_display(ipath)})"))
+            continue
+        try:
+            sub = load_document(ipath, None, _stack + (path,))
+        except PipelineError as e:
+            problems.extend(e.problems)
+            continue
+        merged = _merge(merged, sub.data)
+        mmarks.update(sub.marks)
+        files.extend(sub.files)
+    if not isinstance(includes, list):
+        problems.append(Problem(marks.get(("include",)), "include must be a list of file paths"))
+    if problems:
+        raise PipelineError(problems)
+    merged = _merge(merged, data)
+    mmarks.update({k: v for k, v in marks.items() if k != ("include",)})
+    mmarks[()] = marks.get((), Mark(disp, 1, 1))
+    doc = Document(merged, mmarks, path, files)
+    if overrides:
+        apply_overrides(doc, overrides)
+    return doc
+
+
+def apply_overrides(doc: Document, overrides: list[str]) -> None:
+    """Apply ``key.path=value`` overrides in place (value parsed as YAML)."""
+    problems: list[Problem] = []
+    nodes = doc.data.get("nodes") if isinstance(doc.data.get("nodes"), dict) else {}
+    for i, item in enumerate(overrides):
+        where = Mark("--set", i + 1, 1)
+        if "=" not in item:
+            problems.append(Problem(where, f"override {item!r} must look like key.path=value"))
+            continue
+        key, raw = item.split("=", 1)
+        parts = [p for p in key.strip().split(".") if p]
+        if not parts:
+            problems.append(Problem(where, f"override {item!r} has an empty key"))
+            continue
+        if parts[0] in nodes and parts[0] not in ("nodes", "robot", "hosts", "clock", "name"):
+            parts = ["nodes"] + parts
+        try:
+            value = yaml.safe_load(raw) if raw.strip() else ""
+        except yaml.YAMLError as e:
+            problems.append(Problem(where, f"override {item!r}: value is not valid YAML ({e})"))
+            continue
+        cur: Any = doc.data
+        for p in parts[:-1]:
+            if not isinstance(cur, dict):
+                break
+            if not isinstance(cur.get(p), dict):
+                if p in cur and cur[p] is not None:
+                    break
+                cur[p] = {}
+            cur = cur[p]
+        if not isinstance(cur, dict):
+            problems.append(Problem(where, f"override {item!r}: {'.'.join(parts[:-1])} is not a mapping"))
+            continue
+        cur[parts[-1]] = value
+        doc.marks[tuple(parts)] = Mark("--set", i + 1, len(key) + 2)
+    if problems:
+        raise PipelineError(problems)

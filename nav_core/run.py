@@ -1,0 +1,129 @@
+"""Run a validated graph with the chosen executor and write the run report.
+
+With ``report_dir``, ``summary.json`` holds the pipeline, executor, seed, exit reason and code,
+ticks, wall time, per-node metrics (messages in/out, dropped, processing time mean/p99) and every
+key that nodes' ``report()`` returned (the simulator adds ``goal_reached``, ``collisions``,
+``path_length_m``, ...). Files are written to a temporary name and renamed, so a report is
+never half-written.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from nav_core.executors.base import RunResult
+from nav_core.graph import Graph
+from schemas.messages import Message
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if hasattr(x, "item") and callable(x.item):  # numpy scalars
+        return _jsonable(x.item())
+    return x
+
+
+def write_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(_jsonable(data), indent=2, sort_keys=False) + "\n")
+    tmp.replace(path)
+
+
+class Progress:
+    """A one-line progress bar on a terminal (nothing when stderr is not a tty)."""
+
+    def __init__(self, label: str, stream=sys.stderr):
+        self.label, self.stream = label, stream
+        self.enabled = stream.isatty()
+        self._last = 0.0
+
+    def __call__(self, done: int, total: int | None) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if now - self._last < 0.1 and (total is None or done < total):
+            return
+        self._last = now
+        if total:
+            frac = min(1.0, done / total)
+            bar = "#" * int(30 * frac)
+            self.stream.write(f"\r{self.label} [{bar:<30}] {done}/{total}")
+        else:
+            self.stream.write(f"\r{self.label} {done} ticks")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def make_executor(graph: Graph, executor: str | None = None, host: str | None = None, seed: int = 0,
+                  report_dir: Path | None = None, on_output: Callable[[str, str, Message], None] | None = None,
+                  peer_timeout_s: float = 30.0):
+    kind = executor or ("zenoh" if host else graph.spec.executor)
+    if kind == "lockstep":
+        from nav_core.executors.lockstep import LockstepExecutor
+        return LockstepExecutor(graph, seed=seed, report_dir=report_dir, on_output=on_output)
+    from nav_core.executors.realtime import RealtimeExecutor
+    if kind == "realtime":
+        return RealtimeExecutor(graph, seed=seed, report_dir=report_dir, on_output=on_output)
+    if kind == "zenoh":
+        if not host:
+            raise ValueError("the zenoh executor needs --host NAME (one of the pipeline's hosts:)")
+        if host not in graph.spec.hosts:
+            raise ValueError(f"host {host!r} is not declared in the pipeline (hosts: {', '.join(graph.spec.hosts)})")
+        from nav_core.transport.zenoh_transport import ZenohTransport
+        transport = ZenohTransport.for_host(graph.spec.hosts, host, base_dir=graph.base_dir)
+        return RealtimeExecutor(graph, seed=seed, report_dir=report_dir, host=host, transport=transport,
+                                on_output=on_output, peer_timeout_s=peer_timeout_s)
+    raise ValueError(f"unknown executor {kind!r} (lockstep, realtime, zenoh)")
+
+
+def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = None, frames: int | None = None,
+              duration_s: float | None = None, seed: int = 0, report_dir: str | Path | None = None,
+              progress: bool = True, on_output: Callable[[str, str, Message], None] | None = None) -> RunResult:
+    rdir = Path(report_dir) if report_dir is not None else None
+    if rdir is not None:
+        rdir.mkdir(parents=True, exist_ok=True)
+    ex = make_executor(graph, executor, host, seed, rdir, on_output)
+    bar = Progress(f"{graph.name}") if progress else None
+    try:
+        result = ex.run(frames=frames, duration_s=duration_s, progress=bar)
+    finally:
+        if bar is not None:
+            bar.close()
+    summary: dict[str, Any] = {
+        "pipeline": graph.name,
+        "executor": ex.name if not host else "zenoh",
+        "host": host,
+        "seed": seed,
+        "exit_reason": result.reason,
+        "exit_code": result.exit_code,
+        "error_node": result.error_node,
+        "ticks": result.ticks,
+        "wall_s": result.wall_s,
+    }
+    if rdir is not None:
+        for nid, rt in ex.rts.items():
+            try:
+                extra = rt.plugin.report(rdir) or {}
+            except Exception as e:  # a failing report must not hide the run's outcome
+                extra = {}
+                summary.setdefault("report_errors", {})[nid] = f"{type(e).__name__}: {e}"
+            summary.update(extra)
+    summary["nodes"] = result.metrics
+    result.summary = summary
+    if rdir is not None:
+        write_json(rdir / "summary.json", summary)
+    return result

@@ -1,0 +1,464 @@
+"""Adaptive colour thresholds of the ATRV-mini vision chain (Tsalatsanis 2007, Eq. 1-3, 19-22).
+
+An image is converted to YCbCr, HSI or CMY(K) and every pixel gets the label of the first colour
+(in Eq. 3's case order red, green, blue, yellow) whose bounds it satisfies. Label values are fixed
+by the paper's Eq. 3: red 255, green 200, blue 150, yellow 100 (also for a yellow-only mask, so a
+downstream stage sees the same value whatever the colour set). Spec: ``shared/spec/atrv.md``
+§YCbCr thresholds, §HSI thresholds, §CMYK thresholds.
+
+The YCbCr and CMY conversions are fused with the histograms in one pass (the thresholds T of
+Eq. 1 and 3 depend on the whole image), then one labelling pass compares each pixel with integer
+bounds. The YCbCr conversion is bit-exact with ``cv2.cvtColor(..., cv2.COLOR_BGR2YCrCb)``
+(14-bit fixed point). HSI is one pass (no histogram).
+
+Examples
+--------
+>>> import numpy as np
+>>> img = np.full((40, 40, 3), 128, np.uint8)
+>>> img[10:30, 10:30] = (40, 200, 220)          # a yellow square (BGR)
+>>> mask = threshold_image(img)
+>>> int(mask[20, 20]), int(mask[0, 0])
+(100, 0)
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+from numba import njit
+from pydantic import Field, field_validator
+
+from nav_core.plugin import Input, Output, Plugin, PluginParams
+from schemas.messages import Image, Mask, StereoMasks, StereoPair
+
+Colour = Literal["red", "green", "blue", "yellow"]
+
+#: Eq. 3's case order (the first matching case wins) and label values.
+COLOUR_ORDER: tuple[str, ...] = ("red", "green", "blue", "yellow")
+LABEL_VALUES: dict[str, int] = {"red": 255, "green": 200, "blue": 150, "yellow": 100}
+
+# plane indices
+_Y, _CR, _CB = 0, 1, 2  # YCrCb planes, OpenCV's order
+_C, _M, _YE = 0, 1, 2  # CMY planes
+
+
+class ThresholdParams(PluginParams):
+    """Parameters of the colour threshold (Tsalatsanis 2007, Eq. 1-3, 19-22; spec atrv.md)."""
+
+    space: Literal["ycbcr", "hsi", "cmyk"] = Field(
+        "ycbcr", description="colour space; the paper uses YCbCr on the robot (HSI, CMYK for comparison)"
+    )
+    colours: tuple[Colour, ...] = Field(
+        ("yellow",), min_length=1,
+        description="colours to extract; the paper's single-colour case is yellow (Eq. 2); "
+        "all four is Eq. 3 / 20 / 22. Order is irrelevant: Eq. 3's case order decides overlaps",
+    )
+    h: int = Field(
+        50, ge=0,
+        description="Eq. 1 h: a histogram bin counts only with more than h pixels (px). The paper gives "
+        "no value; 50 px is about a Type II obstacle at 8 m on 320x240",
+    )
+    tolerance: float = Field(0.1, ge=0.0, lt=1.0, description="threshold band around T (paper: 10 %, Eq. 2, 21-22)")
+    peak_radius: int = Field(
+        1, ge=0,
+        description="interpretation (spec atrv.md): a histogram peak is a bin with count > h that is >= every "
+        "bin within this radius (bins); 0 = any bin above h",
+    )
+    neutral_band: int | None = Field(
+        10, ge=0, le=127,
+        description="interpretation (not in the paper): a YCbCr threshold T within this many levels of the "
+        "neutral 128 (a grey, colourless background) means 'colour absent' -> empty mask for that colour. "
+        "None = the paper's literal Eq. 1, which labels some background even with no object",
+    )
+    # YCbCr fixed bounds, Eq. 3
+    ycbcr_red_cb_min: int = Field(130, ge=0, le=255, description="Eq. 3 red: Cb >= this")
+    ycbcr_red_cb_max: int = Field(160, ge=0, le=255, description="Eq. 3 red: Cb <= this")
+    ycbcr_green_cb_min: int = Field(70, ge=0, le=255, description="Eq. 3 green: Cb >= this")
+    ycbcr_green_cb_max: int = Field(100, ge=0, le=255, description="Eq. 3 green: Cb <= this")
+    ycbcr_green_cr_min: int = Field(85, ge=0, le=255, description="Eq. 3 green: Cr >= this")
+    ycbcr_green_cr_max: int = Field(120, ge=0, le=255, description="Eq. 3 green: Cr <= this")
+    # HSI bounds, Eq. 19-20 (hue in degrees, saturation in [0, 1], Gonzalez & Woods HSI)
+    hsi_red_h_min_deg: float = Field(355.0, ge=0, le=360, description="Eq. 20 red hue from (deg); interpretation of the garbled '35..5': H >= 355 or H <= 5")
+    hsi_red_h_max_deg: float = Field(5.0, ge=0, le=360, description="Eq. 20 red hue to (deg); min > max wraps through 0")
+    hsi_red_s_min: float = Field(0.70, ge=0, le=1, description="Eq. 20 red: S >= this")
+    hsi_red_s_max: float = Field(0.80, ge=0, le=1, description="Eq. 20 red: S <= this")
+    hsi_green_h_min_deg: float = Field(115.0, ge=0, le=360, description="Eq. 20 green: H >= this (deg)")
+    hsi_green_h_max_deg: float = Field(125.0, ge=0, le=360, description="Eq. 20 green: H <= this (deg)")
+    hsi_green_s_min: float = Field(0.35, ge=0, le=1, description="Eq. 20 green: S >= this")
+    hsi_green_s_max: float = Field(0.54, ge=0, le=1, description="Eq. 20 green: S <= this")
+    hsi_blue_h_min_deg: float = Field(235.0, ge=0, le=360, description="Eq. 20 blue: H >= this (deg)")
+    hsi_blue_h_max_deg: float = Field(245.0, ge=0, le=360, description="Eq. 20 blue: H <= this (deg)")
+    hsi_blue_s_min: float = Field(0.66, ge=0, le=1, description="Eq. 20 blue: S >= this")
+    hsi_blue_s_max: float = Field(0.94, ge=0, le=1, description="Eq. 20 blue: S <= this")
+    hsi_yellow_h_min_deg: float = Field(55.0, ge=0, le=360, description="Eq. 19 yellow: H >= this (deg)")
+    hsi_yellow_h_max_deg: float = Field(65.0, ge=0, le=360, description="Eq. 19 yellow: H <= this (deg)")
+    hsi_yellow_s_min: float = Field(0.35, ge=0, le=1, description="Eq. 19 yellow: S > this (strict)")
+    hsi_yellow_s_max: float = Field(0.43, ge=0, le=1, description="Eq. 19 yellow: S < this (strict)")
+    # CMY bounds, Eq. 21-22 (C = 255 - R, M = 255 - G, Y = 255 - B)
+    cmyk_yellow_c_max: int = Field(5, ge=0, le=256, description="Eq. 21-22 yellow: C < this (strict)")
+    cmyk_red_c_min: int = Field(80, ge=0, le=255, description="Eq. 22 red: C >= this")
+    cmyk_red_c_max: int = Field(115, ge=0, le=255, description="Eq. 22 red: C <= this")
+    cmyk_green_m_min: int = Field(80, ge=0, le=255, description="Eq. 22 green: M >= this (the prose's 8 is taken as the equation's 80)")
+    cmyk_green_m_max: int = Field(135, ge=0, le=255, description="Eq. 22 green: M <= this")
+    cmyk_blue_m_min: int = Field(180, ge=0, le=255, description="Eq. 22 blue: M >= this")
+    cmyk_blue_m_max: int = Field(230, ge=0, le=255, description="Eq. 22 blue: M <= this")
+
+    @field_validator("colours")
+    @classmethod
+    def _unique(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        if len(set(v)) != len(v):
+            raise ValueError(f"colours repeated: {list(v)}; list each of red/green/blue/yellow once")
+        return v
+
+
+# --- kernels --------------------------------------------------------------------------------
+@njit(cache=True)
+def _ycrcb_hist(bgr, planes, hist, want_cr, want_cb):
+    """BGR -> Y, Cr, Cb planes (OpenCV 14-bit fixed point) and Cr/Cb histograms, one pass."""
+    h, w = bgr.shape[0], bgr.shape[1]
+    for i in range(h):
+        src = bgr[i]
+        py = planes[0, i]
+        pr = planes[1, i]
+        pb = planes[2, i]
+        for j in range(w):
+            b = np.int32(src[j, 0])
+            g = np.int32(src[j, 1])
+            r = np.int32(src[j, 2])
+            y = np.int32((np.int32(1868) * b + np.int32(9617) * g + np.int32(4899) * r + np.int32(8192)) >> 14)
+            cr = np.int32(((r - y) * np.int32(11682) + np.int32(2105344)) >> 14)
+            cb = np.int32(((b - y) * np.int32(9241) + np.int32(2105344)) >> 14)
+            cr = min(max(cr, np.int32(0)), np.int32(255))
+            cb = min(max(cb, np.int32(0)), np.int32(255))
+            py[j] = np.uint8(y)
+            pr[j] = np.uint8(cr)
+            pb[j] = np.uint8(cb)
+        if want_cr:
+            hr = hist[1]
+            for j in range(w):
+                hr[pr[j]] += 1
+        if want_cb:
+            hb = hist[2]
+            for j in range(w):
+                hb[pb[j]] += 1
+
+
+@njit(cache=True)
+def _cmy_hist(bgr, planes, hist, want):
+    """BGR -> C = 255 - R, M = 255 - G, Y = 255 - B planes and their histograms, one pass."""
+    h, w = bgr.shape[0], bgr.shape[1]
+    for i in range(h):
+        src = bgr[i]
+        pc = planes[0, i]
+        pm = planes[1, i]
+        py = planes[2, i]
+        for j in range(w):
+            pc[j] = np.uint8(255) - src[j, 2]
+            pm[j] = np.uint8(255) - src[j, 1]
+            py[j] = np.uint8(255) - src[j, 0]
+        for k in range(3):
+            if want[k]:
+                hk = hist[k]
+                pk = planes[k, i]
+                for j in range(w):
+                    hk[pk[j]] += 1
+
+
+@njit(cache=True)
+def _label_ranges(planes, chans, lo, hi, vals, out):
+    """out = vals[k] for the first k whose two channel ranges [lo, hi] (inclusive) hold, else 0."""
+    h, w = out.shape
+    for i in range(h):
+        o = out[i]
+        for j in range(w):
+            o[j] = 0
+    for kk in range(chans.shape[0]):
+        k = chans.shape[0] - 1 - kk  # reverse priority: earlier cases overwrite later ones
+        a_lo = np.int32(lo[k, 0])
+        a_hi = np.int32(hi[k, 0])
+        b_lo = np.int32(lo[k, 1])
+        b_hi = np.int32(hi[k, 1])
+        v = vals[k]
+        for i in range(h):
+            pa = planes[chans[k, 0], i]
+            pb = planes[chans[k, 1], i]
+            o = out[i]
+            for j in range(w):
+                a = np.int32(pa[j])
+                b = np.int32(pb[j])
+                if (a >= a_lo) & (a <= a_hi) & (b >= b_lo) & (b <= b_hi):
+                    o[j] = v
+
+
+@njit(cache=True)
+def _hsi_label(bgr, h_lo, h_hi, s_lo, s_hi, vals, out):
+    """Gonzalez & Woods HSI (H deg, S in [0, 1]) and the inclusive bounds of Eq. 19-20, one pass.
+
+    A hue range with ``h_lo > h_hi`` wraps through 0 deg. The first colour k whose bounds hold
+    labels the pixel.
+    """
+    h, w = out.shape
+    k_n = vals.shape[0]
+    for i in range(h):
+        src = bgr[i]
+        o = out[i]
+        for j in range(w):
+            b = float(src[j, 0])
+            g = float(src[j, 1])
+            r = float(src[j, 2])
+            total = r + g + b
+            mn = min(r, min(g, b))
+            s = 1.0 - 3.0 * mn / total if total > 0.0 else 0.0
+            num = 0.5 * ((r - g) + (r - b))
+            den = math.sqrt((r - g) * (r - g) + (r - b) * (g - b))
+            if den > 0.0:
+                c = num / den
+                c = min(1.0, max(-1.0, c))
+                theta = math.degrees(math.acos(c))
+                hue = theta if b <= g else 360.0 - theta
+            else:
+                hue = 0.0
+            v = np.uint8(0)
+            for k in range(k_n):
+                if h_lo[k] <= h_hi[k]:
+                    hok = (hue >= h_lo[k]) and (hue <= h_hi[k])
+                else:
+                    hok = (hue >= h_lo[k]) or (hue <= h_hi[k])
+                if hok and s >= s_lo[k] and s <= s_hi[k]:
+                    v = vals[k]
+                    break
+            o[j] = v
+
+
+# --- histogram thresholds (Python, 256 bins) ------------------------------------------------
+def histogram_peaks(hist: np.ndarray, h: int, radius: int) -> np.ndarray:
+    """Bins that are peaks: count > ``h`` and >= every bin within ``radius`` (spec atrv.md, Eq. 3).
+
+    Parameters
+    ----------
+    hist : (256,) int histogram of one 8-bit channel.
+    h : minimum count (px) of Eq. 1.
+    radius : neighbourhood half width (bins); 0 keeps every bin above ``h``.
+
+    Returns
+    -------
+    (N,) int64 ascending bin indices.
+    """
+    hist = np.asarray(hist, np.int64)
+    n = hist.shape[0]
+    if radius > 0:
+        padded = np.concatenate([np.full(radius, -1, np.int64), hist, np.full(radius, -1, np.int64)])
+        win = np.lib.stride_tricks.sliding_window_view(padded, 2 * radius + 1)
+        local = hist >= win.max(axis=1)
+    else:
+        local = np.ones(n, bool)
+    return np.flatnonzero((hist > h) & local)
+
+
+def _gt(x: float) -> int:
+    """Smallest integer strictly greater than x."""
+    return int(math.floor(x)) + 1
+
+
+def _lt(x: float) -> int:
+    """Largest integer strictly less than x."""
+    return int(math.ceil(x)) - 1
+
+
+def _ycbcr_rules(hist: np.ndarray, p: ThresholdParams) -> list[tuple[str, int, int, int, int, int, int]]:
+    """Eq. 1-3 as (colour, chan_a, lo_a, hi_a, chan_b, lo_b, hi_b), inclusive integer bounds."""
+    tol, band = p.tolerance, p.neutral_band
+    rules = []
+    want = set(p.colours)
+    cr_peaks = histogram_peaks(hist[_CR], p.h, p.peak_radius)
+    cb_peaks = histogram_peaks(hist[_CB], p.h, p.peak_radius)
+    if "red" in want and cr_peaks.size:
+        t1 = float(cr_peaks[-1])
+        if band is None or t1 > 128 + band:
+            rules.append(("red", _CR, _gt(t1 - tol * t1), 255, _CB, p.ycbcr_red_cb_min, p.ycbcr_red_cb_max))
+    if "green" in want:
+        rules.append(("green", _CB, p.ycbcr_green_cb_min, p.ycbcr_green_cb_max,
+                      _CR, p.ycbcr_green_cr_min, p.ycbcr_green_cr_max))
+    if "blue" in want and cb_peaks.size and cr_peaks.size:
+        t2, t3 = float(cb_peaks[-1]), float(cr_peaks[0])
+        if band is None or (t2 > 128 + band and t3 < 128 - band):
+            rules.append(("blue", _CB, _gt(t2 - tol * t2), 255, _CR, 0, _lt(t3 + tol * t3)))
+    if "yellow" in want:
+        above = np.flatnonzero(hist[_CB] > p.h)  # Eq. 1: T = min{t : H(t) > h}
+        if above.size:
+            t4 = float(above[0])
+            if band is None or t4 < 128 - band:
+                lo, hi = _gt(t4 - tol * t4), _lt(t4 + tol * t4)
+                rules.append(("yellow", _CB, lo, hi, _CB, lo, hi))
+    return rules
+
+
+def _cmyk_rules(hist: np.ndarray, p: ThresholdParams) -> list[tuple[str, int, int, int, int, int, int]]:
+    """Eq. 21-22 as (colour, chan_a, lo_a, hi_a, chan_b, lo_b, hi_b), inclusive integer bounds."""
+    tol = p.tolerance
+    want = set(p.colours)
+
+    def top(k: int) -> float | None:
+        pk = histogram_peaks(hist[k], p.h, p.peak_radius)
+        if pk.size == 0:
+            return None
+        t = float(pk[-1])
+        return t - tol * t
+
+    t1, t2, t3 = top(_YE), top(_C), top(_M)
+    rules = []
+    if "red" in want and t3 is not None:
+        rules.append(("red", _M, _gt(t3), 255, _C, p.cmyk_red_c_min, p.cmyk_red_c_max))
+    if "green" in want and t1 is not None:
+        rules.append(("green", _YE, int(math.ceil(t1)), 255, _M, p.cmyk_green_m_min, p.cmyk_green_m_max))
+    if "blue" in want and t2 is not None:
+        rules.append(("blue", _C, int(math.ceil(t2)), 255, _M, p.cmyk_blue_m_min, p.cmyk_blue_m_max))
+    if "yellow" in want and t1 is not None:
+        rules.append(("yellow", _YE, _gt(t1), 255, _C, 0, p.cmyk_yellow_c_max - 1))
+    return rules
+
+
+def _hsi_bounds(p: ThresholdParams) -> tuple[np.ndarray, ...]:
+    rows = []
+    for c in COLOUR_ORDER:
+        if c not in p.colours:
+            continue
+        s_lo, s_hi = getattr(p, f"hsi_{c}_s_min"), getattr(p, f"hsi_{c}_s_max")
+        if c == "yellow":  # Eq. 19: strict on S
+            s_lo, s_hi = np.nextafter(s_lo, np.inf), np.nextafter(s_hi, -np.inf)
+        rows.append((getattr(p, f"hsi_{c}_h_min_deg"), getattr(p, f"hsi_{c}_h_max_deg"), s_lo, s_hi,
+                     LABEL_VALUES[c]))
+    a = np.array([r[:4] for r in rows], np.float64).reshape(-1, 4)
+    vals = np.array([r[4] for r in rows], np.uint8)
+    return a[:, 0].copy(), a[:, 1].copy(), a[:, 2].copy(), a[:, 3].copy(), vals
+
+
+# --- public function ------------------------------------------------------------------------
+def labels_for(params: ThresholdParams) -> dict[int, str]:
+    """The ``value -> name`` label map of a mask produced with ``params``."""
+    return {LABEL_VALUES[c]: c for c in COLOUR_ORDER if c in params.colours}
+
+
+def colour_planes(image: np.ndarray, space: str, want_hist: tuple[bool, bool, bool] = (True, True, True)):
+    """The three 8-bit planes of ``space`` and their histograms (fused pass).
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8, BGR.
+    space : ``"ycbcr"`` -> planes (Y, Cr, Cb) exactly as ``cv2.COLOR_BGR2YCrCb``;
+        ``"cmyk"`` -> planes (C, M, Y) = 255 - (R, G, B).
+    want_hist : which planes' histograms to fill (YCbCr's Y histogram is never computed).
+
+    Returns
+    -------
+    planes : (3, H, W) uint8.
+    hist : (3, 256) int32 (zero rows where not wanted).
+    """
+    bgr = _check_bgr(image)
+    planes = np.empty((3,) + bgr.shape[:2], np.uint8)
+    hist = np.zeros((3, 256), np.int32)
+    if space == "ycbcr":
+        _ycrcb_hist(bgr, planes, hist, bool(want_hist[1]), bool(want_hist[2]))
+    elif space == "cmyk":
+        _cmy_hist(bgr, planes, hist, np.array(want_hist, np.bool_))
+    else:
+        raise ValueError(f"colour_planes: space {space!r} has no 8-bit planes; expected 'ycbcr' or 'cmyk'")
+    return planes, hist
+
+
+def _check_bgr(image: np.ndarray) -> np.ndarray:
+    arr = np.asarray(image)
+    if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
+        raise ValueError(f"colour threshold needs an (H, W, 3) uint8 BGR image, got {arr.dtype} {arr.shape}")
+    return np.ascontiguousarray(arr)
+
+
+def threshold_image(image: np.ndarray, params: ThresholdParams | None = None, **overrides) -> np.ndarray:
+    """Label the colours of ``params.colours`` in a BGR image (Tsalatsanis 2007, Eq. 1-3, 19-22).
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8, BGR.
+    params : threshold parameters (defaults: YCbCr, yellow only, the paper's bounds).
+    **overrides : fields of :class:`ThresholdParams` replacing those of ``params``.
+
+    Returns
+    -------
+    mask : (H, W) uint8 label image: red 255, green 200, blue 150, yellow 100, background 0.
+        A colour whose adaptive threshold T cannot be found (no histogram bin above ``h``, or T
+        in the neutral band) labels nothing, so an image without the object gives an empty mask.
+
+    Notes
+    -----
+    YCbCr (Eq. 1-3, spec atrv.md §YCbCr): ``T4 = min{t : H_Cb(t) > h}``; yellow where
+    ``T4 - tol*T4 < Cb < T4 + tol*T4``; T1/T2 the highest-intensity peaks of Cr/Cb lowered by
+    ``tol*T``, T3 the lowest-intensity Cr peak raised by ``tol*T3``. CMYK (Eq. 21-22): T1, T2, T3
+    the highest-intensity peaks of Y, C, M minus ``tol*T``; labels, not the original values of
+    Eq. 21, are written. HSI (Eq. 19-20): fixed bounds, hue wrapping through 0 deg for red.
+    """
+    p = params or ThresholdParams()
+    if overrides:
+        p = ThresholdParams(**{**p.model_dump(), **overrides})
+    bgr = _check_bgr(image)
+    out = np.empty(bgr.shape[:2], np.uint8)
+    if p.space == "hsi":
+        h_lo, h_hi, s_lo, s_hi, vals = _hsi_bounds(p)
+        _hsi_label(bgr, h_lo, h_hi, s_lo, s_hi, vals, out)
+        return out
+    want = set(p.colours)
+    if p.space == "ycbcr":
+        want_hist = (False, bool(want & {"red", "blue"}), bool(want & {"blue", "yellow"}))
+        planes, hist = colour_planes(bgr, "ycbcr", want_hist)
+        rules = _ycbcr_rules(hist, p)
+    else:
+        want_hist = (bool(want & {"blue"}), bool(want & {"red"}), bool(want & {"green", "yellow"}))
+        planes, hist = colour_planes(bgr, "cmyk", want_hist)
+        rules = _cmyk_rules(hist, p)
+    rules.sort(key=lambda r: COLOUR_ORDER.index(r[0]))
+    if not rules:
+        out[:] = 0
+        return out
+    chans = np.array([[r[1], r[4]] for r in rules], np.int64)
+    lo = np.array([[r[2], r[5]] for r in rules], np.int32)
+    hi = np.array([[r[3], r[6]] for r in rules], np.int32)
+    vals = np.array([LABEL_VALUES[r[0]] for r in rules], np.uint8)
+    _label_ranges(planes, chans, lo, hi, vals, out)
+    return out
+
+
+def warmup() -> None:
+    """Compile (or load from cache) every kernel of this module on a tiny image."""
+    img = np.zeros((4, 4, 3), np.uint8)
+    for space in ("ycbcr", "hsi", "cmyk"):
+        threshold_image(img, space=space, colours=COLOUR_ORDER, h=0, neutral_band=None)
+
+
+# --- plugins --------------------------------------------------------------------------------
+class Threshold(Plugin):
+    """Colour threshold of one image -> label mask (Tsalatsanis 2007, Eq. 1-3, 19-22)."""
+
+    Params = ThresholdParams
+
+    image = Input(Image, description="(H, W, 3) uint8 BGR camera image")
+    mask = Output(Mask, description="label image: red 255, green 200, blue 150, yellow 100")
+
+    def process(self, image: Image) -> dict[str, Mask]:
+        data = threshold_image(image.data, self.params)
+        return {"mask": Mask(header=image.header, data=data, labels=labels_for(self.params))}
+
+
+class ThresholdStereo(Plugin):
+    """Colour threshold of both images of a stereo pair, each with its own histogram thresholds."""
+
+    Params = ThresholdParams
+
+    stereo = Input(StereoPair, description="left/right (H, W, 3) uint8 BGR images")
+    masks = Output(StereoMasks, description="left/right label images")
+
+    def process(self, stereo: StereoPair) -> dict[str, StereoMasks]:
+        labels = labels_for(self.params)
+        left = Mask(header=stereo.left.header, data=threshold_image(stereo.left.data, self.params), labels=labels)
+        right = Mask(header=stereo.right.header, data=threshold_image(stereo.right.data, self.params), labels=labels)
+        return {"masks": StereoMasks(header=stereo.header, left=left, right=right)}

@@ -1,0 +1,526 @@
+"""Left/right interest-point correspondence: region pairing or normalised cross-correlation.
+
+Tsalatsanis, Valavanis, Tsourveloudis (2007), §3.7 and Eq. 6; spec ``atrv.md`` §Correspondence.
+
+Two methods:
+
+- ``regions`` (the one the ATRV-mini ran): the object's bounding box in each thresholded image is
+  split into 2x2 quadrants (**interpretation** of the paper's "four regions", as the spec states),
+  each quadrant's interest point is its pixel of maximum Moravec value, and the quadrants of the
+  left and right image are paired by index. Region indices are row-major:
+  0 top-left, 1 top-right, 2 bottom-left, 3 bottom-right (image coordinates, u right, v down).
+- ``correlation``: every interest point of the right image is searched for in the left image
+  along its row (plus/minus ``dy_range`` rows) by the correlation coefficient of Eq. 6,
+
+  ``r = sum f(dx+i, dy+j) g(i, j) / sqrt(sum f^2(dx+i, dy+j) * sum g^2(i, j))`` over a 9x9 window,
+
+  which is OpenCV's ``TM_CCORR_NORMED`` (f: left, g: right; a window with a zero norm scores 0,
+  as in OpenCV). Disparity ``d = u_left - u_right`` (pixels); it is positive in front of a
+  parallel rig and negative beyond the convergence distance of a toed-in rig.
+
+Kernels: :func:`correlation_map` (full-image map, the same array as ``cv2.matchTemplate``) and
+:func:`match_points` (all interest points of a frame in one call).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+from numba import njit
+from pydantic import Field
+
+from nav_core.plugin import Input, Output, Plugin, PluginParams
+from schemas.messages import Correspondences, Header, Message, StereoInterestPoints, StereoMasks, StereoPair
+
+#: number of regions of the region method (2x2 quadrants of the object's bounding box)
+N_REGIONS = 4
+
+
+# --- kernels ------------------------------------------------------------------------------------
+@njit(cache=True)
+def _ccorr_strip(f, g, gsum2, y0, x0, ny, nx, out):
+    """Eq. 6 for the windows whose top-left corners are ``f[y0:y0+ny, x0:x0+nx]``.
+
+    ``f`` uint8 (H, W), ``g`` int32 (th, tw) template, ``gsum2`` = sum g^2 (float), ``out`` float32
+    (>= ny, >= nx). Cross products in int32 (exact: 81 * 255^2 < 2^31), one vectorised pass per
+    template tap over a row slice starting at 0; window energies from per-row column sums.
+    """
+    th, tw = g.shape
+    span = nx + tw - 1
+    acc = np.empty(nx, np.int32)
+    colsq = np.empty(span, np.int32)
+    for y in range(ny):
+        acc[:] = 0
+        colsq[:] = 0
+        for j in range(th):
+            row = f[y0 + y + j, x0 : x0 + span]
+            for x in range(span):
+                a = np.int32(row[x])
+                colsq[x] = np.int32(colsq[x] + a * a)
+            for i in range(tw):
+                gv = g[j, i]
+                if gv == 0:
+                    continue
+                seg = row[i : i + nx]
+                for x in range(nx):
+                    acc[x] = np.int32(acc[x] + np.int32(seg[x]) * gv)
+        s = np.int32(0)
+        for x in range(tw - 1):
+            s = np.int32(s + colsq[x])
+        orow = out[y]
+        for x in range(nx):
+            s = np.int32(s + colsq[x + tw - 1])
+            den = math.sqrt(np.float64(s) * gsum2)
+            orow[x] = acc[x] / den if den > 0.0 else 0.0
+            s = np.int32(s - colsq[x])
+
+
+@njit(cache=True)
+def _ccorr_map(image, templ, out):
+    """Full-image TM_CCORR_NORMED map of ``templ`` (int32) over ``image`` (uint8) into ``out``."""
+    th, tw = templ.shape
+    gsum2 = 0.0
+    for j in range(th):
+        for i in range(tw):
+            gsum2 += np.float64(templ[j, i]) * np.float64(templ[j, i])
+    _ccorr_strip(image, templ, gsum2, 0, 0, out.shape[0], out.shape[1], out)
+
+
+@njit(cache=True)
+def _match_points(left, right, pts, half, dmin, dmax, dy_range, subpixel, out_uv, out_score):
+    """Match each right-image point ``pts[p] = (u, v)`` (int32) in the left image (Eq. 6).
+
+    Searches ``u + d`` for ``d`` in [dmin, dmax] and rows ``v + dy``, ``|dy| <= dy_range``, clipped
+    so that every window lies inside the image; the first maximum in row-major (dy, d) order wins,
+    as with ``cv2.minMaxLoc``. ``subpixel`` refines u by a parabola through the peak and its two
+    horizontal neighbours. Points whose template leaves the image, whose template is all zero, or
+    with an empty search range get NaN.
+    """
+    h, w = left.shape
+    hr, wr = right.shape
+    th = 2 * half + 1
+    buf = np.empty((2 * dy_range + 1, max(dmax - dmin + 1, 1)), np.float32)
+    g = np.empty((th, th), np.int32)
+    for p in range(pts.shape[0]):
+        u = np.int64(pts[p, 0])
+        v = np.int64(pts[p, 1])
+        out_uv[p, 0] = np.nan
+        out_uv[p, 1] = np.nan
+        out_score[p] = np.nan
+        if u - half < 0 or v - half < 0 or u + half >= wr or v + half >= hr:
+            continue
+        gsum2 = 0.0
+        for j in range(th):
+            for i in range(th):
+                a = np.int32(right[v - half + j, u - half + i])
+                g[j, i] = a
+                gsum2 += np.float64(a * a)
+        if gsum2 == 0.0:
+            continue
+        dlo = max(dmin, half - u)
+        dhi = min(dmax, w - 1 - half - u)
+        ylo = max(-dy_range, half - v)
+        yhi = min(dy_range, h - 1 - half - v)
+        if dlo > dhi or ylo > yhi:
+            continue
+        ny = yhi - ylo + 1
+        nx = dhi - dlo + 1
+        _ccorr_strip(left, g, gsum2, v + ylo - half, u + dlo - half, ny, nx, buf)
+        best = np.float32(-1.0)
+        by = 0
+        bx = 0
+        for yy in range(ny):
+            for xx in range(nx):
+                if buf[yy, xx] > best:
+                    best = buf[yy, xx]
+                    by = yy
+                    bx = xx
+        sub = 0.0
+        if subpixel and bx > 0 and bx < nx - 1:
+            a0 = np.float64(buf[by, bx - 1])
+            a1 = np.float64(buf[by, bx])
+            a2 = np.float64(buf[by, bx + 1])
+            den = a0 - 2.0 * a1 + a2
+            if den < 0.0:
+                sub = min(0.5, max(-0.5, 0.5 * (a0 - a2) / den))
+        out_uv[p, 0] = u + dlo + bx + sub
+        out_uv[p, 1] = v + ylo + by
+        out_score[p] = best
+
+
+@njit(cache=True)
+def _mask_bbox(mask, label, out):
+    """Inclusive bbox ``out = (u0, v0, u1, v1)`` of the object pixels; -1s when there are none.
+
+    Object pixels are ``mask != 0`` for ``label == 0``, else ``mask == label``. Column and row
+    "any" flags are accumulated with vectorisable maxima, then scanned.
+    """
+    h, w = mask.shape
+    colany = np.zeros(w, np.uint8)
+    v0 = -1
+    v1 = -1
+    for v in range(h):
+        row = mask[v]
+        rmax = np.uint8(0)
+        if label == 0:
+            for u in range(w):
+                a = np.uint8(1) if row[u] != 0 else np.uint8(0)
+                colany[u] = max(colany[u], a)
+                rmax = max(rmax, a)
+        else:
+            for u in range(w):
+                a = np.uint8(1) if row[u] == label else np.uint8(0)
+                colany[u] = max(colany[u], a)
+                rmax = max(rmax, a)
+        if rmax:
+            if v0 < 0:
+                v0 = v
+            v1 = v
+    u0 = -1
+    u1 = -1
+    for u in range(w):
+        if colany[u]:
+            if u0 < 0:
+                u0 = u
+            u1 = u
+    out[0] = u0
+    out[1] = v0
+    out[2] = u1
+    out[3] = v1
+
+
+@njit(cache=True)
+def _region_argmax(points, scores, region, given, u0, v0, u1, v1, n_regions, best):
+    """Index of the highest-score point per region (-1 if the region is empty).
+
+    With ``given`` the points' own region indices are used; otherwise a point's region is its 2x2
+    quadrant of the inclusive bbox (u0, v0, u1, v1) and points outside the bbox are ignored.
+    Ties keep the first point.
+    """
+    cu = 0.5 * (u0 + u1 + 1)
+    cv = 0.5 * (v0 + v1 + 1)
+    for r in range(n_regions):
+        best[r] = -1
+    for p in range(points.shape[0]):
+        if given:
+            r = region[p]
+        else:
+            u = points[p, 0]
+            v = points[p, 1]
+            if u < u0 - 0.5 or u > u1 + 0.5 or v < v0 - 0.5 or v > v1 + 0.5:
+                continue
+            r = (2 if v >= cv else 0) + (1 if u >= cu else 0)
+        if r < 0 or r >= n_regions:
+            continue
+        s = scores[p]
+        if not (s == s):
+            continue
+        if best[r] < 0 or s > scores[best[r]]:
+            best[r] = p
+
+
+# --- public functions ---------------------------------------------------------------------------
+def _as_u8(image: np.ndarray, name: str) -> np.ndarray:
+    a = np.asarray(image)
+    if a.ndim != 2:
+        raise ValueError(f"{name} must be a 2-D (H, W) uint8 image, got shape {a.shape}")
+    if a.dtype != np.uint8:
+        raise ValueError(f"{name} must be uint8, got {a.dtype}")
+    return np.ascontiguousarray(a)
+
+
+def correlation_map(image: np.ndarray, template: np.ndarray) -> np.ndarray:
+    """Correlation coefficient (Eq. 6) of ``template`` at every position of ``image``.
+
+    Parameters
+    ----------
+    image : (H, W) uint8
+        The searched image ``f`` (left image in the paper).
+    template : (th, tw) uint8
+        The window ``g`` around an interest point of the other image (9x9 in the paper).
+
+    Returns
+    -------
+    (H - th + 1, W - tw + 1) float32
+        ``r`` for the window whose top-left corner is at each pixel; the same array as
+        ``cv2.matchTemplate(image, template, cv2.TM_CCORR_NORMED)`` (0 where a norm is 0).
+
+    References
+    ----------
+    Tsalatsanis 2007, Eq. 6; spec atrv.md §Correspondence.
+
+    Examples
+    --------
+    >>> img = np.zeros((20, 20), np.uint8); img[5:10, 5:10] = 255
+    >>> r = correlation_map(img, img[3:12, 3:12].copy())
+    >>> np.unravel_index(np.argmax(r), r.shape)
+    (3, 3)
+    """
+    f = _as_u8(image, "image")
+    g = _as_u8(template, "template").astype(np.int32)
+    th, tw = g.shape
+    if th > f.shape[0] or tw > f.shape[1]:
+        raise ValueError(f"template {g.shape} is larger than the image {f.shape}")
+    out = np.empty((f.shape[0] - th + 1, f.shape[1] - tw + 1), np.float32)
+    _ccorr_map(f, g, out)
+    return out
+
+
+def match_points(
+    left: np.ndarray,
+    right: np.ndarray,
+    points: np.ndarray,
+    *,
+    min_disparity: int = -320,
+    max_disparity: int = 320,
+    dy_range: int = 2,
+    window: int = 9,
+    subpixel: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Find each right-image interest point in the left image by maximum correlation (Eq. 6).
+
+    Parameters
+    ----------
+    left, right : (H, W) uint8
+        Thresholded masks or grey images of the left (``f``) and right (``g``) camera.
+    points : (N, 2) float
+        Interest points ``(u, v)`` of the right image, pixels; rounded to the nearest pixel.
+    min_disparity, max_disparity : int
+        Search range of ``d = u_left - u_right`` (pixels), clipped to the image.
+    dy_range : int
+        Rows searched above and below ``v`` (pixels; the paper's ``d_y``).
+    window : int
+        Odd side of the square window ``S`` (pixels; 9 in the paper).
+    subpixel : bool
+        Refine ``u_left`` by a parabola through the peak and its horizontal neighbours.
+
+    Returns
+    -------
+    uv : (N, 2) float32
+        Matched left-image points ``(u, v)``; NaN where the point could not be matched (template
+        outside the image or all zero, empty search range).
+    score : (N,) float32
+        Peak correlation coefficient ``r`` in [0, 1]; NaN where unmatched.
+
+    References
+    ----------
+    Tsalatsanis 2007, Eq. 6 (9x9 window, disparity search); spec atrv.md §Correspondence.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> left = rng.integers(0, 256, (40, 80), dtype=np.uint8)
+    >>> right = np.roll(left, -5, axis=1)
+    >>> uv, r = match_points(left, right, np.array([[30.0, 20.0]]), min_disparity=0, max_disparity=20)
+    >>> uv.tolist(), round(float(r[0]), 3)
+    ([[35.0, 20.0]], 1.0)
+    """
+    if window < 1 or window % 2 == 0:
+        raise ValueError(f"window must be a positive odd number of pixels, got {window}")
+    if max_disparity < min_disparity:
+        raise ValueError(f"max_disparity {max_disparity} < min_disparity {min_disparity}")
+    if dy_range < 0:
+        raise ValueError(f"dy_range must be >= 0, got {dy_range}")
+    f = _as_u8(left, "left")
+    g = _as_u8(right, "right")
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    n = pts.shape[0]
+    uv = np.full((n, 2), np.nan, np.float32)
+    score = np.full(n, np.nan, np.float32)
+    finite = np.isfinite(pts).all(axis=1)
+    ipts = np.zeros((n, 2), np.int32)
+    ipts[finite] = np.rint(pts[finite]).astype(np.int32)
+    ipts[~finite] = -(10**6)  # outside every image: the kernel leaves them NaN
+    _match_points(f, g, ipts, window // 2, int(min_disparity), int(max_disparity), int(dy_range), bool(subpixel), uv, score)
+    return uv, score
+
+
+def mask_bbox(mask: np.ndarray, label: int = 0) -> tuple[int, int, int, int] | None:
+    """Inclusive bounding box ``(u0, v0, u1, v1)`` (pixels) of the object in a mask, or None.
+
+    Parameters
+    ----------
+    mask : (H, W) uint8
+        Label image, 0 = background.
+    label : int
+        Object label; 0 means any non-zero pixel.
+
+    Examples
+    --------
+    >>> m = np.zeros((10, 10), np.uint8); m[2:4, 3:7] = 100
+    >>> mask_bbox(m)
+    (3, 2, 6, 3)
+    """
+    out = np.empty(4, np.int64)
+    _mask_bbox(_as_u8(mask, "mask"), int(label), out)
+    if out[0] < 0:
+        return None
+    return int(out[0]), int(out[1]), int(out[2]), int(out[3])
+
+
+def region_maxima(
+    points: np.ndarray,
+    scores: np.ndarray,
+    mask: np.ndarray,
+    region: np.ndarray | None = None,
+    label: int = 0,
+) -> np.ndarray:
+    """Index of each 2x2-quadrant region's interest point (its maximum interest value).
+
+    Parameters
+    ----------
+    points : (N, 2) float
+        Interest points ``(u, v)``, pixels.
+    scores : (N,) float
+        Moravec interest values (Eq. 5).
+    mask : (H, W) uint8
+        Thresholded image whose object bounding box defines the quadrants.
+    region : (N,) int or None
+        Region indices already assigned by the feature stage (0..3 row-major quadrants, -1 none);
+        used when given and any is >= 0, otherwise the quadrants are computed here.
+    label : int
+        Object label in ``mask`` (0 = any non-zero).
+
+    Returns
+    -------
+    (4,) int64
+        Point index per region, -1 where a region has no point (or the mask no object).
+
+    References
+    ----------
+    Tsalatsanis 2007, §3.6-3.7 (region maxima, four regions); spec atrv.md §Correspondence.
+    """
+    pts = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 2))
+    sc = np.ascontiguousarray(np.asarray(scores, np.float64).reshape(-1))
+    if sc.shape[0] != pts.shape[0]:
+        raise ValueError(f"{pts.shape[0]} points but {sc.shape[0]} scores")
+    best = np.full(N_REGIONS, -1, np.int64)
+    given = region is not None and len(region) == len(pts) and bool(np.any(np.asarray(region) >= 0))
+    if given:
+        reg = np.ascontiguousarray(np.asarray(region, np.int64))
+        _region_argmax(pts, sc, reg, True, 0, 0, 0, 0, N_REGIONS, best)
+        return best
+    bbox = mask_bbox(mask, label)
+    if bbox is None:
+        return best
+    _region_argmax(pts, sc, np.zeros(0, np.int64), False, *bbox, N_REGIONS, best)
+    return best
+
+
+def correspond_regions(
+    left_points: np.ndarray,
+    left_scores: np.ndarray,
+    right_points: np.ndarray,
+    right_scores: np.ndarray,
+    left_mask: np.ndarray,
+    right_mask: np.ndarray,
+    *,
+    left_region: np.ndarray | None = None,
+    right_region: np.ndarray | None = None,
+    label: int = 0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pair the region maxima of the left and right image by region index (§3.7).
+
+    Returns
+    -------
+    left, right : (M, 2) float32
+        Paired points ``(u, v)`` in the left and right image (M <= 4), in region order.
+    score : (M,) float32
+        The smaller of the two Moravec values of each pair.
+    region : (M,) int32
+        Region index of each pair (0 top-left, 1 top-right, 2 bottom-left, 3 bottom-right).
+
+    References
+    ----------
+    Tsalatsanis 2007, §3.7 "Interesting points correspondence"; spec atrv.md §Correspondence.
+    """
+    lp = np.asarray(left_points, np.float64).reshape(-1, 2)
+    rp = np.asarray(right_points, np.float64).reshape(-1, 2)
+    ls = np.asarray(left_scores, np.float64).reshape(-1)
+    rs = np.asarray(right_scores, np.float64).reshape(-1)
+    bl = region_maxima(lp, ls, left_mask, left_region, label)
+    br = region_maxima(rp, rs, right_mask, right_region, label)
+    keep = np.flatnonzero((bl >= 0) & (br >= 0))
+    il, ir = bl[keep], br[keep]
+    return (
+        lp[il].astype(np.float32),
+        rp[ir].astype(np.float32),
+        np.minimum(ls[il], rs[ir]).astype(np.float32),
+        keep.astype(np.int32),
+    )
+
+
+def to_grey(image: np.ndarray) -> np.ndarray:
+    """(H, W) uint8 grey of a BGR or mono image (``cv2.COLOR_BGR2GRAY``, BT.601 weights)."""
+    a = np.asarray(image)
+    if a.ndim == 2:
+        return np.ascontiguousarray(a)
+    import cv2
+
+    return cv2.cvtColor(np.ascontiguousarray(a), cv2.COLOR_BGR2GRAY)
+
+
+# --- plugin -------------------------------------------------------------------------------------
+class Correspond(Plugin):
+    """Left/right correspondence of interest points (Tsalatsanis 2007, §3.7, Eq. 6).
+
+    ``regions`` pairs the four quadrant maxima of the object's bbox; ``correlation`` searches each
+    right interest point in the left image by Eq. 6 (``TM_CCORR_NORMED``) on the thresholded
+    masks (the paper) or, with ``image: grey``, on the grey images of the optional ``stereo`` input.
+    """
+
+    class Params(PluginParams):
+        method: Literal["regions", "correlation"] = Field(
+            "regions", description="regions: pair quadrant maxima (run on the robot, §3.7); correlation: Eq. 6 search"
+        )
+        label: int = Field(0, ge=0, le=255, description="object label in the masks; 0 = any non-zero pixel")
+        window: int = Field(9, ge=1, le=31, description="side of the correlation window S, px (paper: 9x9)")
+        min_disparity: int = Field(
+            -320, description="smallest d = u_left - u_right searched, px (toed-in rigs give d < 0 beyond convergence)"
+        )
+        max_disparity: int = Field(320, description="largest d = u_left - u_right searched, px (clipped to the image)")
+        dy_range: int = Field(2, ge=0, le=16, description="rows searched above and below the point, px (paper's d_y)")
+        subpixel: bool = Field(False, description="parabola fit on the correlation peak in u")
+        image: Literal["mask", "grey"] = Field(
+            "mask", description="correlate the thresholded masks (paper) or the grey images of `stereo`"
+        )
+        min_score: float = Field(0.0, ge=0.0, le=1.0, description="drop correlation matches with r below this")
+
+    points = Input(StereoInterestPoints, sync="pair", description="Moravec interest points, left and right")
+    masks = Input(StereoMasks, sync="pair", description="thresholded left and right images")
+    stereo = Input(StereoPair, sync="pair", required=False, description="colour pair, for image: grey")
+    correspondences = Output(Correspondences)
+
+    def process(
+        self, points: StereoInterestPoints, masks: StereoMasks, stereo: StereoPair | None = None
+    ) -> dict[str, Message]:
+        p = self.params
+        lm, rm = masks.left.data, masks.right.data
+        h, w = rm.shape
+        header = Header(seq=masks.header.seq, stamp_ns=masks.header.stamp_ns, frame_id=masks.header.frame_id)
+        if p.method == "regions":
+            lp, rp, score, _ = correspond_regions(
+                points.left.points, points.left.scores, points.right.points, points.right.scores, lm, rm,
+                left_region=points.left.region, right_region=points.right.region, label=p.label,
+            )
+        else:
+            if p.image == "grey":
+                if stereo is None:
+                    empty = np.zeros((0, 2), np.float32)
+                    return {"correspondences": Correspondences(
+                        header=header, left=empty, right=empty, score=np.zeros(0, np.float32),
+                        method="correlation:no-stereo", image_width=w, image_height=h)}
+                fl, fr = to_grey(stereo.left.data), to_grey(stereo.right.data)
+            else:
+                fl, fr = lm, rm
+            rp = np.asarray(points.right.points, np.float32).reshape(-1, 2)
+            uv, score = match_points(
+                fl, fr, rp, min_disparity=p.min_disparity, max_disparity=p.max_disparity,
+                dy_range=p.dy_range, window=p.window, subpixel=p.subpixel,
+            )
+            keep = np.isfinite(score) & (score >= p.min_score)
+            lp, rp, score = uv[keep], rp[keep], score[keep]
+        return {"correspondences": Correspondences(
+            header=header, left=lp, right=rp, score=score, method=p.method, image_width=w, image_height=h)}

@@ -1,0 +1,79 @@
+"""The pipeline spec: what a navflow YAML graph may contain.
+
+Exported as JSON Schema (``navflow schema``) to ``schemas/pipeline.schema.json``, which pipeline
+files reference on their first line for editor completion::
+
+    # yaml-language-server: $schema=../schemas/pipeline.schema.json
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+SCHEMA_PATH = Path(__file__).with_name("pipeline.schema.json")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class NodeSpec(_Strict):
+    """One node of the graph."""
+
+    plugin: str = Field(description="registered plugin name (see `navflow plugins`)")
+    params: dict[str, Any] = Field(default_factory=dict, description="values for the plugin's Params model")
+    inputs: dict[str, str] = Field(
+        default_factory=dict, description="input port -> 'node/output_port' of the producer"
+    )
+    host: str | None = Field(None, description="host this node runs on (a key of `hosts`); default: the first declared host")
+    description: str = ""
+
+
+class HostSpec(_Strict):
+    """A machine (or process) that runs part of the pipeline under the zenoh executor."""
+
+    listen: list[str] = Field(default_factory=list, description="zenoh endpoints to listen on, e.g. tcp/127.0.0.1:7447")
+    connect: list[str] = Field(default_factory=list, description="zenoh endpoints of peers to connect to")
+    zenoh_config: str | None = Field(None, description="path to a zenoh JSON5 config file (validated before use)")
+    multicast_scouting: bool = Field(False, description="enable zenoh multicast scouting (off by default)")
+    description: str = ""
+
+
+class ClockSpec(_Strict):
+    """The lockstep executor's logical clock."""
+
+    rate_hz: float = Field(10.0, gt=0, description="ticks per second of logical (sim) time")
+
+
+class PipelineSpec(_Strict):
+    """A navflow pipeline: nodes wired by typed ports, a robot profile, optional host placement."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9_\-]+$", description="pipeline name (used in zenoh keys)")
+    description: str = ""
+    robot: dict[str, Any] | str | None = Field(
+        None,
+        description="robot profile: a path to a profile YAML, or a mapping with `profile: path` plus overrides",
+    )
+    executor: Literal["lockstep", "realtime", "zenoh"] = Field(
+        "lockstep", description="default executor (the CLI may override it)"
+    )
+    clock: ClockSpec = Field(default_factory=ClockSpec)
+    hosts: dict[str, HostSpec] = Field(default_factory=dict)
+    nodes: dict[str, NodeSpec] = Field(description="node id -> node")
+
+
+def json_schema() -> dict[str, Any]:
+    schema = PipelineSpec.model_json_schema()
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "navflow pipeline"
+    props = schema.setdefault("properties", {})
+    props["include"] = {"type": "array", "items": {"type": "string"}, "description": "YAML files merged under this one"}
+    return schema
+
+
+def json_schema_text() -> str:
+    return json.dumps(json_schema(), indent=2, sort_keys=True) + "\n"
