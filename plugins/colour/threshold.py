@@ -118,23 +118,22 @@ class ThresholdParams(PluginParams):
 def _ycrcb_hist(bgr, planes, hist, want_cr, want_cb):
     """BGR -> Y, Cr, Cb planes (OpenCV 14-bit fixed point) and Cr/Cb histograms, one pass."""
     h, w = bgr.shape[0], bgr.shape[1]
+    flat = bgr.reshape(h, w * 3)  # flat rows: strided 2-D indexing does not vectorise here (2x slower)
     for i in range(h):
-        src = bgr[i]
+        src = flat[i]
         py = planes[0, i]
         pr = planes[1, i]
         pb = planes[2, i]
         for j in range(w):
-            b = np.int32(src[j, 0])
-            g = np.int32(src[j, 1])
-            r = np.int32(src[j, 2])
-            y = np.int32((np.int32(1868) * b + np.int32(9617) * g + np.int32(4899) * r + np.int32(8192)) >> 14)
-            cr = np.int32(((r - y) * np.int32(11682) + np.int32(2105344)) >> 14)
-            cb = np.int32(((b - y) * np.int32(9241) + np.int32(2105344)) >> 14)
-            cr = min(max(cr, np.int32(0)), np.int32(255))
-            cb = min(max(cb, np.int32(0)), np.int32(255))
+            b = np.int32(src[3 * j])
+            g = np.int32(src[3 * j + 1])
+            r = np.int32(src[3 * j + 2])
+            y = (np.int32(1868) * b + np.int32(9617) * g + np.int32(4899) * r + np.int32(8192)) >> np.int32(14)
+            cr = ((r - y) * np.int32(11682) + np.int32(2105344)) >> np.int32(14)
+            cb = ((b - y) * np.int32(9241) + np.int32(2105344)) >> np.int32(14)
             py[j] = np.uint8(y)
-            pr[j] = np.uint8(cr)
-            pb[j] = np.uint8(cb)
+            pr[j] = np.uint8(min(max(cr, np.int32(0)), np.int32(255)))
+            pb[j] = np.uint8(min(max(cb, np.int32(0)), np.int32(255)))
         if want_cr:
             hr = hist[1]
             for j in range(w):
