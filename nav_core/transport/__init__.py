@@ -1,0 +1,39 @@
+"""Transports that carry a graph's edges between processes and hosts.
+
+:class:`Transport` is the interface the real-time executor drives; :class:`ZenohTransport`
+(``nav_core.transport.zenoh_transport``) implements it over zenoh 1.x. Importing this package
+does not import zenoh.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Protocol
+
+from schemas.messages import Message
+
+
+class Transport(Protocol):
+    """What an executor needs from a transport.
+
+    ``deliver``, ``on_lost`` and ``on_alive`` are called on the transport's own thread: they must
+    only enqueue or set a flag, never block.
+    """
+
+    def open(self, pipeline: str, host: str) -> object: ...
+
+    def publisher(self, node: str, port: str) -> Callable[[Message], None]: ...
+
+    def subscribe(self, node: str, port: str, deliver: Callable[[Message], None]) -> None: ...
+
+    def announce(self, node: str) -> None: ...
+
+    def watch(
+        self, node: str, on_lost: Callable[[str], None], on_alive: Callable[[str], None] | None = None
+    ) -> None: ...
+
+    def wait_for_peers(self, nodes: list[str], timeout_s: float) -> list[str]: ...
+
+    def close(self) -> None: ...
+
+
+__all__ = ["Transport"]

@@ -1,0 +1,287 @@
+"""navflow's graph edges over zenoh 1.x: one session per process, keys derived from the graph.
+
+Key expressions (never typed by hand; built by :func:`data_key` and :func:`alive_key`):
+
+- data: ``navflow/<pipeline>/<node>/<port>`` — published by the producing node's process, one
+  encoded message (:mod:`nav_core.codec`) per sample;
+- presence: ``navflow/<pipeline>/@alive/<node>`` — a liveliness token per local node. ``@alive``
+  is a zenoh *verbatim chunk*: the wildcard ``navflow/<pipeline>/*/<port>`` of a data subscriber
+  can never match a presence key, and a node cannot be named ``@alive`` (names may not start
+  with ``@``).
+
+Presence is zenoh liveliness: a token disappears when its session closes, when the process dies
+(its TCP link closes at once) or when the link lease (``transport/link/tx/lease``, 10 s by
+default) expires after a network cut. :meth:`ZenohTransport.watch` turns that into ``on_lost``.
+
+Every callback (``deliver``, ``on_lost``, ``on_alive``) runs on a zenoh thread and must only
+enqueue. A sample that does not decode is counted in ``decode_errors`` and dropped; an exception
+raised by ``deliver`` is counted in ``deliver_errors`` and kept in :attr:`callback_errors` (the
+executor should poll it), never raised into zenoh.
+
+Examples
+--------
+>>> with ZenohTransport({"a": {"listen": ["tcp/127.0.0.1:0"]}}) as t:  # doctest: +SKIP
+...     t.open("demo", "a")
+...     send = t.publisher("cam", "frame")
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+from nav_core.codec import DecodeError, decode, encode
+from nav_core.transport.zenoh_config import build_config
+from schemas.messages import Message
+
+ROOT = "navflow"
+ALIVE = "@alive"
+_CHUNK = re.compile(r"^[^/*$?#@\s][^/*$?#\s]*$")
+
+
+def _chunk(kind: str, name: str) -> str:
+    if not isinstance(name, str) or not _CHUNK.match(name):
+        raise ValueError(
+            f"{kind} name {name!r} cannot be a zenoh key chunk: it must be non-empty, must not start "
+            "with '@' and must not contain '/', '*', '$', '?', '#' or whitespace"
+        )
+    return name
+
+
+def data_key(pipeline: str, node: str, port: str) -> str:
+    """``navflow/<pipeline>/<node>/<port>``, the key a node's output port publishes on."""
+    return f"{ROOT}/{_chunk('pipeline', pipeline)}/{_chunk('node', node)}/{_chunk('port', port)}"
+
+
+def alive_key(pipeline: str, node: str) -> str:
+    """``navflow/<pipeline>/@alive/<node>``, the liveliness key of a node."""
+    return f"{ROOT}/{_chunk('pipeline', pipeline)}/{ALIVE}/{_chunk('node', node)}"
+
+
+class ZenohTransport:
+    """The :class:`nav_core.transport.Transport` of the zenoh executor.
+
+    Parameters
+    ----------
+    hosts : the pipeline's ``hosts:`` map (``{name: {listen: [...], connect: [...]}}``) or None
+        for a single-host run; see :func:`nav_core.transport.zenoh_config.navflow_settings`.
+    config_file : optional user zenoh config (JSON5), checked before the session opens.
+    match_timeout_s : how long the first ``send`` on a key waits for a matching subscriber (s).
+        Without the wait, messages put before zenoh has propagated the subscriber's interest are
+        lost (measured-facts); after the first match no send waits again.
+    congestion : ``"block"`` (default: a full link queue blocks the sender, nothing is dropped)
+        or ``"drop"`` (zenoh drops the sample instead).
+    """
+
+    def __init__(
+        self,
+        hosts: Mapping[str, Mapping[str, Any]] | None = None,
+        config_file: str | Path | None = None,
+        *,
+        match_timeout_s: float = 2.0,
+        congestion: str = "block",
+    ):
+        if congestion not in ("block", "drop"):
+            raise ValueError(f"congestion must be 'block' or 'drop', got {congestion!r}")
+        self.hosts = hosts
+        self.config_file = config_file
+        self.match_timeout_s = float(match_timeout_s)
+        self.congestion = congestion
+        self.pipeline = ""
+        self.host: str | None = None
+        self._session = None
+        self._entities: list[Any] = []
+        self._tokens: dict[str, Any] = {}
+        self._lock = threading.Lock()
+        self._alive_cv = threading.Condition(self._lock)
+        self._alive: set[str] = set()
+        self._watchers: dict[str, list[tuple[Callable[[str], None], Callable[[str], None] | None]]] = defaultdict(list)
+        self.sent: dict[str, int] = defaultdict(int)
+        self.received: dict[str, int] = defaultdict(int)
+        self.unmatched: dict[str, int] = defaultdict(int)
+        self.decode_errors = 0
+        self.deliver_errors = 0
+        self.callback_errors: list[str] = []
+
+    # lifecycle ---------------------------------------------------------------------------------
+    def open(self, pipeline: str, host: str | None = None) -> "ZenohTransport":
+        """Open the zenoh session of ``host`` for ``pipeline`` (returns self)."""
+        import zenoh
+
+        if self._session is not None:
+            raise RuntimeError("ZenohTransport is already open")
+        _chunk("pipeline", pipeline)
+        cfg = build_config(self.hosts, host, self.config_file)
+        self.pipeline, self.host = pipeline, host
+        self._session = zenoh.open(cfg)
+        sub = self._session.liveliness().declare_subscriber(
+            f"{ROOT}/{pipeline}/{ALIVE}/*", self._on_liveliness, history=True
+        )
+        self._entities.append(sub)
+        return self
+
+    def close(self) -> None:
+        """Undeclare everything and close the session; safe to call twice."""
+        session, self._session = self._session, None
+        if session is None:
+            return
+        for tok in self._tokens.values():
+            tok.undeclare()
+        self._tokens.clear()
+        for ent in reversed(self._entities):
+            ent.undeclare()
+        self._entities.clear()
+        session.close()
+
+    def __enter__(self) -> "ZenohTransport":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _require(self):
+        if self._session is None:
+            raise RuntimeError("ZenohTransport.open() must be called first")
+        return self._session
+
+    # data --------------------------------------------------------------------------------------
+    def publisher(self, node: str, port: str) -> Callable[[Message], None]:
+        """A function that encodes and publishes one message on ``node``'s output ``port``."""
+        import zenoh
+
+        session = self._require()
+        key = data_key(self.pipeline, node, port)
+        cc = zenoh.CongestionControl.BLOCK if self.congestion == "block" else zenoh.CongestionControl.DROP
+        pub = session.declare_publisher(key, congestion_control=cc)
+        matched = threading.Event()
+        listener = pub.declare_matching_listener(lambda status: matched.set() if status.matching else matched.clear())
+        self._entities += [pub, listener]
+        if pub.matching_status:
+            matched.set()
+        state = {"waited": False}
+        sent, unmatched, timeout = self.sent, self.unmatched, self.match_timeout_s
+
+        def send(msg: Message) -> None:
+            if not state["waited"]:
+                matched.wait(timeout)
+                state["waited"] = True
+            buf = encode(msg)
+            if not matched.is_set():
+                unmatched[key] += 1
+            pub.put(buf)
+            sent[key] += 1
+
+        send.key = key  # type: ignore[attr-defined]
+        return send
+
+    def subscribe(self, node: str, port: str, deliver: Callable[[Message], None]) -> None:
+        """Call ``deliver(msg)`` (on a zenoh thread) for every message of ``node``'s ``port``."""
+        import zenoh
+
+        session = self._require()
+        key = data_key(self.pipeline, node, port)
+        put = zenoh.SampleKind.PUT
+
+        def on_sample(sample) -> None:
+            if sample.kind != put:
+                return
+            try:
+                msg = decode(sample.payload.to_bytes())
+            except DecodeError as e:
+                with self._lock:
+                    self.decode_errors += 1
+                    if len(self.callback_errors) < 100:
+                        self.callback_errors.append(f"{key}: {e}")
+                return
+            with self._lock:
+                self.received[key] += 1
+            try:
+                deliver(msg)
+            except Exception as e:  # never raise into zenoh's thread: count and keep for the executor
+                with self._lock:
+                    self.deliver_errors += 1
+                    if len(self.callback_errors) < 100:
+                        self.callback_errors.append(f"{key}: deliver raised {type(e).__name__}: {e}")
+
+        self._entities.append(session.declare_subscriber(key, on_sample))
+
+    # presence ----------------------------------------------------------------------------------
+    def announce(self, node: str) -> None:
+        """Declare the liveliness token of a node that runs in this process."""
+        session = self._require()
+        key = alive_key(self.pipeline, node)
+        if node not in self._tokens:
+            self._tokens[node] = session.liveliness().declare_token(key)
+
+    def _on_liveliness(self, sample) -> None:
+        import zenoh
+
+        node = str(sample.key_expr).rsplit("/", 1)[-1]
+        alive = sample.kind == zenoh.SampleKind.PUT
+        with self._alive_cv:
+            if alive:
+                self._alive.add(node)
+            else:
+                self._alive.discard(node)
+            self._alive_cv.notify_all()
+            watchers = list(self._watchers.get(node, ()))
+        for on_lost, on_alive in watchers:
+            self._call(on_alive if alive else on_lost, node)
+
+    def _call(self, fn: Callable[[str], None] | None, node: str) -> None:
+        if fn is None:
+            return
+        try:
+            fn(node)
+        except Exception as e:  # never raise into zenoh's thread: count and keep for the executor
+            with self._lock:
+                self.deliver_errors += 1
+                self.callback_errors.append(f"liveliness callback for {node!r} raised {type(e).__name__}: {e}")
+
+    def watch(
+        self, node: str, on_lost: Callable[[str], None], on_alive: Callable[[str], None] | None = None
+    ) -> None:
+        """Call ``on_lost(node)`` when ``node``'s token disappears, ``on_alive(node)`` when it appears.
+
+        If the node is alive already, ``on_alive`` is called at once (on the caller's thread).
+        """
+        self._require()
+        _chunk("node", node)
+        with self._lock:
+            self._watchers[node].append((on_lost, on_alive))
+            alive_now = node in self._alive
+        if alive_now:
+            self._call(on_alive, node)
+
+    def alive(self) -> set[str]:
+        """Names of the nodes whose liveliness token is currently seen (local ones included)."""
+        with self._lock:
+            return set(self._alive)
+
+    def wait_for_peers(self, nodes: list[str], timeout_s: float) -> list[str]:
+        """Wait until every node in ``nodes`` is alive; returns those still missing after ``timeout_s``."""
+        self._require()
+        deadline = time.monotonic() + timeout_s
+        with self._alive_cv:
+            while True:
+                missing = [n for n in nodes if n not in self._alive]
+                left = deadline - time.monotonic()
+                if not missing or left <= 0:
+                    return missing
+                self._alive_cv.wait(left)
+
+    # metrics -----------------------------------------------------------------------------------
+    def stats(self) -> dict[str, Any]:
+        """Counters for ``summary.json``: sent/received per key, unmatched first sends, errors."""
+        with self._lock:
+            return {
+                "transport.sent": dict(self.sent),
+                "transport.received": dict(self.received),
+                "transport.unmatched": dict(self.unmatched),
+                "transport.decode_errors": self.decode_errors,
+                "transport.deliver_errors": self.deliver_errors,
+            }

@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Install navflow into ./.venv on a fresh Debian/Ubuntu machine.
+#   ./setup.sh          runtime only
+#   ./setup.sh --test   plus the test tools and the data the tests use
+# System packages: Mesa EGL for headless MuJoCo rendering (MUJOCO_GL=egl) and, for the tests,
+# Debian's opencv-doc (real chessboard stereo pairs and videos under /usr/share/doc/opencv-doc).
+set -euo pipefail
+cd "$(dirname "$0")"
+extra=""
+pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1)
+if [ "${1:-}" = "--test" ]; then
+  extra="[test]"
+  pkgs+=(opencv-doc)
+fi
+missing=()
+for p in "${pkgs[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing system packages: ${missing[*]}" >&2
+  SUDO=""
+  [ "$(id -u)" = 0 ] || SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+PY=${PYTHON:-python3}
+"$PY" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else 1)' \
+  || { echo "setup: navflow needs Python >= 3.11 (found $("$PY" --version 2>&1)); set PYTHON=..." >&2; exit 1; }
+[ -x .venv/bin/python ] || "$PY" -m venv .venv
+.venv/bin/python -m pip install -q --disable-pip-version-check -e ".${extra}"
+echo "setup: navflow installed in $(pwd)/.venv" >&2

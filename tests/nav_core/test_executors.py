@@ -1,0 +1,186 @@
+"""Executors: lockstep determinism and feedback, queue policies, sync groups, failure stops the robot."""
+
+import json
+
+import numpy as np
+
+import nav_helpers
+from nav_core.executors.base import InputQueue, NodeRuntime
+from nav_core.executors.lockstep import LockstepExecutor
+from nav_core.executors.realtime import RealtimeExecutor
+from nav_core.graph import build_graph
+from nav_core.loader import load_document
+from nav_core.plugin import Input
+from nav_core.run import run_graph
+from nav_helpers import registry
+from schemas.messages import Header, Twist
+
+
+def graph(path, overrides=None):
+    return build_graph(load_document(path, overrides), registry())
+
+
+FRAMES = """
+    name: frames
+    nodes:
+      cam: {plugin: core.counter, params: {count: 12, width: 16, height: 8}}
+      log: {plugin: core.recorder, inputs: {msg: cam/frame}}
+    """
+
+
+def _frames(path, seed):
+    ex = LockstepExecutor(graph(path), seed=seed)
+    res = ex.run()
+    assert res.exit_code == 0 and res.reason == "end of stream"
+    return [m.data.tobytes() for m in ex.rts["log"].plugin.received]
+
+
+def test_lockstep_is_deterministic_under_a_seed(write_yaml):
+    p = write_yaml("f.yaml", FRAMES)
+    a, b, c = _frames(p, 7), _frames(p, 7), _frames(p, 8)
+    assert len(a) == 12 and a == b
+    assert a != c
+
+
+def test_lockstep_closes_a_feedback_loop_through_a_latest_edge(write_yaml):
+    p = write_yaml("loop.yaml", """
+        name: loop
+        clock: {rate_hz: 10}
+        nodes:
+          plant: {plugin: t.plant, params: {ticks: 40, dt: 0.1}, inputs: {cmd: ctl/cmd}}
+          ctl: {plugin: t.controller, params: {target: 1.0, gain: 2.0}, inputs: {state: plant/state}}
+        """)
+    ex = LockstepExecutor(graph(p))
+    res = ex.run()
+    assert res.ticks == 40
+    # closed form of x[k+1] = x[k] + dt*gain*(1 - x[k]) with a one-tick delay on the command
+    x, cmd = 0.0, None
+    for _ in range(40):
+        if cmd is not None:
+            x += cmd * 0.1
+        cmd = 2.0 * (1.0 - x)
+    assert ex.rts["plant"].plugin.x == x
+
+
+def test_frames_and_duration_limits(write_yaml):
+    p = write_yaml("c.yaml", """
+        name: c
+        clock: {rate_hz: 20}
+        nodes:
+          a: {plugin: core.counter}
+          log: {plugin: core.recorder, inputs: {msg: a/twist}}
+        """)
+    r = LockstepExecutor(graph(p)).run(frames=5)
+    assert r.ticks == 5 and "frames limit" in r.reason
+    ex = LockstepExecutor(graph(p))
+    r = ex.run(duration_s=1.5)
+    assert r.ticks == 30 and ex.rts["log"].plugin.received[-1].header.stamp_ns == 29 * 50_000_000
+
+
+def test_stop_pipeline_is_a_normal_end(write_yaml):
+    p = write_yaml("s.yaml", """
+        name: s
+        nodes:
+          a: {plugin: core.counter}
+          stop: {plugin: t.stopper, params: {at: 4}, inputs: {twist_in: a/twist}}
+        """)
+    r = LockstepExecutor(graph(p)).run(frames=100)
+    assert r.exit_code == 0 and r.reason == "stopped: goal reached" and r.ticks == 4
+
+
+def test_fifo_queue_drops_oldest_and_counts():
+    q = InputQueue(Input(Twist, policy="fifo", depth=3))
+    for i in range(5):
+        q.push(Twist(header=Header(seq=i)))
+    assert q.dropped == 2 and [q.take().seq for _ in range(3)] == [2, 3, 4] and q.take() is None
+
+
+def test_latest_queue_keeps_newest_and_is_not_consumed():
+    q = InputQueue(Input(Twist, policy="latest"))
+    q.push(Twist(header=Header(seq=1)))
+    q.push(Twist(header=Header(seq=2)))
+    assert q.dropped == 1
+    assert q.take().seq == 2 and q.take().seq == 2  # read twice: still there
+    q.push(Twist(header=Header(seq=3)))
+    assert q.dropped == 1  # the previous value was read, so nothing was lost
+
+
+def test_sync_group_matches_by_seq_and_drops_unmatched(write_yaml):
+    p = write_yaml("pair.yaml", """
+        name: pair
+        nodes:
+          a: {plugin: core.counter}
+          b: {plugin: core.counter}
+          pair: {plugin: t.pair, inputs: {left: a/twist, right: b/twist}}
+        """)
+    g = graph(p)
+    rt = NodeRuntime(g.nodes["pair"], nav_helpers.Pair())
+    for s in (1, 2, 3):
+        rt.push("left", Twist(header=Header(seq=s), v=s))
+    for s in (2, 3):
+        rt.push("right", Twist(header=Header(seq=s), v=10 * s))
+    assert rt.ready()
+    out = rt.call(rt.take_inputs())
+    assert out["out"].v == 22 and rt.queues["left"].dropped == 1
+    assert rt.ready() and rt.call(rt.take_inputs())["out"].v == 33
+    assert not rt.ready()
+
+
+def test_lockstep_node_failure_exits_nonzero_and_tears_everything_down(write_yaml):
+    nav_helpers.TEARDOWNS.clear()
+    p = write_yaml("boom.yaml", """
+        name: boom
+        nodes:
+          a: {plugin: core.counter}
+          boom: {plugin: t.boom, params: {at: 3}, inputs: {twist_in: a/twist}}
+          motor: {plugin: t.sink, inputs: {cmd: boom/twist_out}}
+        """)
+    ex = LockstepExecutor(graph(p))
+    r = ex.run(frames=50)
+    assert r.exit_code == 1 and r.error_node == "boom"
+    assert r.reason == "node 'boom' failed: RuntimeError: sensor exploded"
+    assert set(nav_helpers.TEARDOWNS) == {"boom", "sink-stopped"}
+    assert ex.rts["motor"].plugin.last == 0.0
+
+
+def test_realtime_delivers_everything_in_order(write_yaml):
+    p = write_yaml("rt.yaml", """
+        name: rt
+        nodes:
+          a: {plugin: core.counter, params: {rate_hz: 500}}
+          r: {plugin: core.relay, params: {gain: 2}, inputs: {twist_in: a/twist}}
+          log: {plugin: core.recorder, inputs: {msg: r/twist_out}}
+        """)
+    ex = RealtimeExecutor(graph(p))
+    res = ex.run(frames=60)
+    assert res.exit_code == 0, res.reason
+    got = [m.v for m in ex.rts["log"].plugin.received]
+    assert got == [2.0 * i for i in range(60)]
+    assert res.metrics["r"]["msgs_in"] == 60 and res.metrics["r"]["dropped"] == 0
+
+
+def test_realtime_failure_stops_the_robot(write_yaml):
+    nav_helpers.TEARDOWNS.clear()
+    p = write_yaml("boom.yaml", """
+        name: boom
+        nodes:
+          a: {plugin: core.counter, params: {rate_hz: 200}}
+          boom: {plugin: t.boom, params: {at: 5}, inputs: {twist_in: a/twist}}
+          motor: {plugin: t.sink, inputs: {cmd: boom/twist_out}}
+        """)
+    ex = RealtimeExecutor(graph(p))
+    r = ex.run(duration_s=10)
+    assert r.exit_code == 1 and "node 'boom' failed" in r.reason
+    assert ex.rts["motor"].plugin.last == 0.0 and "sink-stopped" in nav_helpers.TEARDOWNS
+
+
+def test_report_summary_json(write_yaml, tmp_path):
+    p = write_yaml("f.yaml", FRAMES)
+    res = run_graph(graph(p), report_dir=tmp_path / "rep", progress=False)
+    s = json.loads((tmp_path / "rep" / "summary.json").read_text())
+    assert s["exit_reason"] == "end of stream" and s["exit_code"] == 0 and s["ticks"] == 12
+    assert s["nodes"]["log"]["msgs_in"] == 12 and s["nodes"]["cam"]["msgs_out"] == 24
+    assert {"proc_ms_mean", "proc_ms_p99", "dropped"} <= set(s["nodes"]["log"])
+    lines = (tmp_path / "rep" / "log.jsonl").read_text().splitlines()
+    assert len(lines) == 12 and json.loads(lines[0])["type"] == "Image"
+    assert res.summary == s

@@ -1,0 +1,228 @@
+"""Every validation error kind names file:line:col and the node, all at once, exit code 2."""
+
+import re
+import subprocess
+import sys
+
+import pytest
+
+from nav_core.errors import PipelineError
+from nav_core.graph import build_graph
+from nav_core.loader import load_document
+from nav_helpers import registry
+
+
+def problems(path, overrides=None):
+    with pytest.raises(PipelineError) as ei:
+        build_graph(load_document(path, overrides), registry())
+    return [str(p) for p in ei.value.problems]
+
+
+def one(path, overrides=None):
+    ps = problems(path, overrides)
+    assert len(ps) == 1, ps
+    return ps[0]
+
+
+def test_unknown_plugin_names_line_and_suggests(write_yaml):
+    p = write_yaml("p.yaml", """
+        name: x
+        nodes:
+          ticks:
+            plugin: core.countr
+        """)
+    msg = one(p)
+    assert msg.startswith(f"{p}:4:13: node 'ticks' plugin: unknown plugin 'core.countr'"), msg
+    assert "did you mean 'core.counter'" in msg
+
+
+def test_unknown_input_port(write_yaml):
+    p = write_yaml("p.yaml", """
+        name: x
+        nodes:
+          a: {plugin: core.counter}
+          b:
+            plugin: core.relay
+            inputs: {twist_in: a/twist, speed: a/twist}
+        """)
+    msg = one(p)
+    assert re.match(rf"{re.escape(str(p))}:6:\d+: node 'b' inputs.speed: unknown input port 'speed'", msg), msg
+
+
+def test_unknown_output_port_and_node(write_yaml):
+    p = write_yaml("p.yaml", """
+        name: x
+        nodes:
+          a: {plugin: core.counter}
+          b:
+            plugin: core.relay
+            inputs: {twist_in: a/twists}
+          c:
+            plugin: core.recorder
+            inputs: {msg: nobody/twist}
+        """)
+    msgs = problems(p)
+    assert any(m.startswith(f"{p}:6:") and "node 'b'" in m and "has no output 'twists'" in m for m in msgs), msgs
+    assert any(m.startswith(f"{p}:9:") and "node 'c'" in m and "no node 'nobody'" in m for m in msgs), msgs
+
+
+def test_type_mismatch(write_yaml):
+    p = write_yaml("p.yaml", """
+        name: x
+        nodes:
+          a: {plugin: core.counter, params: {width: 8}}
+          b:
+            plugin: core.relay
+            inputs:
+              twist_in: a/frame
+        """)
+    msg = one(p)
+    assert msg.startswith(f"{p}:7:") and "node 'b'" in msg
+    assert "emits Image" in msg and "accepts Twist" in msg
+
+
+def test_required_input_unconnected(write_yaml):
+    p = write_yaml("p.yaml", """
+        name: x
+        nodes:
+          b:
+            plugin: core.relay
+        """)
+    msg = one(p)
+    assert msg.startswith(f"{p}:3:3: node 'b' inputs.twist_in: required input 'twist_in'"), msg
+
+
+def test_cycle_without_latest_edge_is_an_error_and_with_one_is_fine(write_yaml):
+    bad = write_yaml("bad.yaml", """
+        name: x
+        nodes:
+          a: {plugin: core.relay, inputs: {twist_in: b/twist_out}}
+          b: {plugin: core.relay, inputs: {twist_in: a/twist_out}}
+        """)
+    msg = one(bad)
+    assert msg.startswith(f"{bad}:3:3: node 'a'") and "cycle without a 'latest'" in msg and "a -> b -> a" in msg
+    good = write_yaml("good.yaml", """
+        name: x
+        nodes:
+          plant: {plugin: t.plant, inputs: {cmd: ctl/cmd}}
+          ctl: {plugin: t.controller, inputs: {state: plant/state}}
+        """)
+    g = build_graph(load_document(good), registry())
+    assert g.order == ["plant", "ctl"]
+
+
+def test_params_fail_their_model(write_yaml):
+    p = write_yaml("p.yaml", """
+        name: x
+        nodes:
+          a:
+            plugin: core.counter
+            params:
+              count: -3
+              colour: red
+        """)
+    msgs = problems(p)
+    assert any(m.startswith(f"{p}:6:") and "node 'a' params.count" in m and "-3" in m for m in msgs), msgs
+    assert any(m.startswith(f"{p}:7:") and "node 'a' params.colour: unknown field" in m for m in msgs), msgs
+
+
+def test_undeclared_host(write_yaml):
+    p = write_yaml("p.yaml", """
+        name: x
+        hosts:
+          onboard: {listen: ["tcp/127.0.0.1:7447"]}
+        nodes:
+          a: {plugin: core.counter, host: offboard}
+        """)
+    msg = one(p)
+    assert re.match(rf"{re.escape(str(p))}:5:\d+: node 'a' host: host 'offboard' is not declared", msg), msg
+
+
+def test_yaml_syntax_error_and_duplicate_key(write_yaml):
+    p = write_yaml("p.yaml", "name: x\nnodes:\n  a: {plugin: [core.counter\n")
+    assert re.match(rf"{re.escape(str(p))}:\d+:\d+: YAML syntax error", one(p))
+    d = write_yaml("d.yaml", "name: x\nnodes:\n  a: {plugin: core.counter}\n  a: {plugin: core.counter}\n")
+    assert one(d).startswith(f"{d}:4:3: duplicate key 'a'")
+
+
+def test_missing_include_and_include_marks_point_into_the_included_file(write_yaml):
+    p = write_yaml("p.yaml", """
+        name: x
+        include: [nope.yaml]
+        nodes: {}
+        """)
+    assert one(p).startswith(f"{p}:2:11: included file 'nope.yaml' not found")
+    write_yaml("base.yaml", """
+        name: base
+        nodes:
+          a: {plugin: core.counter, params: {count: 3}}
+          b: {plugin: core.relay, inputs: {twist_in: a/twist}}
+        """)
+    top = write_yaml("top.yaml", """
+        include: [base.yaml]
+        name: top
+        nodes:
+          a: {params: {count: -1}}
+        """)
+    msg = one(top)
+    assert msg.startswith(f"{top}:4:") and "node 'a' params.count" in msg, msg
+
+
+def test_include_merge_and_set_override(write_yaml):
+    write_yaml("base.yaml", """
+        name: base
+        nodes:
+          a: {plugin: core.counter, params: {count: 3, rate_hz: 5}}
+          b: {plugin: core.relay, inputs: {twist_in: a/twist}}
+        """)
+    top = write_yaml("top.yaml", """
+        include: [base.yaml]
+        name: top
+        nodes:
+          a: {params: {count: 7}}
+        """)
+    g = build_graph(load_document(top, ["b.params.gain=0.5"]), registry())
+    assert g.name == "top"
+    assert g.nodes["a"].params.count == 7 and g.nodes["a"].params.rate_hz == 5
+    assert g.nodes["b"].params.gain == 0.5
+    msgs = problems(top, ["b.params.gain=fast"])
+    assert msgs[0].startswith("--set:1:") and "node 'b' params.gain" in msgs[0], msgs
+
+
+def test_all_errors_at_once(write_yaml):
+    p = write_yaml("p.yaml", """
+        name: x
+        nodes:
+          a: {plugin: core.countr}
+          b: {plugin: core.relay}
+          c: {plugin: core.counter, params: {count: x}}
+        """)
+    assert len(problems(p)) == 3
+
+
+def test_cli_check_exit_code_and_lines(write_yaml):
+    p = write_yaml("p.yaml", """
+        name: x
+        nodes:
+          b:
+            plugin: core.relay
+        """)
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "check", str(p)], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip().startswith(f"{p}:3:3: node 'b'")
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "check", str(p.with_name("missing.yaml"))],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "missing.yaml" in r.stderr and "not found" in r.stderr
+
+
+def test_cli_check_does_not_import_heavy_libraries():
+    code = ("import sys; from nav_core.cli import main; rc = main(['check', 'pipelines/examples/counter.yaml']);"
+            "print(sorted(m for m in ('numba', 'cv2', 'zenoh', 'mujoco') if m in sys.modules)); sys.exit(rc)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=str(__import__("conftest").REPO))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_committed_json_schema_is_current():
+    from schemas.pipeline import SCHEMA_PATH, json_schema_text
+    assert SCHEMA_PATH.read_text() == json_schema_text(), "run `navflow schema --write`"
