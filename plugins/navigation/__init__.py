@@ -1,0 +1,1 @@
+"""Navigation behaviours: the fuzzy goal controller and the ATRV-mini motion algorithm."""
