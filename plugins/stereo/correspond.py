@@ -39,53 +39,120 @@ N_REGIONS = 4
 
 
 # --- kernels ------------------------------------------------------------------------------------
+@njit(cache=True, fastmath=True)
+def _taps9(row, g, j, acc, nx):
+    """``acc[x] += sum_i g[j, i] * row[x + i]`` for a 9-wide template (one base pointer: vectorises).
+
+    ``fastmath`` only lets LLVM fuse and reorder: every operand is an integer below 2^24, so the
+    float32 sums are exact in any order.
+    """
+    g0, g1, g2, g3, g4 = g[j, 0], g[j, 1], g[j, 2], g[j, 3], g[j, 4]
+    g5, g6, g7, g8 = g[j, 5], g[j, 6], g[j, 7], g[j, 8]
+    for x in range(nx):
+        acc[x] += (
+            g0 * row[x] + g1 * row[x + 1] + g2 * row[x + 2] + g3 * row[x + 3] + g4 * row[x + 4]
+            + g5 * row[x + 5] + g6 * row[x + 6] + g7 * row[x + 7] + g8 * row[x + 8]
+        )
+
+
+@njit(cache=True, fastmath=True)
+def _taps9x2(row, g, j, acc0, acc1, nx):
+    """One input row feeding two output rows: template row ``j`` into ``acc0``, ``j - 1`` into ``acc1``."""
+    a0, a1, a2, a3, a4 = g[j, 0], g[j, 1], g[j, 2], g[j, 3], g[j, 4]
+    a5, a6, a7, a8 = g[j, 5], g[j, 6], g[j, 7], g[j, 8]
+    b0, b1, b2, b3, b4 = g[j - 1, 0], g[j - 1, 1], g[j - 1, 2], g[j - 1, 3], g[j - 1, 4]
+    b5, b6, b7, b8 = g[j - 1, 5], g[j - 1, 6], g[j - 1, 7], g[j - 1, 8]
+    for x in range(nx):
+        p0, p1, p2, p3, p4 = row[x], row[x + 1], row[x + 2], row[x + 3], row[x + 4]
+        p5, p6, p7, p8 = row[x + 5], row[x + 6], row[x + 7], row[x + 8]
+        acc0[x] += a0 * p0 + a1 * p1 + a2 * p2 + a3 * p3 + a4 * p4 + a5 * p5 + a6 * p6 + a7 * p7 + a8 * p8
+        acc1[x] += b0 * p0 + b1 * p1 + b2 * p2 + b3 * p3 + b4 * p4 + b5 * p5 + b6 * p6 + b7 * p7 + b8 * p8
+
+
+@njit(cache=True)
+def _normalise_row(acc, colsq, tw, gsum2, nx, wsum, orow):
+    """``orow[x] = acc[x] / sqrt(sum(colsq[x:x+tw]) * gsum2)``, 0 where the norm is 0 (as OpenCV).
+
+    The window sums are built by ``tw`` whole-row passes into ``wsum`` so every loop vectorises.
+    """
+    for x in range(nx):
+        wsum[x] = colsq[x]
+    for i in range(1, tw):
+        seg = colsq[i : i + nx]
+        for x in range(nx):
+            wsum[x] += seg[x]
+    for x in range(nx):
+        den = np.sqrt(wsum[x] * gsum2)
+        orow[x] = acc[x] / den if den > 0.0 else np.float32(0.0)
+
+
 @njit(cache=True)
 def _ccorr_strip(f, g, gsum2, y0, x0, ny, nx, out):
     """Eq. 6 for the windows whose top-left corners are ``f[y0:y0+ny, x0:x0+nx]``.
 
-    ``f`` uint8 (H, W), ``g`` int32 (th, tw) template, ``gsum2`` = sum g^2 (float), ``out`` float32
-    (>= ny, >= nx). Cross products in int32 (exact: 81 * 255^2 < 2^31), one vectorised pass per
-    template tap over a row slice starting at 0; window energies from per-row column sums.
+    ``f`` float32 (H, W) holding uint8 values, ``g`` float32 (th, tw) template, ``gsum2`` = sum g^2
+    (float32), ``out`` float32 (>= ny, >= nx). float32 sums of 8-bit products are exact
+    (81 * 255^2 < 2^24). A 9-wide template is unrolled and two output rows share each input row's
+    loads; window energies come from column sums of squares updated by one row in, one row out.
     """
     th, tw = g.shape
     span = nx + tw - 1
-    acc = np.empty(nx, np.int32)
-    colsq = np.empty(span, np.int32)
-    for y in range(ny):
-        acc[:] = 0
-        colsq[:] = 0
-        for j in range(th):
-            row = f[y0 + y + j, x0 : x0 + span]
+    acc0 = np.empty(nx, np.float32)
+    acc1 = np.empty(nx, np.float32)
+    colsq = np.zeros(span, np.float32)
+    wsum = np.empty(nx, np.float32)
+    for j in range(th - 1):
+        row = f[y0 + j, x0 : x0 + span]
+        for x in range(span):
+            colsq[x] += row[x] * row[x]
+    y = 0
+    while y < ny:
+        pair = tw == 9 and th >= 2 and y + 1 < ny
+        acc0[:] = 0.0
+        acc1[:] = 0.0
+        if pair:
+            for k in range(th + 1):
+                row = f[y0 + y + k, x0 : x0 + span]
+                if k == 0:
+                    _taps9(row, g, 0, acc0, nx)
+                elif k == th:
+                    _taps9(row, g, th - 1, acc1, nx)
+                else:
+                    _taps9x2(row, g, k, acc0, acc1, nx)
+        else:
+            for j in range(th):
+                row = f[y0 + y + j, x0 : x0 + span]
+                if tw == 9:
+                    _taps9(row, g, j, acc0, nx)
+                else:
+                    for i in range(tw):
+                        gv = g[j, i]
+                        seg = row[i : i + nx]
+                        for x in range(nx):
+                            acc0[x] += gv * seg[x]
+        for q in range(2 if pair else 1):
+            yy = y + q
+            new = f[y0 + yy + th - 1, x0 : x0 + span]
             for x in range(span):
-                a = np.int32(row[x])
-                colsq[x] = np.int32(colsq[x] + a * a)
-            for i in range(tw):
-                gv = g[j, i]
-                if gv == 0:
-                    continue
-                seg = row[i : i + nx]
-                for x in range(nx):
-                    acc[x] = np.int32(acc[x] + np.int32(seg[x]) * gv)
-        s = np.int32(0)
-        for x in range(tw - 1):
-            s = np.int32(s + colsq[x])
-        orow = out[y]
-        for x in range(nx):
-            s = np.int32(s + colsq[x + tw - 1])
-            den = math.sqrt(np.float64(s) * gsum2)
-            orow[x] = acc[x] / den if den > 0.0 else 0.0
-            s = np.int32(s - colsq[x])
+                colsq[x] += new[x] * new[x]
+            _normalise_row(acc1 if q == 1 else acc0, colsq, tw, gsum2, nx, wsum, out[yy])
+            old = f[y0 + yy, x0 : x0 + span]
+            for x in range(span):
+                colsq[x] -= old[x] * old[x]
+        y += 2 if pair else 1
 
 
 @njit(cache=True)
 def _ccorr_map(image, templ, out):
-    """Full-image TM_CCORR_NORMED map of ``templ`` (int32) over ``image`` (uint8) into ``out``."""
+    """Full-image TM_CCORR_NORMED map of ``templ`` over ``image`` (both uint8) into ``out``."""
     th, tw = templ.shape
-    gsum2 = 0.0
+    f = image.astype(np.float32)
+    g = templ.astype(np.float32)
+    gsum2 = np.float32(0.0)
     for j in range(th):
         for i in range(tw):
-            gsum2 += np.float64(templ[j, i]) * np.float64(templ[j, i])
-    _ccorr_strip(image, templ, gsum2, 0, 0, out.shape[0], out.shape[1], out)
+            gsum2 += g[j, i] * g[j, i]
+    _ccorr_strip(f, g, gsum2, 0, 0, out.shape[0], out.shape[1], out)
 
 
 @njit(cache=True)
@@ -96,13 +163,15 @@ def _match_points(left, right, pts, half, dmin, dmax, dy_range, subpixel, out_uv
     so that every window lies inside the image; the first maximum in row-major (dy, d) order wins,
     as with ``cv2.minMaxLoc``. ``subpixel`` refines u by a parabola through the peak and its two
     horizontal neighbours. Points whose template leaves the image, whose template is all zero, or
-    with an empty search range get NaN.
+    with an empty search range get NaN. Only the searched strip of ``left`` is converted to float.
     """
     h, w = left.shape
     hr, wr = right.shape
     th = 2 * half + 1
-    buf = np.empty((2 * dy_range + 1, max(dmax - dmin + 1, 1)), np.float32)
-    g = np.empty((th, th), np.int32)
+    ndmax = max(min(dmax, w) - max(dmin, -w) + 1, 1)
+    buf = np.empty((2 * dy_range + 1, ndmax), np.float32)
+    strip = np.empty((2 * dy_range + th, ndmax + th - 1), np.float32)
+    g = np.empty((th, th), np.float32)
     for p in range(pts.shape[0]):
         u = np.int64(pts[p, 0])
         v = np.int64(pts[p, 1])
@@ -111,12 +180,12 @@ def _match_points(left, right, pts, half, dmin, dmax, dy_range, subpixel, out_uv
         out_score[p] = np.nan
         if u - half < 0 or v - half < 0 or u + half >= wr or v + half >= hr:
             continue
-        gsum2 = 0.0
+        gsum2 = np.float32(0.0)
         for j in range(th):
             for i in range(th):
-                a = np.int32(right[v - half + j, u - half + i])
+                a = np.float32(right[v - half + j, u - half + i])
                 g[j, i] = a
-                gsum2 += np.float64(a * a)
+                gsum2 += a * a
         if gsum2 == 0.0:
             continue
         dlo = max(dmin, half - u)
@@ -127,7 +196,14 @@ def _match_points(left, right, pts, half, dmin, dmax, dy_range, subpixel, out_uv
             continue
         ny = yhi - ylo + 1
         nx = dhi - dlo + 1
-        _ccorr_strip(left, g, gsum2, v + ylo - half, u + dlo - half, ny, nx, buf)
+        ys = v + ylo - half
+        xs = u + dlo - half
+        for yy in range(ny + th - 1):
+            src = left[ys + yy, xs : xs + nx + th - 1]
+            dst = strip[yy]
+            for xx in range(nx + th - 1):
+                dst[xx] = src[xx]
+        _ccorr_strip(strip, g, gsum2, 0, 0, ny, nx, buf)
         best = np.float32(-1.0)
         by = 0
         bx = 0
@@ -259,7 +335,7 @@ def correlation_map(image: np.ndarray, template: np.ndarray) -> np.ndarray:
     (3, 3)
     """
     f = _as_u8(image, "image")
-    g = _as_u8(template, "template").astype(np.int32)
+    g = _as_u8(template, "template")
     th, tw = g.shape
     if th > f.shape[0] or tw > f.shape[1]:
         raise ValueError(f"template {g.shape} is larger than the image {f.shape}")
