@@ -62,6 +62,11 @@ class PipelineSpec(_Strict):
         "lockstep", description="default executor (the CLI may override it)"
     )
     clock: ClockSpec = Field(default_factory=ClockSpec)
+    dispatch: Literal["inline", "threads"] = Field(
+        "inline",
+        description="real-time executor: 'inline' runs an idle consumer on its producer's thread (lowest hop "
+        "latency); 'threads' always hands messages to the consumer's own thread",
+    )
     hosts: dict[str, HostSpec] = Field(default_factory=dict)
     nodes: dict[str, NodeSpec] = Field(description="node id -> node")
 

@@ -9,6 +9,7 @@ elsewhere are subscribed, and the loss of a remote producer stops the run with a
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from pathlib import Path
@@ -41,13 +42,23 @@ def host_of(graph: Graph, node_id: str) -> str | None:
     return h
 
 
+class _Unwind(Exception):
+    """A consumer run inline on this thread failed; the run is already stopping."""
+
+
 class RealtimeExecutor:
+    """Threads per node; with ``inline=True`` (the default) a producer runs an idle consumer's work
+    on its own thread (run-to-completion, no thread wake-up on the hop); a busy consumer gets the
+    message queued and is woken on its own thread, so queue policies and drop counters still hold.
+    """
+
     name = "realtime"
 
     def __init__(self, graph: Graph, seed: int = 0, report_dir: Path | None = None,
                  host: str | None = None, transport: Transport | None = None, peer_timeout_s: float = 30.0,
-                 on_output: Callable[[str, str, Message], None] | None = None):
+                 on_output: Callable[[str, str, Message], None] | None = None, inline: bool | None = None):
         self.graph = graph
+        self.inline = graph.spec.dispatch == "inline" if inline is None else inline
         self.host = host
         self.transport = transport
         self.peer_timeout_s = peer_timeout_s
@@ -58,6 +69,7 @@ class RealtimeExecutor:
         self._t0 = time.monotonic_ns()
         self.rts: dict[str, NodeRuntime] = instantiate(graph, local, seed, report_dir, self.name, self.now_ns)
         self._wake = {nid: threading.Event() for nid in self.rts}
+        self._running = {nid: threading.Lock() for nid in self.rts}
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._reason: str | None = None
@@ -89,8 +101,22 @@ class RealtimeExecutor:
 
     # delivery -------------------------------------------------------------------------------
     def _push_local(self, dst: str, port: str, msg: Message) -> None:
-        self.rts[dst].push(port, msg)
-        self._wake[dst].set()
+        rt = self.rts[dst]
+        rt.push(port, msg)
+        if self.inline and not rt.node.is_source and self._running[dst].acquire(blocking=False):
+            try:
+                while not self._stop.is_set() and rt.ready():
+                    self._run_once(dst, rt)
+            except _Unwind:
+                raise
+            except Exception as e:
+                rt.stats.errors += 1
+                self.stop(f"node '{dst}' failed: {type(e).__name__}: {e}", 1, dst)
+                raise _Unwind() from e
+            finally:
+                self._running[dst].release()
+        else:
+            self._wake[dst].set()
 
     def _deliver(self, src: str, out: dict[str, Message]) -> None:
         for port, msg in out.items():
@@ -129,18 +155,21 @@ class RealtimeExecutor:
                 self._stop.wait(delay)
 
     def _stage_loop(self, nid: str, rt: NodeRuntime) -> None:
-        wake = self._wake[nid]
+        wake, running = self._wake[nid], self._running[nid]
         while not self._stop.is_set():
             wake.wait(0.2)
             wake.clear()
-            while not self._stop.is_set() and rt.ready():
-                self._run_once(nid, rt)
+            with running:
+                while not self._stop.is_set() and rt.ready():
+                    self._run_once(nid, rt)
 
     def _guard(self, nid: str, fn: Callable[[], None]) -> None:
         try:
             fn()
         except EndOfStream:
             self.rts[nid].ended = True
+        except _Unwind:
+            pass  # a consumer failed inline on this thread and already stopped the run
         except StopPipeline as e:
             self.stop(f"stopped: {e}" if str(e) else "stopped")
         except Exception as e:
@@ -162,6 +191,8 @@ class RealtimeExecutor:
     def run(self, frames: int | None = None, duration_s: float | None = None,
             progress: Callable[[int, int | None], None] | None = None) -> RunResult:
         t0 = time.perf_counter()
+        switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(switch, 0.0005))  # hand the GIL over sooner to woken node threads
         started: list[NodeRuntime] = []
         threads: list[threading.Thread] = []
         try:
@@ -224,6 +255,7 @@ class RealtimeExecutor:
                     self.stop(f"node '{rt.node.id}' teardown failed: {e}", 1, rt.node.id)
             if self.transport is not None:
                 self.transport.close()
+            sys.setswitchinterval(switch)
         ticks = max(self._emitted.values(), default=0)
         return RunResult(self._reason or "stopped", self._code, ticks, time.perf_counter() - t0,
                          metrics_of(self.rts), error_node=self._err_node)
