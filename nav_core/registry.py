@@ -39,7 +39,8 @@ class PluginRecord:
 class Registry:
     """Name -> plugin class, loaded on demand."""
 
-    def __init__(self, extra: dict[str, type[Plugin]] | None = None, use_entry_points: bool = True):
+    def __init__(self, extra: dict[str, type[Plugin]] | None = None, use_entry_points: bool = True,
+                 extra_entry_points: list[EntryPoint] | None = None):
         self._eps: dict[str, EntryPoint] = {}
         self._records: dict[str, PluginRecord] = {}
         blocked = {b.strip() for b in os.environ.get("NAVFLOW_DISABLE_PLUGINS", "").split(",") if b.strip()}
@@ -47,6 +48,8 @@ class Registry:
         if use_entry_points:
             for ep in entry_points(group=GROUP):
                 self._eps.setdefault(ep.name, ep)
+        for ep in extra_entry_points or ():
+            self._eps[ep.name] = ep
         for name, cls in (extra or {}).items():
             self._records[name] = self._check(PluginRecord(name, f"{cls.__module__}:{cls.__qualname__}", cls))
 

@@ -1,0 +1,70 @@
+"""CLI commands as a user runs them: plugins, describe, graph, run with a report, discovery errors."""
+
+import json
+import subprocess
+import sys
+from importlib.metadata import EntryPoint
+
+from conftest import REPO
+from nav_core.cli import main, render_graph
+from nav_core.graph import load_graph
+from nav_core.registry import GROUP, Registry
+
+
+def navflow(*args, cwd=REPO):
+    return subprocess.run([sys.executable, "-m", "nav_core.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_broken_plugin_becomes_an_error_record_not_a_crash():
+    reg = Registry(use_entry_points=False, extra_entry_points=[
+        EntryPoint("good.counter", "plugins.core.basic:Counter", GROUP),
+        EntryPoint("bad.missing", "no_such_module_xyz:Thing", GROUP),
+        EntryPoint("bad.notaplugin", "json:dumps", GROUP),
+    ])
+    assert reg.record("good.counter").ok
+    errs = {r.name: r.error for r in reg.errors}
+    assert set(errs) == {"bad.missing", "bad.notaplugin"}
+    assert "ModuleNotFoundError" in errs["bad.missing"] and "not a navflow Plugin" in errs["bad.notaplugin"]
+
+
+def test_disabled_plugin(monkeypatch):
+    monkeypatch.setenv("NAVFLOW_DISABLE_PLUGINS", "good.counter")
+    reg = Registry(use_entry_points=False, extra_entry_points=[
+        EntryPoint("good.counter", "plugins.core.basic:Counter", GROUP)])
+    rec = reg.record("good.counter")
+    assert rec.blocked and not rec.ok
+
+
+def test_plugins_and_describe(capsys):
+    assert main(["plugins"]) == 0
+    out = capsys.readouterr().out
+    assert "core.counter" in out and "core.recorder" in out
+    assert main(["describe", "core.relay"]) == 0
+    out = capsys.readouterr().out
+    assert "twist_in: Twist (fifo[16], required)" in out and "gain: float = 1.0" in out
+    assert main(["describe", "core.nope"]) == 2
+
+
+def test_graph_has_port_types_on_edges():
+    g = load_graph(REPO / "pipelines/examples/counter.yaml")
+    mm = render_graph(g, "mermaid")
+    assert mm.startswith("flowchart LR") and 'ticks -->|"twist→twist_in: Twist"| limit' in mm
+    dot = render_graph(g, "dot")
+    assert '"limit" -> "log" [label="twist_out→msg\\nTwist"]' in dot
+
+
+def test_run_writes_a_report_and_help_lists_commands(tmp_path):
+    r = navflow("run", "pipelines/examples/counter.yaml", "--report", str(tmp_path), "--set", "ticks.params.count=7")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["ticks"] == 7 and s["exit_reason"] == "end of stream"
+    h = navflow("--help")
+    for cmd in ("run", "check", "plugins", "describe", "schema", "graph", "warmup", "reproduce"):
+        assert cmd in h.stdout
+
+
+def test_run_bad_override_and_unknown_host_exit_2(tmp_path):
+    r = navflow("run", "pipelines/examples/counter.yaml", "--set", "ticks.params.count=-1")
+    assert r.returncode == 2 and r.stderr.startswith("--set:1:") and "node 'ticks' params.count" in r.stderr
+    r = navflow("run", "pipelines/examples/counter.yaml", "--host", "mars")
+    assert r.returncode == 2 and "host 'mars' is not declared" in r.stderr
