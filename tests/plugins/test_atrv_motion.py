@@ -1,0 +1,271 @@
+"""ATRV-mini motion algorithm in closed loop with a unicycle model and synthetic sensors.
+
+The world is axis-aligned boxes. Sonar: rays from a 24-sensor ring (sensor i at yaw 7.5 + 15 i
+deg, so 0-3 front-left and 20-23 front-right, as we read Eq. 13-14) hit only boxes taller than
+the sonar height (Type I); vision: a pinhole camera (HFOV 48.8 deg, W = 320) sees only yellow boxes
+(Type II, too low for the sonars) and reports their nearest depth and Eq. 15-17 free lengths.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from nav_core.plugin import Context, check_plugin_class
+from plugins.navigation.atrv_motion import AtrvMotion, sonar_side, vision_side
+from plugins.navigation.goal_controller import FuzzyGoal
+from schemas.messages import Goal, Header, Odometry, RangeEstimate, SonarScan
+
+DT = 0.1
+HFOV = math.radians(48.8)
+W = 320
+SONAR_YAW = np.radians(7.5 + 15.0 * np.arange(24))
+SONAR_R = 0.25
+SONAR_MAX = 3.0
+HALF_L, HALF_W = 0.3, 0.25  # robot footprint 0.6 x 0.5 m
+ROBOT = {
+    "name": "atrv_test",
+    "footprint": {"length_m": 0.6, "width_m": 0.5, "height_m": 0.6},
+    "drive": {"kind": "skid", "max_v": 0.6, "max_omega": 1.2},
+    "sonar": {"count": 24, "max_range_m": SONAR_MAX, "front_left": [0, 1, 2, 3], "front_right": [20, 21, 22, 23]},
+}
+
+
+@dataclass(frozen=True)
+class Box:
+    cx: float
+    cy: float
+    sx: float
+    sy: float
+    yellow: bool  # Type II: vision sees it, sonar does not
+
+    def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return (np.abs(x - self.cx) < self.sx / 2) & (np.abs(y - self.cy) < self.sy / 2)
+
+
+def type1(cx, cy):
+    return Box(cx, cy, 0.5, 0.6, False)
+
+
+def type2(cx, cy):
+    return Box(cx, cy, 0.4, 0.3, True)
+
+
+def ray_box(ox, oy, dx, dy, b: Box) -> float:
+    """Distance along a unit ray to an axis-aligned box (inf when missed; slab method)."""
+    t0, t1 = -math.inf, math.inf
+    for o, d, c, s in ((ox, dx, b.cx, b.sx), (oy, dy, b.cy, b.sy)):
+        lo, hi = c - s / 2, c + s / 2
+        if abs(d) < 1e-12:
+            if not lo <= o <= hi:
+                return math.inf
+            continue
+        a, bb = (lo - o) / d, (hi - o) / d
+        t0, t1 = max(t0, min(a, bb)), min(t1, max(a, bb))
+    return t0 if t1 >= max(t0, 0.0) and t0 >= 0 else math.inf
+
+
+def sonar_scan(pose, boxes, stamp_ns) -> SonarScan:
+    x, y, th = pose
+    ranges = np.full(24, SONAR_MAX)
+    for i, yaw in enumerate(SONAR_YAW):
+        ox, oy = x + SONAR_R * math.cos(th + yaw), y + SONAR_R * math.sin(th + yaw)
+        for dyaw in np.radians([-7.0, -3.5, 0.0, 3.5, 7.0]):  # a 14 deg beam
+            a = th + yaw + dyaw
+            for b in boxes:
+                if not b.yellow:
+                    ranges[i] = min(ranges[i], ray_box(ox, oy, math.cos(a), math.sin(a), b))
+    poses = np.column_stack([SONAR_R * np.cos(SONAR_YAW), SONAR_R * np.sin(SONAR_YAW), SONAR_YAW])
+    return SonarScan(header=Header(stamp_ns=stamp_ns), ranges=np.minimum(ranges, SONAR_MAX), poses=poses,
+                     valid=np.ones(24, bool), fire_time_ns=np.full(24, stamp_ns, np.int64), max_range_m=SONAR_MAX)
+
+
+def box_outline(b: Box, n=24):
+    s = np.linspace(-0.5, 0.5, n)
+    xs = np.concatenate([b.cx + s * b.sx, b.cx + s * b.sx, np.full(n, b.cx - b.sx / 2), np.full(n, b.cx + b.sx / 2)])
+    ys = np.concatenate([np.full(n, b.cy - b.sy / 2), np.full(n, b.cy + b.sy / 2), b.cy + s * b.sy, b.cy + s * b.sy])
+    return xs, ys
+
+
+def vision_range(pose, boxes, stamp_ns) -> RangeEstimate:
+    """What the vision chain would report: the nearest yellow box in view (depth, Eq. 7 bearings, Eq. 15-17)."""
+    x, y, th = pose
+    k = (2.0 / W) * math.tan(HFOV / 2)
+    best = None
+    for b in boxes:
+        if not b.yellow:
+            continue
+        bx, by = box_outline(b)
+        px = math.cos(th) * (bx - x) + math.sin(th) * (by - y)
+        py = -math.sin(th) * (bx - x) + math.cos(th) * (by - y)
+        vis = (px > 0.05) & (np.abs(np.arctan2(py, px)) < HFOV / 2) & (px < 8.0)
+        if not vis.any():
+            continue
+        z = float(px[vis].min())
+        if best is None or z < best[0]:
+            u = np.clip(-py[vis] / px[vis] / k + (W - 1) / 2, 0, W - 1)
+            i = int(np.argmin(np.where(vis, px, np.inf)))
+            best = (z, float(u.min()), float(u.max()), math.atan2(py[i], px[i]), float(py[i]))
+    if best is None:
+        return RangeEstimate(header=Header(stamp_ns=stamp_ns), valid=False, reason="no obstacle")
+    z, u0, u1, bearing, lat = best
+    return RangeEstimate(header=Header(stamp_ns=stamp_ns), ranges=np.array([z]), bearings=np.array([bearing]),
+                         lateral=np.array([lat]), free_left_m=k * u0 * z, free_right_m=k * ((W - 1) - u1) * z,
+                         method="synthetic")
+
+
+def collides(pose, boxes) -> bool:
+    x, y, th = pose
+    gx, gy = np.meshgrid(np.linspace(-HALF_L, HALF_L, 9), np.linspace(-HALF_W, HALF_W, 7))
+    wx = x + math.cos(th) * gx - math.sin(th) * gy
+    wy = y + math.sin(th) * gx + math.cos(th) * gy
+    return any(b.contains(wx, wy).any() for b in boxes)
+
+
+def run(boxes, goal=(6.0, 0.0), t_max=90.0, **params):
+    node = AtrvMotion(params, Context(robot=ROBOT, node_id="motion"))
+    node.setup()
+    g = Goal(x=goal[0], y=goal[1], tolerance_m=0.2)
+    pose = np.zeros(3)
+    travelled = 0.0
+    hit = False
+    phases = []
+    rng_msg = None
+    for tick in range(int(t_max / DT)):
+        t_ns = int(tick * DT * 1e9)
+        odom = Odometry(header=Header(seq=tick, stamp_ns=t_ns), x=pose[0], y=pose[1], theta=pose[2], distance_m=travelled)
+        if tick % 3 == 0:  # vision at ~3 Hz (the paper: 0.43 s per range measurement)
+            rng_msg = vision_range(pose, boxes, t_ns)
+        out = node.process(odom=odom, goal=g, sonar=sonar_scan(pose, boxes, t_ns), range=rng_msg)
+        phases.append(out["state"].active)
+        if out["state"].goal_reached:
+            assert out["cmd_vel"].v == 0.0 and out["cmd_vel"].omega == 0.0
+            return True, hit, pose, phases
+        v, w = out["cmd_vel"].v, out["cmd_vel"].omega
+        assert 0.0 <= v <= ROBOT["drive"]["max_v"] + 1e-9 and abs(w) <= ROBOT["drive"]["max_omega"] + 1e-9
+        pose = pose + DT * np.array([v * math.cos(pose[2] + 0.5 * DT * w), v * math.sin(pose[2] + 0.5 * DT * w), w])
+        travelled += v * DT
+        hit = hit or collides(pose, boxes)
+    return False, hit, pose, phases
+
+
+def test_plugins_are_well_formed():
+    assert check_plugin_class(AtrvMotion) == []
+    assert check_plugin_class(FuzzyGoal) == []
+
+
+def test_sonar_and_vision_side_rules():
+    r = np.full(24, 3.0)
+    r[[0, 1, 2, 3]] = 0.6  # obstacle on the front-left sensors: turn right (Eq. 13)
+    assert sonar_side(r, np.ones(24, bool), 3.0, (0, 1, 2, 3), (20, 21, 22, 23))[0] == -1
+    valid = np.ones(24, bool)
+    valid[[0, 1, 2, 3]] = False  # no echo counts as free
+    assert sonar_side(r, valid, 3.0, (0, 1, 2, 3), (20, 21, 22, 23))[0] == 0
+    assert vision_side(1.0, 0.2) == 1 and vision_side(0.2, 1.0) == -1
+    assert vision_side(float("nan"), 0.3) == -1
+    assert vision_side(float("nan"), float("nan"), bearing_rad=0.2) == -1
+
+
+def test_free_path_goes_to_goal_and_stops():
+    reached, hit, pose, phases = run([])
+    assert reached and not hit
+    assert set(phases) <= {"go_to_goal", "goal_reached"}
+    assert math.hypot(pose[0] - 6.0, pose[1]) <= 0.2
+
+
+@pytest.mark.parametrize("use_sonar,use_vision,boxes", [
+    (True, True, [type1(2.5, 0.1)]),
+    (True, False, [type1(2.5, -0.1)]),
+    (False, True, [type2(2.5, 0.1)]),
+    (True, True, [type2(2.2, -0.1)]),
+])
+def test_one_obstacle_avoided(use_sonar, use_vision, boxes):
+    reached, hit, _, phases = run(boxes, use_sonar=use_sonar, use_vision=use_vision)
+    assert reached and not hit
+    assert any(p.startswith("avoid_") for p in phases) and "forward" in phases
+
+
+@pytest.mark.parametrize("boxes", [
+    [type2(2.0, 0.1), type1(4.2, -0.2)],
+    [type1(2.0, -0.1), type2(4.0, 0.4)],
+])
+def test_two_obstacles_avoided_with_both_sensors(boxes):
+    reached, hit, _, phases = run(boxes, goal=(6.0, 0.0))
+    assert reached and not hit
+    assert sum(1 for a, b in zip(phases, phases[1:]) if b.startswith("avoid_") and not a.startswith("avoid_")) >= 2
+
+
+def test_sonar_only_hits_the_low_yellow_obstacle():
+    boxes = [type2(2.5, 0.0)]
+    _, hit_sonar, _, _ = run(boxes, t_max=20.0, use_sonar=True, use_vision=False)
+    assert hit_sonar  # the paper's finding: sonar alone cannot avoid Type II obstacles
+    _, hit_both, _, _ = run(boxes, t_max=20.0)
+    assert not hit_both
+
+
+def _node(**params):
+    node = AtrvMotion(params, Context(robot=ROBOT, node_id="motion", clock_ns=lambda: clock[0]))
+    node.setup()
+    return node
+
+
+clock = [0]
+
+
+def test_stale_or_missing_inputs_stop_the_robot():
+    pose = (0.0, 0.0, 0.0)
+    g = Goal(x=5.0, y=0.0)
+    fresh = lambda t: (sonar_scan(pose, [], t), vision_range(pose, [], t))  # noqa: E731
+    node = _node()
+    clock[0] = 10_000_000_000
+    son, rng = fresh(clock[0])
+    out = node.process(odom=Odometry(header=Header(stamp_ns=clock[0])), goal=g, sonar=son, range=rng)
+    assert out["cmd_vel"].v > 0.3 and out["state"].active == "go_to_goal"
+    # odometry older than its timeout against the run clock
+    out = node.process(odom=Odometry(header=Header(stamp_ns=clock[0] - 2_000_000_000)), goal=g, sonar=son, range=rng)
+    assert (out["cmd_vel"].v, out["cmd_vel"].omega) == (0.0, 0.0) and out["state"].active == "stopped"
+    # every sensor stale (2 s old) or missing
+    odom = Odometry(header=Header(stamp_ns=clock[0] + 2_000_000_000))
+    clock[0] += 2_000_000_000
+    out = node.process(odom=odom, goal=g, sonar=son, range=rng)
+    assert (out["cmd_vel"].v, out["cmd_vel"].omega) == (0.0, 0.0) and "sensor" in out["state"].reason
+    out = node.process(odom=odom, goal=g, sonar=None, range=None)
+    assert (out["cmd_vel"].v, out["cmd_vel"].omega) == (0.0, 0.0)
+    # no goal
+    out = node.process(odom=odom, goal=None, sonar=fresh(clock[0])[0], range=None)
+    assert (out["cmd_vel"].v, out["cmd_vel"].omega) == (0.0, 0.0) and out["state"].reason == "no goal"
+    # a stale range with a fresh sonar: vision ignored, sonar drives (a Type II box right ahead is not avoided)
+    son2 = sonar_scan(pose, [type2(1.0, 0.0)], clock[0])
+    rng2 = vision_range(pose, [type2(1.0, 0.0)], clock[0] - 2_000_000_000)
+    out = node.process(odom=odom, goal=g, sonar=son2, range=rng2)
+    assert out["state"].active == "go_to_goal"
+    rng3 = vision_range(pose, [type2(1.0, 0.0)], clock[0])
+    out = node.process(odom=odom, goal=g, sonar=son2, range=rng3)
+    assert out["state"].active.startswith("avoid_")
+
+
+def test_missing_profile_and_indices_are_reported():
+    with pytest.raises(ValueError, match="max_v"):
+        AtrvMotion({}, Context(robot={})).setup()
+    with pytest.raises(ValueError, match="sonar_left"):
+        AtrvMotion({"max_v": 0.6, "max_omega": 1.0}, Context(robot={})).setup()
+    node = AtrvMotion({"max_v": 0.6, "max_omega": 1.0, "use_sonar": False}, Context(robot={}))
+    node.setup()
+
+
+def test_fuzzy_goal_plugin_reaches_goal_in_closed_loop():
+    node = FuzzyGoal({}, Context(robot=ROBOT))
+    node.setup()
+    g = Goal(x=-2.0, y=3.0, tolerance_m=0.15)
+    pose = np.zeros(3)
+    for tick in range(600):
+        out = node.process(odom=Odometry(header=Header(stamp_ns=tick), x=pose[0], y=pose[1], theta=pose[2]), goal=g)
+        if out["state"].goal_reached:
+            break
+        v, w = out["cmd_vel"].v, out["cmd_vel"].omega
+        pose = pose + DT * np.array([v * math.cos(pose[2]), v * math.sin(pose[2]), w])
+    assert out["state"].goal_reached and out["cmd_vel"].v == 0.0
+    assert math.hypot(pose[0] + 2.0, pose[1] - 3.0) <= 0.15
