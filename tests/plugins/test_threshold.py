@@ -1,0 +1,268 @@
+"""colour.threshold against OpenCV (cvtColor + inRange) and numpy transcriptions of Eq. 1-3, 19-22."""
+
+import cv2
+import numpy as np
+import pytest
+
+from plugins.colour.threshold import (
+    LABEL_VALUES,
+    Threshold,
+    ThresholdParams,
+    ThresholdStereo,
+    colour_planes,
+    histogram_peaks,
+    threshold_image,
+    warmup,
+)
+from schemas.messages import Image, StereoPair
+
+ALL = ("red", "green", "blue", "yellow")
+BGR = {"red": (150, 40, 230), "green": (40, 140, 50), "blue": (200, 60, 20), "yellow": (40, 200, 220)}
+
+
+def scene(noise: int = 0, seed: int = 0) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Grey background with one 30x30 patch per colour; returns image and ground-truth masks."""
+    img = np.full((120, 160, 3), 128, np.uint8)
+    truth = {}
+    for k, (name, bgr) in enumerate(BGR.items()):
+        m = np.zeros(img.shape[:2], bool)
+        m[20 + 50 * (k // 2): 50 + 50 * (k // 2), 20 + 70 * (k % 2): 50 + 70 * (k % 2)] = True
+        img[m] = bgr
+        truth[name] = m
+    if noise:
+        rng = np.random.default_rng(seed)
+        img = np.clip(img.astype(int) + rng.integers(-noise, noise + 1, img.shape), 0, 255).astype(np.uint8)
+    return img, truth
+
+
+def images():
+    rng = np.random.default_rng(42)
+    yield "random", rng.integers(0, 256, (240, 320, 3), dtype=np.uint8)
+    yield "black", np.zeros((17, 23, 3), np.uint8)
+    yield "white", np.full((17, 23, 3), 255, np.uint8)
+    yield "constant", np.full((9, 5, 3), (30, 200, 90), np.uint8)
+    edge = np.zeros((16, 16, 3), np.uint8)
+    edge[:, 8:] = 255
+    edge[::3, :, 1] = 255
+    yield "edges", edge
+    yield "one_pixel", np.full((1, 1, 3), (10, 250, 250), np.uint8)
+    yield "scene", scene(noise=6)[0]
+
+
+# --- independent references ------------------------------------------------------------------
+def peaks_ref(hist, h, radius):
+    out = []
+    for t in range(256):
+        lo, hi = max(0, t - radius), min(255, t + radius)
+        if hist[t] > h and all(hist[t] >= hist[s] for s in range(lo, hi + 1)):
+            out.append(t)
+    return out
+
+
+def ycbcr_ref(img, p: ThresholdParams):
+    ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb)
+    cr, cb = ycc[..., 1].astype(float), ycc[..., 2].astype(float)
+    hcr = np.bincount(ycc[..., 1].ravel(), minlength=256)
+    hcb = np.bincount(ycc[..., 2].ravel(), minlength=256)
+    tol, band = p.tolerance, p.neutral_band
+    out = np.zeros(img.shape[:2], np.uint8)
+    conds = []
+    pcr, pcb = peaks_ref(hcr, p.h, p.peak_radius), peaks_ref(hcb, p.h, p.peak_radius)
+    if "red" in p.colours and pcr and (band is None or pcr[-1] > 128 + band):
+        t1 = pcr[-1]
+        conds.append((LABEL_VALUES["red"], (cr > t1 - tol * t1) & (cb >= p.ycbcr_red_cb_min) & (cb <= p.ycbcr_red_cb_max)))
+    if "green" in p.colours:
+        conds.append((LABEL_VALUES["green"], (cb >= p.ycbcr_green_cb_min) & (cb <= p.ycbcr_green_cb_max)
+                      & (cr >= p.ycbcr_green_cr_min) & (cr <= p.ycbcr_green_cr_max)))
+    if "blue" in p.colours and pcb and pcr and (band is None or (pcb[-1] > 128 + band and pcr[0] < 128 - band)):
+        t2, t3 = pcb[-1], pcr[0]
+        conds.append((LABEL_VALUES["blue"], (cb > t2 - tol * t2) & (cr < t3 + tol * t3)))
+    if "yellow" in p.colours:
+        above = [t for t in range(256) if hcb[t] > p.h]
+        if above and (band is None or above[0] < 128 - band):
+            t4 = above[0]
+            # Eq. 2 with OpenCV: strict band as an inclusive inRange on the integers inside it
+            lo, hi = int(np.floor(t4 - tol * t4)) + 1, int(np.ceil(t4 + tol * t4)) - 1
+            conds.append((LABEL_VALUES["yellow"], cv2.inRange(ycc[..., 2], lo, hi) > 0))
+    for val, c in reversed(conds):
+        out[c] = val
+    return out
+
+
+def hsi_ref(img):
+    b, g, r = (img[..., k].astype(np.float64) for k in range(3))
+    total = r + g + b
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(total > 0, 1 - 3 * np.minimum(np.minimum(r, g), b) / total, 0.0)
+        num = 0.5 * ((r - g) + (r - b))
+        den = np.sqrt((r - g) ** 2 + (r - b) * (g - b))
+        theta = np.degrees(np.arccos(np.clip(num / den, -1, 1)))
+    hue = np.where(den > 0, np.where(b <= g, theta, 360 - theta), 0.0)
+    return hue, s
+
+
+def hsi_label_ref(img, p: ThresholdParams):
+    hue, s = hsi_ref(img)
+    out = np.zeros(img.shape[:2], np.uint8)
+    conds = {
+        "red": ((hue >= p.hsi_red_h_min_deg) | (hue <= p.hsi_red_h_max_deg)) & (s >= p.hsi_red_s_min) & (s <= p.hsi_red_s_max),
+        "green": (hue >= 115) & (hue <= 125) & (s >= 0.35) & (s <= 0.54),
+        "blue": (hue >= 235) & (hue <= 245) & (s >= 0.66) & (s <= 0.94),
+        "yellow": (hue >= 55) & (hue <= 65) & (s > 0.35) & (s < 0.43),
+    }
+    for c in reversed(ALL):
+        if c in p.colours:
+            out[conds[c]] = LABEL_VALUES[c]
+    # pixels within rounding distance of a bound may legitimately differ (acos/ulp)
+    near = np.zeros(img.shape[:2], bool)
+    for bound in (355, 5, 115, 125, 235, 245, 55, 65):
+        near |= np.abs(hue - bound) < 1e-9
+    for bound in (0.70, 0.80, 0.35, 0.54, 0.66, 0.94, 0.43):
+        near |= np.abs(s - bound) < 1e-9
+    return out, near
+
+
+def cmyk_ref(img, p: ThresholdParams):
+    c = 255 - img[..., 2].astype(int)
+    m = 255 - img[..., 1].astype(int)
+    y = 255 - img[..., 0].astype(int)
+    tol = p.tolerance
+
+    def top(ch):
+        pk = peaks_ref(np.bincount(ch.ravel(), minlength=256), p.h, p.peak_radius)
+        return None if not pk else pk[-1] - tol * pk[-1]
+
+    t1, t2, t3 = top(y), top(c), top(m)
+    out = np.zeros(img.shape[:2], np.uint8)
+    conds = []
+    if "red" in p.colours and t3 is not None:
+        conds.append(("red", (m > t3) & (c >= 80) & (c <= 115)))
+    if "green" in p.colours and t1 is not None:
+        conds.append(("green", (y >= t1) & (m >= 80) & (m <= 135)))
+    if "blue" in p.colours and t2 is not None:
+        conds.append(("blue", (c >= t2) & (m >= 180) & (m <= 230)))
+    if "yellow" in p.colours and t1 is not None:
+        conds.append(("yellow", (y > t1) & (c < 5)))
+    for name, cond in reversed(conds):
+        out[cond] = LABEL_VALUES[name]
+    return out
+
+
+# --- tests ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name,img", list(images()))
+def test_ycrcb_planes_bit_exact_with_opencv(name, img):
+    planes, hist = colour_planes(img, "ycbcr")
+    ref = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb)
+    for k in range(3):
+        np.testing.assert_array_equal(planes[k], ref[..., k])
+    np.testing.assert_array_equal(hist[1], np.bincount(ref[..., 1].ravel(), minlength=256))
+    np.testing.assert_array_equal(hist[2], np.bincount(ref[..., 2].ravel(), minlength=256))
+
+
+@pytest.mark.parametrize("colours", [("yellow",), ALL, ("red", "blue")])
+@pytest.mark.parametrize("band", [10, None])
+@pytest.mark.parametrize("name,img", list(images()))
+def test_ycbcr_matches_reference(name, img, colours, band):
+    p = ThresholdParams(colours=colours, neutral_band=band, h=3)
+    np.testing.assert_array_equal(threshold_image(img, p), ycbcr_ref(img, p))
+
+
+@pytest.mark.parametrize("name,img", list(images()))
+def test_hsi_matches_reference(name, img):
+    p = ThresholdParams(space="hsi", colours=ALL)
+    out = threshold_image(img, p)
+    ref, near = hsi_label_ref(img, p)
+    assert np.array_equal(out[~near], ref[~near])
+
+
+@pytest.mark.parametrize("colours", [("yellow",), ALL])
+@pytest.mark.parametrize("name,img", list(images()))
+def test_cmyk_matches_reference(name, img, colours):
+    p = ThresholdParams(space="cmyk", colours=colours, h=3)
+    np.testing.assert_array_equal(threshold_image(img, p), cmyk_ref(img, p))
+
+
+def test_cmyk_planes():
+    img = next(images())[1]
+    planes, hist = colour_planes(img, "cmyk")
+    np.testing.assert_array_equal(planes[0], 255 - img[..., 2])
+    np.testing.assert_array_equal(planes[1], 255 - img[..., 1])
+    np.testing.assert_array_equal(planes[2], 255 - img[..., 0])
+
+
+def test_ycbcr_segments_four_colour_scene():
+    # paper: > 92 % of the object, no background. Noise of +-4 levels already moves Eq. 1's T4 to
+    # the tail of the yellow Cb distribution (84 % found): the method's own sensitivity.
+    img, truth = scene(noise=2)
+    out = threshold_image(img, colours=ALL, h=20)
+    for name, m in truth.items():
+        assert np.mean(out[m] == LABEL_VALUES[name]) > 0.92, name
+    background = ~np.any(np.stack(list(truth.values())), axis=0)
+    assert np.all(out[background] == 0)
+
+
+def test_hsi_finds_pure_hues():
+    img = np.zeros((4, 4, 3), np.uint8)
+    img[0] = (60, 60, 255)  # H = 0, S = 1 - 3*60/375 = 0.52 -> below red's 0.70
+    img[1] = (30, 30, 180)  # S = 1 - 90/240 = 0.625 -> no
+    img[2] = (20, 20, 200)  # S = 1 - 60/240 = 0.75, H = 0 -> red
+    img[3] = (60, 155, 155)  # yellow H = 60, S = 1 - 180/370 = 0.5135 -> not yellow (S >= 0.43)
+    out = threshold_image(img, space="hsi", colours=ALL)
+    assert out[0].tolist() == [0] * 4
+    assert out[1].tolist() == [0] * 4
+    assert out[2].tolist() == [255] * 4
+    assert out[3].tolist() == [0] * 4
+
+
+@pytest.mark.parametrize("space", ["ycbcr", "hsi"])
+@pytest.mark.parametrize("value", [0, 128, 255])
+def test_no_object_gives_empty_mask(space, value):
+    img = np.full((60, 80, 3), value, np.uint8)
+    assert not threshold_image(img, space=space, colours=ALL).any()
+
+
+def test_cmyk_yellow_grey_image_empty():
+    assert not threshold_image(np.full((20, 20, 3), 128, np.uint8), space="cmyk").any()
+
+
+def test_literal_eq1_labels_grey_background():
+    """Without the neutral-band interpretation Eq. 1 picks the grey background (documented)."""
+    img = np.full((20, 20, 3), 128, np.uint8)
+    assert threshold_image(img, neutral_band=None).all()
+
+
+def test_h_above_every_bin_gives_empty():
+    img, _ = scene()
+    assert not threshold_image(img, h=10**6, colours=("yellow", "red", "blue")).any()
+
+
+def test_histogram_peaks():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        hist = rng.integers(0, 50, 256)
+        for r in (0, 1, 3):
+            assert histogram_peaks(hist, 20, r).tolist() == peaks_ref(hist, 20, r)
+
+
+def test_params_validation():
+    with pytest.raises(ValueError):
+        ThresholdParams(colours=("yellow", "yellow"))
+    with pytest.raises(ValueError):
+        ThresholdParams(colours=("purple",))
+    with pytest.raises(ValueError):
+        ThresholdParams(bogus=1)
+    with pytest.raises(ValueError):
+        threshold_image(np.zeros((4, 4), np.uint8))
+
+
+def test_plugins():
+    warmup()
+    img, truth = scene()
+    node = Threshold({"colours": ["yellow", "red"]})
+    out = node.process(image=Image(data=img))["mask"]
+    assert out.labels == {255: "red", 100: "yellow"}
+    assert np.all(out.data[truth["yellow"]] == 100)
+    pair = StereoPair(left=Image(data=img), right=Image(data=img[:, ::-1].copy()))
+    masks = ThresholdStereo().process(stereo=pair)["masks"]
+    assert masks.left.labels == {100: "yellow"}
+    np.testing.assert_array_equal(masks.right.data, masks.left.data[:, ::-1])
