@@ -127,6 +127,8 @@ class Sonar(_Model):
     rays: int = Field(7, ge=1, description="rays sampling the beam cone")
     slot_s: float = Field(0.04, gt=0, description="duration of one firing slot (s)")
     schedule: list[list[int]] | None = Field(None, description="firing slots of indices; None = all at once")
+    crosstalk: float = Field(1.0, ge=0, le=1, description="probability that a sensor hears the earlier echo "
+                             "of a ring neighbour fired in the same slot (patrolbot.md 'Sonar obstacle avoidance')")
 
     @model_validator(mode="after")
     def _ring(self) -> "Sonar":

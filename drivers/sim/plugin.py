@@ -1,0 +1,173 @@
+"""``sim.mujoco``: the MuJoCo simulator as a navflow source node.
+
+Each ``process()`` call advances sim time by one control period ``dt`` with the latest command,
+then emits the sensors that are due (cameras at ``camera_rate_hz``, sonar at ``sonar_rate_hz``,
+odometry, potentiometers, goal and ground truth every tick). Stamps are sim time in ns
+(``tick * dt``): the same seed gives identical frames and trajectories; the wall clock is never read.
+
+Spec: atrv.md, robotank.md, patrolbot.md "Robot and sensors"; robotank.md "Kinematics";
+DESIGN.md "Safety path" (command timeout -> zero velocity).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field
+
+from nav_core.plugin import Input, Output, Plugin, PluginParams, StopPipeline
+from schemas.messages import (Collision, DepthImage, Goal, Header, Image, Mask, Odometry, Pose2D,
+                              PotentiometerReading, SonarScan, StereoPair, TrackCommand, Twist)
+
+
+class MujocoSim(Plugin):
+    """Simulated robot (kinematic base, cameras, sonar ring, odometry) in a MuJoCo world."""
+
+    source = True
+
+    class Params(PluginParams):
+        robot: str | None = Field(None, description="robot profile YAML (None: the pipeline's robot profile)")
+        world: str = Field(description="world YAML, relative to the pipeline file")
+        dt: float = Field(0.05, gt=0, le=1.0, description="control period: sim time advanced per tick (s)")
+        camera_rate_hz: float | None = Field(None, gt=0, description="camera rate (Hz); None = the profile's fps")
+        sonar_rate_hz: float = Field(10.0, gt=0, description="sonar scan rate (Hz)")
+        seed: int | None = Field(None, description="seed of world variation and sensor noise (None: the run's seed)")
+        goal: tuple[float, float] | None = Field(None, description="goal (x, y) in m overriding the world's")
+        goal_tolerance_m: float | None = Field(None, gt=0, description="arrival tolerance (m); None = the world's")
+        max_time_s: float = Field(120.0, gt=0, description="sim time limit (s)")
+        distortion: bool = Field(True, description="apply the profile's radial distortion k1, k2")
+        stop_on_collision: bool = Field(False, description="end the run at the first collision")
+        ground_truth: bool = Field(True, description="render gt_mask and gt_depth with each camera frame")
+        command_timeout_s: float = Field(0.5, gt=0, description="no fresh command for this long -> zero velocity")
+        sonar_schedule: list[list[int]] | None = Field(
+            None, description="firing slots of sonar indices overriding the profile's (None: the profile's)")
+
+    cmd_vel = Input(Twist, policy="latest", required=False, description="body velocity command")
+    track_cmd = Input(TrackCommand, policy="latest", required=False, description="track voltages (Robotank)")
+
+    stereo = Output(StereoPair, description="left/right images (stereo rigs)")
+    image = Output(Image, description="left or mono camera image, BGR")
+    sonar = Output(SonarScan, description="sonar ring scan")
+    odom = Output(Odometry, description="wheel-encoder odometry (noisy)")
+    pot = Output(PotentiometerReading, description="track potentiometer volts (tracked robots)")
+    goal = Output(Goal, description="goal point in the world frame")
+    gt_pose = Output(Pose2D, description="ground-truth pose")
+    gt_mask = Output(Mask, description="per-object segmentation of the left camera")
+    gt_depth = Output(DepthImage, description="depth along the left camera's optical axis (m)")
+    collision = Output(Collision, description="contact between the robot and the world")
+
+    def setup(self) -> None:
+        from drivers.sim.core import Simulator
+
+        p = self.params
+        if p.robot is not None:
+            robot: Any = self.ctx.resolve(p.robot)
+        elif self.ctx.robot:
+            robot = self.ctx.robot
+        else:
+            raise ValueError(f"node {self.ctx.node_id or 'sim'}: no robot profile: set params.robot or the "
+                             f"pipeline's robot")
+        seed = self.ctx.seed if p.seed is None else p.seed
+        self.sim = Simulator(robot, self.ctx.resolve(p.world), seed=seed, distortion=p.distortion,
+                             sonar_schedule=p.sonar_schedule)
+        w = self.sim.world
+        if p.goal is not None:
+            self._goal = (p.goal[0], p.goal[1], p.goal_tolerance_m or (w.goal.tolerance_m if w.goal else 0.2))
+        elif w.goal is not None:
+            self._goal = (w.goal.x, w.goal.y, p.goal_tolerance_m or w.goal.tolerance_m)
+        else:
+            self._goal = None
+        self.dt_ns = int(round(p.dt * 1e9))
+        cam_hz = p.camera_rate_hz or self.sim.robot.camera.fps
+        self.cam_every = max(1, int(round(1.0 / (cam_hz * p.dt))))
+        self.sonar_every = max(1, int(round(1.0 / (p.sonar_rate_hz * p.dt))))
+        self.tick = 0
+        self.seq: dict[str, int] = {}
+        self._last_cmd: tuple[int, int, int] | None = None
+        self._last_cmd_tick = -(10 ** 9)
+        self.goal_reached = False
+
+    def rate_hz(self) -> float:
+        return 1.0 / self.params.dt
+
+    def _header(self, port: str, stamp: int, frame: str) -> Header:
+        n = self.seq.get(port, 0)
+        self.seq[port] = n + 1
+        return Header(seq=n, stamp_ns=stamp, frame_id=frame)
+
+    def _command(self, cmd_vel: Twist | None, track_cmd: TrackCommand | None) -> tuple[str, float, float]:
+        msg = track_cmd if track_cmd is not None else cmd_vel
+        if msg is None:
+            return "twist", 0.0, 0.0
+        key = (id(msg), msg.header.seq, msg.header.stamp_ns)
+        if key != self._last_cmd:
+            self._last_cmd = key
+            self._last_cmd_tick = self.tick
+        if (self.tick - self._last_cmd_tick) * self.params.dt > self.params.command_timeout_s:
+            return "twist", 0.0, 0.0
+        if isinstance(msg, TrackCommand):
+            scale = self.sim.robot.drive.volt_max if msg.unit == "normalised" else 1.0
+            return "tracks", msg.left * scale, msg.right * scale
+        return "twist", msg.v, msg.omega
+
+    def process(self, cmd_vel: Twist | None = None, track_cmd: TrackCommand | None = None) -> dict:
+        sim, p = self.sim, self.params
+        kind, a, b = self._command(cmd_vel, track_cmd)
+        before = sim.collisions
+        if kind == "tracks":
+            sim.step_tracks(a, b, p.dt)
+        else:
+            sim.step(a, b, p.dt)
+        self.tick += 1
+        t = self.tick * self.dt_ns
+        x, y, th = sim.pose()
+        out: dict[str, Any] = {"gt_pose": Pose2D(header=self._header("gt_pose", t, "map"), x=x, y=y, theta=th)}
+        o = sim.odom
+        out["odom"] = Odometry(header=self._header("odom", t, "odom"), x=o.x, y=o.y, theta=o.theta, v=o.v,
+                               omega=o.omega, distance_m=o.distance_m, left_m=o.left_m, right_m=o.right_m)
+        if sim.robot.drive.kind == "tracks":
+            lv, rv = sim.potentiometers()
+            out["pot"] = PotentiometerReading(header=self._header("pot", t, "base_link"), left_v=lv, right_v=rv)
+        if self._goal is not None:
+            out["goal"] = Goal(header=self._header("goal", t, "map"), x=self._goal[0], y=self._goal[1],
+                               tolerance_m=self._goal[2])
+        if sim.colliding:
+            out["collision"] = Collision(header=self._header("collision", t, "base_link"), colliding=True,
+                                         other=sim.last_contact, count=sim.collisions)
+        if self.tick % self.cam_every == 0:
+            if "right" in sim.cameras:
+                left, right = sim.render_stereo()
+                li = Image(header=self._header("image", t, "left"), data=left)
+                out["stereo"] = StereoPair(header=self._header("stereo", t, "stereo"), left=li,
+                                           right=Image(header=Header(seq=li.seq, stamp_ns=t, frame_id="right"),
+                                                       data=right))
+                out["image"] = li
+            else:
+                out["image"] = Image(header=self._header("image", t, "left"), data=sim.render_mono())
+            if p.ground_truth:
+                mask, labels = sim.gt_mask()
+                out["gt_mask"] = Mask(header=self._header("gt_mask", t, "left"), data=mask, labels=labels)
+                out["gt_depth"] = DepthImage(header=self._header("gt_depth", t, "left"), data=sim.depth())
+        if sim.robot.sonar is not None and self.tick % self.sonar_every == 0:
+            s = sim.sonar(t)
+            out["sonar"] = SonarScan(header=self._header("sonar", t, "base_link"), **s)
+        if p.stop_on_collision and sim.collisions > before:
+            raise StopPipeline(f"collision with {sim.last_contact}")
+        if self._goal is not None and math.hypot(x - self._goal[0], y - self._goal[1]) <= self._goal[2]:
+            self.goal_reached = True
+            raise StopPipeline("goal reached")
+        if sim.t >= p.max_time_s - 1e-9:
+            raise StopPipeline("time limit")
+        return out
+
+    def teardown(self) -> None:
+        sim = getattr(self, "sim", None)
+        if sim is not None:
+            sim.close()
+
+    def report(self, report_dir: Path) -> dict[str, Any]:
+        from drivers.sim.report import write_report
+
+        return write_report(self.sim, report_dir, self._goal, self.goal_reached)

@@ -1,0 +1,89 @@
+"""Run report of a simulation: ``trajectory.csv`` and a top-view ``trajectory.png``.
+
+The figure follows the papers' trajectory figures (atrv.md "Motion algorithm", Fig. 13-23): walls,
+obstacles as rectangles in their own colours, the robot's path, start and goal.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def write_report(sim: Any, report_dir: str | Path, goal: tuple[float, float, float] | None,
+                 goal_reached: bool) -> dict[str, Any]:
+    """Write ``trajectory.csv`` (t, x, y, theta, v, omega) and ``trajectory.png`` into ``report_dir``.
+
+    Parameters
+    ----------
+    sim : a :class:`drivers.sim.core.Simulator` after the run.
+    goal : ``(x, y, tolerance_m)`` or None.
+
+    Returns
+    -------
+    dict
+        ``goal_reached``, ``collisions``, ``path_length_m``, ``min_clearance_m`` (closest approach
+        of the footprint to any box, from geometry), ``sim_time_s``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Polygon
+
+    from drivers.sim.core import rect_corners
+
+    out = Path(report_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    traj = np.asarray(sim.trajectory, float).reshape(-1, 6)
+    with open(out / "trajectory.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t", "x", "y", "theta", "v", "omega"])
+        for row in traj:
+            w.writerow([f"{row[0]:.6f}"] + [f"{v:.6f}" for v in row[1:]])
+    path_len = float(np.hypot(*np.diff(traj[:, 1:3], axis=0).T).sum()) if len(traj) > 1 else 0.0
+
+    world = sim.world
+    fig, ax = plt.subplots(figsize=(8, 5.5), dpi=100)
+    a = world.arena
+    if a.walls:
+        cx, cy = a.centre
+        ax.add_patch(Polygon(rect_corners(cx, cy, 0.0, a.length_m, a.width_m), closed=True, fill=False,
+                             edgecolor="0.2", linewidth=3))
+    for b in world.boxes:
+        x, y, yaw = sim.box_pose[b.name]
+        colour = b.rgba[:3] if not b.faces else b.faces.get("+x", b.rgba)[:3]
+        ax.add_patch(Polygon(rect_corners(x, y, yaw, b.size[0], b.size[1]), closed=True, facecolor=colour,
+                             edgecolor="k", label=None))
+        ax.annotate(b.name, (x, y), ha="center", va="center", fontsize=7)
+    for ball in world.balls:
+        ax.add_patch(Circle(ball.position, ball.radius_m, color=ball.rgba[:3]))
+        if ball.waypoints:
+            p = np.asarray([ball.position, *ball.waypoints])
+            ax.plot(p[:, 0], p[:, 1], ":", color=ball.rgba[:3], linewidth=1)
+    ax.plot(traj[:, 1], traj[:, 2], "-", color="tab:blue", linewidth=1.8, label="robot path")
+    fp = sim.robot.footprint
+    ax.add_patch(Polygon(rect_corners(*traj[-1, 1:4], fp.length_m, fp.width_m), closed=True, fill=False,
+                         edgecolor="tab:blue", linestyle="--"))
+    ax.plot(traj[0, 1], traj[0, 2], "o", color="tab:green", markersize=8, label="start")
+    if goal is not None:
+        ax.add_patch(Circle(goal[:2], goal[2], fill=False, edgecolor="tab:red"))
+        ax.plot(goal[0], goal[1], "*", color="tab:red", markersize=14, label="goal")
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    clear = sim.min_clearance
+    ax.set_title(f"{world.name} / {sim.robot.name}: path {path_len:.2f} m, collisions {sim.collisions}, "
+                 f"min clearance {clear:.2f} m" if math.isfinite(clear) else f"{world.name} / {sim.robot.name}")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "trajectory.png")
+    plt.close(fig)
+    return {"goal_reached": bool(goal_reached), "collisions": int(sim.collisions), "path_length_m": path_len,
+            "min_clearance_m": float(clear) if math.isfinite(clear) else None, "sim_time_s": float(sim.t)}
