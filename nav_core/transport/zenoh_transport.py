@@ -160,7 +160,7 @@ class ZenohTransport:
         matched = threading.Event()
         listener = pub.declare_matching_listener(lambda status: matched.set() if status.matching else matched.clear())
         self._entities += [pub, listener]
-        if pub.matching_status:
+        if pub.matching_status.matching:  # a MatchingStatus object (always truthy), not a bool
             matched.set()
         state = {"waited": False}
         sent, unmatched, timeout = self.sent, self.unmatched, self.match_timeout_s

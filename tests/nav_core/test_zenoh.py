@@ -1,0 +1,170 @@
+"""ZenohTransport across processes on 127.0.0.1: frames arrive intact, a killed producer is reported.
+
+Run as a script, this file is the child process of the tests (``producer`` / ``consumer`` roles).
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+LOST_EXIT = 4  # consumer: the producer's liveliness token disappeared
+SHAPE = (240, 320, 3)
+
+
+def frame(seq: int) -> np.ndarray:
+    return np.random.default_rng(seq).integers(0, 256, SHAPE, dtype=np.uint8)
+
+
+def hosts_for(port: int) -> dict:
+    return {"robot": {"listen": [f"tcp/127.0.0.1:{port}"]}, "base": {"connect": [f"tcp/127.0.0.1:{port}"]}}
+
+
+# --- child processes -----------------------------------------------------------------------------
+def producer(port: int, count: int, hold: bool) -> int:
+    from nav_core.transport.zenoh_transport import ZenohTransport
+    from schemas.messages import Header, Image, Twist
+
+    with ZenohTransport(hosts_for(port), match_timeout_s=10.0) as t:
+        t.open("test", "robot")
+        t.announce("cam")
+        send_frame = t.publisher("cam", "frame")
+        send_twist = t.publisher("cam", "twist")
+        for i in range(count):
+            h = Header(seq=i, stamp_ns=i * 1000, frame_id="cam")
+            send_frame(Image(header=h, data=frame(i)))
+            send_twist(Twist(header=h, v=float(i), omega=-0.5 * i))
+            time.sleep(0.005)
+        print(f"SENT {count}", flush=True)
+        while hold:  # wait to be killed by the test
+            time.sleep(0.1)
+        time.sleep(0.5)  # let the last samples drain before the session closes
+    return 0
+
+
+def consumer(port: int, count: int, until_lost: bool, lost_timeout_s: float) -> int:
+    from nav_core.transport.zenoh_transport import ZenohTransport
+
+    frames: queue.Queue = queue.Queue(maxsize=1000)
+    twists: queue.Queue = queue.Queue(maxsize=1000)
+    lost = threading.Event()
+    with ZenohTransport(hosts_for(port)) as t:
+        t.open("test", "base")
+        t.subscribe("cam", "frame", frames.put_nowait)
+        t.subscribe("cam", "twist", twists.put_nowait)
+        t.watch("cam", on_lost=lambda node: lost.set())
+        missing = t.wait_for_peers(["cam"], timeout_s=20.0)
+        if missing:
+            print(f"MISSING {missing}", flush=True)
+            return 3
+        for i in range(count):
+            img = frames.get(timeout=20.0)
+            tw = twists.get(timeout=20.0)
+            assert img.header.seq == i and tw.header.seq == i, (img.header, tw.header)
+            assert img.data.shape == SHAPE and img.data.dtype == np.uint8
+            assert np.array_equal(img.data, frame(i)), f"frame {i} corrupted"
+            assert tw.v == float(i) and tw.omega == -0.5 * i
+        print(f"OK {count} decode_errors={t.decode_errors}", flush=True)
+        if until_lost:
+            print("WAITING", flush=True)
+            if lost.wait(lost_timeout_s):
+                print("LOST cam", flush=True)
+                return LOST_EXIT
+            print("NOT LOST", flush=True)
+            return 5
+    return 0
+
+
+# --- tests ---------------------------------------------------------------------------------------
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def spawn(*args: str) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED="1")
+    return subprocess.Popen(
+        [sys.executable, __file__, *args], cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+
+
+class Lines:
+    """Reads a child's stdout on a thread; ``until(word)`` waits for a line starting with it."""
+
+    def __init__(self, proc: subprocess.Popen):
+        self.proc = proc
+        self.lines: list[str] = []
+        self._box: queue.Queue = queue.Queue()
+        threading.Thread(target=self._pump, daemon=True).start()
+
+    def _pump(self) -> None:
+        for line in self.proc.stdout:
+            self._box.put(line.strip())
+        self._box.put(None)
+
+    def until(self, word: str, timeout_s: float) -> list[str]:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                line = self._box.get(timeout=max(0.01, deadline - time.monotonic()))
+            except queue.Empty:
+                raise AssertionError(f"no {word!r} within {timeout_s} s: {self.lines}") from None
+            if line is None:
+                raise AssertionError(f"process exited before {word!r}: {self.lines} {self.proc.stderr.read()}")
+            self.lines.append(line)
+            if line.startswith(word):
+                return self.lines
+
+
+def test_frames_arrive_intact_between_processes():
+    port = free_port()
+    cons = spawn("consumer", str(port), "40")
+    prod = spawn("producer", str(port), "40")
+    try:
+        out, err = cons.communicate(timeout=60)
+        assert cons.returncode == 0, (out, err)
+        assert "OK 40 decode_errors=0" in out
+        assert prod.wait(timeout=30) == 0, prod.stderr.read()
+    finally:
+        for p in (cons, prod):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+
+
+def test_killed_producer_makes_consumer_exit_nonzero():
+    port = free_port()
+    cons = spawn("consumer", str(port), "10", "until_lost", "15")
+    prod = spawn("producer", str(port), "10", "hold")
+    try:
+        cons_out = Lines(cons)
+        Lines(prod).until("SENT", 60)
+        cons_out.until("WAITING", 60)
+        prod.send_signal(signal.SIGKILL)
+        prod.wait(timeout=10)
+        # the bound: the consumer must notice (liveliness) well before its own 15 s limit
+        cons_out.until("LOST cam", 10)
+        assert cons.wait(timeout=10) == LOST_EXIT, cons_out.lines
+    finally:
+        for p in (cons, prod):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+
+
+if __name__ == "__main__":
+    role, port, count, *rest = sys.argv[1:]
+    if role == "producer":
+        sys.exit(producer(int(port), int(count), hold="hold" in rest))
+    sys.exit(consumer(int(port), int(count), until_lost="until_lost" in rest, lost_timeout_s=float(rest[-1]) if rest else 0))
