@@ -199,13 +199,14 @@ def moravec(image: np.ndarray) -> np.ndarray:
 
 
 def grey_masked(bgr: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """The grey image (OpenCV's BGR2GRAY weights, 14-bit fixed point) where ``mask > 0``, else 0."""
-    img = np.asarray(bgr)
+    """``cv2.cvtColor(bgr, COLOR_BGR2GRAY)`` (or a grey image as is) where ``mask > 0``, else 0."""
+    img = np.ascontiguousarray(bgr, dtype=np.uint8)
     if img.ndim == 2:
-        grey = img.astype(np.uint8, copy=False)
+        grey = img
     else:
-        i32 = img.astype(np.int32)
-        grey = ((1868 * i32[..., 0] + 9617 * i32[..., 1] + 4899 * i32[..., 2] + 8192) >> 14).astype(np.uint8)
+        import cv2  # lazy: heavy import, only needed for on='grey'
+
+        grey = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
     if grey.shape != mask.shape:
         raise ValueError(f"moravec: image {grey.shape} and mask {mask.shape} differ in size")
     return np.where(mask > 0, grey, np.uint8(0)).astype(np.uint8)
