@@ -365,11 +365,15 @@ class Simulator:
                 f = (width / 2) / math.tan(cam.hfov_rad / 2)
                 K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1.0]])
                 uu, vv = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
-                pts = np.stack([uu.ravel(), vv.ravel()], axis=1).reshape(-1, 1, 2)
-                # for each distorted output pixel, the undistorted (pinhole) pixel it shows
-                und = cv2.undistortPointsIter(pts, K, np.array([cam.k1, cam.k2, 0, 0, 0.0]), None, K,
-                                              (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-9))
-                und = und.reshape(height, width, 2).astype(np.float32)
+                # for each distorted output pixel, the undistorted (pinhole) pixel it shows:
+                # invert x_d = x_u (1 + k1 r_u^2 + k2 r_u^4) by fixed-point iteration
+                xd, yd = (uu - K[0, 2]) / f, (vv - K[1, 2]) / f
+                xu, yu = xd.copy(), yd.copy()
+                for _ in range(30):
+                    r2 = xu * xu + yu * yu
+                    g = 1.0 + cam.k1 * r2 + cam.k2 * r2 * r2
+                    xu, yu = xd / g, yd / g
+                und = np.stack([xu * f + K[0, 2], yu * f + K[1, 2]], axis=-1).astype(np.float32)
                 self._maps[key] = (und[..., 0].copy(), und[..., 1].copy())
         return self._maps[key]
 
