@@ -331,7 +331,7 @@ def correlation_map(image: np.ndarray, template: np.ndarray) -> np.ndarray:
     --------
     >>> img = np.zeros((20, 20), np.uint8); img[5:10, 5:10] = 255
     >>> r = correlation_map(img, img[3:12, 3:12].copy())
-    >>> np.unravel_index(np.argmax(r), r.shape)
+    >>> tuple(int(i) for i in np.unravel_index(np.argmax(r), r.shape))
     (3, 3)
     """
     f = _as_u8(image, "image")
@@ -454,15 +454,16 @@ def region_maxima(
     mask : (H, W) uint8
         Thresholded image whose object bounding box defines the quadrants.
     region : (N,) int or None
-        Region indices already assigned by the feature stage (0..3 row-major quadrants, -1 none);
-        used when given and any is >= 0, otherwise the quadrants are computed here.
+        Region indices already assigned by the feature stage (``4 * object_rank + quadrant``,
+        quadrants 0..3 row-major, -1 none; ``features.moravec``'s numbering); used when given and
+        any is >= 0, otherwise the 2x2 quadrants of the mask's object bbox are computed here.
     label : int
         Object label in ``mask`` (0 = any non-zero).
 
     Returns
     -------
-    (4,) int64
-        Point index per region, -1 where a region has no point (or the mask no object).
+    (R,) int64
+        Point index per region (R >= 4), -1 where a region has no point (or the mask no object).
 
     References
     ----------
@@ -472,12 +473,13 @@ def region_maxima(
     sc = np.ascontiguousarray(np.asarray(scores, np.float64).reshape(-1))
     if sc.shape[0] != pts.shape[0]:
         raise ValueError(f"{pts.shape[0]} points but {sc.shape[0]} scores")
-    best = np.full(N_REGIONS, -1, np.int64)
     given = region is not None and len(region) == len(pts) and bool(np.any(np.asarray(region) >= 0))
     if given:
         reg = np.ascontiguousarray(np.asarray(region, np.int64))
-        _region_argmax(pts, sc, reg, True, 0, 0, 0, 0, N_REGIONS, best)
+        best = np.full(max(int(reg.max()) + 1, N_REGIONS), -1, np.int64)
+        _region_argmax(pts, sc, reg, True, 0, 0, 0, 0, best.shape[0], best)
         return best
+    best = np.full(N_REGIONS, -1, np.int64)
     bbox = mask_bbox(mask, label)
     if bbox is None:
         return best
@@ -502,11 +504,12 @@ def correspond_regions(
     Returns
     -------
     left, right : (M, 2) float32
-        Paired points ``(u, v)`` in the left and right image (M <= 4), in region order.
+        Paired points ``(u, v)`` in the left and right image (4 per object), in region order.
     score : (M,) float32
         The smaller of the two Moravec values of each pair.
     region : (M,) int32
-        Region index of each pair (0 top-left, 1 top-right, 2 bottom-left, 3 bottom-right).
+        Region index of each pair (quadrant = region % 4: 0 top-left, 1 top-right, 2 bottom-left,
+        3 bottom-right).
 
     References
     ----------
@@ -518,6 +521,8 @@ def correspond_regions(
     rs = np.asarray(right_scores, np.float64).reshape(-1)
     bl = region_maxima(lp, ls, left_mask, left_region, label)
     br = region_maxima(rp, rs, right_mask, right_region, label)
+    n = min(bl.shape[0], br.shape[0])
+    bl, br = bl[:n], br[:n]
     keep = np.flatnonzero((bl >= 0) & (br >= 0))
     il, ir = bl[keep], br[keep]
     return (

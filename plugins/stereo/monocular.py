@@ -1,0 +1,245 @@
+"""Stereo from motion with one camera (Tsalatsanis 2007, Eq. 8/18, §6, Fig. 24).
+
+The robot drives straight toward the scene by ``B`` (from odometry) between two captures. A
+point at centred abscissa ``x_p1`` in the first capture and ``x_p2`` in the second (px,
+``x_p = u - (W - 1) / 2``) is at depth ``Z = x_p2 B / (x_p2 - x_p1)`` at the first capture (the
+paper prints the denominator as ``x_p1 - x_p2``, a sign convention; spec atrv.md §Distance) and
+at ``Z - B`` at the second, which is what is reported. The camera's optical axis is assumed
+parallel to the direction of travel (a mono camera, or the reference camera of a parallel rig).
+
+Correspondence between the captures:
+
+- ``interest_points``: the Moravec region maxima of both captures, paired by region index.
+- ``subtraction`` (Fig. 24): the two thresholded images are XOR-ed; each row of the difference is
+  line-scanned for runs, and a run bounded on one side by the old object and on the other by the
+  new one gives one edge's old and new position (pixel boundaries, ``u -/+ 0.5``).
+
+Combining: as the stereo stage (:func:`plugins.stereo.range_uncalibrated.combine`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+import numpy as np
+from numba import njit
+from pydantic import Field
+
+from nav_core.plugin import Input, Output, Plugin, PluginParams
+from plugins.stereo.correspond import region_maxima
+from plugins.stereo.range_uncalibrated import camera_setting, centred, combine, pixel_scale
+from schemas.messages import Header, InterestPoints, Mask, Message, Odometry, RangeEstimate
+
+
+@njit(cache=True)
+def _line_scan_edges(m1, m2, label, row_step, out):
+    """Edge pairs ``out[n] = (u_old, u_new, v)`` from runs of ``m1 XOR m2`` (Fig. 24); returns n.
+
+    A run ``[a, b]`` of differing pixels on a row is kept when one neighbour (``a - 1`` or
+    ``b + 1``) is object in both images (the part that did not move) and the run does not touch
+    the image border; the edge was then at the run's inner boundary in the image that lacks the
+    run and at its outer boundary in the other. Positions are pixel boundaries (``u +/- 0.5``).
+    """
+    h, w = m1.shape
+    n = 0
+    for v in range(0, h, row_step):
+        r1 = m1[v]
+        r2 = m2[v]
+        u = 0
+        while u < w:
+            o1 = (r1[u] != 0) if label == 0 else (r1[u] == label)
+            o2 = (r2[u] != 0) if label == 0 else (r2[u] == label)
+            if o1 == o2:
+                u += 1
+                continue
+            a = u
+            grew = o2
+            while u < w:
+                p1 = (r1[u] != 0) if label == 0 else (r1[u] == label)
+                p2 = (r2[u] != 0) if label == 0 else (r2[u] == label)
+                if p1 == p2 or p2 != grew:
+                    break
+                u += 1
+            b = u - 1
+            if a == 0 or b == w - 1 or n >= out.shape[0]:
+                continue
+            la1 = (r1[a - 1] != 0) if label == 0 else (r1[a - 1] == label)
+            la2 = (r2[a - 1] != 0) if label == 0 else (r2[a - 1] == label)
+            rb1 = (r1[b + 1] != 0) if label == 0 else (r1[b + 1] == label)
+            rb2 = (r2[b + 1] != 0) if label == 0 else (r2[b + 1] == label)
+            inner_right = rb1 and rb2  # object continues right of the run: a left edge
+            inner_left = la1 and la2  # object continues left of the run: a right edge
+            if inner_right == inner_left:
+                continue
+            inner = b + 0.5 if inner_right else a - 0.5
+            outer = a - 0.5 if inner_right else b + 0.5
+            # grown object: the old edge is at the inner boundary, the new at the outer one
+            out[n, 0] = inner if grew else outer
+            out[n, 1] = outer if grew else inner
+            out[n, 2] = v
+            n += 1
+    return n
+
+
+def edge_pairs(mask1: np.ndarray, mask2: np.ndarray, label: int = 0, row_step: int = 1) -> np.ndarray:
+    """Corresponding edge abscissae of two thresholded captures by subtraction (Fig. 24).
+
+    Parameters
+    ----------
+    mask1, mask2 : (H, W) uint8
+        Thresholded images of the first and second capture.
+    label : int
+        Object label (0 = any non-zero pixel).
+    row_step : int
+        Scan every ``row_step``-th row.
+
+    Returns
+    -------
+    (N, 3) float64
+        ``(u_first, u_second, v)`` per edge crossing (px, pixel-boundary positions).
+
+    Examples
+    --------
+    >>> a = np.zeros((4, 20), np.uint8); a[:, 8:12] = 255
+    >>> b = np.zeros((4, 20), np.uint8); b[:, 6:14] = 255
+    >>> edge_pairs(a, b)[:2].tolist()
+    [[7.5, 5.5, 0.0], [11.5, 13.5, 0.0]]
+    """
+    m1 = np.ascontiguousarray(mask1, np.uint8)
+    m2 = np.ascontiguousarray(mask2, np.uint8)
+    if m1.shape != m2.shape or m1.ndim != 2:
+        raise ValueError(f"masks must be equal (H, W) images, got {m1.shape} and {m2.shape}")
+    out = np.empty((8 * m1.shape[0], 3), np.float64)
+    n = _line_scan_edges(m1, m2, int(label), max(int(row_step), 1), out)
+    return out[:n].copy()
+
+
+def depth_from_motion(
+    u1: np.ndarray, u2: np.ndarray, baseline_m: float, width: int, min_shift_px: float = 0.5
+) -> np.ndarray:
+    """Depth at the *second* capture, ``Z - B`` with ``Z = x_p2 B / (x_p2 - x_p1)`` (Eq. 8/18), m.
+
+    Parameters
+    ----------
+    u1, u2 : (N,) float
+        Abscissa (px) of the same point in the first and second capture.
+    baseline_m : float
+        Distance driven straight toward the scene between the captures (m).
+    width : int
+        Image width (px).
+    min_shift_px : float
+        Points that moved less than this outward (px) are NaN (ill-conditioned near the centre).
+
+    Examples
+    --------
+    >>> round(float(depth_from_motion(np.array([200.0]), np.array([220.0]), 0.5, 320)[0]), 3)
+    1.012
+    """
+    x1, x2 = centred(u1, width), centred(u2, width)
+    shift = x2 - x1
+    outward = np.sign(x2) * shift
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = x2 * baseline_m / shift
+    ok = np.isfinite(z) & (outward >= min_shift_px) & (np.sign(x1) == np.sign(x2)) & (z > baseline_m)
+    return np.where(ok, z - baseline_m, np.nan)
+
+
+class Monocular(Plugin):
+    """Range from one camera and odometry, stereo from motion (Tsalatsanis 2007, Eq. 8/18, §6).
+
+    Keeps the previous capture (its region maxima or mask) with the odometry at that capture;
+    when the robot has since moved straight by ``B >= min_baseline_m`` (heading change at most
+    ``max_turn_rad``) it reports the depth at the current capture and the current capture becomes
+    the reference. A turn restarts from the current capture. Until then it reports
+    ``valid=False`` with the reason.
+    """
+
+    class Params(PluginParams):
+        method: Literal["interest_points", "subtraction"] = Field(
+            "interest_points", description="interest_points: pair Moravec region maxima; subtraction: XOR + line scan (Fig. 24)"
+        )
+        min_baseline_m: float = Field(0.1, gt=0, description="straight travel needed between two captures, m")
+        max_turn_rad: float = Field(0.02, ge=0, description="largest heading change between captures, rad (paper: none)")
+        min_shift_px: float = Field(0.5, ge=0, description="smallest outward image motion of a point, px")
+        hfov_rad: float | None = Field(None, gt=0, lt=math.pi, description="horizontal FOV, rad; None = profile (paper: 48.8 deg)")
+        width: int | None = Field(None, ge=1, description="image width, px; None = the mask's width")
+        combine: Literal["single", "edges"] = Field("single", description="combining rule (§3.8)")
+        label: int = Field(0, ge=0, le=255, description="object label; 0 = any non-zero")
+        row_step: int = Field(1, ge=1, description="subtraction: scan every n-th row")
+
+    mask = Input(Mask, sync="capture", description="thresholded image of the current capture")
+    points = Input(InterestPoints, sync="capture", required=False, description="Moravec points of the capture")
+    odom = Input(Odometry, policy="latest", description="odometry at the capture (latest)")
+    range = Output(RangeEstimate)
+
+    def setup(self) -> None:
+        p = self.params
+        self._hfov = float(camera_setting(p.hfov_rad, self.ctx.robot, "hfov_rad", self.ctx.node_id or "stereo.monocular"))
+        self._prev: dict[str, Any] | None = None
+
+    def _capture(self, mask: Mask, points: InterestPoints | None, odom: Odometry) -> dict[str, Any]:
+        cap: dict[str, Any] = {"odom": odom, "mask": mask.data}
+        if points is not None and len(points.points):
+            best = region_maxima(points.points, points.scores, mask.data, points.region, self.params.label)
+            cap["regions"] = {r: points.points[i].astype(np.float64) for r, i in enumerate(best) if i >= 0}
+        return cap
+
+    def process(self, mask: Mask, odom: Odometry, points: InterestPoints | None = None) -> dict[str, Message]:
+        if not hasattr(self, "_prev"):
+            self.setup()
+        p = self.params
+        header = Header(seq=mask.header.seq, stamp_ns=mask.header.stamp_ns, frame_id="camera")
+        cur = self._capture(mask, points, odom)
+
+        def invalid(reason: str) -> dict[str, Message]:
+            return {"range": RangeEstimate(header=header, method=f"monocular:{p.method}", valid=False, reason=reason)}
+
+        prev = self._prev
+        if prev is None:
+            self._prev = cur
+            return invalid("first capture kept; waiting for the robot to move")
+        o1 = prev["odom"]
+        dtheta = math.atan2(math.sin(odom.theta - o1.theta), math.cos(odom.theta - o1.theta))
+        if abs(dtheta) > p.max_turn_rad:
+            self._prev = cur
+            return invalid(f"robot turned {dtheta:.3f} rad between captures; restarting")
+        b = (odom.x - o1.x) * math.cos(o1.theta) + (odom.y - o1.y) * math.sin(o1.theta)
+        if b < p.min_baseline_m:
+            return invalid(f"baseline {b:.3f} m < min_baseline_m {p.min_baseline_m}")
+        self._prev = cur
+        fields = monocular_range(prev, cur, b, p, self._hfov)
+        return {"range": RangeEstimate(header=header, method=f"monocular:{p.method}", **fields)}
+
+
+def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float, p: Any, hfov_rad: float) -> dict[str, Any]:
+    """RangeEstimate fields from two captures (see :class:`Monocular`); never raises on bad data."""
+    w = int(p.width or cur["mask"].shape[1])
+    if p.method == "subtraction":
+        pairs = edge_pairs(prev["mask"], cur["mask"], p.label, p.row_step)
+        u1, u2 = pairs[:, 0], pairs[:, 1]
+    else:
+        r1, r2 = prev.get("regions", {}), cur.get("regions", {})
+        common = sorted(set(r1) & set(r2))
+        u1 = np.array([r1[r][0] for r in common], np.float64)
+        u2 = np.array([r2[r][0] for r in common], np.float64)
+    if u1.size == 0:
+        return {"valid": False, "reason": f"no corresponding points between the captures ({p.method})"}
+    z = depth_from_motion(u1, u2, baseline_m, w, p.min_shift_px)
+    ok = np.isfinite(z)
+    if not ok.any():
+        return {"valid": False, "reason": f"no valid depth among {z.size} points (too little image motion)"}
+    k = pixel_scale(hfov_rad, w)
+    y = -k * centred(u2[ok], w) * z[ok]
+    if p.method == "subtraction":
+        # many rows per edge: a median per edge side is the robust equivalent of the region rule
+        split = 0.5 * (u2[ok].min() + u2[ok].max())
+        sides = [s for s in (u2[ok] < split, u2[ok] >= split) if s.any()]
+        zs = np.array([np.median(z[ok][s]) for s in sides])
+        ys = np.array([np.median(y[s]) for s in sides])
+        us = np.array([np.median(u2[ok][s]) for s in sides])
+        ranges, lateral = combine(zs, ys, us, p.combine)
+    else:
+        ranges, lateral = combine(z[ok], y, u2[ok], p.combine)
+    return {"ranges": ranges, "lateral": lateral, "bearings": np.arctan2(lateral, ranges), "valid": True,
+            "reason": f"baseline {baseline_m:.3f} m"}

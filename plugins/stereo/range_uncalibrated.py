@@ -1,0 +1,343 @@
+"""Range from two uncalibrated cameras: parallel (Eq. 9) and toed-in (Eq. 10-12) rigs.
+
+Tsalatsanis, Valavanis, Tsourveloudis (2007), §3.8 and §4 (Eq. 7, 9-12, 15-17); spec ``atrv.md``
+§Distance. Only the image width ``W``, the horizontal field of view and the baseline ``B`` are
+known. With ``x_p = u - (W - 1) / 2`` the centred abscissa (px, right positive) and
+``k = (2 / W) tan(hfov / 2)``:
+
+- Eq. 7, lateral offset from a camera's axis: ``X = k x_p Z``.
+- Eq. 9, parallel rig (left = 1): ``Z = B / (k (x_p1 - x_p2))``.
+- Eq. 10-12, both cameras turned inward by ``alpha``, ``C = k x_p1``, ``D = k x_p2``:
+  ``Z = B [cos^2 a + (D - C) sin a cos a - C D sin^2 a] / [(C - D) cos 2a + (1 + C D) sin 2a]``
+  (the paper's Eq. 10 with numerator and denominator negated, as the spec corrects it; it is the
+  intersection of ``X / Z = tan(atan C + a)`` and ``(X - B) / Z = tan(atan D - a)``).
+
+Outputs follow REP-103 in the rig frame (origin midway between the cameras): ``ranges`` are the
+depths Z (m) along the robot's x axis, ``lateral`` the y offsets (m, left positive), ``bearings``
+``atan2(y, Z)``.
+
+Combining (§3.8): ``single`` (one obstacle) drops the smallest and the largest measurement and
+averages the rest (exactly the paper's rule for its four region pairs; 1-2 measurements are just
+averaged); ``edges`` (two obstacles, or one at an angle) gives two values, the averages of the
+measurements on the left and on the right vertical edge (split at the middle of the right-image
+u range of the points; quadrants 0/2 and 1/3 of the region method).
+
+Free space (Eq. 15-17), from the object's first / last pixel column ``u_first``, ``u_last``:
+``X_left = k u_first Z``, ``X_right = k (W - 1 - u_last) Z``. Toed-in rig: the left length from
+the right camera and the right length from the left camera (§4). Parallel rig
+(**interpretation**, the paper does not say): the left length from the left camera and the right
+length from the right camera, the camera displaced toward that side.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field
+
+from nav_core.plugin import Input, Output, Plugin, PluginParams
+from plugins.stereo.correspond import mask_bbox
+from schemas.messages import Correspondences, Header, Message, RangeEstimate, StereoMasks
+
+
+def pixel_scale(hfov_rad: float, width: int) -> float:
+    """``k = (2 / W) tan(hfov / 2)`` (rad-free, per px): Eq. 7 and 11-12's ``(2/320) tan 24.4``."""
+    return 2.0 / float(width) * math.tan(0.5 * float(hfov_rad))
+
+
+def centred(u: np.ndarray, width: int) -> np.ndarray:
+    """The paper's centred abscissa ``x_p = u - (W - 1) / 2`` (px, right positive)."""
+    return np.asarray(u, np.float64) - 0.5 * (width - 1)
+
+
+def depth_parallel(xp1: np.ndarray, xp2: np.ndarray, baseline_m: float, k: float) -> np.ndarray:
+    """Depth of a parallel rig, Eq. 9: ``Z = B / (k (x_p1 - x_p2))`` (m; NaN for disparity <= 0).
+
+    Parameters
+    ----------
+    xp1, xp2 : (N,) float
+        Centred abscissae (px) in the left (1) and right (2) image.
+    baseline_m : float
+        Distance between the optical centres B (m).
+    k : float
+        :func:`pixel_scale`.
+
+    Examples
+    --------
+    >>> float(depth_parallel(np.array([10.0]), np.array([0.0]), 0.45, pixel_scale(np.deg2rad(48.8), 320))[0])
+    15.8...
+    """
+    d = np.asarray(xp1, np.float64) - np.asarray(xp2, np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = baseline_m / (k * d)
+    return np.where(d > 0, z, np.nan)
+
+
+def depth_toed_in(xp1: np.ndarray, xp2: np.ndarray, baseline_m: float, k: float, alpha_rad: float) -> np.ndarray:
+    """Depth of a rig whose cameras are each turned inward by ``alpha``, Eq. 10-12 (m).
+
+    ``Z = B [cos^2 a + (D - C) sin a cos a - C D sin^2 a] / [(C - D) cos 2a + (1 + C D) sin 2a]``
+    with ``C = k x_p1``, ``D = k x_p2`` (spec atrv.md §Distance, the corrected sign). NaN where the
+    rays do not meet in front of the rig. Reduces to :func:`depth_parallel` at ``alpha = 0``.
+    """
+    c = k * np.asarray(xp1, np.float64)
+    d = k * np.asarray(xp2, np.float64)
+    ca, sa = math.cos(alpha_rad), math.sin(alpha_rad)
+    num = ca * ca + (d - c) * sa * ca - c * d * sa * sa
+    den = (c - d) * math.cos(2 * alpha_rad) + (1 + c * d) * math.sin(2 * alpha_rad)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = baseline_m * num / den
+    ok = (den > 0) & (num > 0) & (np.abs(np.arctan(c) + alpha_rad) < 0.5 * math.pi)
+    return np.where(ok, z, np.nan)
+
+
+def triangulate(
+    left_uv: np.ndarray,
+    right_uv: np.ndarray,
+    *,
+    rig: Literal["parallel", "toed_in"],
+    baseline_m: float,
+    hfov_rad: float,
+    width: int,
+    toe_in_rad: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Depth Z and lateral y of matched points (Eq. 7, 9, 10-12).
+
+    Parameters
+    ----------
+    left_uv, right_uv : (N, 2) float
+        Matched pixels ``(u, v)`` in the left and right image.
+    rig : ``"parallel"`` or ``"toed_in"``
+    baseline_m : float
+        Camera baseline B (m). Paper: 0.45.
+    hfov_rad : float
+        Horizontal field of view (rad). Paper: 2 x 24.4 deg.
+    width : int
+        Image width W (px). Paper: 320.
+    toe_in_rad : float
+        Inward rotation of each camera for ``toed_in`` (rad). Paper: 12 deg.
+
+    Returns
+    -------
+    z : (N,) float64
+        Depth (m) along the robot's x axis; NaN where invalid (non-positive disparity, NaN input).
+    y : (N,) float64
+        Lateral offset (m, REP-103 left positive) from the rig's midpoint:
+        ``B / 2 - Z tan(atan C + alpha)`` (Eq. 7 seen from the left camera).
+
+    Examples
+    --------
+    >>> z, y = triangulate(np.array([[169.5, 0]]), np.array([[159.5, 0]]), rig="parallel",
+    ...                    baseline_m=0.45, hfov_rad=np.deg2rad(48.8), width=320)
+    >>> round(float(z[0]), 3), round(float(y[0]), 3)
+    (15.872, -0.225)
+    """
+    lp = np.asarray(left_uv, np.float64).reshape(-1, 2)
+    rp = np.asarray(right_uv, np.float64).reshape(-1, 2)
+    k = pixel_scale(hfov_rad, width)
+    xp1, xp2 = centred(lp[:, 0], width), centred(rp[:, 0], width)
+    alpha = float(toe_in_rad) if rig == "toed_in" else 0.0
+    if rig == "parallel":
+        z = depth_parallel(xp1, xp2, baseline_m, k)
+    elif rig == "toed_in":
+        z = depth_toed_in(xp1, xp2, baseline_m, k, alpha)
+    else:
+        raise ValueError(f"rig must be 'parallel' or 'toed_in', got {rig!r}")
+    x_left = z * np.tan(np.arctan(k * xp1) + alpha)
+    return z, 0.5 * baseline_m - x_left
+
+
+def combine(
+    z: np.ndarray, y: np.ndarray, u: np.ndarray, mode: Literal["single", "edges"] = "single"
+) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's combining rule for the region measurements (§3.8).
+
+    Parameters
+    ----------
+    z, y : (N,) float
+        Valid depths (m) and lateral offsets (m).
+    u : (N,) float
+        Image abscissa (px) of each measurement, to tell the left vertical edge from the right.
+    mode : ``"single"`` or ``"edges"``
+
+    Returns
+    -------
+    ranges, lateral : (M,) float64
+        ``single``: M = 1, the mean of all but the smallest and the largest Z (the mean of all
+        when N <= 2); its lateral the mean of the same measurements'. ``edges``: M = 2 (left
+        edge, right edge; 1 if all points share one side), each the mean of that edge's values.
+
+    Examples
+    --------
+    >>> combine(np.array([1.0, 2.0, 2.2, 9.0]), np.zeros(4), np.arange(4.0))[0].tolist()
+    [2.1]
+    """
+    z = np.asarray(z, np.float64)
+    y = np.asarray(y, np.float64)
+    u = np.asarray(u, np.float64)
+    if z.size == 0:
+        return np.zeros(0), np.zeros(0)
+    if mode == "single":
+        if z.size <= 2:
+            return np.array([z.mean()]), np.array([y.mean()])
+        order = np.argsort(z, kind="stable")
+        mid = order[1:-1]
+        return np.array([z[mid].mean()]), np.array([y[mid].mean()])
+    if mode != "edges":
+        raise ValueError(f"combine must be 'single' or 'edges', got {mode!r}")
+    split = 0.5 * (u.min() + u.max())
+    left = u < split
+    groups = [g for g in (left, ~left) if g.any()]
+    return np.array([z[g].mean() for g in groups]), np.array([y[g].mean() for g in groups])
+
+
+def free_space(
+    left_mask: np.ndarray,
+    right_mask: np.ndarray,
+    z_left: float,
+    z_right: float,
+    *,
+    rig: Literal["parallel", "toed_in"],
+    hfov_rad: float,
+    label: int = 0,
+) -> tuple[float, float]:
+    """Free lateral space left and right of the obstacle, Eq. 15-17 (m; NaN without an object).
+
+    ``X_left = k (u_first - 0) Z_left`` and ``X_right = k (W - 1 - u_last) Z_right`` with the
+    object's first / last pixel column; toed-in rig: left from the right camera's mask, right from
+    the left camera's (§4); parallel: left from the left mask, right from the right mask
+    (interpretation, see the module docstring).
+    """
+    src_left, src_right = (right_mask, left_mask) if rig == "toed_in" else (left_mask, right_mask)
+    out = []
+    for mask, z, side in ((src_left, z_left, "left"), (src_right, z_right, "right")):
+        w = mask.shape[1]
+        bbox = mask_bbox(mask, label)
+        if bbox is None or not math.isfinite(z):
+            out.append(float("nan"))
+            continue
+        k = pixel_scale(hfov_rad, w)
+        px = bbox[0] if side == "left" else (w - 1 - bbox[2])
+        out.append(k * px * z)
+    return out[0], out[1]
+
+
+def estimate_range(
+    left_uv: np.ndarray,
+    right_uv: np.ndarray,
+    *,
+    rig: Literal["parallel", "toed_in"],
+    baseline_m: float,
+    hfov_rad: float,
+    width: int,
+    toe_in_rad: float = 0.0,
+    mode: Literal["single", "edges"] = "single",
+    left_mask: np.ndarray | None = None,
+    right_mask: np.ndarray | None = None,
+    label: int = 0,
+) -> dict[str, Any]:
+    """The whole range stage as a pure function: the fields of a :class:`RangeEstimate`.
+
+    Invalid input (no pairs, NaN, non-positive disparity, rays not meeting) never raises: it gives
+    ``valid=False`` with a ``reason``. See :func:`triangulate`, :func:`combine`, :func:`free_space`.
+
+    References
+    ----------
+    Tsalatsanis 2007, Eq. 7, 9-12, 15-17 and §3.8's combining rule; spec atrv.md §Distance.
+    """
+    lp = np.asarray(left_uv, np.float64).reshape(-1, 2)
+    rp = np.asarray(right_uv, np.float64).reshape(-1, 2)
+    if lp.shape[0] == 0 or lp.shape[0] != rp.shape[0]:
+        return {"valid": False, "reason": f"no correspondences ({lp.shape[0]} left, {rp.shape[0]} right points)"}
+    z, y = triangulate(lp, rp, rig=rig, baseline_m=baseline_m, hfov_rad=hfov_rad, width=width, toe_in_rad=toe_in_rad)
+    ok = np.isfinite(z) & np.isfinite(y) & (z > 0)
+    if not ok.any():
+        return {"valid": False, "reason": f"no valid depth among {z.size} pairs (NaN or non-positive disparity)"}
+    ranges, lateral = combine(z[ok], y[ok], rp[ok, 0], mode)
+    out: dict[str, Any] = {
+        "ranges": ranges,
+        "lateral": lateral,
+        "bearings": np.arctan2(lateral, ranges),
+        "valid": True,
+        "reason": "" if ok.all() else f"{int((~ok).sum())} of {z.size} pairs dropped (invalid depth)",
+    }
+    if left_mask is not None and right_mask is not None:
+        zl, zr = float(ranges[0]), float(ranges[-1])
+        out["free_left_m"], out["free_right_m"] = free_space(
+            left_mask, right_mask, zl, zr, rig=rig, hfov_rad=hfov_rad, label=label)
+    return out
+
+
+def camera_setting(value: Any, robot: dict, key: str, node: str) -> Any:
+    """A param if set, else ``robot["camera"][key]``; a ValueError naming both if neither is."""
+    if value is not None:
+        return value
+    cam = (robot or {}).get("camera") or {}
+    if cam.get(key) is None:
+        raise ValueError(
+            f"{node}: parameter {key!r} is not set and the robot profile has no camera.{key}; "
+            f"set it in the node's params or in the robot profile"
+        )
+    return cam[key]
+
+
+class Range(Plugin):
+    """Range, bearing and free space from correspondences of uncalibrated cameras (Eq. 7-12, 15-17).
+
+    Camera parameters left at ``None`` come from the robot profile (``self.ctx.robot["camera"]``);
+    the image width comes from the param, else from the correspondences' ``image_width``, else
+    from the profile.
+    """
+
+    class Params(PluginParams):
+        rig: Literal["parallel", "toed_in"] | None = Field(
+            None, description="stereo rig; None = robot profile camera.rig (paper: toed_in, the 'rotated' rig)"
+        )
+        baseline_m: float | None = Field(None, gt=0, description="camera baseline B, m; None = profile (paper: 0.45)")
+        toe_in_rad: float | None = Field(
+            None, ge=0, lt=0.5 * math.pi, description="inward rotation of each camera, rad; None = profile (paper: 12 deg)"
+        )
+        hfov_rad: float | None = Field(
+            None, gt=0, lt=math.pi, description="horizontal field of view, rad; None = profile (paper: 48.8 deg)"
+        )
+        width: int | None = Field(None, ge=1, description="image width W, px; None = correspondences, else profile (paper: 320)")
+        combine: Literal["single", "edges"] = Field(
+            "single", description="single: drop min and max, average the rest; edges: one value per vertical edge (§3.8)"
+        )
+        label: int = Field(0, ge=0, le=255, description="object label in the masks for free space; 0 = any non-zero")
+
+    correspondences = Input(Correspondences, sync="pair", description="matched left/right pixels")
+    masks = Input(StereoMasks, sync="pair", required=False, description="thresholded images, for free space (Eq. 15-17)")
+    range = Output(RangeEstimate)
+
+    def setup(self) -> None:
+        p, robot, node = self.params, self.ctx.robot, self.ctx.node_id or "stereo.range"
+        self._rig = camera_setting(p.rig, robot, "rig", node)
+        if self._rig not in ("parallel", "toed_in"):
+            raise ValueError(f"{node}: camera rig {self._rig!r} has no stereo range; expected parallel or toed_in "
+                             f"(use stereo.monocular for a single camera)")
+        self._baseline = float(camera_setting(p.baseline_m, robot, "baseline_m", node))
+        self._alpha = float(camera_setting(p.toe_in_rad, robot, "toe_in_rad", node)) if self._rig == "toed_in" else 0.0
+        self._hfov = float(camera_setting(p.hfov_rad, robot, "hfov_rad", node))
+        cam = (robot or {}).get("camera") or {}
+        self._width = p.width if p.width is not None else cam.get("width")
+
+    def process(self, correspondences: Correspondences, masks: StereoMasks | None = None) -> dict[str, Message]:
+        if not hasattr(self, "_rig"):
+            self.setup()
+        c = correspondences
+        width = self.params.width or c.image_width or self._width
+        header = Header(seq=c.header.seq, stamp_ns=c.header.stamp_ns, frame_id="stereo_rig")
+        method = f"{self._rig}:{c.method}"
+        if not width:
+            return {"range": RangeEstimate(header=header, method=method, valid=False,
+                                           reason="image width unknown (param, correspondences and profile)")}
+        fields = estimate_range(
+            c.left, c.right, rig=self._rig, baseline_m=self._baseline, hfov_rad=self._hfov, width=int(width),
+            toe_in_rad=self._alpha, mode=self.params.combine,
+            left_mask=None if masks is None else masks.left.data,
+            right_mask=None if masks is None else masks.right.data, label=self.params.label,
+        )
+        return {"range": RangeEstimate(header=header, method=method, **fields)}
