@@ -269,6 +269,7 @@ def _mamdani_eval(x, in_params, in_var, in_lo, in_hi, ante, cons, out_grid, out_
     n_out = cons.shape[1]
     mu = np.empty(n_in_terms)
     act = np.empty(out_mf.shape[0])
+    active = np.empty(out_mf.shape[0], np.int32)
     for s in range(n_s):
         for t in range(n_in_terms):
             j = in_var[t]
@@ -288,15 +289,19 @@ def _mamdani_eval(x, in_params, in_var, in_lo, in_hi, ante, cons, out_grid, out_
                 if u >= 0 and w > act[u]:
                     act[u] = w
         for k in range(n_out):
-            t0 = out_start[k]
-            t1 = out_start[k + 1]
+            n_act = 0
+            for u in range(out_start[k], out_start[k + 1]):
+                if act[u] > 0.0:
+                    active[n_act] = u
+                    n_act += 1
             area = 0.0
             moment = 0.0
             y_prev = 0.0
             x_prev = 0.0
             for g in range(out_n[k]):
                 y = 0.0
-                for u in range(t0, t1):
+                for i in range(n_act):
+                    u = active[i]
                     m = out_mf[u, g]
                     if act[u] < m:
                         m = act[u]

@@ -269,3 +269,32 @@ def test_fuzzy_goal_plugin_reaches_goal_in_closed_loop():
         pose = pose + DT * np.array([v * math.cos(pose[2]), v * math.sin(pose[2]), w])
     assert out["state"].goal_reached and out["cmd_vel"].v == 0.0
     assert math.hypot(pose[0] + 2.0, pose[1] - 3.0) <= 0.15
+
+
+def test_goal_controller_yaml_is_swappable(tmp_path):
+    import yaml
+
+    from plugins.navigation.goal_controller import DEFAULT_RULES, GoalController
+
+    table = yaml.safe_load(DEFAULT_RULES.read_text())
+    for r in table["rules"]:  # a timid table: never faster than "slow"
+        if r["then"]["v"] in ("mid", "fast"):
+            r["then"]["v"] = "slow"
+    (tmp_path / "timid.yaml").write_text(yaml.safe_dump(table))
+    odom = Odometry(x=0.0, y=0.0, theta=0.0)
+    g = Goal(x=4.0, y=0.0)
+    default = FuzzyGoal({}, Context(robot=ROBOT))
+    timid = FuzzyGoal({"goal_controller": "timid.yaml"}, Context(robot=ROBOT, base_dir=tmp_path))
+    default.setup()
+    timid.setup()
+    assert default.process(odom=odom, goal=g)["cmd_vel"].v == pytest.approx(0.9 * 0.6, abs=1e-3)
+    assert timid.process(odom=odom, goal=g)["cmd_vel"].v == pytest.approx(0.3 * 0.6, abs=1e-3)
+    motion = AtrvMotion({"goal_controller": str(tmp_path / "timid.yaml"), "stop_when_blind": False}, Context(robot=ROBOT))
+    motion.setup()
+    assert motion.process(odom=odom, goal=g)["cmd_vel"].v == pytest.approx(0.3 * 0.6, abs=1e-3)
+    table["outputs"]["speed"] = table["outputs"].pop("v")
+    for r in table["rules"]:
+        r["then"]["speed"] = r["then"].pop("v")
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump(table))
+    with pytest.raises(ValueError, match="outputs"):
+        GoalController.load(tmp_path / "bad.yaml")
