@@ -1,0 +1,122 @@
+"""``source.image_folder``: images (or left/right pairs) from files matched by glob patterns.
+
+Files are read in sorted order with ``cv2.imread`` (BGR). A sidecar YAML of camera parameters
+(``K``, ``dist``, ``width``, ``height``, any extra keys such as ``baseline_m``) may be given; its
+size is checked against the images. Stamps are ``index / rate_hz`` in ns (deterministic).
+"""
+
+from __future__ import annotations
+
+import glob
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import Field
+
+from nav_core.plugin import EndOfStream, Output, Plugin, PluginParams
+from schemas.messages import Header, Image, StereoPair
+
+
+def read_image(path: str | Path, grayscale: bool = False) -> np.ndarray:
+    """Read one image file as (H, W, 3) uint8 BGR, or (H, W) with ``grayscale``.
+
+    Raises ``FileNotFoundError`` / ``ValueError`` naming the file when it is missing or cannot be
+    decoded.
+    """
+    import cv2
+
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"image file not found: {p}")
+    img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE if grayscale else cv2.IMREAD_COLOR)
+    if img is None:
+        raise ValueError(f"cannot decode image file {p} (corrupt or not an image)")
+    return img
+
+
+def list_images(pattern: str, base: Path) -> list[Path]:
+    """Sorted files matching ``pattern`` (relative patterns are taken from ``base``)."""
+    pat = pattern if Path(pattern).is_absolute() else str(base / pattern)
+    return [Path(p) for p in sorted(glob.glob(pat))]
+
+
+def load_camera_sidecar(path: str | Path) -> dict[str, Any]:
+    """Camera parameters from a YAML sidecar: ``K`` (3x3), ``dist`` (k1 k2 p1 p2 [k3]), ``width``,
+    ``height`` and any extra keys; errors name the file and the key."""
+    import yaml
+
+    p = Path(path)
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except OSError as e:
+        raise FileNotFoundError(f"camera sidecar {p}: {e.strerror}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"camera sidecar {p}: expected a mapping, got {type(data).__name__}")
+    out = dict(data)
+    if "K" in data:
+        K = np.asarray(data["K"], float)
+        if K.shape != (3, 3):
+            raise ValueError(f"camera sidecar {p}: K must be 3x3, got shape {K.shape}")
+        out["K"] = K
+    if "dist" in data:
+        out["dist"] = np.asarray(data["dist"], float).ravel()
+    return out
+
+
+class ImageFolder(Plugin):
+    """Images or stereo pairs from files; loops or ends with EndOfStream."""
+
+    source = True
+
+    class Params(PluginParams):
+        pattern: str = Field(description="glob of the images (the left images for pairs), relative to the pipeline")
+        right_pattern: str | None = Field(None, description="glob of the right images; set for stereo pairs")
+        camera: str | None = Field(None, description="sidecar YAML of camera parameters")
+        loop: bool = Field(False, description="start again after the last file instead of ending")
+        rate_hz: float = Field(10.0, gt=0, description="frame rate for stamps and the real-time executor")
+        grayscale: bool = Field(False, description="read as mono8")
+
+    image = Output(Image, description="the image (left image of a pair)")
+    stereo = Output(StereoPair, description="left/right pair when right_pattern is set")
+
+    def setup(self) -> None:
+        p = self.params
+        self.left = list_images(p.pattern, self.ctx.base_dir)
+        if not self.left:
+            raise FileNotFoundError(f"source.image_folder: no file matches {p.pattern!r} (in {self.ctx.base_dir})")
+        self.right = list_images(p.right_pattern, self.ctx.base_dir) if p.right_pattern else []
+        if p.right_pattern and len(self.right) != len(self.left):
+            raise ValueError(f"source.image_folder: {len(self.left)} left files ({p.pattern!r}) but "
+                             f"{len(self.right)} right files ({p.right_pattern!r})")
+        self.camera = load_camera_sidecar(self.ctx.resolve(p.camera)) if p.camera else {}
+        self.index = 0
+        self.seq = 0
+
+    def _check_size(self, img: np.ndarray, path: Path) -> None:
+        w, h = self.camera.get("width"), self.camera.get("height")
+        if w is not None and h is not None and (img.shape[1], img.shape[0]) != (int(w), int(h)):
+            raise ValueError(f"{path}: image is {img.shape[1]}x{img.shape[0]} but the camera sidecar "
+                             f"{self.params.camera} says {w}x{h}")
+
+    def process(self) -> dict:
+        p = self.params
+        if self.index >= len(self.left):
+            if not p.loop:
+                raise EndOfStream(f"{len(self.left)} images from {p.pattern!r}")
+            self.index = 0
+        i = self.index
+        self.index += 1
+        stamp = int(round(self.seq * 1e9 / p.rate_hz))
+        left = read_image(self.left[i], p.grayscale)
+        self._check_size(left, self.left[i])
+        li = Image(header=Header(seq=self.seq, stamp_ns=stamp, frame_id="left"), data=left)
+        out: dict[str, Any] = {"image": li}
+        if self.right:
+            right = read_image(self.right[i], p.grayscale)
+            self._check_size(right, self.right[i])
+            out["stereo"] = StereoPair(header=Header(seq=self.seq, stamp_ns=stamp, frame_id="stereo"), left=li,
+                                       right=Image(header=Header(seq=self.seq, stamp_ns=stamp, frame_id="right"),
+                                                   data=right))
+        self.seq += 1
+        return out

@@ -1,0 +1,69 @@
+"""``source.video``: frames of a video file through ``cv2.VideoCapture``.
+
+Stamps are ``frame_index / fps`` in ns (the file's fps unless ``rate_hz`` is set), so a replay is
+deterministic.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field
+
+from nav_core.plugin import EndOfStream, Output, Plugin, PluginParams
+from schemas.messages import Header, Image
+
+
+class VideoSource(Plugin):
+    """Frames of a video file; loops or ends with EndOfStream."""
+
+    source = True
+
+    class Params(PluginParams):
+        path: str = Field(description="video file, relative to the pipeline")
+        loop: bool = Field(False, description="rewind at the end instead of ending")
+        rate_hz: float | None = Field(None, gt=0, description="frame rate (None: the file's fps)")
+        grayscale: bool = Field(False, description="emit mono8")
+
+    image = Output(Image, description="the frame, BGR (or mono8)")
+
+    def setup(self) -> None:
+        import cv2
+
+        path = Path(self.ctx.resolve(self.params.path))
+        if not path.is_file():
+            raise FileNotFoundError(f"source.video: video file not found: {path}")
+        self.cap = cv2.VideoCapture(str(path))
+        if not self.cap.isOpened():
+            raise ValueError(f"source.video: cannot open {path} (unsupported codec or corrupt file)")
+        fps = self.cap.get(cv2.CAP_PROP_FPS)
+        self.fps = self.params.rate_hz or (fps if fps and fps > 0 else 25.0)
+        self.path = path
+        self.seq = 0
+
+    def rate_hz(self) -> float:
+        return float(self.fps)
+
+    def process(self) -> dict:
+        import cv2
+
+        ok, frame = self.cap.read()
+        if not ok:
+            if not self.params.loop or self.seq == 0:
+                raise EndOfStream(f"{self.seq} frames from {self.path}")
+            self.cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
+            ok, frame = self.cap.read()
+            if not ok:
+                raise ValueError(f"source.video: cannot rewind {self.path}")
+        if self.params.grayscale:
+            frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        msg = Image(header=Header(seq=self.seq, stamp_ns=int(round(self.seq * 1e9 / self.fps)), frame_id="camera"),
+                    data=frame)
+        self.seq += 1
+        return {"image": msg}
+
+    def teardown(self) -> None:
+        cap = getattr(self, "cap", None)
+        if cap is not None:
+            cap.release()
+            self.cap = None
