@@ -8,7 +8,8 @@ key                                 value
 ``mode``                            ``"peer"`` (unless the user's file sets a mode)
 ``listen/endpoints``                the host's ``listen`` list from the pipeline's ``hosts:`` map
 ``connect/endpoints``               the host's ``connect`` list
-``scouting/multicast/enabled``      ``false`` unless the user's file enables it
+``scouting/multicast/enabled``      ``false`` unless the host sets ``multicast_scouting: true``
+                                    or the user's file enables it
 ==================================  ==========================================================
 
 ``transport/unicast/lowlatency`` is never set: with it zenoh 1.10 silently drops payloads of
@@ -389,6 +390,14 @@ def _endpoints(entry: Mapping[str, Any], key: str, host: str) -> list[str]:
     return list(eps)
 
 
+def host_entry(entry: Any) -> Mapping[str, Any]:
+    """A ``hosts:`` entry as a plain mapping (accepts a ``schemas.pipeline.HostSpec`` or a dict)."""
+    if entry is None:
+        return {}
+    dump = getattr(entry, "model_dump", None)
+    return dump() if callable(dump) else entry
+
+
 def navflow_settings(
     hosts: Mapping[str, Mapping[str, Any]] | None, host: str | None, user: Mapping[str, Any] | None = None
 ) -> dict[str, Any]:
@@ -396,24 +405,29 @@ def navflow_settings(
 
     Parameters
     ----------
-    hosts : the pipeline's ``hosts:`` map, ``{name: {listen: [...], connect: [...], ...}}``
-        (other keys of an entry belong to the runtime and are ignored here). ``None`` or empty:
-        a single-host run with no listen/connect endpoints set.
+    hosts : the pipeline's ``hosts:`` map, ``{name: {listen: [...], connect: [...],
+        multicast_scouting: bool, ...}}`` (dicts or ``HostSpec`` models; other keys belong to the
+        runtime and are ignored here). ``None`` or empty: a single-host run with no listen/connect
+        endpoints set.
     host : the name of this process's host in ``hosts``.
     user : the user's (checked) zenoh config, whose ``mode`` and multicast scouting win.
     """
     user = user or {}
     out: dict[str, Any] = {}
-    if "mode" not in user:
-        out["mode"] = "peer"
-    if "enabled" not in user.get("scouting", {}).get("multicast", {}):
-        out["scouting/multicast/enabled"] = False
+    entry: Mapping[str, Any] = {}
     if hosts:
         if host not in hosts:
             raise ZenohConfigError(f"host {host!r} is not in the pipeline's hosts: map (known: {', '.join(sorted(hosts))})")
-        entry = hosts[host] or {}
+        entry = host_entry(hosts[host])
         if not isinstance(entry, Mapping):
             raise ZenohConfigError(f"hosts.{host}: expected a mapping with listen/connect lists, got {entry!r}")
+    if "mode" not in user:
+        out["mode"] = "peer"
+    if entry.get("multicast_scouting"):
+        out["scouting/multicast/enabled"] = True
+    elif "enabled" not in user.get("scouting", {}).get("multicast", {}):
+        out["scouting/multicast/enabled"] = False
+    if hosts:
         listen = _endpoints(entry, "listen", host)
         connect = _endpoints(entry, "connect", host)
         if listen or "listen" not in user:

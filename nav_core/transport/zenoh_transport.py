@@ -107,6 +107,20 @@ class ZenohTransport:
         self.deliver_errors = 0
         self.callback_errors: list[str] = []
 
+    @classmethod
+    def for_host(
+        cls, hosts: Mapping[str, Any], host: str, base_dir: str | Path | None = None, **kw: Any
+    ) -> "ZenohTransport":
+        """The transport of ``host``, with that host's ``zenoh_config`` file (relative to ``base_dir``)."""
+        from nav_core.transport.zenoh_config import ZenohConfigError, host_entry
+
+        if host not in hosts:
+            raise ZenohConfigError(f"host {host!r} is not in the pipeline's hosts: map (known: {', '.join(sorted(hosts))})")
+        cfg = host_entry(hosts[host]).get("zenoh_config")
+        if cfg is not None and base_dir is not None and not Path(cfg).expanduser().is_absolute():
+            cfg = Path(base_dir) / cfg
+        return cls(hosts, cfg, **kw)
+
     # lifecycle ---------------------------------------------------------------------------------
     def open(self, pipeline: str, host: str | None = None) -> "ZenohTransport":
         """Open the zenoh session of ``host`` for ``pipeline`` (returns self)."""

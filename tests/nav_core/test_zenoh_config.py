@@ -201,3 +201,19 @@ def test_close_is_idempotent_and_requires_open():
     t.close()
     with pytest.raises(RuntimeError, match="open"):
         t.publisher("a", "b")
+
+
+def test_for_host_accepts_hostspec_and_relative_config(tmp_path):
+    from schemas.pipeline import HostSpec
+
+    (tmp_path / "z.json5").write_text("{ transport: { link: { tx: { lease: 2000 } } } }")
+    hosts = {
+        "robot": HostSpec(listen=["tcp/127.0.0.1:7450"], zenoh_config="z.json5"),
+        "base": HostSpec(connect=["tcp/127.0.0.1:7450"], multicast_scouting=True),
+    }
+    t = ZenohTransport.for_host(hosts, "robot", base_dir=tmp_path)
+    assert t.config_file == tmp_path / "z.json5"
+    assert navflow_settings(hosts, "base")["scouting/multicast/enabled"] is True
+    assert navflow_settings(hosts, "robot")["listen/endpoints"] == ["tcp/127.0.0.1:7450"]
+    with pytest.raises(ZenohConfigError, match="'moon'"):
+        ZenohTransport.for_host(hosts, "moon")
