@@ -119,6 +119,7 @@ def _ycrcb_hist(bgr, planes, hist, want_cr, want_cb):
     """BGR -> Y, Cr, Cb planes (OpenCV 14-bit fixed point) and Cr/Cb histograms, one pass."""
     h, w = bgr.shape[0], bgr.shape[1]
     flat = bgr.reshape(h, w * 3)  # flat rows: strided 2-D indexing does not vectorise here (2x slower)
+    sub = np.zeros((2, 4, 256), np.int32)
     for i in range(h):
         src = flat[i]
         py = planes[0, i]
@@ -135,13 +136,29 @@ def _ycrcb_hist(bgr, planes, hist, want_cr, want_cb):
             pr[j] = np.uint8(min(max(cr, np.int32(0)), np.int32(255)))
             pb[j] = np.uint8(min(max(cb, np.int32(0)), np.int32(255)))
         if want_cr:
-            hr = hist[1]
-            for j in range(w):
-                hr[pr[j]] += 1
+            _hist_row(pr, sub[0])
         if want_cb:
-            hb = hist[2]
-            for j in range(w):
-                hb[pb[j]] += 1
+            _hist_row(pb, sub[1])
+    for k in range(256):
+        hist[1, k] += sub[0, 0, k] + sub[0, 1, k] + sub[0, 2, k] + sub[0, 3, k]
+        hist[2, k] += sub[1, 0, k] + sub[1, 1, k] + sub[1, 2, k] + sub[1, 3, k]
+
+
+@njit(cache=True)
+def _hist_row(row, sub):
+    """Add one uint8 row to four interleaved sub-histograms ``sub (4, 256)`` (breaks the
+    store-to-load chain of repeated bins, ~2x on images with large flat regions)."""
+    w = row.shape[0]
+    j = 0
+    while j + 4 <= w:
+        sub[0, row[j]] += 1
+        sub[1, row[j + 1]] += 1
+        sub[2, row[j + 2]] += 1
+        sub[3, row[j + 3]] += 1
+        j += 4
+    while j < w:
+        sub[0, row[j]] += 1
+        j += 1
 
 
 @njit(cache=True)
@@ -271,8 +288,10 @@ def _ycbcr_rules(hist: np.ndarray, p: ThresholdParams) -> list[tuple[str, int, i
     tol, band = p.tolerance, p.neutral_band
     rules = []
     want = set(p.colours)
-    cr_peaks = histogram_peaks(hist[_CR], p.h, p.peak_radius)
-    cb_peaks = histogram_peaks(hist[_CB], p.h, p.peak_radius)
+    empty = np.zeros(0, np.int64)
+    need_peaks = bool(want & {"red", "blue"})  # Eq. 1 alone (yellow, green) needs no peak search
+    cr_peaks = histogram_peaks(hist[_CR], p.h, p.peak_radius) if need_peaks else empty
+    cb_peaks = histogram_peaks(hist[_CB], p.h, p.peak_radius) if "blue" in want else empty
     if "red" in want and cr_peaks.size:
         t1 = float(cr_peaks[-1])
         if band is None or t1 > 128 + band:
