@@ -1,0 +1,143 @@
+"""stereo.correspond against OpenCV matchTemplate (Eq. 6 == TM_CCORR_NORMED) and closed-form masks."""
+
+import cv2
+import numpy as np
+import pytest
+
+from nav_core.plugin import check_plugin_class
+from plugins.stereo.correspond import (
+    Correspond, correlation_map, correspond_regions, mask_bbox, match_points, region_maxima,
+)
+from schemas.messages import InterestPoints, Mask, StereoInterestPoints, StereoMasks
+
+
+def _rect(h, w, u0, v0, u1, v1, value=255):
+    m = np.zeros((h, w), np.uint8)
+    m[v0 : v1 + 1, u0 : u1 + 1] = value
+    return m
+
+
+@pytest.mark.parametrize("shape,t", [((240, 320), 9), ((37, 51), 9), ((30, 40), 5), ((25, 25), 3)])
+def test_correlation_map_equals_opencv(shape, t):
+    rng = np.random.default_rng(shape[0] + t)
+    img = rng.integers(0, 256, shape, dtype=np.uint8)
+    templ = img[7 : 7 + t, 9 : 9 + t].copy()
+    ref = cv2.matchTemplate(img, templ, cv2.TM_CCORR_NORMED)
+    np.testing.assert_allclose(correlation_map(img, templ), ref, atol=2e-6)
+
+
+def test_correlation_map_on_masks_and_degenerate():
+    m = _rect(60, 80, 20, 15, 50, 40)
+    templ = m[11:20, 16:25].copy()  # the object's top-left corner
+    ref = cv2.matchTemplate(m, templ, cv2.TM_CCORR_NORMED)
+    np.testing.assert_allclose(correlation_map(m, templ), ref, atol=2e-6)
+    zero = np.zeros((20, 20), np.uint8)
+    assert np.all(correlation_map(zero, templ) == 0)  # zero norm -> 0, as OpenCV
+    np.testing.assert_allclose(cv2.matchTemplate(zero, templ, cv2.TM_CCORR_NORMED), 0)
+
+
+def _reference_match(left, right, pts, dmin, dmax, dyr, half=4):
+    out = []
+    h, w = left.shape
+    for u, v in np.rint(pts).astype(int):
+        dlo, dhi = max(dmin, half - u), min(dmax, w - 1 - half - u)
+        ylo, yhi = max(-dyr, half - v), min(dyr, h - 1 - half - v)
+        win = left[v + ylo - half : v + yhi + half + 1, u + dlo - half : u + dhi + half + 1]
+        res = cv2.matchTemplate(win, right[v - half : v + half + 1, u - half : u + half + 1], cv2.TM_CCORR_NORMED)
+        _, best, _, (bx, by) = cv2.minMaxLoc(res)
+        out.append((u + dlo + bx, v + ylo + by, best))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("dyr", [0, 2])
+def test_match_points_equals_one_matchtemplate_per_point(dyr):
+    rng = np.random.default_rng(3)
+    left = cv2.GaussianBlur(rng.integers(0, 256, (120, 160), dtype=np.uint8), (3, 3), 0)
+    right = np.roll(np.roll(left, -6, axis=1), 1, axis=0)  # u_left = u_right + 6, v_left = v_right - 1
+    pts = np.stack([rng.uniform(10, 150, 25), rng.uniform(10, 110, 25)], 1)
+    uv, score = match_points(left, right, pts, min_disparity=-20, max_disparity=20, dy_range=dyr)
+    ref = _reference_match(left, right, pts, -20, 20, dyr)
+    np.testing.assert_array_equal(uv, ref[:, :2])
+    np.testing.assert_allclose(score, ref[:, 2], atol=2e-6)
+    if dyr:
+        ipts = np.rint(pts)
+        np.testing.assert_array_equal(uv, ipts + [6, -1])
+
+
+def test_match_points_subpixel_improves_fractional_shift():
+    h, w, shift = 60, 200, 4.3
+    u = np.arange(w, dtype=np.float64)
+    v = np.arange(h, dtype=np.float64)[:, None]
+
+    def scene(x):
+        return (120 + 60 * np.sin(x / 5.0) + 40 * np.cos(x / 3.1 + v / 7.0)).clip(0, 255).astype(np.uint8)
+
+    left, right = scene(u - shift), scene(u)  # a feature at u in right is at u + shift in left
+    pts = np.array([[60.0, 30.0], [100.0, 20.0], [140.0, 40.0]])
+    uv0, _ = match_points(left, right, pts, min_disparity=0, max_disparity=10, dy_range=0)
+    uv1, _ = match_points(left, right, pts, min_disparity=0, max_disparity=10, dy_range=0, subpixel=True)
+    err0 = np.abs(uv0[:, 0] - pts[:, 0] - shift)
+    err1 = np.abs(uv1[:, 0] - pts[:, 0] - shift)
+    assert np.all(err1 < err0) and np.all(err1 < 0.2)
+
+
+def test_match_points_border_nan_and_empty():
+    img = np.full((30, 30), 100, np.uint8)
+    uv, s = match_points(img, img, np.array([[2.0, 15.0], [15.0, 15.0], [np.nan, 3.0]]))
+    assert np.isnan(s[0]) and np.isnan(s[2]) and s[1] == pytest.approx(1.0)
+    uv, s = match_points(img, np.zeros_like(img), np.array([[15.0, 15.0]]))  # all-zero template
+    assert np.isnan(s[0])
+    uv, s = match_points(img, img, np.zeros((0, 2)))
+    assert uv.shape == (0, 2) and s.shape == (0,)
+
+
+def test_bbox_and_quadrant_maxima():
+    m = _rect(40, 60, 10, 5, 29, 24, 100)
+    assert mask_bbox(m) == (10, 5, 29, 24) and mask_bbox(m, 100) == (10, 5, 29, 24)
+    assert mask_bbox(m, 200) is None and mask_bbox(np.zeros((4, 4), np.uint8)) is None
+    one = np.zeros((5, 5), np.uint8)
+    one[2, 3] = 1
+    assert mask_bbox(one) == (3, 2, 3, 2)
+    corners = np.array([[10, 5], [29, 5], [10, 24], [29, 24]], np.float32)
+    extra = np.array([[12, 7], [27, 22], [50, 30]], np.float32)  # weaker points and one outside the bbox
+    pts = np.vstack([extra, corners])
+    scores = np.array([1, 1, 99, 10, 11, 12, 13], np.float32)
+    best = region_maxima(pts, scores, m)
+    np.testing.assert_array_equal(best, [3, 4, 5, 6])
+    best = region_maxima(pts, scores, m, region=np.array([0, 3, -1, 1, 1, 2, 2], np.int32))
+    np.testing.assert_array_equal(best, [0, 4, 6, 1])
+
+
+def _stereo_messages(shift=12):
+    lm = _rect(60, 100, 30 + shift, 10, 60 + shift, 40)
+    rm = _rect(60, 100, 30, 10, 60, 40)
+
+    def corners(u0, u1):
+        return np.array([[u0, 10], [u1, 10], [u0, 40], [u1, 40]], np.float32)
+
+    lp = InterestPoints(points=corners(30 + shift, 60 + shift), scores=np.full(4, 5, np.float32),
+                        region=np.arange(4, dtype=np.int32))
+    rp = InterestPoints(points=corners(30, 60), scores=np.full(4, 5, np.float32), region=np.arange(4, dtype=np.int32))
+    return StereoInterestPoints(left=lp, right=rp), StereoMasks(left=Mask(data=lm), right=Mask(data=rm))
+
+
+def test_regions_pairing():
+    pts, masks = _stereo_messages()
+    lp, rp, score, region = correspond_regions(
+        pts.left.points, pts.left.scores, pts.right.points, pts.right.scores, masks.left.data, masks.right.data)
+    np.testing.assert_array_equal(lp - rp, np.tile([12, 0], (4, 1)))
+    np.testing.assert_array_equal(region, [0, 1, 2, 3])
+    empty = correspond_regions(pts.left.points, pts.left.scores, np.zeros((0, 2)), np.zeros(0),
+                               masks.left.data, np.zeros_like(masks.right.data))
+    assert empty[0].shape == (0, 2)
+
+
+@pytest.mark.parametrize("method", ["regions", "correlation"])
+def test_plugin(method):
+    assert check_plugin_class(Correspond) == []
+    pts, masks = _stereo_messages()
+    node = Correspond({"method": method, "min_disparity": 0, "max_disparity": 30})
+    c = node.process(points=pts, masks=masks)["correspondences"]
+    assert c.image_width == 100 and c.image_height == 60 and len(c.left) == 4
+    np.testing.assert_allclose(c.left - c.right, np.tile([12, 0], (4, 1)))
+    assert np.all(c.score > 0)
