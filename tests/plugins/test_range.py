@@ -1,0 +1,131 @@
+"""stereo.range against the ray intersection (re-derived here) and ideal pinhole projections."""
+
+import math
+
+import numpy as np
+import pytest
+
+from nav_core.plugin import Context, check_plugin_class
+from plugins.stereo.range_uncalibrated import (
+    Range, combine, depth_parallel, depth_toed_in, estimate_range, free_space, pixel_scale, triangulate,
+)
+from schemas.messages import Correspondences, Mask, StereoMasks
+
+B, HFOV, W = 0.45, math.radians(48.8), 320
+ALPHA = math.radians(12)
+
+
+def _ray_intersection_z(c, d, alpha, b):
+    """Solve X - Z tan(atan C + a) = 0 and X - Z tan(atan D - a) = B for (X, Z)."""
+    out = []
+    for ci, di in zip(c, d):
+        a = np.array([[1.0, -math.tan(math.atan(ci) + alpha)], [1.0, -math.tan(math.atan(di) - alpha)]])
+        x, z = np.linalg.solve(a, [0.0, b])
+        out.append(z)
+    return np.array(out)
+
+
+def test_eq10_matches_ray_intersection():
+    rng = np.random.default_rng(0)
+    k = pixel_scale(HFOV, W)
+    xp1, xp2 = rng.uniform(-160, 160, 200), rng.uniform(-160, 160, 200)
+    for alpha in (0.0, ALPHA, math.radians(25)):
+        z = depth_toed_in(xp1, xp2, B, k, alpha)
+        ref = _ray_intersection_z(k * xp1, k * xp2, alpha, B)
+        ok = np.isfinite(z)
+        assert ok.sum() > 50
+        np.testing.assert_allclose(z[ok], ref[ok], rtol=1e-9)
+
+
+def test_eq10_reduces_to_eq9():
+    k = pixel_scale(HFOV, W)
+    xp1 = np.array([10.0, 50.0, -3.0, 0.0])
+    xp2 = np.array([0.0, 20.0, -30.0, 0.0])
+    z9 = depth_parallel(xp1, xp2, B, k)
+    np.testing.assert_allclose(depth_toed_in(xp1, xp2, B, k, 0.0)[:3], z9[:3], rtol=1e-12)
+    assert np.isnan(z9[3])  # zero disparity
+    np.testing.assert_allclose(z9[0], 320 * B / (2 * 10 * math.tan(math.radians(24.4))))  # Eq. 9 verbatim
+
+
+def _project(points, rig, alpha=0.0):
+    """Ideal pinhole projection of (X right, Z forward) points, left camera at X=0, right at X=B."""
+    f = (W / 2) / math.tan(HFOV / 2)
+    x, z = points[:, 0], points[:, 1]
+    xl, zl = x * math.cos(alpha) - z * math.sin(alpha), x * math.sin(alpha) + z * math.cos(alpha)
+    xr = (x - B) * math.cos(alpha) + z * math.sin(alpha)
+    zr = -(x - B) * math.sin(alpha) + z * math.cos(alpha)
+    ul, ur = (W - 1) / 2 + f * xl / zl, (W - 1) / 2 + f * xr / zr
+    v = np.full_like(ul, 120.0)
+    return np.stack([ul, v], 1), np.stack([ur, v], 1)
+
+
+@pytest.mark.parametrize("rig,alpha", [("parallel", 0.0), ("toed_in", ALPHA)])
+def test_pinhole_projection_gives_exact_range(rig, alpha):
+    rng = np.random.default_rng(1)
+    z_true = rng.uniform(0.3, 8.0, 100)
+    x_true = B / 2 + rng.uniform(-0.3, 0.3, 100) * z_true
+    lp, rp = _project(np.stack([x_true, z_true], 1), rig, alpha)
+    z, y = triangulate(lp, rp, rig=rig, baseline_m=B, hfov_rad=HFOV, width=W, toe_in_rad=alpha)
+    np.testing.assert_allclose(z, z_true, rtol=1e-9)
+    np.testing.assert_allclose(y, B / 2 - x_true, atol=1e-9)
+
+
+def test_combining_rule():
+    z = np.array([2.0, 1.0, 9.0, 2.4])
+    r, y = combine(z, np.array([0.0, 1.0, 2.0, 3.0]), np.array([10.0, 50.0, 10.0, 50.0]))
+    assert r.tolist() == [pytest.approx(2.2)] and y.tolist() == [pytest.approx(1.5)]
+    r, y = combine(z, np.zeros(4), np.array([10.0, 50.0, 10.0, 50.0]), "edges")
+    np.testing.assert_allclose(r, [5.5, 1.7])
+    assert combine(np.array([3.0]), np.zeros(1), np.zeros(1))[0].tolist() == [3.0]
+    assert combine(np.zeros(0), np.zeros(0), np.zeros(0))[0].size == 0
+
+
+def test_invalid_inputs_never_raise():
+    kw = dict(rig="parallel", baseline_m=B, hfov_rad=HFOV, width=W)
+    assert estimate_range(np.zeros((0, 2)), np.zeros((0, 2)), **kw)["valid"] is False
+    out = estimate_range(np.array([[100.0, 5], [np.nan, 5]]), np.array([[120.0, 5], [3.0, 5]]), **kw)
+    assert out["valid"] is False and "non-positive" in out["reason"]
+    node = Range({"rig": "toed_in", "baseline_m": B, "toe_in_rad": ALPHA, "hfov_rad": HFOV})
+    msg = Correspondences(left=np.zeros((0, 2), np.float32), right=np.zeros((0, 2), np.float32),
+                          score=np.zeros(0, np.float32), image_width=W)
+    est = node.process(correspondences=msg)["range"]
+    assert not est.valid and est.reason
+
+
+def _mask(u0, u1):
+    m = np.zeros((240, W), np.uint8)
+    m[100:140, u0 : u1 + 1] = 100
+    return m
+
+
+def test_free_space_eq16_17_and_rotated_rule():
+    k = pixel_scale(HFOV, W)
+    lm, rm = _mask(40, 200), _mask(90, 250)
+    fl, fr = free_space(lm, rm, 2.0, 3.0, rig="parallel", hfov_rad=HFOV)
+    assert fl == pytest.approx(k * 40 * 2.0) and fr == pytest.approx(k * (W - 1 - 250) * 3.0)
+    fl, fr = free_space(lm, rm, 2.0, 3.0, rig="toed_in", hfov_rad=HFOV)
+    assert fl == pytest.approx(k * 90 * 2.0) and fr == pytest.approx(k * (W - 1 - 200) * 3.0)
+    fl, fr = free_space(np.zeros_like(lm), rm, 2.0, 2.0, rig="toed_in", hfov_rad=HFOV)
+    assert math.isnan(fr) and fl == pytest.approx(k * 90 * 2.0)
+
+
+def test_plugin_from_profile_end_to_end():
+    assert check_plugin_class(Range) == []
+    robot = {"camera": {"rig": "toed_in", "baseline_m": B, "toe_in_rad": ALPHA, "hfov_rad": HFOV, "width": W}}
+    node = Range({"combine": "single"}, Context(robot=robot))
+    node.setup()
+    # the four corners of an obstacle face 1.5 m ahead, 0.4 m wide, centred on the rig
+    x = np.array([B / 2 - 0.2, B / 2 + 0.2, B / 2 - 0.2, B / 2 + 0.2])
+    lp, rp = _project(np.stack([x, np.full(4, 1.5)], 1), "toed_in", ALPHA)
+    msg = Correspondences(left=lp.astype(np.float32), right=rp.astype(np.float32), score=np.ones(4, np.float32),
+                          image_width=W, method="regions")
+    masks = StereoMasks(left=Mask(data=_mask(int(lp[0, 0]), int(lp[1, 0]))),
+                        right=Mask(data=_mask(int(rp[0, 0]), int(rp[1, 0]))))
+    est = node.process(correspondences=msg, masks=masks)["range"]
+    assert est.valid and est.ranges[0] == pytest.approx(1.5, rel=1e-4)
+    assert est.lateral[0] == pytest.approx(0.0, abs=1e-4) and est.bearings[0] == pytest.approx(0.0, abs=1e-4)
+    assert est.free_left_m > 0 and est.free_right_m > 0
+    edges = Range({"combine": "edges"}, Context(robot=robot)).process(correspondences=msg)["range"]
+    np.testing.assert_allclose(edges.lateral, [0.2, -0.2], atol=1e-4)
+    with pytest.raises(ValueError, match="baseline_m"):
+        Range({}, Context(robot={"camera": {"rig": "parallel"}})).setup()
