@@ -1,0 +1,92 @@
+"""stereo.monocular against closed-form projections of a box edge at two robot positions."""
+
+import math
+
+import numpy as np
+import pytest
+
+from nav_core.plugin import Context, check_plugin_class
+from plugins.stereo.monocular import Monocular, depth_from_motion, edge_pairs
+from schemas.messages import InterestPoints, Mask, Odometry
+
+HFOV, W, H = math.radians(48.8), 320, 240
+F = (W / 2) / math.tan(HFOV / 2)
+
+
+def _u(x_right, z):
+    return (W - 1) / 2 + F * x_right / z
+
+
+def _box_mask(z, x0=-0.3, x1=0.25):
+    """Mask of a box face spanning x0..x1 (m, right positive) at depth z, edges rounded to pixels."""
+    m = np.zeros((H, W), np.uint8)
+    a, b = _u(x0, z), _u(x1, z)
+    m[90:150, int(round(a + 0.5)) : int(round(b + 0.5))] = 100  # pixel centres inside [a, b]
+    return m, a, b
+
+
+def _points(z, x0=-0.3, x1=0.25):
+    a, b = _u(x0, z), _u(x1, z)
+    pts = np.array([[a, 90], [b, 90], [a, 149], [b, 149]], np.float32)
+    return InterestPoints(points=pts, scores=np.ones(4, np.float32), region=np.arange(4, dtype=np.int32))
+
+
+def test_eq8_closed_form():
+    z1, b = 3.0, 0.6
+    x = np.array([-0.4, 0.3, 0.9])
+    d = depth_from_motion(_u(x, z1), _u(x, z1 - b), b, W)
+    np.testing.assert_allclose(d, z1 - b, rtol=1e-5)  # float rounding of u only
+    assert np.isnan(depth_from_motion(np.array([159.5]), np.array([159.5]), b, W)[0])  # no image motion
+
+
+def _run(node, z_first, b, z_noise=0.0, method="interest_points"):
+    m1, _, _ = _box_mask(z_first)
+    m2, _, _ = _box_mask(z_first - b)
+    out1 = node.process(mask=Mask(data=m1), points=_points(z_first), odom=Odometry(x=0.0))["range"]
+    assert not out1.valid
+    return node.process(mask=Mask(data=m2), points=_points(z_first - b), odom=Odometry(x=b * (1 + z_noise)))["range"]
+
+
+def test_plugin_interest_points_exact():
+    assert check_plugin_class(Monocular) == []
+    node = Monocular({"hfov_rad": HFOV})
+    node.setup()
+    est = _run(node, 2.5, 0.5)
+    assert est.valid and est.ranges[0] == pytest.approx(2.0, rel=1e-4)
+    assert est.lateral[0] == pytest.approx(-(-0.3 + 0.25) / 2, abs=1e-3)
+
+
+@pytest.mark.parametrize("noise", [-0.05, 0.02, 0.1])
+def test_odometry_noise_scales_depth(noise):
+    node = Monocular({}, Context(robot={"camera": {"hfov_rad": HFOV}}))
+    node.setup()
+    est = _run(node, 2.5, 0.5, z_noise=noise)
+    # Z - B is proportional to B: a relative baseline error is the same relative depth error
+    assert est.ranges[0] == pytest.approx(2.0 * (1 + noise), rel=1e-4)
+
+
+def test_subtraction_line_scan():
+    m1, a1, b1 = _box_mask(2.5)
+    m2, a2, b2 = _box_mask(2.0)
+    pairs = edge_pairs(m1, m2)
+    assert pairs.shape == (2 * 60, 3)
+    left = pairs[pairs[:, 1] < 160]
+    assert np.all(np.abs(left[:, 0] - a1) <= 0.5) and np.all(np.abs(left[:, 1] - a2) <= 0.5)
+    node = Monocular({"hfov_rad": HFOV, "method": "subtraction"})
+    node.setup()
+    est = _run(node, 2.5, 0.5, method="subtraction")
+    assert est.valid and est.ranges[0] == pytest.approx(2.0, rel=0.05)
+
+
+def test_short_baseline_and_turn_are_invalid():
+    node = Monocular({"hfov_rad": HFOV, "min_baseline_m": 0.2})
+    node.setup()
+    m, _, _ = _box_mask(2.5)
+    assert not node.process(mask=Mask(data=m), odom=Odometry())["range"].valid
+    est = node.process(mask=Mask(data=m), odom=Odometry(x=0.05))["range"]
+    assert not est.valid and "baseline" in est.reason
+    est = node.process(mask=Mask(data=m), odom=Odometry(x=0.5, theta=0.3))["range"]
+    assert not est.valid and "turned" in est.reason
+    est = node.process(mask=Mask(data=m), odom=Odometry(x=0.5 + 0.3 * math.cos(0.3), y=0.3 * math.sin(0.3), theta=0.3))["range"]
+    assert not est.valid and "no corresponding" in est.reason  # no points given, no image motion
+    assert edge_pairs(np.zeros((4, 4), np.uint8), np.zeros((4, 4), np.uint8)).shape == (0, 3)
