@@ -5,6 +5,7 @@ Run as a script, this file is the child process of the tests (``producer`` / ``c
 
 from __future__ import annotations
 
+import json
 import os
 import queue
 import signal
@@ -16,6 +17,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 LOST_EXIT = 4  # consumer: the producer's liveliness token disappeared
@@ -158,6 +160,45 @@ def test_killed_producer_makes_consumer_exit_nonzero():
         assert cons.wait(timeout=10) == LOST_EXIT, cons_out.lines
     finally:
         for p in (cons, prod):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+
+
+TWO_HOST = REPO / "tests" / "nav_core" / "data" / "two_host.yaml"
+
+
+def spawn_cli(host: str, port: int, *extra: str) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED="1")
+    args = [
+        sys.executable, "-m", "nav_core.cli", "run", str(TWO_HOST), "--host", host,
+        "--set", f"hosts.robot.listen=[tcp/127.0.0.1:{port}]",
+        "--set", f"hosts.base.connect=[tcp/127.0.0.1:{port}]",
+        *extra,
+    ]  # fmt: skip
+    return subprocess.Popen(args, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.slow
+def test_cli_two_hosts_killed_robot_stops_base(tmp_path):
+    port = free_port()
+    base = spawn_cli("base", port, "--report", str(tmp_path), "--peer-timeout", "30")
+    robot = spawn_cli("robot", port)
+    try:
+        time.sleep(4.0)  # let frames flow (the recorder's report below proves they did)
+        assert robot.poll() is None and base.poll() is None, (robot.communicate(), base.communicate())
+        robot.send_signal(signal.SIGKILL)
+        robot.wait(timeout=10)
+        out, err = base.communicate(timeout=20)
+        assert base.returncode != 0, (out, err)
+        assert "producer 'ticks'" in out + err and "lost" in out + err, (out, err)
+        summary = json.loads((tmp_path / "summary.json").read_text())
+        assert summary["exit_code"] != 0 and summary["error_node"] == "ticks"
+        frames = (tmp_path / "log.jsonl").read_text().splitlines()
+        assert len(frames) > 5 and json.loads(frames[0])["type"] == "Image"
+        assert summary["nodes"]["limit"]["msgs_in"] > 5
+    finally:
+        for p in (base, robot):
             if p.poll() is None:
                 p.kill()
                 p.wait()
