@@ -1,0 +1,286 @@
+"""Per-hop latency of navflow's edges: in-process, over ZenohTransport, and raw zenoh-python.
+
+For a 64 B-class message (a Twist) and a 320x240x3 Image:
+
+(a) in-process hop between two nodes under ``nav_core.executors.realtime.RealtimeExecutor``
+    (``on_output`` stamps: producer output -> pass-through node output, same seq);
+(b) two processes over navflow's ``ZenohTransport`` (encode + put + decode), ping-pong, RTT / 2;
+(c) two processes over raw zenoh-python pub/sub with the same payload sizes, same ping-pong
+    (``arr.tobytes()`` + put, ``np.frombuffer(payload.to_bytes())`` on receive).
+
+Prints a table with median and p99 per hop and the navflow/raw ratio of (b)/(c), plus the
+codec's own cost beside one ``tobytes()`` copy. Numbers swing between runs on the shared
+2-core VM: compare the ratios of one run.
+
+Usage::
+
+    .venv/bin/python benchmarks/transport.py [--n 2000] [--pin]
+
+``--pin`` pins both ping-pong processes to CPU 0 (cross-core wake-ups cost ~70-140 us here).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+SHAPE = (240, 320, 3)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _hosts(port: int) -> dict:
+    return {"ping": {"listen": [f"tcp/127.0.0.1:{port}"]}, "pong": {"connect": [f"tcp/127.0.0.1:{port}"]}}
+
+
+def _stats(hops_s: np.ndarray) -> tuple[float, float]:
+    us = np.asarray(hops_s) * 1e6
+    return float(np.median(us)), float(np.percentile(us, 99))
+
+
+# --- (b) navflow ZenohTransport ---------------------------------------------------------------
+def _navflow_pong(port: int, kind: str, n: int) -> None:
+    import threading
+
+    from nav_core.transport.zenoh_transport import ZenohTransport
+
+    done = threading.Event()
+    with ZenohTransport(_hosts(port), match_timeout_s=10.0) as t:
+        t.open("bench", "pong")
+        t.announce("pong")
+        send = t.publisher("pong", "out")
+        count = [0]
+
+        def echo(msg):
+            send(msg)  # echo on zenoh's thread: the benchmark measures the transport, not a queue
+            count[0] += 1
+            if count[0] >= n:
+                done.set()
+
+        t.subscribe("ping", "out", echo)
+        done.wait(120)
+        time.sleep(0.2)
+
+
+def _navflow_ping(port: int, kind: str, n: int, warm: int) -> np.ndarray:
+    import queue
+
+    from nav_core.transport.zenoh_transport import ZenohTransport
+    from schemas.messages import Header, Image, Twist
+
+    box: queue.SimpleQueue = queue.SimpleQueue()
+    rng = np.random.default_rng(0)
+    frame = rng.integers(0, 256, SHAPE, dtype=np.uint8)
+    rtts = []
+    with ZenohTransport(_hosts(port), match_timeout_s=10.0) as t:
+        t.open("bench", "ping")
+        t.announce("ping")
+        t.subscribe("pong", "out", box.put)
+        send = t.publisher("ping", "out")
+        if t.wait_for_peers(["pong"], 20.0):
+            raise RuntimeError("pong process did not come up")
+        for i in range(n + warm):
+            h = Header(seq=i)
+            msg = Twist(header=h, v=1.0, omega=0.5) if kind == "twist" else Image(header=h, data=frame)
+            t0 = time.perf_counter()
+            send(msg)
+            back = box.get(timeout=10)
+            dt = time.perf_counter() - t0
+            assert back.header.seq == i
+            if i >= warm:
+                rtts.append(dt)
+    return np.array(rtts) / 2
+
+
+# --- (c) raw zenoh-python ---------------------------------------------------------------------
+def _raw_session(port: int, host: str):
+    import zenoh
+
+    from nav_core.transport.zenoh_config import build_config
+
+    return zenoh.open(build_config(_hosts(port), host))
+
+
+def _raw_pong(port: int, kind: str, n: int) -> None:
+    import threading
+
+    import zenoh
+
+    done = threading.Event()
+    with _raw_session(port, "pong") as s:
+        pub = s.declare_publisher("raw/pong", congestion_control=zenoh.CongestionControl.BLOCK)
+        tok = s.liveliness().declare_token("raw/@alive/pong")
+        count = [0]
+
+        def echo(sample):
+            buf = sample.payload.to_bytes()
+            arr = np.frombuffer(buf, np.uint8)  # what a receiver of raw bytes does at least
+            pub.put(arr.tobytes())
+            count[0] += 1
+            if count[0] >= n:
+                done.set()
+
+        sub = s.declare_subscriber("raw/ping", echo)
+        done.wait(120)
+        time.sleep(0.2)
+        sub.undeclare()
+        tok.undeclare()
+
+
+def _raw_ping(port: int, kind: str, n: int, warm: int) -> np.ndarray:
+    import queue
+    import threading
+
+    import zenoh
+
+    box: queue.SimpleQueue = queue.SimpleQueue()
+    payload = np.random.default_rng(0).integers(0, 256, SHAPE, dtype=np.uint8) if kind == "image" else np.zeros(64, np.uint8)
+    rtts = []
+    with _raw_session(port, "ping") as s:
+        alive = threading.Event()
+        live = s.liveliness().declare_subscriber("raw/@alive/*", lambda smp: alive.set(), history=True)
+        sub = s.declare_subscriber("raw/pong", lambda smp: box.put(np.frombuffer(smp.payload.to_bytes(), np.uint8)))
+        pub = s.declare_publisher("raw/ping", congestion_control=zenoh.CongestionControl.BLOCK)
+        if not alive.wait(20):
+            raise RuntimeError("raw pong did not come up")
+        t_end = time.monotonic() + 10
+        while not pub.matching_status.matching and time.monotonic() < t_end:
+            time.sleep(0.01)
+        for i in range(n + warm):
+            t0 = time.perf_counter()
+            pub.put(payload.tobytes())
+            box.get(timeout=10)
+            dt = time.perf_counter() - t0
+            if i >= warm:
+                rtts.append(dt)
+        sub.undeclare()
+        live.undeclare()
+    return np.array(rtts) / 2
+
+
+def _pingpong(mode: str, kind: str, n: int, warm: int, pin: bool) -> np.ndarray:
+    port = _free_port()
+    code = (
+        f"import sys; sys.path[:0] = [{str(Path(__file__).parent)!r}, {str(REPO)!r}]; "
+        f"import transport as bench; bench._{mode}_pong({port}, {kind!r}, {n + warm})"
+    )
+    cmd = [sys.executable, "-c", code]
+    if pin:
+        cmd = ["taskset", "-c", "0", *cmd]
+        os.sched_setaffinity(0, {0})
+    pong = subprocess.Popen(cmd, cwd=REPO)
+    try:
+        fn = _navflow_ping if mode == "navflow" else _raw_ping
+        return fn(port, kind, n, warm)
+    finally:
+        pong.wait(timeout=60)
+        if pin:
+            os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
+
+
+# --- (a) in-process hop under the real-time executor -------------------------------------------
+def _inprocess(kind: str, n: int) -> np.ndarray:
+    from nav_core.executors.realtime import RealtimeExecutor
+    from nav_core.graph import build_graph
+    from nav_core.loader import load_document
+    from nav_core.plugin import Input, Output, Plugin
+    from nav_core.registry import Registry
+    from schemas.messages import Image, Twist
+
+    class PassImage(Plugin):
+        """Pass-through of an Image (a zero-work consumer)."""
+
+        frame_in = Input(Image, policy="fifo", depth=64)
+        frame_out = Output(Image)
+
+        def process(self, frame_in):
+            return {"frame_out": frame_in}
+
+    w = 320 if kind == "image" else 0
+    src_port, dst = ("frame", "fwd/frame_out") if kind == "image" else ("twist", "fwd/twist_out")
+    fwd_plugin, fwd_inputs = (
+        ("bench.pass_image", "{frame_in: src/frame}") if kind == "image" else ("core.relay", "{twist_in: src/twist}")
+    )
+    yaml_text = "\n".join([
+        "name: bench_inprocess",
+        "executor: realtime",
+        "nodes:",
+        "  src:",
+        "    plugin: core.counter",
+        f"    params: {{count: {n}, rate_hz: 500, width: {w}, height: {240 if w else 0}}}",
+        "  fwd:",
+        f"    plugin: {fwd_plugin}",
+        f"    inputs: {fwd_inputs}",
+        "",
+    ])  # fmt: skip
+    stamps: dict[tuple[str, int], float] = {}
+
+    def on_output(node: str, port: str, msg) -> None:
+        stamps.setdefault((f"{node}/{port}", msg.header.seq), time.perf_counter())
+
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "bench.yaml"
+        p.write_text(yaml_text)
+        graph = build_graph(load_document(p), Registry(extra={"bench.pass_image": PassImage}))
+        RealtimeExecutor(graph, on_output=on_output).run(frames=n)
+    hops = [stamps[(dst, s)] - stamps[(f"src/{src_port}", s)] for k, s in stamps if k == f"src/{src_port}" and (dst, s) in stamps]
+    return np.array(hops[10:])
+
+
+def _codec_cost(n: int = 2000) -> tuple[float, float, float]:
+    import timeit
+
+    from nav_core.codec import decode, encode
+    from schemas.messages import Image
+
+    a = np.random.default_rng(0).integers(0, 256, SHAPE, dtype=np.uint8)
+    m = Image(data=a)
+    b = encode(m)
+    t_copy = min(timeit.repeat(a.tobytes, number=n, repeat=5)) / n
+    t_enc = min(timeit.repeat(lambda: encode(m), number=n, repeat=5)) / n
+    t_dec = min(timeit.repeat(lambda: decode(b), number=n, repeat=5)) / n
+    return t_copy * 1e6, t_enc * 1e6, t_dec * 1e6
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=2000, help="round trips per case")
+    ap.add_argument("--warm", type=int, default=100, help="warm-up round trips (shared memory starts lazily)")
+    ap.add_argument("--pin", action="store_true", help="pin both processes to CPU 0")
+    args = ap.parse_args()
+
+    copy_us, enc_us, dec_us = _codec_cost()
+    print(f"codec, 320x240x3 Image: tobytes {copy_us:.1f} us | encode {enc_us:.1f} us | decode {dec_us:.1f} us "
+          f"| encode+decode / tobytes = {(enc_us + dec_us) / copy_us:.2f}")
+    rows = []
+    for kind in ("twist", "image"):
+        a = _stats(_inprocess(kind, args.n))
+        b = _stats(_pingpong("navflow", kind, args.n, args.warm, args.pin))
+        c = _stats(_pingpong("raw", kind, args.n, args.warm, args.pin))
+        rows.append((kind, a, b, c))
+    print()
+    print(f"per-hop latency, us (median / p99), n={args.n}{', pinned to CPU 0' if args.pin else ''}")
+    print(f"{'message':<14}{'(a) in-process':>18}{'(b) navflow zenoh':>22}{'(c) raw zenoh':>18}{'b/c median':>12}{'b/c p99':>10}")
+    for kind, a, b, c in rows:
+        label = "Twist (64 B)" if kind == "twist" else "Image 230 KB"
+        print(f"{label:<14}{a[0]:>9.1f} /{a[1]:>7.1f}{b[0]:>12.1f} /{b[1]:>7.1f}{c[0]:>9.1f} /{c[1]:>7.1f}"
+              f"{b[0] / c[0]:>12.2f}{b[1] / c[1]:>10.2f}")
+
+
+if __name__ == "__main__":
+    main()
