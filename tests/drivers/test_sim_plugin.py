@@ -1,0 +1,93 @@
+"""The sim.mujoco plugin: ports, stamps, goal / time-limit stops, report files."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drivers.sim.plugin import MujocoSim
+from nav_core.plugin import Context, StopPipeline, check_plugin_class
+from schemas.messages import Header, TrackCommand, Twist
+from schemas.robot import load_robot_profile
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _node(**params):
+    ctx = Context(base_dir=ROOT / "pipelines", seed=4,
+                  robot=load_robot_profile(ROOT / "pipelines/robots/atrv_mini.yaml").model_dump())
+    return MujocoSim({"world": "worlds/atrv_two_obstacles.yaml", **params}, ctx)
+
+
+def test_plugin_class_is_well_formed():
+    assert check_plugin_class(MujocoSim) == []
+    assert MujocoSim.inputs["cmd_vel"].policy == "latest" and not MujocoSim.inputs["cmd_vel"].required
+
+
+def test_outputs_stamps_and_goal_reached(tmp_path):
+    node = _node(goal=(1.0, 0.0), goal_tolerance_m=0.2, dt=0.05, camera_rate_hz=10, sonar_rate_hz=5)
+    node.setup()
+    try:
+        seen: dict[str, list] = {}
+        with pytest.raises(StopPipeline, match="goal reached"):
+            for k in range(200):
+                out = node.process(cmd_vel=Twist(header=Header(seq=k), v=0.5, omega=0.0))
+                for port, msg in out.items():
+                    seen.setdefault(port, []).append(msg)
+        assert node.goal_reached
+        stamps = [m.stamp_ns for m in seen["gt_pose"]]
+        assert stamps[:3] == [50_000_000, 100_000_000, 150_000_000]
+        assert [m.stamp_ns for m in seen["stereo"]][:2] == [100_000_000, 200_000_000]
+        assert [m.stamp_ns for m in seen["sonar"]][:1] == [200_000_000]
+        st = seen["stereo"][0]
+        assert st.left.data.shape == (240, 320, 3) and st.right.header.frame_id == "right"
+        assert seen["gt_mask"][0].labels[1] == "type_i_1"
+        assert seen["gt_depth"][0].data.dtype == np.float32
+        assert seen["goal"][0].x == 1.0 and "pot" not in seen
+        summary = node.report(tmp_path)
+    finally:
+        node.teardown()
+        node.teardown()                                   # idempotent
+    assert summary["goal_reached"] and summary["collisions"] == 0
+    assert summary["path_length_m"] == pytest.approx(0.8, abs=0.1)
+    assert summary["min_clearance_m"] > 0.5
+    rows = list(csv.reader(open(tmp_path / "trajectory.csv")))
+    assert rows[0] == ["t", "x", "y", "theta", "v", "omega"] and len(rows) > 10
+    assert (tmp_path / "trajectory.png").stat().st_size > 10_000
+
+
+def test_time_limit_and_command_timeout():
+    node = _node(max_time_s=1.0, command_timeout_s=0.2, ground_truth=False)
+    node.setup()
+    try:
+        cmd = Twist(header=Header(seq=1), v=0.5)
+        with pytest.raises(StopPipeline, match="time limit"):
+            for _ in range(100):
+                node.process(cmd_vel=cmd)              # the same (stale) message every tick
+        # moved only while the command was fresh (0.2 s + deceleration)
+        assert node.sim.pose()[0] < 0.2
+    finally:
+        node.teardown()
+
+
+def test_track_commands_and_potentiometer_output():
+    ctx = Context(base_dir=ROOT / "pipelines", robot={})
+    node = MujocoSim({"robot": "robots/robotank.yaml", "world": "worlds/robotank_room.yaml",
+                      "camera_rate_hz": 5, "ground_truth": False}, ctx)
+    node.setup()
+    try:
+        for k in range(10):
+            out = node.process(track_cmd=TrackCommand(header=Header(seq=k), left=6.0, right=6.0))
+        assert "pot" in out and 0.0 <= out["pot"].left_v <= 5.0
+        assert node.sim.pose()[0] > 0.05
+    finally:
+        node.teardown()
+
+
+def test_missing_robot_is_a_clear_error():
+    node = MujocoSim({"world": "worlds/atrv_range.yaml"}, Context(base_dir=ROOT / "pipelines"))
+    with pytest.raises(ValueError, match="no robot profile"):
+        node.setup()

@@ -1,0 +1,144 @@
+"""Image-folder, video and camera sources on the opencv-doc sample data."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from drivers.sources.camera import CameraSource, CameraTimeout
+from drivers.sources.folder import ImageFolder
+from drivers.sources.video import VideoSource
+from nav_core.plugin import Context, EndOfStream
+
+DATA = Path("/usr/share/doc/opencv-doc/examples/data")
+needs_data = pytest.mark.skipif(not (DATA / "left01.jpg").exists(), reason="opencv-doc examples not installed")
+
+
+@needs_data
+def test_folder_pairs_with_sidecar(tmp_path):
+    (tmp_path / "cam.yaml").write_text("width: 640\nheight: 480\nK: [[530, 0, 320], [0, 530, 240], [0, 0, 1]]\n"
+                                       "dist: [-0.26, 0.1, 0, 0, 0]\n")
+    node = ImageFolder({"pattern": str(DATA / "left[0-9][0-9].jpg"), "right_pattern": str(DATA / "right[0-9][0-9].jpg"),
+                        "camera": "cam.yaml", "rate_hz": 2.0}, Context(base_dir=tmp_path))
+    node.setup()
+    assert node.camera["K"].shape == (3, 3)
+    outs = []
+    with pytest.raises(EndOfStream):
+        while True:
+            outs.append(node.process())
+    assert len(outs) == len(list(DATA.glob("left[0-9][0-9].jpg"))) >= 10
+    first = outs[0]["stereo"]
+    assert first.left.data.shape == (480, 640, 3)
+    assert np.array_equal(first.right.data, cv2.imread(str(DATA / "right01.jpg")))
+    assert [o["image"].stamp_ns for o in outs[:3]] == [0, 500_000_000, 1_000_000_000]
+    found, _ = cv2.findChessboardCorners(cv2.cvtColor(first.left.data, cv2.COLOR_BGR2GRAY), (9, 6))
+    assert found
+
+
+@needs_data
+def test_folder_loops_and_checks_size(tmp_path):
+    node = ImageFolder({"pattern": str(DATA / "left0[12].jpg"), "loop": True, "grayscale": True}, Context())
+    node.setup()
+    imgs = [node.process()["image"].data for _ in range(5)]
+    assert np.array_equal(imgs[0], imgs[2]) and imgs[0].ndim == 2
+    (tmp_path / "cam.yaml").write_text("width: 320\nheight: 240\n")
+    node = ImageFolder({"pattern": str(DATA / "left01.jpg"), "camera": str(tmp_path / "cam.yaml")}, Context())
+    node.setup()
+    with pytest.raises(ValueError, match="left01.jpg.*640x480.*320x240"):
+        node.process()
+
+
+def test_folder_errors_name_the_file(tmp_path):
+    (tmp_path / "a.png").write_bytes(b"not a png at all")
+    node = ImageFolder({"pattern": "*.png"}, Context(base_dir=tmp_path))
+    node.setup()
+    with pytest.raises(ValueError, match=r"a\.png"):
+        node.process()
+    with pytest.raises(FileNotFoundError, match="nothing"):
+        ImageFolder({"pattern": "nothing*.jpg"}, Context(base_dir=tmp_path)).setup()
+    (tmp_path / "l1.png").write_bytes(cv2.imencode(".png", np.zeros((4, 4, 3), np.uint8))[1].tobytes())
+    with pytest.raises(ValueError, match="1 left files.*0 right"):
+        ImageFolder({"pattern": "l*.png", "right_pattern": "r*.png"}, Context(base_dir=tmp_path)).setup()
+
+
+@pytest.mark.skipif(not (DATA / "vtest.avi").exists(), reason="vtest.avi not installed")
+def test_video_source_reads_frames():
+    node = VideoSource({"path": str(DATA / "vtest.avi")}, Context())
+    node.setup()
+    try:
+        frames = [node.process()["image"] for _ in range(5)]
+    finally:
+        node.teardown()
+        node.teardown()
+    ref = cv2.VideoCapture(str(DATA / "vtest.avi"))
+    ok, f0 = ref.read()
+    ref.release()
+    assert ok and np.array_equal(frames[0].data, f0)
+    assert frames[1].stamp_ns == int(round(1e9 / node.fps)) and frames[4].seq == 4
+
+
+def test_video_end_of_stream_and_loop(tmp_path):
+    path = tmp_path / "v.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (32, 24))
+    for k in range(3):
+        w.write(np.full((24, 32, 3), 60 * k, np.uint8))
+    w.release()
+    node = VideoSource({"path": str(path)}, Context())
+    node.setup()
+    for _ in range(3):
+        node.process()
+    with pytest.raises(EndOfStream):
+        node.process()
+    node.teardown()
+    node = VideoSource({"path": str(path), "loop": True}, Context())
+    node.setup()
+    means = [node.process()["image"].data.mean() for _ in range(5)]
+    node.teardown()
+    assert means[3] == pytest.approx(means[0], abs=2)
+    with pytest.raises(FileNotFoundError, match="missing.avi"):
+        VideoSource({"path": str(tmp_path / "missing.avi")}, Context()).setup()
+
+
+class _DeadCapture:
+    def __init__(self, frames):
+        self.frames = frames
+
+    def isOpened(self):
+        return True
+
+    def set(self, *a):
+        return True
+
+    def read(self):
+        if self.frames:
+            return True, self.frames.pop(0)
+        return False, None
+
+    def release(self):
+        pass
+
+
+def test_camera_that_stops_delivering_raises_after_timeout():
+    class Cam(CameraSource):
+        def open_capture(self):
+            return _DeadCapture([np.zeros((8, 8, 3), np.uint8)])
+
+    node = Cam({"timeout_s": 0.0}, Context())
+    node.setup()
+    assert node.process()["image"].data.shape == (8, 8, 3)
+    with pytest.raises(CameraTimeout, match="device 0 delivered no frame"):
+        node.process()
+    node.teardown()
+    node = Cam({"timeout_s": 60.0}, Context())
+    node.setup()
+    node.process()
+    assert node.process() is None            # within the timeout: nothing yet, no error
+
+
+def test_missing_camera_device_is_a_clear_error():
+    node = CameraSource({"device": 63}, Context())
+    with pytest.raises(RuntimeError, match="cannot open camera device 63"):
+        node.setup()
