@@ -1,0 +1,40 @@
+# yaml-language-server: $schema=../schemas/pipeline.schema.json
+# ATRV-mini (Tsalatsanis et al. 2007), the part every rig shares: simulator, colour threshold, 5x5 Gauss,
+# Moravec interest points, and the sonar + vision motion algorithm with a fuzzy goal controller (Fig. 1, 10).
+# The rig-specific files (atrv_rotated.yaml, atrv_parallel.yaml, atrv_monocular.yaml) include this one.
+# Compare colour spaces with one flag:   --set threshold.params.space=hsi   (ycbcr | hsi | cmyk)
+# Sonar only / vision only:              --set motion.params.use_vision=false   /   --set motion.params.use_sonar=false
+name: atrv_base
+description: ATRV-mini vision + sonar navigation (shared base)
+robot: robots/atrv_mini.yaml
+clock: {rate_hz: 20}            # must equal 1 / sim.params.dt
+nodes:
+  sim:
+    plugin: sim.mujoco
+    params:
+      world: worlds/atrv_two_obstacles.yaml
+      dt: 0.05
+      camera_rate_hz: 10
+      sonar_rate_hz: 10
+      max_time_s: 90
+    inputs: {cmd_vel: motion/cmd_vel}
+  threshold:
+    plugin: colour.threshold_stereo
+    params: {space: ycbcr, colours: [yellow]}
+    inputs: {stereo: sim/stereo}
+  gauss:
+    plugin: features.gauss_stereo
+    inputs: {masks: threshold/masks}
+  moravec:
+    plugin: features.moravec_stereo
+    inputs: {masks: gauss/filtered}
+  correspond:
+    plugin: stereo.correspond
+    params: {method: regions}
+    inputs: {points: moravec/points, masks: gauss/filtered}
+  range:
+    plugin: stereo.range
+    inputs: {correspondences: correspond/correspondences, masks: gauss/filtered}
+  motion:
+    plugin: navigation.atrv_motion
+    inputs: {odom: sim/odom, goal: sim/goal, sonar: sim/sonar, range: range/range}

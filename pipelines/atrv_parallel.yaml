@@ -1,0 +1,6 @@
+# yaml-language-server: $schema=../schemas/pipeline.schema.json
+# ATRV-mini with the parallel stereo rig: Eq. 9 (fields of view overlap from 49.6 cm).
+include: [atrv_base.yaml]
+name: atrv_parallel
+description: ATRV-mini, parallel stereo (Eq. 9) + sonar, two obstacles
+robot: robots/atrv_mini_parallel.yaml
