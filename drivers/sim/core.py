@@ -151,6 +151,7 @@ class Simulator:
         self.min_clearance = math.inf
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self._maps: dict[tuple[int, int], tuple[np.ndarray, np.ndarray] | None] = {}
+        self._fixed_maps: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self.distortion = distortion and (self.robot.camera.k1 != 0 or self.robot.camera.k2 != 0)
         self.scene_option = mujoco.MjvOption()
         self.scene_option.geomgroup[ROBOT_GROUP] = 0
@@ -394,6 +395,11 @@ class Simulator:
             elif mode == "seg":
                 r.disable_segmentation_rendering()
         mp = self._distortion_map(w, h)
+        if mp is not None:
+            fixed = self._fixed_maps.get((h, w))
+            if fixed is None:  # fixed-point maps: remap is ~2x faster than with float maps
+                fixed = self._fixed_maps[(h, w)] = cv2.convertMaps(mp[0], mp[1], cv2.CV_16SC2)
+            mp = fixed
         if mode == "rgb":
             img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
             if mp is not None:
