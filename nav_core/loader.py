@@ -6,7 +6,7 @@ and ``--set`` overrides) and ``marks``, a map from a key path such as ``("nodes"
 
 Includes: ``include: [base.yaml, ...]`` (paths relative to the including file) are loaded first, in
 order, and the including file's mapping is deep-merged on top (mappings merge, everything else is
-replaced). A node can be removed by setting it to ``null``.
+replaced). A key set to ``null`` removes what the included file gave it (a node, an input, a param).
 
 Overrides: ``--set a.b.c=value`` parses ``value`` as YAML and sets it at that path. A first
 component that is a node id is read as ``nodes.<id>``, so ``--set threshold.params.space=hsi``
@@ -102,13 +102,14 @@ def parse_yaml(text: str, file: str) -> tuple[Any, dict[KeyPath, Mark]]:
 def _merge(base: Any, top: Any, path: KeyPath = ()) -> Any:
     """Deep-merge ``top`` over ``base``: mappings merge, anything else is replaced.
 
-    A node set to ``null`` in an including file removes the included node.
+    A key set to ``null`` in the including file removes the included key (a node, an input, a
+    param — which then takes its default), as in Helm values files.
     """
     if not (isinstance(base, dict) and isinstance(top, dict)):
         return top
     out = dict(base)
     for k, v in top.items():
-        if v is None and path == ("nodes",):
+        if v is None and k in base:
             out.pop(k, None)
         else:
             out[k] = _merge(out[k], v, path + (k,)) if k in out else v

@@ -3,4 +3,6 @@
 include: [atrv_base.yaml]
 name: atrv_parallel
 description: ATRV-mini, parallel stereo (Eq. 9) + sonar, two obstacles
-robot: robots/atrv_mini_parallel.yaml
+robot:
+  profile: robots/atrv_mini.yaml
+  camera: {rig: parallel, toe_in_rad: 0.0}
