@@ -22,6 +22,7 @@ nodes:
   range: null
   mono:
     plugin: stereo.monocular
+    params: {min_baseline_m: 0.4, min_shift_px: 2.0}   # B = 0.4 m: ~1 px of Moravec jitter is < 10 % at 2 m
     inputs: {mask: gauss/filtered, points: moravec/points, odom: sim/odom}
   motion:
     inputs: {range: mono/range}

@@ -100,6 +100,10 @@ class RealtimeExecutor:
             ev.set()
 
     # delivery -------------------------------------------------------------------------------
+    def _enqueue(self, dst: str, port: str, msg: Message) -> None:
+        self.rts[dst].push(port, msg)
+        self._wake[dst].set()
+
     def _push_local(self, dst: str, port: str, msg: Message) -> None:
         rt = self.rts[dst]
         rt.push(port, msg)
@@ -202,8 +206,9 @@ class RealtimeExecutor:
                     if e.src in self.rts and e.dst not in self.rts and (e.src, e.src_port) not in self._remote:
                         self._remote[(e.src, e.src_port)] = self.transport.publisher(e.src, e.src_port)
                     if e.dst in self.rts and e.src not in self.rts:
+                        # the transport's thread only enqueues: consumers run on their own threads
                         self.transport.subscribe(e.src, e.src_port,
-                                                 lambda m, d=e.dst, p=e.dst_port: self._push_local(d, p, m))
+                                                 lambda m, d=e.dst, p=e.dst_port: self._enqueue(d, p, m))
             for nid, rt in self.rts.items():
                 try:
                     rt.plugin.setup()

@@ -116,7 +116,8 @@ def edge_pairs(mask1: np.ndarray, mask2: np.ndarray, label: int = 0, row_step: i
 
 
 def depth_from_motion(
-    u1: np.ndarray, u2: np.ndarray, baseline_m: float, width: int, min_shift_px: float = 0.5
+    u1: np.ndarray, u2: np.ndarray, baseline_m: float, width: int, min_shift_px: float = 0.5,
+    lateral_m: float = 0.0, f_px: float | None = None,
 ) -> np.ndarray:
     """Depth at the *second* capture, ``Z - B`` with ``Z = x_p2 B / (x_p2 - x_p1)`` (Eq. 8/18), m.
 
@@ -130,6 +131,12 @@ def depth_from_motion(
         Image width (px).
     min_shift_px : float
         Points that moved less than this outward (px) are NaN (ill-conditioned near the centre).
+    lateral_m : float
+        Sideways travel of the camera between the captures, left positive (m), in the second
+        capture's axes; 0 is the paper's straight drive. Then ``Z2 = (x_p1 B + f L) / (x_p2 - x_p1)``
+        (the same ray intersection as Eq. 8 with the first camera centre at ``(-B, -L)``).
+    f_px : float
+        Focal length in px (``1 / k``), needed when ``lateral_m`` is not 0.
 
     Examples
     --------
@@ -137,6 +144,14 @@ def depth_from_motion(
     1.012
     """
     x1, x2 = centred(u1, width), centred(u2, width)
+    if lateral_m:
+        if f_px is None:
+            raise ValueError("depth_from_motion: f_px is needed with lateral_m")
+        shift = x2 - x1
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z2 = (x1 * baseline_m + f_px * lateral_m) / shift
+        ok = np.isfinite(z2) & (np.abs(shift) >= min_shift_px) & (z2 > 0)
+        return np.where(ok, z2, np.nan)
     shift = x2 - x1
     outward = np.sign(x2) * shift
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -149,9 +164,12 @@ class Monocular(Plugin):
     """Range from one camera and odometry, stereo from motion (Tsalatsanis 2007, Eq. 8/18, §6).
 
     Keeps the previous capture (its region maxima or mask) with the odometry at that capture;
-    when the robot has since moved straight by ``B >= min_baseline_m`` (heading change at most
-    ``max_turn_rad``) it reports the depth at the current capture and the current capture becomes
-    the reference. A turn restarts from the current capture. Until then it reports
+    when the robot has since moved forward by ``B >= min_baseline_m`` it reports the depth at the
+    current capture and the current capture becomes the reference. With ``derotate`` (interest
+    points) the odometry's heading change and sideways travel between the captures are undone
+    (rotation about the camera centre, then the ray intersection with the first camera at
+    ``(-B, -L)``), so the robot may turn while it measures; otherwise, as in the paper, a turn
+    larger than ``max_turn_rad`` restarts from the current capture. Until then it reports
     ``valid=False`` with the reason.
     """
 
@@ -160,7 +178,9 @@ class Monocular(Plugin):
             "interest_points", description="interest_points: pair Moravec region maxima; subtraction: XOR + line scan (Fig. 24)"
         )
         min_baseline_m: float = Field(0.1, gt=0, description="straight travel needed between two captures, m")
-        max_turn_rad: float = Field(0.02, ge=0, description="largest heading change between captures, rad (paper: none)")
+        max_turn_rad: float = Field(0.02, ge=0, description="largest heading change between captures without derotation, rad (paper: none)")
+        derotate: bool = Field(True, description="interest_points: undo the odometry heading change between captures on the first capture's points (rotation about the camera centre), so the robot need not drive dead straight; the paper drives straight")
+        max_derotate_rad: float = Field(0.35, ge=0, description="largest heading change that derotation accepts, rad")
         min_shift_px: float = Field(0.5, ge=0, description="smallest outward image motion of a point, px")
         hfov_rad: float | None = Field(None, gt=0, lt=math.pi, description="horizontal FOV, rad; None = profile (paper: 48.8 deg)")
         width: int | None = Field(None, ge=1, description="image width, px; None = the mask's width")
@@ -201,19 +221,48 @@ class Monocular(Plugin):
             return invalid("first capture kept; waiting for the robot to move")
         o1 = prev["odom"]
         dtheta = math.atan2(math.sin(odom.theta - o1.theta), math.cos(odom.theta - o1.theta))
-        if abs(dtheta) > p.max_turn_rad:
+        derot = p.derotate and p.method == "interest_points"
+        limit = p.max_derotate_rad if derot else p.max_turn_rad
+        if abs(dtheta) > limit:
             self._prev = cur
             return invalid(f"robot turned {dtheta:.3f} rad between captures; restarting")
-        b = (odom.x - o1.x) * math.cos(o1.theta) + (odom.y - o1.y) * math.sin(o1.theta)
+        # camera centres from odometry and the mount offset; B is the travel along the current axis
+        cx = float((self.ctx.robot.get("camera") or {}).get("x_m", 0.0) or 0.0)
+        c1 = (o1.x + cx * math.cos(o1.theta), o1.y + cx * math.sin(o1.theta))
+        c2 = (odom.x + cx * math.cos(odom.theta), odom.y + cx * math.sin(odom.theta))
+        b = (c2[0] - c1[0]) * math.cos(odom.theta) + (c2[1] - c1[1]) * math.sin(odom.theta)
+        lat = -(c2[0] - c1[0]) * math.sin(odom.theta) + (c2[1] - c1[1]) * math.cos(odom.theta)
         if b < p.min_baseline_m:
             return invalid(f"baseline {b:.3f} m < min_baseline_m {p.min_baseline_m}")
         self._prev = cur
-        fields = monocular_range(prev, cur, b, p, self._hfov)
+        fields = monocular_range(prev, cur, b, p, self._hfov, dtheta if derot else 0.0, lat if derot else 0.0)
         return {"range": RangeEstimate(header=header, method=f"monocular:{p.method}", **fields)}
 
 
-def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float, p: Any, hfov_rad: float) -> dict[str, Any]:
-    """RangeEstimate fields from two captures (see :class:`Monocular`); never raises on bad data."""
+def derotate_u(u: np.ndarray, dtheta: float, width: int, hfov_rad: float) -> np.ndarray:
+    """Where a point seen at abscissa ``u`` would appear after the camera yawed by ``dtheta``.
+
+    Pure rotation about the camera centre (CCW positive, REP-103): the bearing ``atan(-x_p k)``
+    of the point drops by ``dtheta``; ``x_p = u - (W - 1) / 2`` and ``k = (2 / W) tan(HFOV / 2)``.
+
+    Examples
+    --------
+    >>> float(derotate_u(np.array([159.5]), 0.0, 320, 0.85)[0])
+    159.5
+    """
+    k = pixel_scale(hfov_rad, width)
+    bearing = np.arctan(-k * centred(np.asarray(u, np.float64), width))
+    return -np.tan(bearing - dtheta) / k + (width - 1) / 2.0
+
+
+def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float, p: Any, hfov_rad: float,
+                    dtheta: float = 0.0, lateral_m: float = 0.0) -> dict[str, Any]:
+    """RangeEstimate fields from two captures (see :class:`Monocular`); never raises on bad data.
+
+    ``dtheta`` (rad) is the heading change between the captures, undone on the first capture's
+    points before Eq. 8, and ``lateral_m`` the sideways travel (both 0 for the paper's straight
+    drive).
+    """
     w = int(p.width or cur["mask"].shape[1])
     if p.method == "subtraction":
         pairs = edge_pairs(prev["mask"], cur["mask"], p.label, p.row_step)
@@ -223,9 +272,11 @@ def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float
         common = sorted(set(r1) & set(r2))
         u1 = np.array([r1[r][0] for r in common], np.float64)
         u2 = np.array([r2[r][0] for r in common], np.float64)
+        if dtheta and u1.size:
+            u1 = derotate_u(u1, dtheta, w, hfov_rad)
     if u1.size == 0:
         return {"valid": False, "reason": f"no corresponding points between the captures ({p.method})"}
-    z = depth_from_motion(u1, u2, baseline_m, w, p.min_shift_px)
+    z = depth_from_motion(u1, u2, baseline_m, w, p.min_shift_px, lateral_m, 1.0 / pixel_scale(hfov_rad, w))
     ok = np.isfinite(z)
     if not ok.any():
         return {"valid": False, "reason": f"no valid depth among {z.size} points (too little image motion)"}

@@ -5,7 +5,9 @@ import subprocess
 import sys
 from importlib.metadata import EntryPoint
 
-from conftest import REPO
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
 from nav_core.cli import main, render_graph
 from nav_core.graph import load_graph
 from nav_core.registry import GROUP, Registry

@@ -1,6 +1,7 @@
 """Every validation error kind names file:line:col and the node, all at once, exit code 2."""
 
 import re
+from pathlib import Path
 import subprocess
 import sys
 
@@ -218,7 +219,7 @@ def test_cli_check_exit_code_and_lines(write_yaml):
 def test_cli_check_does_not_import_heavy_libraries():
     code = ("import sys; from nav_core.cli import main; rc = main(['check', 'pipelines/examples/counter.yaml']);"
             "print(sorted(m for m in ('numba', 'cv2', 'zenoh', 'mujoco') if m in sys.modules)); sys.exit(rc)")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=str(__import__("conftest").REPO))
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=str(Path(__file__).resolve().parents[2]))
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip().splitlines()[-1] == "[]"
 

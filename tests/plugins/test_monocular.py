@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from nav_core.plugin import Context, check_plugin_class
-from plugins.stereo.monocular import Monocular, depth_from_motion, edge_pairs
+from plugins.stereo.monocular import Monocular, depth_from_motion, derotate_u, edge_pairs
 from schemas.messages import InterestPoints, Mask, Odometry
 
 HFOV, W, H = math.radians(48.8), 320, 240
@@ -85,8 +85,46 @@ def test_short_baseline_and_turn_are_invalid():
     assert not node.process(mask=Mask(data=m), odom=Odometry())["range"].valid
     est = node.process(mask=Mask(data=m), odom=Odometry(x=0.05))["range"]
     assert not est.valid and "baseline" in est.reason
-    est = node.process(mask=Mask(data=m), odom=Odometry(x=0.5, theta=0.3))["range"]
+    est = node.process(mask=Mask(data=m), odom=Odometry(x=0.5, theta=0.5))["range"]
     assert not est.valid and "turned" in est.reason
-    est = node.process(mask=Mask(data=m), odom=Odometry(x=0.5 + 0.3 * math.cos(0.3), y=0.3 * math.sin(0.3), theta=0.3))["range"]
+    est = node.process(mask=Mask(data=m), odom=Odometry(x=0.5 + 0.3 * math.cos(0.5), y=0.3 * math.sin(0.5), theta=0.5))["range"]
     assert not est.valid and "no corresponding" in est.reason  # no points given, no image motion
     assert edge_pairs(np.zeros((4, 4), np.uint8), np.zeros((4, 4), np.uint8)).shape == (0, 3)
+
+
+def _project(pts_world, cam_xy, yaw):
+    """Pixel abscissae of world points (x fwd, y left) seen by a camera at cam_xy with heading yaw."""
+    d = pts_world - np.asarray(cam_xy)
+    zc = d[:, 0] * math.cos(yaw) + d[:, 1] * math.sin(yaw)  # along the optical axis
+    left = -d[:, 0] * math.sin(yaw) + d[:, 1] * math.cos(yaw)
+    return (W - 1) / 2 + F * (-left) / zc, zc
+
+
+def test_derotation_is_exact_for_a_pure_rotation():
+    pts = np.array([[3.0, 0.4], [2.0, -0.5], [4.0, 1.0]])
+    u1, _ = _project(pts, (0, 0), 0.0)
+    u2, _ = _project(pts, (0, 0), 0.2)
+    np.testing.assert_allclose(derotate_u(u1, 0.2, W, HFOV), u2, atol=1e-9)
+
+
+def test_range_while_turning_matches_the_closed_form():
+    """The robot drives an arc (0.15 rad heading change): derotated Eq. 8 gives the true depth."""
+    node = Monocular({"hfov_rad": HFOV}, Context(robot={"camera": {"hfov_rad": HFOV, "x_m": 0.0}}))
+    node.setup()
+    corners = np.array([[3.0, 0.3], [3.0, -0.25], [3.0, 0.3], [3.0, -0.25]])
+    v = np.array([90, 90, 149, 149], np.float32)
+    pose2 = (0.5, 0.04, 0.15)
+    u1, _ = _project(corners, (0, 0), 0.0)
+    u2, z2 = _project(corners, pose2[:2], pose2[2])
+    def mask(u):
+        m = np.zeros((H, W), np.uint8)
+        m[90:150, int(round(u.min() + 0.5)):int(round(u.max() + 0.5))] = 100
+        return Mask(data=m)
+
+    ip = lambda u: InterestPoints(points=np.c_[u, v].astype(np.float32), scores=np.ones(4, np.float32),
+                                  region=np.arange(4, dtype=np.int32))
+    assert not node.process(mask=mask(u1), points=ip(u1), odom=Odometry())["range"].valid
+    est = node.process(mask=mask(u2), points=ip(u2), odom=Odometry(x=pose2[0], y=pose2[1], theta=pose2[2]))["range"]
+    assert est.valid, est.reason
+    # the two inner measurements (drop min and max) of depths 2.51, 2.51, 2.43, 2.43 m
+    assert est.ranges[0] == pytest.approx(float(np.median(z2)), rel=1e-3)
