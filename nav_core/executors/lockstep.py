@@ -88,6 +88,41 @@ class LockstepExecutor:
         self.tick += 1
         return True
 
+    # manual stepping (studies, replays, tests): ``with ex: ex.step(); ...`` ---------------------
+    def start(self) -> None:
+        """Set every node up, in topological order (a failure tears down what was set up)."""
+        self._started: list[NodeRuntime] = []
+        for nid in self.graph.order:
+            rt = self.rts[nid]
+            try:
+                rt.plugin.setup()
+            except Exception as e:
+                self.close()
+                raise NodeFailed(nid, e) from e
+            self._started.append(rt)
+
+    def close(self) -> str | None:
+        """Tear down every started node in reverse order; returns the first teardown failure."""
+        failure = None
+        for rt in reversed(getattr(self, "_started", [])):
+            try:
+                rt.plugin.teardown()
+            except Exception as e:  # keep tearing the others down
+                failure = failure or f"node '{rt.node.id}' teardown failed: {e}"
+        self._started = []
+        return failure
+
+    def __enter__(self) -> "LockstepExecutor":
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def plugin(self, node_id: str):
+        """The running plugin instance of a node (for studies that steer a simulator between ticks)."""
+        return self.rts[node_id].plugin
+
     def run(self, frames: int | None = None, duration_s: float | None = None,
             progress: Callable[[int, int | None], None] | None = None) -> RunResult:
         limit = frames
@@ -96,15 +131,8 @@ class LockstepExecutor:
             limit = min(limit, frames) if frames is not None else limit
         t0 = time.perf_counter()
         reason, code, err_node = "", 0, None
-        started: list[NodeRuntime] = []
         try:
-            for nid in self.graph.order:
-                rt = self.rts[nid]
-                try:
-                    rt.plugin.setup()
-                except Exception as e:
-                    raise NodeFailed(nid, e) from e
-                started.append(rt)
+            self.start()
             while True:
                 if limit is not None and self.tick >= limit:
                     reason = f"{'duration' if duration_s is not None else 'frames'} limit reached ({self.tick} ticks)"
@@ -124,11 +152,8 @@ class LockstepExecutor:
         except KeyboardInterrupt:
             reason, code = "interrupted", 130
         finally:
-            for rt in reversed(started):
-                try:
-                    rt.plugin.teardown()
-                except Exception as e:  # teardown must not mask the run's own outcome
-                    if code == 0:
-                        reason, code, err_node = f"node '{rt.node.id}' teardown failed: {e}", 1, rt.node.id
+            failure = self.close()
+            if failure and code == 0:
+                reason, code = failure, 1
         return RunResult(reason, code, self.tick, time.perf_counter() - t0, metrics_of(self.rts),
                          error_node=err_node)
