@@ -30,6 +30,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import numpy as np
@@ -43,111 +44,218 @@ MARGIN = 3  # window radius 2 + shift 1: pixels nearer the border have no full E
 
 
 @njit(cache=True)
-def _moravec(f, out):
-    """Eq. 4-5 on a uint8 image: ``out[v, u] = min_k sum_{5x5} D_k`` (int32), 0 within 3 px of the border.
+def _vstep(f, r, c0, nc, cs, g):
+    """Add row ``r`` of the four squared-difference images (cols ``c0 .. c0+nc-1``) to the column
+    sums ``cs[k]`` and drop the row it replaces in the 5-row ring slot ``g`` (Eq. 4, int32)."""
+    fa = f[r, c0:]
+    fan = f[r + 1, c0:]
+    fau = f[r - 1, c0:]
+    for j in range(nc):
+        xa = np.int32(fa[j])
+        p = np.int32(xa - np.int32(fan[j]))  # I1: (x, y) - (x, y+1)
+        e = np.int32(p * p)
+        cs[0, j] = np.int32(cs[0, j] + np.int32(e - g[0, j]))
+        g[0, j] = e
+        p = np.int32(xa - np.int32(fa[j + 1]))  # I2: (x, y) - (x+1, y)
+        e = np.int32(p * p)
+        cs[1, j] = np.int32(cs[1, j] + np.int32(e - g[1, j]))
+        g[1, j] = e
+        p = np.int32(xa - np.int32(fan[j + 1]))  # I3: (x, y) - (x+1, y+1)
+        e = np.int32(p * p)
+        cs[2, j] = np.int32(cs[2, j] + np.int32(e - g[2, j]))
+        g[2, j] = e
+        p = np.int32(xa - np.int32(fau[j + 1]))  # I4: (x, y) - (x+1, y-1)
+        e = np.int32(p * p)
+        cs[3, j] = np.int32(cs[3, j] + np.int32(e - g[3, j]))
+        g[3, j] = e
 
-    Running column sums over a 5-row ring of squared differences, then a horizontal 5-box from
-    slice views (loops start at 0 so LLVM vectorises them).
+
+@njit(cache=True)
+def _hstep(cs, o, n):
+    """``o[t] = min_k sum_{i<5} cs[k, t+i]`` for t < n: the horizontal 5-box and Eq. 5's min."""
+    for t in range(n):
+        s1 = np.int32(np.int32(np.int32(cs[0, t] + cs[0, t + 1]) + np.int32(cs[0, t + 2] + cs[0, t + 3])) + cs[0, t + 4])
+        s2 = np.int32(np.int32(np.int32(cs[1, t] + cs[1, t + 1]) + np.int32(cs[1, t + 2] + cs[1, t + 3])) + cs[1, t + 4])
+        s3 = np.int32(np.int32(np.int32(cs[2, t] + cs[2, t + 1]) + np.int32(cs[2, t + 2] + cs[2, t + 3])) + cs[2, t + 4])
+        s4 = np.int32(np.int32(np.int32(cs[3, t] + cs[3, t + 1]) + np.int32(cs[3, t + 2] + cs[3, t + 3])) + cs[3, t + 4])
+        o[t] = min(min(s1, s2), min(s3, s4))
+
+
+@njit(cache=True)
+def _moravec_rect(f, va, vb, ua, ub, out, ov, ou):
+    """Eq. 4-5 for rows ``va <= v < vb`` and cols ``ua <= u < ub`` into ``out[v - ov, u - ou]``.
+
+    Needs ``3 <= va``, ``vb <= h - 3``, ``3 <= ua``, ``ub <= w - 3`` (full windows only). Column
+    sums of the four squared-difference images run down the rows over a 5-row ring (one 2-D
+    array, so LLVM sees one base pointer and vectorises), then a horizontal 5-box per row; all
+    loops start at 0 over slice views, arithmetic in int32.
     """
+    nc = ub - ua + 4
+    c0 = ua - 2
+    n = ub - ua
+    cs = np.zeros((4, nc), np.int32)
+    ring = np.zeros((5, 4, nc), np.int32)
+    for r in range(va - 2, vb + 2):
+        _vstep(f, r, c0, nc, cs, ring[(r - va + 2) % 5])
+        if r >= va + 2:
+            _hstep(cs, out[r - 2 - ov, ua - ou:], n)
+
+
+@njit(cache=True)
+def _moravec(f, out):
+    """Eq. 4-5 on a uint8 image: ``out[v, u] = min_k sum_{5x5} D_k`` (int32), 0 within 3 px of the border."""
     h, w = f.shape
-    for i in range(h):
+    if h < 7 or w < 7:
+        for i in range(h):
+            o = out[i]
+            for j in range(w):
+                o[j] = 0
+        return
+    for i in range(3):
         o = out[i]
+        p = out[h - 1 - i]
         for j in range(w):
             o[j] = 0
-    if h < 7 or w < 7:
-        return
-    wd = w - 1
-    ring = np.zeros((4, 5, wd), np.int32)
-    cs = np.zeros((4, wd), np.int32)
-    cs1 = cs[0]
-    cs2 = cs[1]
-    cs3 = cs[2]
-    cs4 = cs[3]
-    n = w - 6
-    for r in range(1, h - 1):
-        slot = r % 5
-        g1 = ring[0, slot]
-        g2 = ring[1, slot]
-        g3 = ring[2, slot]
-        g4 = ring[3, slot]
-        c = f[r]
-        dn = f[r + 1]
-        up = f[r - 1]
-        c1 = c[1:]
-        dn1 = dn[1:]
-        up1 = up[1:]
-        for u in range(wd):
-            x = np.int32(c[u])
-            d1 = x - np.int32(dn[u])
-            d2 = x - np.int32(c1[u])
-            d3 = x - np.int32(dn1[u])
-            d4 = x - np.int32(up1[u])
-            e1 = d1 * d1
-            e2 = d2 * d2
-            e3 = d3 * d3
-            e4 = d4 * d4
-            cs1[u] += e1 - g1[u]
-            cs2[u] += e2 - g2[u]
-            cs3[u] += e3 - g3[u]
-            cs4[u] += e4 - g4[u]
-            g1[u] = e1
-            g2[u] = e2
-            g3[u] = e3
-            g4[u] = e4
-        v = r - 2
-        if v >= 3 and v <= h - 4:
-            o = out[v, 3:]
-            a1 = cs1[1:]
-            b1 = cs1[2:]
-            m1 = cs1[3:]
-            p1 = cs1[4:]
-            q1 = cs1[5:]
-            a2 = cs2[1:]
-            b2 = cs2[2:]
-            m2 = cs2[3:]
-            p2 = cs2[4:]
-            q2 = cs2[5:]
-            a3 = cs3[1:]
-            b3 = cs3[2:]
-            m3 = cs3[3:]
-            p3 = cs3[4:]
-            q3 = cs3[5:]
-            a4 = cs4[1:]
-            b4 = cs4[2:]
-            m4 = cs4[3:]
-            p4 = cs4[4:]
-            q4 = cs4[5:]
-            for t in range(n):
-                s1 = a1[t] + b1[t] + m1[t] + p1[t] + q1[t]
-                s2 = a2[t] + b2[t] + m2[t] + p2[t] + q2[t]
-                s3 = a3[t] + b3[t] + m3[t] + p3[t] + q3[t]
-                s4 = a4[t] + b4[t] + m4[t] + p4[t] + q4[t]
-                o[t] = min(min(s1, s2), min(s3, s4))
+            p[j] = 0
+    for i in range(3, h - 3):
+        o = out[i]
+        for j in range(3):
+            o[j] = 0
+            o[w - 1 - j] = 0
+    _moravec_rect(f, 3, h - 3, 3, w - 3, out, 0, 0)
 
 
 @njit(cache=True)
 def _label_bboxes(mask, per_label, boxes):
-    """Bounding boxes ``boxes[L] = (u0, v0, u1, v1)`` (inclusive) of each label L (or all as 1)."""
+    """Bounding boxes ``boxes[L] = (u0, v0, u1, v1)`` (inclusive) of each label L (or all as 1).
+
+    ``boxes`` starts at -1. One vectorised pass ORs rows and columns for the union box; labels
+    are then told apart by a run-length scan inside it (one update per run, not per pixel).
+    """
     h, w = mask.shape
+    colany = np.zeros(w, np.uint8)
+    v0 = -1
+    v1 = -1
     for i in range(h):
         row = mask[i]
+        acc = np.uint8(0)
         for j in range(w):
+            x = row[j]
+            acc = np.uint8(acc | x)
+            colany[j] = np.uint8(colany[j] | x)
+        if acc != 0:
+            if v0 < 0:
+                v0 = i
+            v1 = i
+    if v0 < 0:
+        return
+    u0 = 0
+    while colany[u0] == 0:
+        u0 += 1
+    u1 = w - 1
+    while colany[u1] == 0:
+        u1 -= 1
+    if not per_label:
+        boxes[1, 0] = u0
+        boxes[1, 1] = v0
+        boxes[1, 2] = u1
+        boxes[1, 3] = v1
+        return
+    for i in range(v0, v1 + 1):
+        row = mask[i]
+        prev = 0
+        for j in range(u0, u1 + 1):
             lab = np.int64(row[j])
-            if lab == 0:
+            if lab != prev:
+                if prev != 0 and j - 1 > boxes[prev, 2]:
+                    boxes[prev, 2] = j - 1
+                if lab != 0:
+                    if boxes[lab, 0] < 0:
+                        boxes[lab, 0] = j
+                        boxes[lab, 1] = i
+                        boxes[lab, 2] = j
+                    elif j < boxes[lab, 0]:
+                        boxes[lab, 0] = j
+                    boxes[lab, 3] = i
+                prev = lab
+        if prev != 0 and u1 > boxes[prev, 2]:
+            boxes[prev, 2] = u1
+
+
+@njit(cache=True)
+def _region_points(mask, f, per_label, declared, extra, margin, min_score):
+    """Quadrant maxima of each object's bounding box (+ margin), Moravec computed on that box only.
+
+    ``declared[L]`` flags the declared label values (``extra``: how many declared values exceed
+    255). Labels are visited high to low, quadrants 0..3, so the output is sorted by
+    ``region = 4 * rank + quadrant``. Each quadrant's point is the first (row-major) pixel of
+    its maximum, as ``np.argmax`` on the interest image would give; pixels within 3 px of the
+    border count as 0.
+    """
+    h, w = mask.shape
+    boxes = np.full((256, 4), -1, np.int64)
+    _label_bboxes(mask, per_label, boxes)
+    pts = np.empty((1024, 2), np.float32)
+    scores = np.empty(1024, np.float32)
+    region = np.empty(1024, np.int32)
+    n = 0
+    rank = extra
+    for lab in range(255, 0, -1):
+        if boxes[lab, 0] < 0:
+            if per_label and declared[lab]:
+                rank += 1
+            continue
+        if not per_label:
+            rank = 0
+        bu0 = boxes[lab, 0]
+        bv0 = boxes[lab, 1]
+        bu1 = boxes[lab, 2]
+        bv1 = boxes[lab, 3]
+        um = (bu0 + bu1) // 2
+        vm = (bv0 + bv1) // 2
+        ra = max(bv0 - margin, 0)
+        rb = min(bv1 + margin, h - 1) + 1
+        ca = max(bu0 - margin, 0)
+        cb = min(bu1 + margin, w - 1) + 1
+        va = max(ra, 3)
+        vb = min(rb, h - 3)
+        ua = max(ca, 3)
+        ub = min(cb, w - 3)
+        roi = np.zeros((max(vb - va, 0), max(ub - ua, 0)), np.int32)
+        if va < vb and ua < ub:
+            _moravec_rect(f, va, vb, ua, ub, roi, va, ua)
+        for q in range(4):
+            qa = ra if q < 2 else vm + 1
+            qb = vm + 1 if q < 2 else rb
+            pa = ca if q % 2 == 0 else um + 1
+            pb = um + 1 if q % 2 == 0 else cb
+            if qb <= qa or pb <= pa:
                 continue
-            if not per_label:
-                lab = 1
-            if boxes[lab, 0] < 0:
-                boxes[lab, 0] = j
-                boxes[lab, 1] = i
-                boxes[lab, 2] = j
-                boxes[lab, 3] = i
-            else:
-                if j < boxes[lab, 0]:
-                    boxes[lab, 0] = j
-                if j > boxes[lab, 2]:
-                    boxes[lab, 2] = j
-                boxes[lab, 3] = i
+            best = 0
+            bu = pa
+            bv = qa
+            ja = max(pa, ua) - ua
+            jb = min(pb, ub) - ua
+            for v in range(max(qa, va), min(qb, vb)):
+                row = roi[v - va]
+                mx = np.int32(0)
+                for j in range(ja, jb):
+                    mx = max(mx, row[j])
+                if mx > best:
+                    best = mx
+                    for j in range(ja, jb):
+                        if row[j] == mx:
+                            bu = ua + j
+                            break
+                    bv = v
+            if best > min_score:
+                pts[n, 0] = bu
+                pts[n, 1] = bv
+                scores[n] = best
+                region[n] = 4 * rank + q
+                n += 1
+        rank += 1
+    return pts[:n].copy(), scores[:n].copy(), region[:n].copy()
 
 
 @njit(cache=True)
@@ -247,54 +355,40 @@ def interest_points(
     """
     m = _as_u8(mask, "mask")
     f = m if image is None else grey_masked(image, m)
-    interest = moravec(f)
-    h, w = m.shape
-    pts: list[tuple[int, int]] = []
-    scores: list[int] = []
-    regions: list[int] = []
-    if mode == "top_k":
-        flat = interest.ravel()
-        cand = np.flatnonzero(flat > min_score)
-        order = cand[np.argsort(-flat[cand], kind="stable")]
-        picked = np.empty(max(top_k, 1), np.int64)
-        n = _nms_pick(order, w, top_k, nms_radius, picked)
-        for idx in picked[:n]:
-            pts.append((int(idx % w), int(idx // w)))
-            scores.append(int(flat[idx]))
-            regions.append(-1)
-    elif mode == "regions":
-        boxes = np.full((256, 4), -1, np.int64)
-        _label_bboxes(m, per_label, boxes)
-        present = [int(v) for v in np.flatnonzero(boxes[:, 0] >= 0)]
-        if per_label:
-            ranks = sorted(set(label_values or []) | set(present), reverse=True)
-        else:
-            ranks = [1]
-        for lab in present:
-            rank = ranks.index(lab)
-            u0, v0, u1, v1 = (int(x) for x in boxes[lab])
-            um, vm = (u0 + u1) // 2, (v0 + v1) // 2
-            us = ((max(u0 - bbox_margin, 0), um + 1), (um + 1, min(u1 + bbox_margin, w - 1) + 1))
-            vs = ((max(v0 - bbox_margin, 0), vm + 1), (vm + 1, min(v1 + bbox_margin, h - 1) + 1))
-            for q in range(4):
-                (ua, ub), (va, vb) = us[q % 2], vs[q // 2]
-                if ub <= ua or vb <= va:
-                    continue
-                block = interest[va:vb, ua:ub]
-                k = int(np.argmax(block))
-                best = int(block.flat[k])
-                if best > min_score:
-                    pts.append((ua + k % (ub - ua), va + k // (ub - ua)))
-                    scores.append(best)
-                    regions.append(4 * rank + q)
-        order = np.argsort(regions, kind="stable")
-        pts = [pts[i] for i in order]
-        scores = [scores[i] for i in order]
-        regions = [regions[i] for i in order]
-    else:
+    if mode == "regions":
+        declared, extra = _declared(label_values)
+        return _region_points(m, f, bool(per_label), declared, extra, int(bbox_margin), math.floor(min_score))
+    if mode != "top_k":
         raise ValueError(f"moravec: mode {mode!r} unknown; expected 'regions' or 'top_k'")
-    return (np.array(pts, np.float32).reshape(-1, 2), np.array(scores, np.float32),
-            np.array(regions, np.int32))
+    interest = moravec(f)
+    w = m.shape[1]
+    flat = interest.ravel()
+    cand = np.flatnonzero(flat > min_score)
+    order = cand[np.argsort(-flat[cand], kind="stable")]
+    picked = np.empty(max(top_k, 1), np.int64)
+    n = _nms_pick(order, w, top_k, nms_radius, picked)
+    idx = picked[:n]
+    pts = np.stack([idx % w, idx // w], axis=1).astype(np.float32).reshape(-1, 2)
+    return pts, flat[idx].astype(np.float32), np.full(n, -1, np.int32)
+
+
+_DECLARED: dict[tuple[int, ...], tuple[np.ndarray, int]] = {}
+
+
+def _declared(label_values: list[int] | None) -> tuple[np.ndarray, int]:
+    """(flags of the declared label values 1..255, count of declared values above 255), cached."""
+    key = tuple(sorted({int(v) for v in label_values})) if label_values else ()
+    hit = _DECLARED.get(key)
+    if hit is None:
+        flags = np.zeros(256, np.uint8)
+        for v in key:
+            if 0 < v <= 255:
+                flags[v] = 1
+        flags.setflags(write=False)
+        hit = (flags, sum(1 for v in key if v > 255))
+        if len(_DECLARED) < 64:
+            _DECLARED[key] = hit
+    return hit
 
 
 def warmup() -> None:
