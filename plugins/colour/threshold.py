@@ -116,7 +116,11 @@ class ThresholdParams(PluginParams):
 # --- kernels --------------------------------------------------------------------------------
 @njit(cache=True)
 def _ycrcb_hist(bgr, planes, hist, want_cr, want_cb):
-    """BGR -> Y, Cr, Cb planes (OpenCV 14-bit fixed point) and Cr/Cb histograms, one pass."""
+    """BGR -> Y, Cr, Cb planes (OpenCV 14-bit fixed point) and Cr/Cb histograms, one pass.
+
+    Every intermediate is cast back to int32: numba widens int32 arithmetic to int64 otherwise,
+    which halves the SIMD width (measured-facts, numba vs OpenCV).
+    """
     h, w = bgr.shape[0], bgr.shape[1]
     flat = bgr.reshape(h, w * 3)  # flat rows: strided 2-D indexing does not vectorise here (2x slower)
     sub = np.zeros((2, 4, 256), np.int32)
@@ -129,12 +133,12 @@ def _ycrcb_hist(bgr, planes, hist, want_cr, want_cb):
             b = np.int32(src[3 * j])
             g = np.int32(src[3 * j + 1])
             r = np.int32(src[3 * j + 2])
-            y = (np.int32(1868) * b + np.int32(9617) * g + np.int32(4899) * r + np.int32(8192)) >> np.int32(14)
-            cr = ((r - y) * np.int32(11682) + np.int32(2105344)) >> np.int32(14)
-            cb = ((b - y) * np.int32(9241) + np.int32(2105344)) >> np.int32(14)
+            y = _y601(b, g, r)
+            cr = np.int32(np.int32(np.int32(r - y) * np.int32(11682)) + np.int32(2105344)) >> np.int32(14)
+            cb = np.int32(np.int32(np.int32(b - y) * np.int32(9241)) + np.int32(2105344)) >> np.int32(14)
             py[j] = np.uint8(y)
-            pr[j] = np.uint8(min(max(cr, np.int32(0)), np.int32(255)))
-            pb[j] = np.uint8(min(max(cb, np.int32(0)), np.int32(255)))
+            pr[j] = np.uint8(min(max(np.int32(cr), np.int32(0)), np.int32(255)))
+            pb[j] = np.uint8(min(max(np.int32(cb), np.int32(0)), np.int32(255)))
         if want_cr:
             _hist_row(pr, sub[0])
         if want_cb:
@@ -144,7 +148,108 @@ def _ycrcb_hist(bgr, planes, hist, want_cr, want_cb):
         hist[2, k] += sub[1, 0, k] + sub[1, 1, k] + sub[1, 2, k] + sub[1, 3, k]
 
 
+@njit(cache=True, inline="always")
+def _y601(b, g, r):
+    """Y of BT.601 full range in OpenCV's 14-bit fixed point, all int32 (b, g, r int32 in 0..255)."""
+    s = np.int32(np.int32(np.int32(1868) * b) + np.int32(np.int32(9617) * g)
+                 + np.int32(np.int32(4899) * r) + np.int32(8192))
+    return np.int32(s >> np.int32(14))
+
+
 @njit(cache=True)
+def _cb_hist_below(bgr, cb, words, hist, limit):
+    """BGR -> Cb plane (OpenCV 14-bit fixed point; Y computed, not stored) and the Cb histogram
+    of the bins below ``limit`` (Eq. 1 for the yellow-only case).
+
+    ``cb`` is (H, Wp) uint8 with ``Wp >= W`` a multiple of 8 (pad columns are set to 255) and
+    ``words`` the same memory as (H, Wp / 8) uint64. ``hist[t]`` is exact for ``t < limit`` and 0
+    above. With ``limit <= 128`` only the 32-pixel chunks holding a value below ``limit`` are
+    counted (a vectorised row minimum, then a SWAR byte test on four words, decide), so the
+    scalar scatter touches only chunks crossing a dark-Cb object; otherwise every pixel is.
+    """
+    h, w = bgr.shape[0], bgr.shape[1]
+    flat = bgr.reshape(h, w * 3)
+    sub = np.zeros((4, 256), np.int32)
+    for i in range(h):  # conversion alone first: it vectorises best without the histogram code
+        src = flat[i]
+        o = cb[i]
+        for j in range(w):
+            b = np.int32(src[3 * j])
+            g = np.int32(src[3 * j + 1])
+            r = np.int32(src[3 * j + 2])
+            s = np.int32(np.int32(np.int32(1868) * b) + np.int32(np.int32(9617) * g)
+                         + np.int32(np.int32(4899) * r) + np.int32(8192))
+            y = np.int32(s >> np.int32(14))
+            c = np.int32(np.int32(np.int32(b - y) * np.int32(9241)) + np.int32(2105344))
+            c = np.int32(c >> np.int32(14))
+            o[j] = np.uint8(min(max(c, np.int32(0)), np.int32(255)))
+        pad = o[w:]
+        for j in range(pad.shape[0]):
+            pad[j] = np.uint8(255)
+    if limit > 128:
+        for i in range(h):
+            _hist_row(cb[i, :w], sub)
+    else:
+        lim8 = np.uint8(limit)
+        ones = np.uint64(0x0101010101010101)
+        high = ones * np.uint64(128)
+        n_lim = ones * np.uint64(limit)
+        nw = words.shape[1]
+        for i in range(h):
+            o = cb[i]
+            m = np.uint8(255)
+            for j in range(o.shape[0]):  # loop from 0 over the row view: vectorised minimum
+                v = o[j]
+                m = v if v < m else m
+            if m >= lim8:
+                continue
+            wr = words[i]
+            for q in range(0, nw, 4):
+                t = np.uint64(0)
+                for k in range(q, min(q + 4, nw)):
+                    x = wr[k]
+                    # byte < limit (<= 128), without borrows: ~((x | 0x80..) - limit..) & ~x & 0x80..
+                    t |= ~((x | high) - n_lim) & ~x & high
+                if t != np.uint64(0):
+                    _hist_row(o[8 * q:min(8 * q + 32, w)], sub)
+    for k in range(256):
+        hist[k] = sub[0, k] + sub[1, k] + sub[2, k] + sub[3, k] if k < limit else 0
+
+
+@njit(cache=True)
+def _band_label(plane, lo, hi, value, out):
+    """out = value where lo <= plane <= hi, else 0 (inclusive uint8 bounds, lo <= hi).
+
+    ``plane`` may be wider than ``out`` (padding ignored); it must not be ``out`` (use
+    :func:`_band_inplace`: a possible overlap makes LLVM drop to its scalar loop, 10x slower).
+    """
+    h, w = out.shape
+    a = np.uint8(lo)
+    b = np.uint8(hi)
+    v = np.uint8(value)
+    for i in range(h):
+        src = plane[i]
+        o = out[i]
+        for j in range(w):
+            x = src[j]
+            o[j] = v if (x >= a) & (x <= b) else np.uint8(0)
+
+
+@njit(cache=True)
+def _band_inplace(plane, lo, hi, value):
+    """plane = value where lo <= plane <= hi, else 0, in place (inclusive uint8 bounds, lo <= hi)."""
+    h, w = plane.shape
+    a = np.uint8(lo)
+    b = np.uint8(hi)
+    v = np.uint8(value)
+    for i in range(h):
+        o = plane[i]
+        for j in range(w):
+            x = o[j]
+            o[j] = v if (x >= a) & (x <= b) else np.uint8(0)
+
+
+@njit(cache=True, inline="always")
 def _hist_row(row, sub):
     """Add one uint8 row to four interleaved sub-histograms ``sub (4, 256)`` (breaks the
     store-to-load chain of repeated bins, ~2x on images with large flat regions)."""
@@ -426,6 +531,8 @@ def threshold_image(image: np.ndarray, params: ThresholdParams | None = None, **
         _hsi_label(bgr, h_lo, h_hi, s_lo, s_hi, vals, out)
         return out
     want = set(p.colours)
+    if p.space == "ycbcr" and want == {"yellow"}:
+        return _yellow_ycbcr(bgr, p, out)
     if p.space == "ycbcr":
         want_hist = (False, bool(want & {"red", "blue"}), bool(want & {"blue", "yellow"}))
         planes, hist = colour_planes(bgr, "ycbcr", want_hist)
@@ -443,6 +550,30 @@ def threshold_image(image: np.ndarray, params: ThresholdParams | None = None, **
     hi = np.array([[r[3], r[6]] for r in rules], np.int32)
     vals = np.array([LABEL_VALUES[r[0]] for r in rules], np.uint8)
     _label_ranges(planes, chans, lo, hi, vals, out)
+    return out
+
+
+def _yellow_ycbcr(bgr: np.ndarray, p: ThresholdParams, out: np.ndarray) -> np.ndarray:
+    """Eq. 1-2 for the single-colour (yellow) case: only Cb is computed, into ``out``.
+
+    With a neutral band, a T at or above ``128 - band`` is rejected anyway, so only the bins
+    below it are counted; the rule is then the same :func:`_ycbcr_rules` gives on the full
+    histogram (its bins below the limit are exact, and none of them exceeds ``h`` exactly when
+    the full T lies at or above the limit).
+    """
+    limit = 256 if p.neutral_band is None else 128 - p.neutral_band
+    h, w = out.shape
+    plane = out if w % 8 == 0 else np.empty((h, w + 8 - w % 8), np.uint8)  # uint64 words need Wp % 8 == 0
+    hist = np.zeros((3, 256), np.int32)
+    _cb_hist_below(bgr, plane, plane.view(np.uint64), hist[_CB], limit)
+    rules = _ycbcr_rules(hist, p)
+    lo, hi = (max(rules[0][2], 0), min(rules[0][3], 255)) if rules else (1, 0)
+    if lo > hi:
+        out[:] = 0
+    elif plane is out:
+        _band_inplace(out, lo, hi, LABEL_VALUES["yellow"])
+    else:
+        _band_label(plane, lo, hi, LABEL_VALUES["yellow"], out)
     return out
 
 
