@@ -157,13 +157,13 @@ def _y601(b, g, r):
 
 
 @njit(cache=True)
-def _cb_hist_below(bgr, cb, words, hist, limit):
-    """BGR -> Cb plane (OpenCV 14-bit fixed point; Y computed, not stored) and the Cb histogram
-    of the bins below ``limit`` (Eq. 1 for the yellow-only case).
+def _cb_eq1_below(bgr, cb, words, limit, h_min):
+    """BGR -> Cb plane (OpenCV 14-bit fixed point; Y computed, not stored) and Eq. 1's
+    ``T = min{t < limit : H_Cb(t) > h_min}`` (-1 if none), for the yellow-only case.
 
     ``cb`` is (H, Wp) uint8 with ``Wp >= W`` a multiple of 8 (pad columns are set to 255) and
-    ``words`` the same memory as (H, Wp / 8) uint64. ``hist[t]`` is exact for ``t < limit`` and 0
-    above. With ``limit <= 128`` only the 32-pixel chunks holding a value below ``limit`` are
+    ``words`` the same memory as (H, Wp / 8) uint64. The histogram is exact for the bins below
+    ``limit``, the only ones T is searched in. With ``limit <= 128`` only the 32-pixel chunks holding a value below ``limit`` are
     counted (a vectorised row minimum, then a SWAR byte test on four words, decide), so the
     scalar scatter touches only chunks crossing a dark-Cb object; otherwise every pixel is.
     """
@@ -212,8 +212,10 @@ def _cb_hist_below(bgr, cb, words, hist, limit):
                     t |= ~((x | high) - n_lim) & ~x & high
                 if t != np.uint64(0):
                     _hist_row(o[8 * q:min(8 * q + 32, w)], sub)
-    for k in range(256):
-        hist[k] = sub[0, k] + sub[1, k] + sub[2, k] + sub[3, k] if k < limit else 0
+    for k in range(min(limit, 256)):
+        if sub[0, k] + sub[1, k] + sub[2, k] + sub[3, k] > h_min:
+            return k
+    return -1
 
 
 @njit(cache=True)
@@ -557,17 +559,18 @@ def _yellow_ycbcr(bgr: np.ndarray, p: ThresholdParams, out: np.ndarray) -> np.nd
     """Eq. 1-2 for the single-colour (yellow) case: only Cb is computed, into ``out``.
 
     With a neutral band, a T at or above ``128 - band`` is rejected anyway, so only the bins
-    below it are counted; the rule is then the same :func:`_ycbcr_rules` gives on the full
+    below it are counted; T and the band are then those :func:`_ycbcr_rules` gives on the full
     histogram (its bins below the limit are exact, and none of them exceeds ``h`` exactly when
-    the full T lies at or above the limit).
+    the full T lies at or above the limit, where the band check rejects it).
     """
     limit = 256 if p.neutral_band is None else 128 - p.neutral_band
     h, w = out.shape
     plane = out if w % 8 == 0 else np.empty((h, w + 8 - w % 8), np.uint8)  # uint64 words need Wp % 8 == 0
-    hist = np.zeros((3, 256), np.int32)
-    _cb_hist_below(bgr, plane, plane.view(np.uint64), hist[_CB], limit)
-    rules = _ycbcr_rules(hist, p)
-    lo, hi = (max(rules[0][2], 0), min(rules[0][3], 255)) if rules else (1, 0)
+    t = _cb_eq1_below(bgr, plane, plane.view(np.uint64), limit, p.h)
+    lo, hi = 1, 0
+    if t >= 0:  # the yellow rule of _ycbcr_rules: Eq. 2's strict band as inclusive integers
+        t4, tol = float(t), p.tolerance
+        lo, hi = max(_gt(t4 - tol * t4), 0), min(_lt(t4 + tol * t4), 255)
     if lo > hi:
         out[:] = 0
     elif plane is out:
