@@ -32,6 +32,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("pipeline")
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a value, e.g. threshold.params.space=hsi (repeatable)")
+    r.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE",
+                   help="a YAML file merged on top of the pipeline, e.g. pipelines/overlays/image_folder.yaml")
     r.add_argument("--host", help="run only the nodes placed on this host, over zenoh")
     r.add_argument("--executor", choices=["lockstep", "realtime", "zenoh"], help="override the pipeline's executor")
     g = r.add_mutually_exclusive_group()
@@ -44,6 +46,7 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="validate pipelines without running them")
     c.add_argument("pipelines", nargs="+")
     c.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    c.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE")
 
     sub.add_parser("plugins", help="list registered plugins and load errors")
     d = sub.add_parser("describe", help="ports and params of a plugin")
@@ -54,6 +57,7 @@ def _parser() -> argparse.ArgumentParser:
     gr.add_argument("pipeline")
     gr.add_argument("--format", choices=["mermaid", "dot"], default="mermaid")
     gr.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    gr.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE")
     sub.add_parser("warmup", help="compile (and cache) every numba kernel once")
     rp = sub.add_parser("reproduce", help="reproduce a paper's experiments (see `navflow reproduce --list`)")
     rp.add_argument("study", nargs="?")
@@ -73,7 +77,7 @@ def cmd_check(args) -> int:
     bad = 0
     for path in args.pipelines:
         try:
-            g = load_graph(path, args.overrides)
+            g = load_graph(path, args.overrides, overlays=args.overlays)
         except PipelineError as e:
             bad += 1
             for prob in e.problems:
@@ -89,7 +93,7 @@ def cmd_run(args) -> int:
     from nav_core.run import run_graph
 
     try:
-        graph = load_graph(args.pipeline, args.overrides)
+        graph = load_graph(args.pipeline, args.overrides, overlays=args.overlays)
     except PipelineError as e:
         for prob in e.problems:
             print(prob, file=sys.stderr)
@@ -194,7 +198,7 @@ def cmd_graph(args) -> int:
     from nav_core.graph import load_graph
 
     try:
-        g = load_graph(args.pipeline, args.overrides)
+        g = load_graph(args.pipeline, args.overrides, overlays=args.overlays)
     except PipelineError as e:
         for prob in e.problems:
             print(prob, file=sys.stderr)

@@ -247,6 +247,7 @@ def _toposort(ids: list[str], edges: list[Edge]) -> tuple[list[str], list[str] |
     return order, seen[seen.index(cur):]
 
 
-def load_graph(path: str | Path, overrides: list[str] | None = None, registry: Registry | None = None) -> Graph:
-    """Load, merge, override and validate a pipeline file."""
-    return build_graph(load_document(path, overrides), registry)
+def load_graph(path: str | Path, overrides: list[str] | None = None, registry: Registry | None = None,
+               overlays: list[str | Path] | None = None) -> Graph:
+    """Load, merge (includes, then overlays), override and validate a pipeline file."""
+    return build_graph(load_document(path, overrides, overlays=overlays), registry)

@@ -123,8 +123,10 @@ def _display(path: Path) -> str:
         return str(path)
 
 
-def load_document(path: str | Path, overrides: list[str] | None = None, _stack: tuple[Path, ...] = ()) -> Document:
-    """Load a pipeline YAML file with its includes and ``--set`` overrides applied."""
+def load_document(path: str | Path, overrides: list[str] | None = None, _stack: tuple[Path, ...] = (),
+                  overlays: list[str | Path] | None = None) -> Document:
+    """Load a pipeline YAML file with its includes, then ``overlays`` merged on top (``--overlay``
+    files: the same format, applied in order after the file itself), then ``--set`` overrides."""
     path = Path(path)
     disp = _display(path)
     if not path.is_file():
@@ -170,6 +172,11 @@ def load_document(path: str | Path, overrides: list[str] | None = None, _stack: 
     merged = _merge(merged, data)
     mmarks.update({k: v for k, v in marks.items() if k != ("include",)})
     mmarks[()] = marks.get((), Mark(disp, 1, 1))
+    for ov in overlays or ():
+        sub = load_document(ov, None, _stack + (path,))
+        merged = _merge(merged, sub.data)
+        mmarks.update({k: v for k, v in sub.marks.items() if k != ()})
+        files.extend(sub.files)
     doc = Document(merged, mmarks, path, files)
     if overrides:
         apply_overrides(doc, overrides)
@@ -192,6 +199,8 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
             continue
         if parts[0] in nodes and parts[0] not in ("nodes", "robot", "hosts", "clock", "name"):
             parts = ["nodes"] + parts
+        if parts[0] == "robot" and len(parts) > 1 and isinstance(doc.data.get("robot"), str):
+            doc.data["robot"] = {"profile": doc.data["robot"]}  # a profile path gains overrides
         try:
             value = yaml.safe_load(raw) if raw.strip() else ""
         except yaml.YAMLError as e:

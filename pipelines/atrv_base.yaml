@@ -38,3 +38,6 @@ nodes:
   motion:
     plugin: navigation.atrv_motion
     inputs: {odom: sim/odom, goal: sim/goal, sonar: sim/sonar, range: range/range}
+  ranges:                       # per-frame ranges as JSON lines: <report>/ranges.jsonl
+    plugin: core.recorder
+    inputs: {msg: range/range}

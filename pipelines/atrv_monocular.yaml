@@ -26,3 +26,5 @@ nodes:
     inputs: {mask: gauss/filtered, points: moravec/points, odom: sim/odom}
   motion:
     inputs: {range: mono/range}
+  ranges:
+    inputs: {msg: mono/range}

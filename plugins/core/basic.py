@@ -70,6 +70,14 @@ class Relay(Plugin):
         return {"twist_out": Twist(header=twist_in.header, v=v, omega=w)}
 
 
+def _finite(x: Any) -> Any:
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, list):
+        return [_finite(v) for v in x]
+    return x
+
+
 def scalar_fields(msg: Message) -> dict[str, Any]:
     """The JSON-representable non-array fields of a message, flattened one level."""
     out: dict[str, Any] = {"seq": msg.header.seq, "stamp_ns": msg.header.stamp_ns}
@@ -78,13 +86,11 @@ def scalar_fields(msg: Message) -> dict[str, Any]:
             continue
         val = getattr(msg, name)
         if isinstance(val, np.ndarray):
-            out[name] = val.tolist() if val.size <= 64 else f"<{val.dtype} {val.shape}>"
+            out[name] = _finite(val.tolist()) if val.size <= 64 else f"<{val.dtype} {val.shape}>"
         elif isinstance(val, Message):
             continue
-        elif isinstance(val, float) and not math.isfinite(val):
-            out[name] = None
         else:
-            out[name] = val
+            out[name] = _finite(list(val)) if isinstance(val, tuple) else _finite(val)
     return out
 
 
@@ -113,6 +119,6 @@ class Recorder(Plugin):
         tmp = path.with_suffix(".jsonl.tmp")
         with tmp.open("w") as f:
             for m in self.received:
-                f.write(json.dumps({"type": type(m).__name__, **scalar_fields(m)}) + "\n")
+                f.write(json.dumps({"type": type(m).__name__, **scalar_fields(m)}, allow_nan=False) + "\n")
         tmp.replace(path)
         return {}

@@ -1,0 +1,78 @@
+"""The shipped ATRV-mini pipelines, end to end: validation, the photo-folder overlay, navigation."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import pytest
+
+from nav_core.graph import load_graph
+from nav_core.run import run_graph
+
+REPO = Path(__file__).resolve().parents[2]
+PIPELINES = sorted((REPO / "pipelines").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", PIPELINES, ids=lambda p: p.name)
+def test_every_shipped_pipeline_validates(path):
+    g = load_graph(path)
+    assert g.nodes
+
+
+def test_colour_space_is_one_override():
+    for space in ("ycbcr", "hsi", "cmyk"):
+        g = load_graph(REPO / "pipelines/atrv_rotated.yaml", [f"threshold.params.space={space}"])
+        assert g.nodes["threshold"].params.space == space
+
+
+def test_photo_folder_overlay_writes_per_frame_ranges(tmp_path):
+    """Stereo pairs rendered to PNG files stand in for photos; the range of each is in ranges.jsonl."""
+    from drivers.sim.core import Simulator
+
+    truth = []
+    robot = REPO / "pipelines/robots/atrv_mini.yaml"
+    with Simulator(robot, REPO / "pipelines/worlds/atrv_range.yaml", seed=1, distortion=False) as sim:
+        cam_x = sim.robot.camera.x_m
+        for i, d in enumerate((1.5, 2.5, 4.0)):
+            half = sim.world.boxes[0].size[0] / 2
+            sim.set_object_pose("target", cam_x + d + half, 0.0, 0.0)  # front face d ahead of the rig
+            left, right = sim.render_stereo()
+            cv2.imwrite(str(tmp_path / f"left{i}.png"), left)
+            cv2.imwrite(str(tmp_path / f"right{i}.png"), right)
+            truth.append(d)
+    rep = tmp_path / "rep"
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", "pipelines/atrv_rotated.yaml",
+                        "--overlay", "pipelines/overlays/image_folder.yaml",
+                        "--set", f"camera.params.pattern={tmp_path}/left*.png",
+                        "--set", f"camera.params.right_pattern={tmp_path}/right*.png",
+                        "--set", "robot.camera.k1=0.0", "--report", str(rep)],
+                       cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    lines = [json.loads(ln) for ln in (rep / "ranges.jsonl").read_text().splitlines()]
+    assert len(lines) == 3
+    for rec, d in zip(lines, truth):
+        assert rec["valid"], rec["reason"]
+        # the mechanism, not the accuracy (that is `navflow reproduce atrv`'s range experiment)
+        assert rec["ranges"][0] == pytest.approx(d, rel=0.15)
+    assert [rec["seq"] for rec in lines] == [0, 1, 2]
+
+
+def test_photo_folder_overlay_missing_files_is_a_clear_error(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", "pipelines/atrv_rotated.yaml",
+                        "--overlay", "pipelines/overlays/image_folder.yaml",
+                        "--set", f"camera.params.pattern={tmp_path}/nothing*.png"],
+                       cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 1
+    assert "camera" in r.stderr and "nothing*.png" in r.stderr
+
+
+@pytest.mark.slow
+def test_atrv_rotated_reaches_the_goal_without_collision(tmp_path):
+    res = run_graph(load_graph(REPO / "pipelines/atrv_rotated.yaml"), report_dir=tmp_path, progress=False)
+    s = res.summary
+    assert res.exit_code == 0 and s["goal_reached"] and s["collisions"] == 0, s["exit_reason"]
+    assert (tmp_path / "trajectory.png").stat().st_size > 10_000
+    assert math.isfinite(s["min_clearance_m"]) and s["min_clearance_m"] > 0.05
