@@ -129,24 +129,31 @@ def _moravec(f, out):
 def _label_bboxes(mask, per_label, boxes):
     """Bounding boxes ``boxes[L] = (u0, v0, u1, v1)`` (inclusive) of each label L (or all as 1).
 
-    ``boxes`` starts at -1. One vectorised pass ORs rows and columns for the union box; labels
-    are then told apart by a run-length scan inside it (one update per run, not per pixel).
+    ``boxes`` starts at -1. One vectorised pass gives the union box (row and column ORs) and the
+    smallest and largest label; with one label that is its box, else labels are told apart by a
+    run-length scan inside the union box (one update per run, not per pixel).
     """
     h, w = mask.shape
     colany = np.zeros(w, np.uint8)
     v0 = -1
     v1 = -1
+    gmax = np.uint8(0)
+    gmin = np.uint8(255)  # smallest non-zero label
     for i in range(h):
         row = mask[i]
-        acc = np.uint8(0)
+        mx = np.uint8(0)
+        mn = np.uint8(255)
         for j in range(w):
             x = row[j]
-            acc = np.uint8(acc | x)
             colany[j] = np.uint8(colany[j] | x)
-        if acc != 0:
+            mx = max(mx, x)
+            mn = min(mn, x if x != 0 else np.uint8(255))
+        if mx != 0:
             if v0 < 0:
                 v0 = i
             v1 = i
+            gmax = max(gmax, mx)
+            gmin = min(gmin, mn)
     if v0 < 0:
         return
     u0 = 0
@@ -155,11 +162,12 @@ def _label_bboxes(mask, per_label, boxes):
     u1 = w - 1
     while colany[u1] == 0:
         u1 -= 1
-    if not per_label:
-        boxes[1, 0] = u0
-        boxes[1, 1] = v0
-        boxes[1, 2] = u1
-        boxes[1, 3] = v1
+    if not per_label or gmax == gmin:  # one object: the union box
+        lab = 1 if not per_label else np.int64(gmax)
+        boxes[lab, 0] = u0
+        boxes[lab, 1] = v0
+        boxes[lab, 2] = u1
+        boxes[lab, 3] = v1
         return
     for i in range(v0, v1 + 1):
         row = mask[i]
@@ -221,7 +229,7 @@ def _region_points(mask, f, per_label, declared, extra, margin, min_score):
         vb = min(rb, h - 3)
         ua = max(ca, 3)
         ub = min(cb, w - 3)
-        roi = np.zeros((max(vb - va, 0), max(ub - ua, 0)), np.int32)
+        roi = np.empty((max(vb - va, 0), max(ub - ua, 0)), np.int32)
         if va < vb and ua < ub:
             _moravec_rect(f, va, vb, ua, ub, roi, va, ua)
         for q in range(4):
