@@ -79,8 +79,12 @@ def synthetic_pair(disparity: int = 20) -> tuple[np.ndarray, np.ndarray]:
     return left, right
 
 
-def chain(repeats: int = 300) -> float:
-    """Stereo pairs per second through the whole ATRV vision chain, or NaN if stages are missing."""
+def chain(repeats: int = 300, rounds: int = 5) -> float:
+    """Stereo pairs per second through the whole ATRV vision chain, or NaN if stages are missing.
+
+    ``rounds`` medians of ``repeats`` pairs each, interleaved in this process; prints their range
+    and returns the median of the round medians (the shared 2-core VM swings between rounds).
+    """
     try:
         from plugins.colour.threshold import threshold_image
         from plugins.features.gauss import gauss_filter_mask
@@ -103,7 +107,11 @@ def chain(repeats: int = 300) -> float:
     est = once()
     if not est.get("valid"):
         print(f"atrv_stereo.chain: the synthetic pair gave no range ({est.get('reason')})")
-    return 1.0 / _median(once, repeats)
+    for _ in range(50):
+        once()
+    rates = sorted(1.0 / _median(once, repeats) for _ in range(rounds))
+    print(f"atrv_stereo.chain: {rounds} rounds x {repeats} pairs: {rates[0]:.0f} .. {rates[-1]:.0f} pairs/s")
+    return float(np.median(rates))
 
 
 def main() -> None:
