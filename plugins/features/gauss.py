@@ -56,58 +56,103 @@ def reflect101_index(n: int, pad: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def _gauss5(src, rows, cols, dst, label, threshold, out_value, only_empty):
-    """5x5 [1,4,6,4,1]/16 Gauss (OpenCV 8-bit fixed point) of ``src`` or of one label's binary mask.
+def _vsum_row(r0, r1, r2, r3, r4, t):
+    """t = r0 + 4 r1 + 6 r2 + 4 r3 + r4 (uint8 rows -> uint16, exact: <= 16 * 255).
 
-    ``label < 0``: ``dst = (sum + 128) >> 8`` of ``src`` itself (GaussianBlur).
-    ``label >= 0``: blur of ``(src == label) * 255``, then ``dst = out_value`` where the blur is
-    ``>= threshold`` (and, with ``only_empty``, where ``dst`` is still 0); other pixels untouched.
-    ``rows`` / ``cols`` are the REFLECT_101 source indices of positions ``-2 .. n+1``.
+    Each operation is cast back to uint16: numba widens to int64 otherwise (quarter SIMD width).
+    """
+    u4 = np.uint16(4)
+    u6 = np.uint16(6)
+    for j in range(t.shape[0]):
+        t[j] = np.uint16(np.uint16(np.uint16(r0[j]) + np.uint16(r4[j]))
+                         + np.uint16(u4 * np.uint16(np.uint16(r1[j]) + np.uint16(r3[j])))
+                         + np.uint16(u6 * np.uint16(r2[j])))
+
+
+@njit(cache=True)
+def _vcount_row(r0, r1, r2, r3, r4, lab, t):
+    """t = the [1,4,6,4,1] weighted count of ``== lab`` in the five rows (0..16, uint16)."""
+    u4 = np.uint16(4)
+    u6 = np.uint16(6)
+    for j in range(t.shape[0]):
+        t[j] = np.uint16(np.uint16(np.uint16(r0[j] == lab) + np.uint16(r4[j] == lab))
+                         + np.uint16(u4 * np.uint16(np.uint16(r1[j] == lab) + np.uint16(r3[j] == lab)))
+                         + np.uint16(u6 * np.uint16(r2[j] == lab)))
+
+
+@njit(cache=True)
+def _reflect_ends(tmp, cols, w):
+    """Fill the two reflected entries at each end of the row buffer ``tmp`` (w + 4)."""
+    tmp[0] = tmp[cols[0] + 2]
+    tmp[1] = tmp[cols[1] + 2]
+    tmp[w + 2] = tmp[cols[w + 2] + 2]
+    tmp[w + 3] = tmp[cols[w + 3] + 2]
+
+
+@njit(cache=True)
+def _gauss5(src, rows, cols, dst):
+    """5x5 [1,4,6,4,1]/16 Gauss of ``src`` in OpenCV's 8-bit fixed point: ``(sum + 128) >> 8``.
+
+    ``rows`` / ``cols`` are the REFLECT_101 source indices of positions ``-2 .. n+1``. uint16
+    throughout, exact (a full sum is <= 256 * 255 = 65280, + 128 still fits). Borders only touch
+    the four reflected entries of the row buffer; the horizontal loop runs from 0 over shifted
+    views, branch-free.
     """
     h, w = src.shape
-    tmp = np.empty(w + 4, np.int32)
+    tmp = np.empty(w + 4, np.uint16)
+    u4 = np.uint16(4)
+    u6 = np.uint16(6)
     for i in range(h):
-        r0 = src[rows[i]]
-        r1 = src[rows[i + 1]]
-        r2 = src[rows[i + 2]]
-        r3 = src[rows[i + 3]]
-        r4 = src[rows[i + 4]]
-        t = tmp[2:]
-        if label < 0:
-            for j in range(w):
-                t[j] = (np.int32(r0[j]) + np.int32(r4[j]) + np.int32(4) * (np.int32(r1[j]) + np.int32(r3[j]))
-                        + np.int32(6) * np.int32(r2[j]))
-        else:
-            lab = np.uint8(label)
-            for j in range(w):
-                t[j] = np.int32(255) * (np.int32(r0[j] == lab) + np.int32(r4[j] == lab)
-                                        + np.int32(4) * (np.int32(r1[j] == lab) + np.int32(r3[j] == lab))
-                                        + np.int32(6) * np.int32(r2[j] == lab))
-        tmp[0] = tmp[cols[0] + 2]
-        tmp[1] = tmp[cols[1] + 2]
-        tmp[w + 2] = tmp[cols[w + 2] + 2]
-        tmp[w + 3] = tmp[cols[w + 3] + 2]
+        _vsum_row(src[rows[i]], src[rows[i + 1]], src[rows[i + 2]], src[rows[i + 3]], src[rows[i + 4]],
+                  tmp[2:w + 2])
+        _reflect_ends(tmp, cols, w)
         a0 = tmp[0:]
         a1 = tmp[1:]
         a2 = tmp[2:]
         a3 = tmp[3:]
         a4 = tmp[4:]
         o = dst[i]
-        if label < 0:
-            for j in range(w):
-                s = a0[j] + a4[j] + np.int32(4) * (a1[j] + a3[j]) + np.int32(6) * a2[j]
-                o[j] = np.uint8((s + np.int32(128)) >> np.int32(8))
-        else:
-            ov = np.uint8(out_value)
-            thr = np.int32(threshold)
-            for j in range(w):
-                s = a0[j] + a4[j] + np.int32(4) * (a1[j] + a3[j]) + np.int32(6) * a2[j]
-                keep = np.int32(((s + np.int32(128)) >> np.int32(8)) >= thr)
-                cur = np.int32(o[j])
-                if only_empty:
-                    keep = keep & np.int32(cur == 0)
-                # branch-free select (a conditional store does not vectorise)
-                o[j] = np.uint8(cur + keep * (np.int32(ov) - cur))
+        for j in range(w):
+            s = np.uint16(np.uint16(np.uint16(a0[j] + a4[j]) + np.uint16(u4 * np.uint16(a1[j] + a3[j])))
+                          + np.uint16(u6 * a2[j]))
+            o[j] = np.uint8(np.uint16(s + np.uint16(128)) >> np.uint16(8))
+
+
+@njit(cache=True)
+def _gauss5_label(src, rows, cols, dst, label, threshold, out_value, only_empty):
+    """Blur of ``(src == label) * 255`` as :func:`_gauss5`, then ``dst = out_value`` where the blur
+    is ``>= threshold`` (and, with ``only_empty``, where ``dst`` is still 0); other pixels untouched.
+
+    The weighted count n (0..256) is blurred instead of the 0/255 mask: the blur is then
+    ``(255 n + 128) >> 8``, exact in uint16. Kept apart from :func:`_gauss5`: one kernel with both
+    branches ran 2x slower.
+    """
+    h, w = src.shape
+    tmp = np.empty(w + 4, np.uint16)
+    u4 = np.uint16(4)
+    u6 = np.uint16(6)
+    lab = np.uint8(label)
+    ov = np.uint8(out_value)
+    thr = np.uint16(threshold)
+    for i in range(h):
+        _vcount_row(src[rows[i]], src[rows[i + 1]], src[rows[i + 2]], src[rows[i + 3]], src[rows[i + 4]], lab,
+                    tmp[2:w + 2])
+        _reflect_ends(tmp, cols, w)
+        a0 = tmp[0:]
+        a1 = tmp[1:]
+        a2 = tmp[2:]
+        a3 = tmp[3:]
+        a4 = tmp[4:]
+        o = dst[i]
+        for j in range(w):
+            n = np.uint16(np.uint16(np.uint16(a0[j] + a4[j]) + np.uint16(u4 * np.uint16(a1[j] + a3[j])))
+                          + np.uint16(u6 * a2[j]))
+            blur = np.uint16(np.uint16(np.uint16(np.uint16(255) * n) + np.uint16(128)) >> np.uint16(8))
+            cur = o[j]
+            keep = blur >= thr
+            if only_empty:
+                keep = keep & (cur == np.uint8(0))
+            o[j] = ov if keep else cur  # a select, not a conditional store: vectorises
 
 
 def _check_mask(mask: np.ndarray) -> np.ndarray:
@@ -131,7 +176,7 @@ def gauss5(image: np.ndarray) -> np.ndarray:
     src = _check_mask(image)
     h, w = src.shape
     dst = np.empty_like(src)
-    _gauss5(src, _reflect101_cached(h, 2), _reflect101_cached(w, 2), dst, -1, 0, 0, False)
+    _gauss5(src, _reflect101_cached(h, 2), _reflect101_cached(w, 2), dst)
     return dst
 
 
@@ -159,7 +204,7 @@ def gauss_filter_mask(mask: np.ndarray, threshold: int = 128, labels: list[int] 
     for lab in sorted(set(int(v) for v in labels), reverse=True):
         if not 1 <= lab <= 255:
             raise ValueError(f"gauss filter: label {lab} is not in 1..255")
-        _gauss5(src, rows, cols, out, lab, int(threshold), lab, True)
+        _gauss5_label(src, rows, cols, out, lab, int(threshold), lab, True)
     return out
 
 
