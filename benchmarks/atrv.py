@@ -111,6 +111,14 @@ def rows(repeats: int = 300) -> list[Row]:
     out: list[Row] = []
     out.append(("ycbcr conv+hist+threshold vs cvtColor+extract+inRange",
                 median_time(lambda: threshold_image(img, p), repeats), median_time(cv_threshold, repeats)))
+    rnd = np.random.default_rng(1).integers(0, 256, img.shape, dtype=np.uint8)
+
+    def cv_threshold_rnd():
+        return cv2.inRange(cv2.extractChannel(cv2.cvtColor(rnd, cv2.COLOR_BGR2YCrCb), 2), 41, 49)
+
+    # worst case of the yellow path: Cb below the neutral band in every 32-px chunk (all histogrammed)
+    out.append(("ycbcr yellow, random image vs cvtColor+extract+inRange",
+                median_time(lambda: threshold_image(rnd, p), repeats), median_time(cv_threshold_rnd, repeats)))
     out.append(("gauss5 blur vs GaussianBlur",
                 median_time(lambda: gauss5(filt), repeats),
                 median_time(lambda: cv2.GaussianBlur(filt, (5, 5), 0, borderType=cv2.BORDER_REFLECT_101), repeats)))

@@ -9,7 +9,9 @@ downstream stage sees the same value whatever the colour set). Spec: ``shared/sp
 The YCbCr and CMY conversions are fused with the histograms in one pass (the thresholds T of
 Eq. 1 and 3 depend on the whole image), then one labelling pass compares each pixel with integer
 bounds. The YCbCr conversion is bit-exact with ``cv2.cvtColor(..., cv2.COLOR_BGR2YCrCb)``
-(14-bit fixed point). HSI is one pass (no histogram).
+(14-bit fixed point). HSI is one pass (no histogram). The yellow-only YCbCr case computes only
+Cb (into the output buffer), histograms only the 32-pixel chunks below the neutral band, and
+labels in place: its cost depends on how much of the image has a dark Cb.
 
 Examples
 --------
