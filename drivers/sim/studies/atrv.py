@@ -1,0 +1,649 @@
+"""``navflow reproduce atrv``: the ATRV-mini paper's three experiments against the simulator.
+
+Tsalatsanis, Valavanis, Tsourveloudis (2007); spec ``shared/spec/atrv.md`` ("Reported range results",
+"Reported segmentation results", "Motion algorithm"). Every graph is built from a YAML pipeline in
+``pipelines/studies/`` (which include the shipped ATRV pipelines and override what differs) and run
+with the lockstep executor; between ticks the study steers the running simulator
+(``executor.plugin("sim").sim``) and reads outputs through ``on_output``. No processing stage is
+imported: they are reached through the plugin registry only.
+
+1. **Range** (the paper's range tables, Figs. 11-12). A yellow Type II box (``atrv_range.yaml``,
+   ``target``, 40 x 30 x 20 cm) is placed at ``n`` distances spread evenly over the span the rig
+   can see (see :func:`visible_span`), with seeded lateral offsets (within the common field of
+   view) and yaws (+-8 deg). One tick = one measurement: the sim renders, the pipeline thresholds,
+   filters, finds Moravec points, pairs them and triangulates (``range/range``, the combined value
+   of the paper's rule: four region pairs, drop the min and the max, average the other two).
+
+   **Ground truth**, per matched point: the left camera's ground-truth depth image at the matched
+   left-image pixel (the nearest pixel of the target within 3 px, since region maxima sit on the
+   silhouette's edge) gives the 3-D point the pixel shows; its ground truth is that point's
+   distance along the robot's x axis from the rig centre (``camera.x_m``; the camera itself for
+   the monocular rig). The reported value's ground truth is the same combining rule applied to the
+   ground truths of the matched points (drop the smallest and the largest, average the rest), so
+   the measured and the true value refer to the same corners. The region maxima lie on the front
+   face (bottom corners) and, because the cameras look down from 0.6 m, on the far edge of the
+   top face (top corners): a box-centre distance would be off by up to the box's length.
+
+   Per rig and method the error of one measurement is ``e = (Z - Z_true) / Z_true``; reported are
+   ``max |e|`` (%), the normalised rmse ``sqrt(mean(e^2))``, the mean ``|e|`` (%) and the std of
+   ``|e|`` (%), as the paper's table. Methods: ``integer`` = ``stereo.correspond`` ``regions``
+   (integer-pixel region maxima, the paper's method on the robot); ``subpixel`` = ``correlation``
+   (Eq. 6 on the masks) with the parabolic sub-pixel peak. Monocular: ``integer`` = region maxima
+   of two captures (``stereo.monocular`` ``interest_points``), ``subpixel`` = the Fig. 24 image
+   subtraction + line scan (pixel-boundary edges, median per edge; its ground truth is the median
+   over the rows of the true distance of the silhouette's left and right edge pixels, averaged).
+   The monocular rig takes its first capture at ``d + B``, drives straight toward the box by
+   ``B`` (the pipeline's ``min_baseline_m``, 0.4 m) through ``Simulator.step`` so that the noisy
+   encoder odometry measures B, and takes the second capture at ``d``.
+   Images are rendered without lens distortion (``distortion: false``: the paper's equations are
+   for an uncalibrated pinhole; the profile's k1 = k2 = 0 anyway).
+
+2. **Colour spaces** (Fig. 29): the four-colour obstacle of ``atrv_colours.yaml`` at several
+   distances under the four lighting presets, thresholded in YCbCr, HSI and CMYK for red, green,
+   blue and yellow. Per space and colour: ``detected`` = fraction of that colour's object pixels
+   (the faces of that colour, plus the single-colour box of that colour) given that colour's label;
+   ``fp`` = fraction of all other pixels given that label. Ground truth per face from the
+   simulator's segmentation render, per geom (faces are geoms ``box:face``). Both the thresholded
+   mask (``threshold/mask``) and the Gauss-filtered one (``gauss/filtered``) are scored.
+
+3. **Navigation** (Figs. 13-22): the four ATRV worlds with vision + sonar, vision only and sonar
+   only (``motion.params.use_sonar`` / ``use_vision``), each a full ``run_graph`` with a report dir
+   (``trajectory.png``, ``summary.json``): goal reached, collisions, minimum clearance, path length.
+
+``results.json`` layout: see README "Reproducing the ATRV-mini paper".
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from nav_core.executors.lockstep import LockstepExecutor
+from nav_core.graph import load_graph
+from nav_core.run import Progress, run_graph, write_json
+
+STUDIES = Path(__file__).resolve().parents[3] / "pipelines" / "studies"
+WORLDS = STUDIES.parent / "worlds"
+
+#: paper's range table (atrv.md "Reported range results"): max %, nrmse, mean %, std
+PAPER_RANGE = {"rotated": (3.5, 0.023, 1.58, 1.0), "parallel": (4.21, 0.025, 2.26, 1.1),
+               "monocular": (2.0, 0.011, 1.02, 0.54)}
+#: targets for both stereo rigs (task): integer max/mean, sub-pixel max/mean (%)
+RANGE_TARGETS = {"integer": (3.5, 1.58), "subpixel": (2.0, 1.0)}
+RANGE_METHODS = {
+    "stereo": {"integer": [], "subpixel": ["correspond.params.method=correlation",
+                                           "correspond.params.subpixel=true"]},
+    "monocular": {"integer": [], "subpixel": ["mono.params.method=subtraction"]},
+}
+#: Type II box extents (m): x (length), y (width), z (height)
+TARGET_SIZE = (0.4, 0.3, 0.2)
+
+COLOURS = {"red": 255, "green": 200, "blue": 150, "yellow": 100}  # labels of colour.threshold (Eq. 3)
+SPACES = ("ycbcr", "hsi", "cmyk")
+LIGHTS = ("lab", "dim", "bright", "window")
+#: paper (atrv.md "Reported segmentation results"): detected fraction of the yellow obstacle
+PAPER_COLOUR = {"ycbcr": "> 92 %, no background", "hsi": "> 70 %, many background px",
+                "cmyk": "> 85 %, many background px"}
+
+NAV_WORLDS = ("atrv_two_obstacles", "atrv_three_obstacles", "atrv_sonar_only", "atrv_vision_only")
+NAV_MODES = {"vision+sonar": [], "vision": ["motion.params.use_sonar=false"],
+             "sonar": ["motion.params.use_vision=false"]}
+
+
+# --- small helpers --------------------------------------------------------------------------------
+class _Tap:
+    """``on_output`` callback keeping the latest message per (node, port) of the current tick."""
+
+    def __init__(self) -> None:
+        self.msgs: dict[tuple[str, str], Any] = {}
+
+    def __call__(self, node: str, port: str, msg: Any) -> None:
+        self.msgs[(node, port)] = msg
+
+    def get(self, node: str, port: str) -> Any:
+        return self.msgs.get((node, port))
+
+
+def _label_of(labels: dict[int, str], name: str) -> int:
+    for k, v in labels.items():
+        if v == name:
+            return int(k)
+    raise KeyError(f"object {name!r} not in the ground-truth labels {sorted(labels.values())}")
+
+
+def combine_single(values: np.ndarray) -> float:
+    """The paper's single-obstacle rule (§3.8): drop the min and the max, average the rest."""
+    v = np.sort(np.asarray(values, float))
+    return float(v.mean() if v.size <= 2 else v[1:-1].mean())
+
+
+class GroundTruth:
+    """Distance along the robot x axis from the rig centre of the point a left-camera pixel shows.
+
+    Built from ``Simulator.camera_intrinsics()`` and the sim node's ``gt_depth`` (depth along the
+    left optical axis, m) and ``gt_mask`` (object labels) of the same frame.
+    """
+
+    def __init__(self, intr: dict[str, Any], rig_x_m: float):
+        cam = intr["cameras"]["left"]
+        rot = np.asarray(cam["rotation"], float)
+        self.pos = np.asarray(cam["position"], float)
+        self.right, self.up, self.fwd = rot[:, 0], rot[:, 1], -rot[:, 2]
+        self.f, self.cx, self.cy = float(intr["fx"]), float(intr["cx"]), float(intr["cy"])
+        self.rig_x = float(rig_x_m)
+
+    def point(self, depth: np.ndarray, u: float, v: float) -> np.ndarray:
+        """Base-frame 3-D point (m) shown at pixel (u, v) with optical-axis depth ``depth[v, u]``."""
+        z = float(depth[int(v), int(u)])
+        xn, yn = (u - self.cx) / self.f, (v - self.cy) / self.f
+        return self.pos + z * (self.fwd + xn * self.right - yn * self.up)
+
+    def x_at(self, depth: np.ndarray, mask: np.ndarray, label: int, u: float, v: float, radius: int = 3) -> float:
+        """True robot-x distance (m) of the target pixel nearest (u, v) within ``radius`` px (NaN if none)."""
+        h, w = mask.shape
+        iu, iv = int(round(u)), int(round(v))
+        u0, u1, v0, v1 = max(0, iu - radius), min(w, iu + radius + 1), max(0, iv - radius), min(h, iv + radius + 1)
+        vv, uu = np.nonzero(mask[v0:v1, u0:u1] == label)
+        if vv.size == 0:
+            return float("nan")
+        k = int(np.argmin((uu + u0 - u) ** 2 + (vv + v0 - v) ** 2))
+        pu, pv = int(uu[k] + u0), int(vv[k] + v0)
+        if not math.isfinite(float(depth[pv, pu])):
+            return float("nan")
+        return float(self.point(depth, pu, pv)[0] - self.rig_x)
+
+    def edges_x(self, depth: np.ndarray, mask: np.ndarray, label: int) -> float:
+        """Ground truth of the subtraction method: per row the first and last target pixel's true
+        distance, the median per edge, the mean of the two edges (NaN without the target)."""
+        left, right = [], []
+        for v in np.flatnonzero((mask == label).any(axis=1)):
+            cols = np.flatnonzero(mask[v] == label)
+            for u, acc in ((cols[0], left), (cols[-1], right)):
+                if math.isfinite(float(depth[v, u])):
+                    acc.append(self.point(depth, float(u), float(v))[0] - self.rig_x)
+        if not left or not right:
+            return float("nan")
+        return 0.5 * (float(np.median(left)) + float(np.median(right)))
+
+
+# --- 1. range ---------------------------------------------------------------------------------------
+def visible_span(robot: dict[str, Any], far_m: float = 8.0) -> tuple[float, float]:
+    """Distances (m, rig centre to the box's front face along x) over which the rig sees the box.
+
+    Near end: the front face's top edge (z = 0.2 m) must be in the image of a camera at height
+    ``z_m`` pitched down by ``tilt_rad`` with half vertical FOV ``atan(H/2 / f)``, plus 5 cm so
+    that the top face's far edge and some of the front face are seen too; the paper's 0.27 m
+    (front bumper to camera base) lies inside the robot footprint for this profile's camera mount
+    and is not visible. The lower part of the face is cut by the image border up to about 1.1 m.
+    """
+    cam = robot["camera"]
+    f = cam["width"] / 2 / math.tan(cam["hfov_rad"] / 2)
+    low = cam["tilt_rad"] + math.atan(cam["height"] / 2 / f)
+    near = (cam["z_m"] - TARGET_SIZE[2]) / math.tan(low) + 0.05 if low > 0 else 1.0
+    return round(near, 2), far_m
+
+
+def _lateral_limit(robot: dict[str, Any], d: float) -> float:
+    """Largest |y| (m) of the box centre that keeps the whole box in both cameras' views at ``d``."""
+    cam = robot["camera"]
+    t = math.tan(cam["hfov_rad"] / 2)
+    half_b = cam.get("baseline_m", 0.0) / 2 if cam["rig"] != "mono" else 0.0
+    alpha = cam.get("toe_in_rad", 0.0) if cam["rig"] == "toed_in" else 0.0
+    common = d * t - half_b  # parallel / mono
+    if alpha:
+        common = min(common, d * math.tan(cam["hfov_rad"] / 2 - alpha) + half_b)
+    return max(0.0, 0.6 * (common - 0.25))
+
+
+def range_poses(robot: dict[str, Any], n: int, seed: int) -> list[tuple[float, float, float]]:
+    """``n`` (distance m, lateral m, yaw rad) poses of the target: distances evenly over
+    :func:`visible_span`, seeded lateral offsets within the common view and yaws within +-8 deg."""
+    rng = np.random.default_rng(seed)
+    near, far = visible_span(robot)
+    out = []
+    for d in np.linspace(near, far, n):
+        lim = _lateral_limit(robot, float(d))
+        out.append((float(d), float(rng.uniform(-lim, lim)), float(rng.uniform(-1, 1) * math.radians(8))))
+    return out
+
+
+def _place_target(sim: Any, robot: dict[str, Any], d: float, y: float, yaw: float) -> None:
+    """Put the target's front face ``d`` ahead of the rig centre (robot frame), centre at lateral y."""
+    x0, y0, th = sim.pose()
+    bx = robot["camera"]["x_m"] + d + TARGET_SIZE[0] / 2
+    c, s = math.cos(th), math.sin(th)
+    sim.set_object_pose("target", x0 + c * bx - s * y, y0 + s * bx + c * y, th + yaw)
+
+
+def _stats(meas: np.ndarray, true: np.ndarray) -> dict[str, Any]:
+    ok = np.isfinite(meas) & np.isfinite(true)
+    e = np.abs(meas[ok] - true[ok]) / true[ok]
+    if e.size == 0:
+        return {"n": 0, "n_total": int(meas.size), "max_pct": None, "nrmse": None, "mean_pct": None, "std_pct": None}
+    return {"n": int(e.size), "n_total": int(meas.size), "max_pct": float(100 * e.max()),
+            "nrmse": float(np.sqrt(np.mean(e ** 2))), "mean_pct": float(100 * e.mean()),
+            "std_pct": float(100 * e.std())}
+
+
+def _range_stereo(rig: str, overrides: list[str], poses, seed: int, tick: Callable[[], None]) -> dict[str, Any]:
+    tap = _Tap()
+    graph = load_graph(STUDIES / f"atrv_range_{rig}.yaml", overrides)
+    robot = graph.robot
+    rows = []
+    with LockstepExecutor(graph, seed=seed, on_output=tap) as ex:
+        sim = ex.plugin("sim").sim
+        gt = GroundTruth(sim.camera_intrinsics(), robot["camera"]["x_m"])
+        for d, y, yaw in poses:
+            _place_target(sim, robot, d, y, yaw)
+            tap.msgs.clear()
+            ex.step()
+            tick()
+            rng, corr = tap.get("range", "range"), tap.get("correspond", "correspondences")
+            depth, gmask = tap.get("sim", "gt_depth"), tap.get("sim", "gt_mask")
+            label = _label_of(gmask.labels, "target")
+            z = float(rng.ranges[0]) if rng is not None and rng.valid and len(rng.ranges) else float("nan")
+            pts_true = [gt.x_at(depth.data, gmask.data, label, float(u), float(v)) for u, v in
+                        (corr.left if corr is not None else np.zeros((0, 2)))]
+            good = [t for t in pts_true if math.isfinite(t)]
+            true = combine_single(np.array(good)) if good else float("nan")
+            rows.append({"d_m": d, "lateral_m": y, "yaw_rad": yaw, "true_m": true, "measured_m": z,
+                         "pairs": len(pts_true), "reason": "" if rng is None else rng.reason})
+    return {"points": rows, **_stats(np.array([r["measured_m"] for r in rows]), np.array([r["true_m"] for r in rows]))}
+
+
+def _drive(sim: Any, distance_m: float, v: float = 0.4, dt: float = 0.05) -> None:
+    """Drive straight ``distance_m`` forward by true travel (the encoder odometry measures it, with
+    its noise), then brake to a stop; the graph does not tick meanwhile."""
+    x0, y0, _ = sim.pose()
+    for _ in range(10_000):
+        x, y, _ = sim.pose()
+        left = distance_m - math.hypot(x - x0, y - y0)
+        if left <= 1e-4:
+            break
+        stop = sim.v * sim.v / (2 * sim.robot.drive.max_accel)
+        sim.step(v if left > stop + v * dt else min(v, left / dt), 0.0, dt)
+    for _ in range(1000):
+        if abs(sim.v) < 1e-9:
+            break
+        sim.step(0.0, 0.0, dt)
+
+
+def _range_monocular(overrides: list[str], poses, seed: int, tick: Callable[[], None]) -> dict[str, Any]:
+    tap = _Tap()
+    graph = load_graph(STUDIES / "atrv_range_monocular.yaml", overrides)
+    robot = graph.robot
+    baseline = float(graph.nodes["mono"].params.min_baseline_m) + 0.02
+    subtraction = graph.nodes["mono"].params.method == "subtraction"
+    rows = []
+    with LockstepExecutor(graph, seed=seed, on_output=tap) as ex:
+        sim = ex.plugin("sim").sim
+        x0, y0, th0 = sim.world.start
+        gt = GroundTruth(sim.camera_intrinsics(), robot["camera"]["x_m"])
+        for d, y, yaw in poses:
+            # capture 1 (pairs with the previous point's capture: discarded) after > B of travel
+            sim.set_object_pose("target", x0 - 1.5, y0, 0.0)
+            sim.set_robot_pose(x0, y0, th0)  # a teleport: the odometry does not see it
+            _drive(sim, baseline)
+            _place_target(sim, robot, d + baseline, y, yaw)
+            ex.step()
+            tick()
+            _drive(sim, baseline)  # capture 2, B later: the measurement
+            tap.msgs.clear()
+            ex.step()
+            tick()
+            rng, pts = tap.get("mono", "range"), tap.get("moravec", "points")
+            depth, gmask = tap.get("sim", "gt_depth"), tap.get("sim", "gt_mask")
+            label = _label_of(gmask.labels, "target")
+            z = float(rng.ranges[0]) if rng is not None and rng.valid and len(rng.ranges) else float("nan")
+            if subtraction:
+                true = gt.edges_x(depth.data, gmask.data, label)
+                npts = 0
+            else:
+                uv = pts.points[np.asarray(pts.region) >= 0] if pts is not None else np.zeros((0, 2))
+                good = [t for t in (gt.x_at(depth.data, gmask.data, label, float(u), float(v)) for u, v in uv)
+                        if math.isfinite(t)]
+                true = combine_single(np.array(good)) if good else float("nan")
+                npts = len(uv)
+            rows.append({"d_m": d, "lateral_m": y, "yaw_rad": yaw, "true_m": true, "measured_m": z,
+                         "pairs": npts, "reason": "" if rng is None else rng.reason})
+    return {"points": rows, **_stats(np.array([r["measured_m"] for r in rows]), np.array([r["true_m"] for r in rows]))}
+
+
+def run_range(out: Path, n: int, seed: int, progress: Progress | None = None) -> dict[str, Any]:
+    """The range experiment for the three rigs and two methods; writes ``range_<rig>.png``."""
+    robot = load_graph(STUDIES / "atrv_range_rotated.yaml").robot
+    poses = range_poses(robot, n, seed)
+    total = n * (2 + 2 + 2 * 2)
+    done = [0]
+
+    def tick() -> None:
+        done[0] += 1
+        if progress is not None:
+            progress(done[0], total)
+
+    res: dict[str, Any] = {"poses": [{"d_m": d, "lateral_m": y, "yaw_rad": a} for d, y, a in poses],
+                           "span_m": list(visible_span(robot)), "rigs": {}}
+    for rig in ("rotated", "parallel", "monocular"):
+        res["rigs"][rig] = {}
+        kind = "monocular" if rig == "monocular" else "stereo"
+        for method, ov in RANGE_METHODS[kind].items():
+            if rig == "monocular":
+                r = _range_monocular(ov, poses, seed, tick)
+            else:
+                r = _range_stereo(rig, ov, poses, seed, tick)
+            res["rigs"][rig][method] = r
+        _plot_range(out / f"range_{rig}.png", rig, res["rigs"][rig])
+    return res
+
+
+def _plot_range(path: Path, rig: str, by_method: dict[str, Any]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 5), dpi=100)
+    top = 0.0
+    for (method, r), mk in zip(by_method.items(), ("o", "x")):
+        t = np.array([p["true_m"] for p in r["points"]], float)
+        m = np.array([p["measured_m"] for p in r["points"]], float)
+        ok = np.isfinite(t) & np.isfinite(m)
+        if ok.any():
+            top = max(top, float(t[ok].max()), float(m[ok].max()))
+        lab = f"{method}: max {r['max_pct']:.2f} %, mean {r['mean_pct']:.2f} %" if r["n"] else f"{method}: none"
+        ax.plot(t[ok], m[ok], mk, label=lab, markersize=5, fillstyle="none")
+    ax.plot([0, top], [0, top], "k-", linewidth=0.8, label="computed = real")
+    ax.set_xlabel("real distance (m)")
+    ax.set_ylabel("computed distance (m)")
+    ax.set_title(f"ATRV-mini range, {rig} rig (cf. paper Figs. 11-12)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+# --- 2. colour spaces -------------------------------------------------------------------------------
+def _colour_of(rgba: np.ndarray) -> str | None:
+    """Nominal colour of a geom's rgba (the world's face colours), None for anything else."""
+    r, g, b = (float(c) for c in rgba[:3])
+    if r > 0.6 and g > 0.6 and b < 0.3:
+        return "yellow"
+    if r > 0.6 and g < 0.35 and b < 0.35:
+        return "red"
+    if g > 0.5 and r < 0.35 and b < 0.35:
+        return "green"
+    if b > 0.6 and r < 0.35 and g < 0.45:
+        return "blue"
+    return None
+
+
+def colour_truth(sim: Any) -> dict[str, np.ndarray]:
+    """Per colour, the (H, W) bool mask of the left camera's pixels showing a box face of that colour.
+
+    The simulator's segmentation render gives a geom id per pixel (the one ``gt_mask`` maps to
+    objects); the four-colour box's faces are separate geoms ``box:face``, so each pixel is
+    classified by its geom's colour in the running model (``model.geom_rgba``). Walls and floor are
+    never a colour.
+    """
+    import mujoco
+
+    m = sim.model
+    boxes = {b.name for b in sim.world.boxes}
+    table = np.full(m.ngeom + 1, -1, np.int64)
+    names = list(COLOURS)
+    for g in range(m.ngeom):
+        base = (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "").split(":")[0]
+        c = _colour_of(m.geom_rgba[g]) if base in boxes else None
+        if c is not None:
+            table[g] = names.index(c)
+    seg = sim._render("left", None, None, "seg")  # the same render gt_mask() labels per object
+    ids = np.asarray(seg[..., 0]).astype(np.int64)
+    types = np.asarray(seg[..., 1]).astype(np.int64)
+    ids = np.where((ids >= 0) & (types == int(mujoco.mjtObj.mjOBJ_GEOM)), ids, m.ngeom)
+    cls = table[ids]
+    return {c: cls == i for i, c in enumerate(names)}
+
+
+def _world_with_light(out: Path, preset: str) -> Path:
+    import yaml
+
+    data = yaml.safe_load((WORLDS / "atrv_colours.yaml").read_text())
+    data["lighting"] = {**(data.get("lighting") or {}), "preset": preset}
+    data["name"] = f"atrv_colours_{preset}"
+    path = out / "worlds" / f"atrv_colours_{preset}.yaml"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def run_colour(out: Path, distances: list[float], lights: tuple[str, ...], seed: int,
+               progress: Progress | None = None) -> dict[str, Any]:
+    """The colour-space experiment; writes ``colour_grid.png`` (Fig. 29: input + the three masks)."""
+    counts = {stage: {s: {c: np.zeros(4, np.int64) for c in COLOURS} for s in SPACES} for stage in ("raw", "filtered")}
+    by_light = {s: {light: {c: np.zeros(4, np.int64) for c in COLOURS} for light in lights} for s in SPACES}
+    grid: dict[str, dict[str, np.ndarray]] = {}
+    show = distances[len(distances) // 2]
+    total, done = len(SPACES) * len(lights) * len(distances), 0
+    for light in lights:
+        world = _world_with_light(out, light)
+        for space in SPACES:
+            tap = _Tap()
+            graph = load_graph(STUDIES / "atrv_colours.yaml", [f"sim.params.world={world}",
+                                                                 f"threshold.params.space={space}"])
+            with LockstepExecutor(graph, seed=seed, on_output=tap) as ex:
+                sim = ex.plugin("sim").sim
+                bx, by, byaw = sim.box_pose["four_colour"]
+                for d in distances:
+                    sim.set_object_pose("four_colour", d, by, byaw)
+                    tap.msgs.clear()
+                    ex.step()
+                    truth = colour_truth(sim)
+                    for stage, key in (("raw", ("threshold", "mask")), ("filtered", ("gauss", "filtered"))):
+                        mask = tap.get(*key).data
+                        for c, lab in COLOURS.items():
+                            det = mask == lab
+                            obj = truth[c]
+                            n = np.array([np.count_nonzero(det & obj), np.count_nonzero(obj),
+                                          np.count_nonzero(det & ~obj), np.count_nonzero(~obj)], np.int64)
+                            counts[stage][space][c] += n
+                            if stage == "raw":
+                                by_light[space][light][c] += n
+                    if d == show:
+                        grid.setdefault(light, {})["input"] = tap.get("sim", "image").data.copy()
+                        grid[light][space] = tap.get("threshold", "mask").data.copy()
+                    done += 1
+                    if progress is not None:
+                        progress(done, total)
+
+    def frac(n: np.ndarray) -> dict[str, Any]:
+        return {"detected": float(n[0] / n[1]) if n[1] else None, "fp": float(n[2] / n[3]) if n[3] else None,
+                "object_px": int(n[1]), "background_px": int(n[3])}
+
+    res: dict[str, Any] = {"distances_m": list(distances), "lights": list(lights)}
+    for stage in ("raw", "filtered"):
+        res[stage] = {s: {c: frac(counts[stage][s][c]) for c in COLOURS} for s in SPACES}
+    res["by_light"] = {s: {light: {c: frac(by_light[s][light][c]) for c in COLOURS} for light in lights}
+                       for s in SPACES}
+    _plot_colour_grid(out / "colour_grid.png", grid, show)
+    return res
+
+
+def _plot_colour_grid(path: Path, grid: dict[str, dict[str, np.ndarray]], d: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shade = {255: (0.9, 0.1, 0.1), 200: (0.1, 0.75, 0.15), 150: (0.15, 0.3, 0.95), 100: (0.95, 0.85, 0.05)}
+    lights = list(grid)
+    fig, axes = plt.subplots(len(lights), 4, figsize=(12, 2.4 * len(lights) + 0.4), dpi=90, squeeze=False)
+    for i, light in enumerate(lights):
+        for j, key in enumerate(("input", *SPACES)):
+            ax = axes[i][j]
+            img = grid[light][key]
+            if key == "input":
+                ax.imshow(img[..., ::-1])
+            else:
+                rgb = np.zeros((*img.shape, 3))
+                for lab, col in shade.items():
+                    rgb[img == lab] = col
+                ax.imshow(rgb)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            ax.set_title(f"{light}: {key}" if key == "input" else f"{key.upper()} masks", fontsize=9)
+    fig.suptitle(f"Four-colour obstacle at {d:.1f} m: input and thresholded labels (cf. paper Fig. 29)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+# --- 3. navigation ----------------------------------------------------------------------------------
+def run_nav(out: Path, worlds: tuple[str, ...], modes: dict[str, list[str]], seed: int,
+            progress: Progress | None = None) -> dict[str, Any]:
+    """The navigation runs; each writes ``nav/<world>/<mode>/{trajectory.png,summary.json}``."""
+    res: dict[str, Any] = {}
+    total, done = len(worlds) * len(modes), 0
+    for world in worlds:
+        res[world] = {}
+        for mode, ov in modes.items():
+            hits: list[str] = []
+
+            def on_output(node: str, port: str, msg: Any) -> None:
+                if node == "sim" and port == "collision" and (not hits or hits[-1] != msg.other):
+                    hits.append(msg.other)
+
+            rdir = out / "nav" / world / mode.replace("+", "_")
+            graph = load_graph(STUDIES / "atrv_nav.yaml", [f"sim.params.world=../worlds/{world}.yaml", *ov])
+            r = run_graph(graph, seed=seed, report_dir=rdir, progress=False, on_output=on_output)
+            s = r.summary
+            res[world][mode] = {"goal_reached": bool(s.get("goal_reached")), "collisions": int(s.get("collisions", 0)),
+                                "collided_with": sorted(set(hits)), "min_clearance_m": s.get("min_clearance_m"),
+                                "path_length_m": s.get("path_length_m"), "sim_time_s": s.get("sim_time_s"),
+                                "exit_reason": r.reason, "trajectory_png": str(rdir / "trajectory.png")}
+            done += 1
+            if progress is not None:
+                progress(done, total)
+    return res
+
+
+# --- tables and main --------------------------------------------------------------------------------
+def _f(x: Any, fmt: str) -> str:
+    return "—" if x is None else format(x, fmt)
+
+
+def range_table(res: dict[str, Any]) -> str:
+    lines = [f"Range (real distances {res['span_m'][0]:.2f}-{res['span_m'][1]:.2f} m, {len(res['poses'])} poses; "
+             f"paper: 0.27-8 m)",
+             "| rig | method | n valid | max error | normalised rmse | mean error | std | paper (max / nrmse / mean / std) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for rig, by in res["rigs"].items():
+        p = PAPER_RANGE[rig]
+        for method, r in by.items():
+            lines.append(f"| {rig} | {method} | {r['n']}/{r['n_total']} | {_f(r['max_pct'], '.2f')} % | "
+                         f"{_f(r['nrmse'], '.4f')} | {_f(r['mean_pct'], '.2f')} % | {_f(r['std_pct'], '.2f')} | "
+                         f"{p[0]} % / {p[1]} / {p[2]} % / {p[3]} |")
+    lines.append("targets (both stereo rigs): integer max <= 3.5 %, mean <= 1.58 %; sub-pixel max <= 2.0 %, mean <= 1.0 %")
+    return "\n".join(lines)
+
+
+def colour_table(res: dict[str, Any], stage: str = "raw") -> str:
+    lines = [f"Colour segmentation ({stage} masks; {len(res['distances_m'])} distances x lights "
+             f"{', '.join(res['lights'])}): detected object px / background px wrongly labelled",
+             "| space | " + " | ".join(COLOURS) + " | paper (yellow) |", "|---|" + "---|" * (len(COLOURS) + 1)]
+    for s in SPACES:
+        cells = [f"{100 * v['detected']:.1f} % / {100 * v['fp']:.2f} %" if v["detected"] is not None else "—"
+                 for v in res[stage][s].values()]
+        lines.append(f"| {s} | " + " | ".join(cells) + f" | {PAPER_COLOUR[s]} |")
+    lines.append("target: YCbCr yellow >= 92 % with <= 0.5 % background FP (aim 97 % / 0.2 %)")
+    return "\n".join(lines)
+
+
+def colour_light_table(res: dict[str, Any], colour: str = "yellow") -> str:
+    lights = res["lights"]
+    lines = [f"{colour.capitalize()} by lighting (raw masks): detected / background FP",
+             "| space | " + " | ".join(lights) + " |", "|---|" + "---|" * len(lights)]
+    for s in SPACES:
+        cells = []
+        for light in lights:
+            v = res["by_light"][s][light][colour]
+            cells.append(f"{100 * v['detected']:.1f} % / {100 * v['fp']:.2f} %" if v["detected"] is not None else "—")
+        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def nav_table(res: dict[str, Any]) -> str:
+    lines = ["Navigation (paper Figs. 13-22: goal reached without collision with vision, sonar and both; "
+             "sonar alone cannot avoid Type II)",
+             "| world | sensors | goal | collisions (with) | min clearance | path length | sim time |",
+             "|---|---|---|---|---|---|---|"]
+    for world, by in res.items():
+        for mode, r in by.items():
+            lines.append(f"| {world} | {mode} | {'yes' if r['goal_reached'] else 'no'} | {r['collisions']}"
+                         f"{' (' + ', '.join(r['collided_with']) + ')' if r['collided_with'] else ''} | "
+                         f"{_f(r['min_clearance_m'], '.2f')} m | {_f(r['path_length_m'], '.2f')} m | "
+                         f"{_f(r['sim_time_s'], '.1f')} s |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``navflow reproduce atrv [--out DIR] [--seed N] [--quick] [--only range,colour,nav]``."""
+    ap = argparse.ArgumentParser(prog="navflow reproduce atrv",
+                                 description="Reproduce the ATRV-mini paper's range, colour and navigation experiments")
+    ap.add_argument("--out", default="runs/reproduce_atrv", help="output directory (results.json, PNGs)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the poses, world variation and sensor noise")
+    ap.add_argument("--quick", action="store_true", help="a few points per experiment (for tests)")
+    ap.add_argument("--only", default="range,colour,nav", help="comma-separated subset of range,colour,nav")
+    ap.add_argument("--range-points", type=int, default=None, help="range poses (default 32; quick 4)")
+    args = ap.parse_args(argv)
+    only = [s.strip() for s in args.only.split(",") if s.strip()]
+    bad = [s for s in only if s not in ("range", "colour", "nav")]
+    if bad:
+        print(f"error: --only: unknown experiment(s) {', '.join(bad)} (expected range, colour, nav)", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results: dict[str, Any] = {"study": "atrv", "seed": args.seed, "quick": bool(args.quick)}
+    t0 = time.perf_counter()
+    if "range" in only:
+        bar = Progress("range")
+        n = args.range_points or (4 if args.quick else 32)
+        try:
+            results["range"] = run_range(out, n, args.seed, bar)
+        finally:
+            bar.close()
+        print(range_table(results["range"]), end="\n\n")
+    if "colour" in only:
+        bar = Progress("colour")
+        dists = [2.0] if args.quick else [1.5, 2.25, 3.0]
+        lights = ("lab", "window") if args.quick else LIGHTS
+        try:
+            results["colour"] = run_colour(out, dists, lights, args.seed, bar)
+        finally:
+            bar.close()
+        print(colour_table(results["colour"], "raw"), end="\n\n")
+        print(colour_table(results["colour"], "filtered"), end="\n\n")
+        print(colour_light_table(results["colour"]), end="\n\n")
+    if "nav" in only:
+        bar = Progress("nav")
+        worlds = ("atrv_two_obstacles",) if args.quick else NAV_WORLDS
+        modes = {k: NAV_MODES[k] for k in (("vision+sonar", "sonar") if args.quick else NAV_MODES)}
+        try:
+            results["nav"] = run_nav(out, worlds, modes, args.seed, bar)
+        finally:
+            bar.close()
+        print(nav_table(results["nav"]), end="\n\n")
+    results["wall_s"] = time.perf_counter() - t0
+    write_json(out / "results.json", results)
+    print(f"results: {out / 'results.json'} ({results['wall_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

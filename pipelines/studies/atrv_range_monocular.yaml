@@ -1,0 +1,17 @@
+# yaml-language-server: $schema=../../schemas/pipeline.schema.json
+# Range study, monocular stereo from motion (Eq. 8/18): the shipped mono pipeline without the motion
+# node. The study drives the robot by B between the two captures through Simulator.step (so the
+# encoder odometry, with its noise, measures B) and ticks the graph only at the captures.
+include: [../atrv_monocular.yaml]
+name: study_atrv_range_monocular
+description: ATRV-mini range experiment, one camera, stereo from motion (Eq. 8), no motion node
+robot: {profile: ../robots/atrv_mini.yaml}
+nodes:
+  sim:
+    params:
+      world: ../worlds/atrv_range.yaml
+      camera_rate_hz: 20
+      max_time_s: 100000
+      distortion: false
+    inputs: {cmd_vel: null}
+  motion: null

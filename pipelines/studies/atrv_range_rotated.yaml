@@ -1,0 +1,18 @@
+# yaml-language-server: $schema=../../schemas/pipeline.schema.json
+# Range study (atrv.md "Reported range results"), rotated (toed-in) rig: the shipped pipeline without
+# the motion node; `navflow reproduce atrv` moves the yellow Type II box `target` between ticks and
+# reads range/range, correspond/correspondences and the sim's gt_depth / gt_mask.
+# Sub-pixel variant: --set correspond.params.method=correlation --set correspond.params.subpixel=true
+include: [../atrv_rotated.yaml]
+name: study_atrv_range_rotated
+description: ATRV-mini range experiment, toed-in rig (Eq. 10-12), no motion
+robot: {profile: ../robots/atrv_mini.yaml}
+nodes:
+  sim:
+    params:
+      world: ../worlds/atrv_range.yaml
+      camera_rate_hz: 20        # a frame every tick: one tick = one range measurement
+      max_time_s: 100000
+      distortion: false         # uncalibrated rig: the paper's equations assume a pinhole
+    inputs: {cmd_vel: null}
+  motion: null
