@@ -53,28 +53,66 @@ def _stats(hops_s: np.ndarray) -> tuple[float, float]:
     return float(np.median(us)), float(np.percentile(us, 99))
 
 
-# --- (b) navflow ZenohTransport ---------------------------------------------------------------
-def _navflow_pong(port: int, kind: str, n: int) -> None:
-    import threading
+# --- (b) navflow: the zenoh executor ----------------------------------------------------------
+# The pipeline of the ping-pong: ``src`` (host ping) -> ``fwd`` (host pong, a pass-through) ->
+# ``sink`` (host ping). The pong process runs ``fwd`` under the real ``RealtimeExecutor`` with a
+# ``ZenohTransport`` (exactly what ``navflow run --host pong`` runs: subscription, dispatch to the
+# node, ``process``, encode, put). The ping process stands in for ``src`` and ``sink`` with the
+# same transport (encode + put; subscription + decode) and times each round trip on its main
+# thread, like the raw ping below.
+_PORTS = {"twist": ("twist", "core.relay", "twist_in", "twist_out"),
+          "image": ("frame", "bench.pass_image", "frame_in", "frame_out")}
 
+
+def _pass_image_plugin():
+    from nav_core.plugin import Input, Output, Plugin
+    from schemas.messages import Image
+
+    class PassImage(Plugin):
+        """Pass-through of an Image (a zero-work consumer)."""
+
+        frame_in = Input(Image, policy="fifo", depth=64)
+        frame_out = Output(Image)
+
+        def process(self, frame_in):
+            return {"frame_out": frame_in}
+
+    return PassImage
+
+
+def _pingpong_graph(port: int, kind: str):
+    from nav_core.graph import build_graph
+    from nav_core.loader import load_document
+    from nav_core.registry import Registry
+
+    out, plugin, fin, fout = _PORTS[kind]
+    yaml_text = "\n".join([
+        "name: bench_pingpong",
+        "executor: zenoh",
+        "hosts:",
+        f"  ping: {{listen: [\"tcp/127.0.0.1:{port}\"]}}",
+        f"  pong: {{connect: [\"tcp/127.0.0.1:{port}\"]}}",
+        "nodes:",
+        "  src: {plugin: core.counter, host: ping, params: {count: 0, width: 320, height: 240}}",
+        f"  fwd: {{plugin: {plugin}, host: pong, inputs: {{{fin}: src/{out}}}}}",
+        f"  sink: {{plugin: core.recorder, host: ping, inputs: {{msg: fwd/{fout}}}}}",
+        "",
+    ])  # fmt: skip
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "bench_pingpong.yaml"
+        p.write_text(yaml_text)
+        return build_graph(load_document(p), Registry(extra={"bench.pass_image": _pass_image_plugin()}))
+
+
+def _navflow_pong(port: int, kind: str, n: int) -> None:
+    from nav_core.executors.realtime import RealtimeExecutor
     from nav_core.transport.zenoh_transport import ZenohTransport
 
-    done = threading.Event()
-    with ZenohTransport(_hosts(port), match_timeout_s=10.0) as t:
-        t.open("bench", "pong")
-        t.announce("pong")
-        send = t.publisher("pong", "out")
-        count = [0]
-
-        def echo(msg):
-            send(msg)  # echo on zenoh's thread: the benchmark measures the transport, not a queue
-            count[0] += 1
-            if count[0] >= n:
-                done.set()
-
-        t.subscribe("ping", "out", echo)
-        done.wait(120)
-        time.sleep(0.2)
+    graph = _pingpong_graph(port, kind)
+    transport = ZenohTransport.for_host(graph.spec.hosts, "pong", base_dir=graph.base_dir, match_timeout_s=10.0)
+    res = RealtimeExecutor(graph, host="pong", transport=transport, peer_timeout_s=20.0).run()
+    if "src" not in res.reason:  # the ping process closing its session is the normal end here
+        raise SystemExit(f"pong executor stopped early: {res.reason}")
 
 
 def _navflow_ping(port: int, kind: str, n: int, warm: int) -> np.ndarray:
@@ -83,16 +121,18 @@ def _navflow_ping(port: int, kind: str, n: int, warm: int) -> np.ndarray:
     from nav_core.transport.zenoh_transport import ZenohTransport
     from schemas.messages import Header, Image, Twist
 
+    out, _, _, fout = _PORTS[kind]
+    graph = _pingpong_graph(port, kind)
     box: queue.SimpleQueue = queue.SimpleQueue()
-    rng = np.random.default_rng(0)
-    frame = rng.integers(0, 256, SHAPE, dtype=np.uint8)
+    frame = np.random.default_rng(0).integers(0, 256, SHAPE, dtype=np.uint8)
     rtts = []
-    with ZenohTransport(_hosts(port), match_timeout_s=10.0) as t:
-        t.open("bench", "ping")
-        t.announce("ping")
-        t.subscribe("pong", "out", box.put)
-        send = t.publisher("ping", "out")
-        if t.wait_for_peers(["pong"], 20.0):
+    with ZenohTransport.for_host(graph.spec.hosts, "ping", match_timeout_s=10.0) as t:
+        t.open(graph.name, "ping")
+        t.subscribe("fwd", fout, box.put)
+        send = t.publisher("src", out)
+        t.announce("src")
+        t.announce("sink")
+        if t.wait_for_peers(["fwd"], 30.0):
             raise RuntimeError("pong process did not come up")
         for i in range(n + warm):
             h = Header(seq=i)
@@ -198,18 +238,7 @@ def _inprocess(kind: str, n: int) -> np.ndarray:
     from nav_core.executors.realtime import RealtimeExecutor
     from nav_core.graph import build_graph
     from nav_core.loader import load_document
-    from nav_core.plugin import Input, Output, Plugin
     from nav_core.registry import Registry
-    from schemas.messages import Image, Twist
-
-    class PassImage(Plugin):
-        """Pass-through of an Image (a zero-work consumer)."""
-
-        frame_in = Input(Image, policy="fifo", depth=64)
-        frame_out = Output(Image)
-
-        def process(self, frame_in):
-            return {"frame_out": frame_in}
 
     w = 320 if kind == "image" else 0
     src_port, dst = ("frame", "fwd/frame_out") if kind == "image" else ("twist", "fwd/twist_out")
@@ -236,7 +265,7 @@ def _inprocess(kind: str, n: int) -> np.ndarray:
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "bench.yaml"
         p.write_text(yaml_text)
-        graph = build_graph(load_document(p), Registry(extra={"bench.pass_image": PassImage}))
+        graph = build_graph(load_document(p), Registry(extra={"bench.pass_image": _pass_image_plugin()}))
         RealtimeExecutor(graph, on_output=on_output).run(frames=n)
     hops = [stamps[(dst, s)] - stamps[(f"src/{src_port}", s)] for k, s in stamps if k == f"src/{src_port}" and (dst, s) in stamps]
     return np.array(hops[10:])

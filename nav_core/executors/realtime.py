@@ -26,7 +26,8 @@ class Transport(Protocol):
 
     def open(self, pipeline: str, host: str) -> None: ...
     def publisher(self, node: str, port: str) -> Callable[[Message], None]: ...
-    def subscribe(self, node: str, port: str, deliver: Callable[[Message], None]) -> None: ...
+    def subscribe(self, node: str, port: str, deliver: Callable[[Message], None],
+                  after: Callable[[], None] | None = None) -> None: ...
     def announce(self, node: str) -> None: ...
     def watch(self, node: str, on_lost: Callable[[str], None],
               on_alive: Callable[[str], None] | None = None) -> None: ...
@@ -103,6 +104,29 @@ class RealtimeExecutor:
     def _enqueue(self, dst: str, port: str, msg: Message) -> None:
         self.rts[dst].push(port, msg)
         self._wake[dst].set()
+
+    def _kick(self, dst: str) -> None:
+        """After a transport batch was queued for ``dst``: run it here (on the transport's receive
+        thread, never zenoh's) if it is idle, so a remote message wakes one thread, not two; a busy
+        or non-inline consumer is woken on its own thread instead."""
+        rt = self.rts[dst]
+        if not (self.inline and self._running[dst].acquire(blocking=False)):
+            self._wake[dst].set()
+            return
+        try:
+            while not self._stop.is_set() and rt.ready():
+                self._run_once(dst, rt)
+        except _Unwind:
+            pass  # a consumer run inline further down failed and already stopped the run
+        except EndOfStream:
+            rt.ended = True
+        except StopPipeline as e:
+            self.stop(f"stopped: {e}" if str(e) else "stopped")
+        except Exception as e:
+            rt.stats.errors += 1
+            self.stop(f"node '{dst}' failed: {type(e).__name__}: {e}", 1, dst)
+        finally:
+            self._running[dst].release()
 
     def _push_local(self, dst: str, port: str, msg: Message) -> None:
         rt = self.rts[dst]
@@ -206,9 +230,11 @@ class RealtimeExecutor:
                     if e.src in self.rts and e.dst not in self.rts and (e.src, e.src_port) not in self._remote:
                         self._remote[(e.src, e.src_port)] = self.transport.publisher(e.src, e.src_port)
                     if e.dst in self.rts and e.src not in self.rts:
-                        # the transport's thread only enqueues: consumers run on their own threads
+                        # queue each message, then run the idle consumer on the transport's receive
+                        # thread (one thread wake per hop); zenoh's own threads never run node code
                         self.transport.subscribe(e.src, e.src_port,
-                                                 lambda m, d=e.dst, p=e.dst_port: self._enqueue(d, p, m))
+                                                 lambda m, d=e.dst, p=e.dst_port: self.rts[d].push(p, m),
+                                                 after=lambda d=e.dst: self._kick(d))
             for nid, rt in self.rts.items():
                 try:
                     rt.plugin.setup()
@@ -253,6 +279,9 @@ class RealtimeExecutor:
                 ev.set()
             for th in threads:
                 th.join(timeout=5.0)
+            for lock in self._running.values():  # let a run on a transport's receive thread finish
+                if lock.acquire(timeout=5.0):
+                    lock.release()
             for rt in reversed(started):
                 try:
                     rt.plugin.teardown()

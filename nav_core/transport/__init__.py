@@ -15,15 +15,20 @@ from schemas.messages import Message
 class Transport(Protocol):
     """What an executor needs from a transport.
 
-    ``deliver``, ``on_lost`` and ``on_alive`` are called on the transport's own thread: they must
-    only enqueue or set a flag, never block.
+    ``subscribe``: ``deliver(msg)`` is called for each received message and then ``after()`` once
+    per batch (everything that had arrived), both on a receive thread the transport owns for that
+    subscription, never on a thread of the network library: ``after`` may run node code.
+    ``on_lost`` and ``on_alive`` may run on the network library's threads: they must only enqueue
+    or set a flag, never block.
     """
 
     def open(self, pipeline: str, host: str) -> object: ...
 
     def publisher(self, node: str, port: str) -> Callable[[Message], None]: ...
 
-    def subscribe(self, node: str, port: str, deliver: Callable[[Message], None]) -> None: ...
+    def subscribe(
+        self, node: str, port: str, deliver: Callable[[Message], None], after: Callable[[], None] | None = None
+    ) -> None: ...
 
     def announce(self, node: str) -> None: ...
 

@@ -13,10 +13,12 @@ Presence is zenoh liveliness: a token disappears when its session closes, when t
 (its TCP link closes at once) or when the link lease (``transport/link/tx/lease``, 10 s by
 default) expires after a network cut. :meth:`ZenohTransport.watch` turns that into ``on_lost``.
 
-Every callback (``deliver``, ``on_lost``, ``on_alive``) runs on a zenoh thread and must only
-enqueue. A sample that does not decode is counted in ``decode_errors`` and dropped; an exception
-raised by ``deliver`` is counted in ``deliver_errors`` and kept in :attr:`callback_errors` (the
-executor should poll it), never raised into zenoh.
+Data subscriptions have no Python callback: each has a zenoh FIFO channel and its own receive
+thread, which calls ``deliver`` per message and ``after`` per batch (it may run node code; zenoh's
+threads never do). ``on_lost`` and ``on_alive`` run on a zenoh thread and must only enqueue or set
+a flag. A sample that does not decode is counted in ``decode_errors`` and dropped; an exception
+raised by ``deliver`` or ``after`` is counted in ``deliver_errors`` and kept in
+:attr:`callback_errors` (the executor should poll it), never raised into zenoh.
 
 Examples
 --------
@@ -75,6 +77,9 @@ class ZenohTransport:
         lost (measured-facts); after the first match no send waits again.
     congestion : ``"block"`` (default: a full link queue blocks the sender, nothing is dropped)
         or ``"drop"`` (zenoh drops the sample instead).
+    rx_capacity : capacity (samples) of each subscription's zenoh FIFO channel. The receive thread
+        drains it completely after each ``after()``, so it only fills while one ``after()`` (a node
+        run) lasts; when full, zenoh's network thread waits (back-pressure, nothing is lost).
     """
 
     def __init__(
@@ -84,6 +89,7 @@ class ZenohTransport:
         *,
         match_timeout_s: float = 2.0,
         congestion: str = "block",
+        rx_capacity: int = 64,
     ):
         if congestion not in ("block", "drop"):
             raise ValueError(f"congestion must be 'block' or 'drop', got {congestion!r}")
@@ -91,6 +97,8 @@ class ZenohTransport:
         self.config_file = config_file
         self.match_timeout_s = float(match_timeout_s)
         self.congestion = congestion
+        self.rx_capacity = int(rx_capacity)
+        self._threads: list[threading.Thread] = []
         self.pipeline = ""
         self.host: str | None = None
         self._session = None
@@ -147,9 +155,14 @@ class ZenohTransport:
             tok.undeclare()
         self._tokens.clear()
         for ent in reversed(self._entities):
-            ent.undeclare()
+            ent.undeclare()  # closes the subscribers' channels: their receive threads return
         self._entities.clear()
         session.close()
+        me = threading.current_thread()
+        for th in self._threads:
+            if th is not me:
+                th.join(timeout=2.0)
+        self._threads.clear()
 
     def __enter__(self) -> "ZenohTransport":
         return self
@@ -192,36 +205,71 @@ class ZenohTransport:
         send.key = key  # type: ignore[attr-defined]
         return send
 
-    def subscribe(self, node: str, port: str, deliver: Callable[[Message], None]) -> None:
-        """Call ``deliver(msg)`` (on a zenoh thread) for every message of ``node``'s ``port``."""
+    def subscribe(
+        self, node: str, port: str, deliver: Callable[[Message], None], after: Callable[[], None] | None = None
+    ) -> None:
+        """Deliver every message of ``node``'s ``port`` on a receive thread of this subscription.
+
+        The subscriber has a zenoh FIFO channel (no Python callback): zenoh's network thread only
+        pushes the sample into it, and the subscription's own thread (``navflow-rx:<node>/<port>``)
+        blocks in ``recv()`` without the GIL, so a sample wakes exactly one Python thread. That
+        thread takes everything queued (``recv`` then ``try_recv`` until empty), decodes each and
+        calls ``deliver(msg)``, then calls ``after()`` once. ``after`` may run node code: it runs on
+        this thread, never on zenoh's. The thread ends when the transport closes.
+        """
         import zenoh
 
         session = self._require()
         key = data_key(self.pipeline, node, port)
-        put = zenoh.SampleKind.PUT
+        sub = session.declare_subscriber(key, zenoh.handlers.FifoChannel(self.rx_capacity))
+        self._entities.append(sub)
+        th = threading.Thread(
+            target=self._receive, args=(key, sub.handler, deliver, after), name=f"navflow-rx:{node}/{port}", daemon=True
+        )
+        self._threads.append(th)
+        th.start()
 
-        def on_sample(sample) -> None:
-            if sample.kind != put:
-                return
+    def _receive(self, key: str, handler, deliver: Callable[[Message], None], after: Callable[[], None] | None) -> None:
+        import zenoh
+
+        put, closed = zenoh.SampleKind.PUT, zenoh.ZError
+        recv, try_recv = handler.recv, handler.try_recv
+        while True:
             try:
-                msg = decode(sample.payload.to_bytes())
-            except DecodeError as e:
-                with self._lock:
-                    self.decode_errors += 1
-                    if len(self.callback_errors) < 100:
-                        self.callback_errors.append(f"{key}: {e}")
+                sample = recv()  # blocks without the GIL; raises once the subscriber is undeclared
+            except closed:
                 return
+            while sample is not None:
+                if sample.kind == put:
+                    self._deliver_one(key, sample, deliver)
+                sample = try_recv()
+            if after is not None:
+                try:
+                    after()
+                except Exception as e:  # keep receiving: count and keep for the executor
+                    self._callback_error(f"{key}: after() raised {type(e).__name__}: {e}")
+
+    def _deliver_one(self, key: str, sample, deliver: Callable[[Message], None]) -> None:
+        try:
+            msg = decode(sample.payload.to_bytes())
+        except DecodeError as e:
             with self._lock:
-                self.received[key] += 1
-            try:
-                deliver(msg)
-            except Exception as e:  # never raise into zenoh's thread: count and keep for the executor
-                with self._lock:
-                    self.deliver_errors += 1
-                    if len(self.callback_errors) < 100:
-                        self.callback_errors.append(f"{key}: deliver raised {type(e).__name__}: {e}")
+                self.decode_errors += 1
+                if len(self.callback_errors) < 100:
+                    self.callback_errors.append(f"{key}: {e}")
+            return
+        with self._lock:
+            self.received[key] += 1
+        try:
+            deliver(msg)
+        except Exception as e:  # keep receiving: count and keep for the executor
+            self._callback_error(f"{key}: deliver raised {type(e).__name__}: {e}")
 
-        self._entities.append(session.declare_subscriber(key, on_sample))
+    def _callback_error(self, text: str) -> None:
+        with self._lock:
+            self.deliver_errors += 1
+            if len(self.callback_errors) < 100:
+                self.callback_errors.append(text)
 
     # presence ----------------------------------------------------------------------------------
     def announce(self, node: str) -> None:
