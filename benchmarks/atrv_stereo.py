@@ -95,9 +95,11 @@ def chain(repeats: int = 300, rounds: int = 5) -> float:
     left, right = synthetic_pair()
     hfov = math.radians(48.8)
 
+    labels = [100]  # what colour.threshold declares for yellow; the Gauss plugin passes the declared labels
+
     def once():
-        ml = gauss_filter_mask(threshold_image(left))
-        mr = gauss_filter_mask(threshold_image(right))
+        ml = gauss_filter_mask(threshold_image(left), labels=labels)
+        mr = gauss_filter_mask(threshold_image(right), labels=labels)
         pl, sl, rl = interest_points(ml)
         pr, sr, rr = interest_points(mr)
         lp, rp, _, _ = correspond_regions(pl, sl, pr, sr, ml, mr, left_region=rl, right_region=rr)

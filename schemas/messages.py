@@ -32,7 +32,7 @@ class Header(BaseModel):
 class Message(BaseModel):
     """Base of every message type. Subclasses register themselves by class name."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True, defer_build=True)
     schema_version: ClassVar[int] = 1
     header: Header = Field(default_factory=Header)
 

@@ -155,6 +155,16 @@ def _gauss5_label(src, rows, cols, dst, label, threshold, out_value, only_empty)
             o[j] = ov if keep else cur  # a select, not a conditional store: vectorises
 
 
+@njit(cache=True)
+def _present_labels(src, flags):
+    """flags[v] = 1 for every value v in src (one pass; np.unique sorts and costs ~10x more)."""
+    h, w = src.shape
+    for y in range(h):
+        row = src[y]
+        for x in range(w):
+            flags[row[x]] = 1
+
+
 def _check_mask(mask: np.ndarray) -> np.ndarray:
     arr = np.asarray(mask)
     if arr.ndim != 2 or arr.dtype != np.uint8 or arr.size == 0:
@@ -198,7 +208,9 @@ def gauss_filter_mask(mask: np.ndarray, threshold: int = 128, labels: list[int] 
     src = _check_mask(mask)
     h, w = src.shape
     if labels is None:
-        labels = [int(v) for v in np.unique(src) if v != 0]
+        flags = np.zeros(256, np.uint8)
+        _present_labels(src, flags)
+        labels = [int(v) for v in np.flatnonzero(flags[1:]) + 1]
     out = np.zeros_like(src)
     rows, cols = _reflect101_cached(h, 2), _reflect101_cached(w, 2)
     for lab in sorted(set(int(v) for v in labels), reverse=True):
@@ -214,6 +226,11 @@ def warmup() -> None:
     m[2, 2] = 255
     gauss5(m)
     gauss_filter_mask(m)
+
+
+def _declared(mask: Mask) -> list[int] | None:
+    """The mask's declared label values (None: find the values present)."""
+    return [int(v) for v in mask.labels if 1 <= int(v) <= 255] or None
 
 
 class GaussParams(PluginParams):
@@ -235,7 +252,7 @@ class Gauss(Plugin):
     filtered = Output(Mask, description="filtered label image, same labels")
 
     def process(self, mask: Mask) -> dict[str, Mask]:
-        data = gauss_filter_mask(mask.data, self.params.threshold)
+        data = gauss_filter_mask(mask.data, self.params.threshold, _declared(mask))
         return {"filtered": Mask(header=mask.header, data=data, labels=mask.labels)}
 
 
@@ -249,7 +266,8 @@ class GaussStereo(Plugin):
 
     def process(self, masks: StereoMasks) -> dict[str, StereoMasks]:
         t = self.params.threshold
-        left = Mask(header=masks.left.header, data=gauss_filter_mask(masks.left.data, t), labels=masks.left.labels)
-        right = Mask(header=masks.right.header, data=gauss_filter_mask(masks.right.data, t),
+        left = Mask(header=masks.left.header, data=gauss_filter_mask(masks.left.data, t, _declared(masks.left)),
+                    labels=masks.left.labels)
+        right = Mask(header=masks.right.header, data=gauss_filter_mask(masks.right.data, t, _declared(masks.right)),
                      labels=masks.right.labels)
         return {"filtered": StereoMasks(header=masks.header, left=left, right=right)}
