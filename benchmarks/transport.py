@@ -289,8 +289,9 @@ def _codec_cost(n: int = 2000) -> tuple[float, float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=2000, help="round trips per case")
-    ap.add_argument("--warm", type=int, default=100, help="warm-up round trips (shared memory starts lazily)")
+    ap.add_argument("--warm", type=int, default=200, help="warm-up round trips (shared memory starts lazily)")
     ap.add_argument("--pin", action="store_true", help="pin both processes to CPU 0")
+    ap.add_argument("--rounds", type=int, default=3, help="alternating navflow/raw rounds per message type")
     args = ap.parse_args()
 
     copy_us, enc_us, dec_us = _codec_cost()
@@ -299,17 +300,23 @@ def main() -> None:
     rows = []
     for kind in ("twist", "image"):
         a = _stats(_inprocess(kind, args.n))
-        b = _stats(_pingpong("navflow", kind, args.n, args.warm, args.pin))
-        c = _stats(_pingpong("raw", kind, args.n, args.warm, args.pin))
-        rows.append((kind, a, b, c))
+        b_all, c_all, ratios = [], [], []
+        for r in range(args.rounds):  # alternate the order: the shared VM's load drifts
+            order = ("raw", "navflow") if r % 2 == 0 else ("navflow", "raw")
+            got = {m: _pingpong(m, kind, args.n, args.warm, args.pin) for m in order}
+            b_all.append(got["navflow"])
+            c_all.append(got["raw"])
+            ratios.append(np.median(got["navflow"]) / np.median(got["raw"]))
+        rows.append((kind, a, _stats(np.concatenate(b_all)), _stats(np.concatenate(c_all)), ratios))
     print()
-    print(f"per-hop latency, us (median / p99), n={args.n}{', pinned to CPU 0' if args.pin else ''}")
-    print(f"{'message':<14}{'(a) in-process':>18}{'(b) navflow zenoh':>22}{'(c) raw zenoh':>18}{'b/c median':>12}{'b/c p99':>10}")
-    for kind, a, b, c in rows:
+    print(f"per-hop latency, us (median / p99 over {args.rounds} x {args.n} round trips)"
+          f"{', pinned to CPU 0' if args.pin else ''}")
+    print(f"{'message':<14}{'(a) in-process':>18}{'(b) navflow zenoh':>22}{'(c) raw zenoh':>18}"
+          f"{'b/c median':>12}{'b/c p99':>10}   b/c median per round")
+    for kind, a, b, c, ratios in rows:
         label = "Twist (64 B)" if kind == "twist" else "Image 230 KB"
         print(f"{label:<14}{a[0]:>9.1f} /{a[1]:>7.1f}{b[0]:>12.1f} /{b[1]:>7.1f}{c[0]:>9.1f} /{c[1]:>7.1f}"
-              f"{b[0] / c[0]:>12.2f}{b[1] / c[1]:>10.2f}")
-
+              f"{b[0] / c[0]:>12.2f}{b[1] / c[1]:>10.2f}   {' '.join(f'{x:.2f}' for x in ratios)}")
 
 if __name__ == "__main__":
     main()

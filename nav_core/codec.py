@@ -133,34 +133,57 @@ def encode(msg: Message) -> bytes:
         raise TypeError(f"{cls.__name__} is not a registered navflow message type")
     arrays: list[tuple[str, np.ndarray]] = []
     scalars = _flatten(msg, "", arrays)
-    layout = []
-    views = []
-    off = 0
-    for path, arr in arrays:
-        if not arr.flags.c_contiguous:
-            arr = np.ascontiguousarray(arr)
-        nbytes = arr.nbytes
-        layout.append([path, arr.dtype.str, list(arr.shape), off, nbytes])
-        views.append((off, nbytes, arr))
-        off = _align(off + nbytes)
-    head = json.dumps(
-        {"t": cls.__name__, "v": cls.schema_version, "s": scalars, "a": layout},
-        separators=(",", ":"),
-        default=_json_default,
-    ).encode()
+    views = [arr if arr.flags.c_contiguous else np.ascontiguousarray(arr) for _, arr in arrays]
+    key = (cls, tuple((path, arr.dtype.str, arr.shape) for (path, _), arr in zip(arrays, views)))
+    tpl = _ENCODE_CACHE.get(key)
+    if tpl is None:
+        tpl = _encode_template(key)
+    pre, post, offsets = tpl
+    head = b"".join((pre, _JSON.encode(scalars).encode(), post))
     parts: list[Any] = [_PREFIX.pack(MAGIC, FORMAT_VERSION, len(head), zlib.crc32(head)), head]
+    if not views:
+        return b"".join(parts)
     pos = _PREFIX.size + len(head)
-    data_start = _align(pos) if views else pos
+    data_start = _align(pos)
     parts.append(_PAD[: data_start - pos])
     pos = data_start
-    for off, nbytes, arr in views:
+    for off, arr in zip(offsets, views):
         gap = data_start + off - pos
         if gap:
             parts.append(_PAD[:gap])
-        if nbytes:
+        if arr.nbytes:
             parts.append(memoryview(arr).cast("B"))
-        pos = data_start + off + nbytes
+        pos = data_start + off + arr.nbytes
     return b"".join(parts)
+
+
+# The header is ``{"t":<type>,"v":<version>,"s":<scalars>,"a":<layout>}``: everything but the
+# scalars depends only on (type, array paths, dtypes, shapes), so both sides cache it. The encoder
+# keeps the two constant byte strings around the scalars (the bytes are exactly those of one
+# ``json.dumps`` of the whole header); the decoder keys validated layouts by the constant tail.
+_JSON = json.JSONEncoder(separators=(",", ":"), default=_json_default)
+_CACHE_MAX = 256  # distinct (type, shapes) per process; a cache that fills up is simply cleared
+_ENCODE_CACHE: dict[tuple, tuple[bytes, bytes, tuple[int, ...]]] = {}
+
+
+def _head_pieces(name: str, version: Any, layout: list) -> tuple[bytes, bytes]:
+    pre = f'{{"t":{_JSON.encode(name)},"v":{_JSON.encode(version)},"s":'.encode()
+    return pre, f',"a":{_JSON.encode(layout)}}}'.encode()
+
+
+def _encode_template(key: tuple) -> tuple[bytes, bytes, tuple[int, ...]]:
+    cls, arrays = key
+    layout, offsets, off = [], [], 0
+    for path, dt, shape in arrays:
+        nbytes = math.prod(shape) * np.dtype(dt).itemsize
+        layout.append([path, dt, list(shape), off, nbytes])
+        offsets.append(off)
+        off = _align(off + nbytes)
+    tpl = (*_head_pieces(cls.__name__, cls.schema_version, layout), tuple(offsets))
+    if len(_ENCODE_CACHE) >= _CACHE_MAX:
+        _ENCODE_CACHE.clear()
+    _ENCODE_CACHE[key] = tpl
+    return tpl
 
 
 def _fail(msg: str) -> DecodeError:
@@ -261,8 +284,14 @@ def _decode(buf: bytes | bytearray | memoryview) -> Message:
     head = mv[_PREFIX.size : _PREFIX.size + hlen]
     if zlib.crc32(head) != crc:
         raise _fail("header checksum mismatch (corrupt payload)")
+    head = bytes(head)
+    data_start = _align(_PREFIX.size + hlen)
+    lo, hi = head.find(b',"s":') + 5, head.rfind(b',"a":')
+    known = _DECODE_CACHE.get((head[:lo], head[hi:])) if 5 <= lo <= hi else None
+    if known is not None:
+        return _decode_known(mv, head[lo:hi], data_start, known)
     try:
-        meta = json.loads(bytes(head))
+        meta = json.loads(head)
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
         raise _fail(f"header is not valid JSON: {e}") from e
     if not isinstance(meta, dict) or set(meta) != {"t", "v", "s", "a"}:
@@ -275,7 +304,6 @@ def _decode(buf: bytes | bytearray | memoryview) -> Message:
         raise _fail(f"{name} schema_version {schema_version!r} on the wire, this build has {cls.schema_version}")
     if not isinstance(layout, list):
         raise _fail("array layout is not a list")
-    data_start = _align(_PREFIX.size + hlen)
     if layout and n < data_start:
         raise _fail(f"{n}-byte payload ends before its data section at byte {data_start} (truncated?)")
     data = mv[data_start:]
@@ -284,16 +312,67 @@ def _decode(buf: bytes | bytearray | memoryview) -> Message:
         path, dtype, shape, off, nbytes = _check_layout(entry, len(data))
         if path in arrays:
             raise _fail(f"array {path!r} appears twice")
-        if nbytes:
-            arr = np.frombuffer(data, dtype, nbytes // dtype.itemsize, off).reshape(shape)
-        else:
-            arr = np.empty(shape, dtype)
-            arr.flags.writeable = False
-        arrays[path] = arr
+        arrays[path] = _array(data, dtype, shape, off, nbytes)
     fields = _fill(cls, scalars, "", arrays)
     if arrays:
         raise _fail(f"arrays {sorted(arrays)} are not fields of {name}")
     try:
-        return cls.model_validate(fields)
+        msg = cls.model_validate(fields)
     except ValidationError as e:
         raise _fail(f"{name} fields do not validate: {e}") from e
+    _remember(head, cls, layout)
+    return msg
+
+
+def _array(data: memoryview, dtype: np.dtype, shape: tuple[int, ...], off: int, nbytes: int) -> np.ndarray:
+    if nbytes:
+        return np.frombuffer(data, dtype, nbytes // dtype.itemsize, off).reshape(shape)
+    arr = np.empty(shape, dtype)
+    arr.flags.writeable = False
+    return arr
+
+
+# (constant head, constant tail) -> (class, [(path split at dots, dtype, shape, off, nbytes)], data bytes)
+_DECODE_CACHE: dict[tuple[bytes, bytes], tuple[type, tuple, int]] = {}
+
+
+def _remember(head: bytes, cls: type, layout: list) -> None:
+    """Cache a layout that just decoded and validated, if its header is in the encoder's form."""
+    pre, post = _head_pieces(cls.__name__, cls.schema_version, layout)
+    if not (head.startswith(pre) and head.endswith(post) and len(pre) + len(post) < len(head)):
+        return  # not canonical (other key order or spacing): keep taking the full path
+    entries = tuple((tuple(p.split(".")), np.dtype(dt), tuple(shape), off, nb) for p, dt, shape, off, nb in layout)
+    if len(_DECODE_CACHE) >= _CACHE_MAX:
+        _DECODE_CACHE.clear()
+    _DECODE_CACHE[(pre, post)] = (cls, entries, max((off + nb for *_, off, nb in entries), default=0))
+
+
+def _decode_known(mv: memoryview, scalars_json: bytes, data_start: int, known: tuple) -> Message:
+    """Decode a header whose type and array layout were validated before: only the scalars vary.
+
+    The header is ``pre + scalars_json + post`` with ``pre`` and ``post`` byte-identical to those
+    of a header that passed every check of the full path, so parsing ``scalars_json`` alone is
+    equivalent to parsing the whole header (a middle that is not one JSON value fails either way).
+    """
+    cls, entries, data_len = known
+    try:
+        fields = json.loads(scalars_json)
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+        raise _fail(f"header is not valid JSON: {e}") from e
+    if not isinstance(fields, dict):
+        raise _fail(f"fields of {cls.__name__!r} are not an object")
+    n = len(mv)
+    if entries and n < data_start + data_len:
+        raise _fail(f"{n}-byte payload is shorter than its {data_start + data_len} bytes of header and arrays (truncated?)")
+    data = mv[data_start:]
+    for parts, dtype, shape, off, nbytes in entries:
+        d = fields
+        for part in parts[:-1]:
+            d = d.get(part) if isinstance(d, dict) else None
+            if not isinstance(d, dict):
+                raise _fail(f"fields of {part!r} holding array {'.'.join(parts)!r} are not an object")
+        d[parts[-1]] = _array(data, dtype, shape, off, nbytes)
+    try:
+        return cls.model_validate(fields)
+    except ValidationError as e:
+        raise _fail(f"{cls.__name__} fields do not validate: {e}") from e

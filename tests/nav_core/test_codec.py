@@ -219,3 +219,51 @@ def test_byte_flips_raise_decode_error_or_decode(msg, data):
     # a flip can only go unnoticed in the (unchecksummed) array payload or the alignment padding
     assert not touched_header
     assert type(out) is type(msg)
+
+
+def test_cached_header_is_byte_identical_to_one_json_dump():
+    """The encoder's cached header pieces reproduce exactly the documented JSON header."""
+    import json
+
+    msg = StereoPair(
+        header=Header(seq=3, frame_id="rig"),
+        left=Image(header=Header(seq=1), data=np.zeros((4, 5, 3), np.uint8)),
+        right=Image(header=Header(seq=2), data=np.ones((4, 5), np.uint8)),
+    )
+    for _ in range(2):  # first call builds the template, the second uses it
+        buf = encode(msg)
+        hlen = struct.unpack_from("<I", buf, 4)[0]
+        meta = json.loads(buf[12 : 12 + hlen])
+        assert buf[12 : 12 + hlen] == json.dumps(meta, separators=(",", ":")).encode()
+        assert [a[0] for a in meta["a"]] == ["left.data", "right.data"]
+
+
+def test_known_layout_path_checks_like_the_full_path():
+    """After a layout is cached, corrupt scalars, a nested model replaced by a scalar and a short
+    payload still raise DecodeError, and the result equals a cold decode."""
+    import nav_core.codec as codec
+
+    msg = Image(header=Header(seq=7, stamp_ns=5, frame_id="cam"), data=np.arange(24, dtype=np.uint8).reshape(2, 4, 3))
+    buf = encode(msg)
+    codec._DECODE_CACHE.clear()
+    cold = decode(buf)
+    assert codec._DECODE_CACHE, "a canonical header is cached after a full decode"
+    warm = decode(buf)
+    assert warm.header == cold.header and np.array_equal(warm.data, cold.data) and not warm.data.flags.writeable
+
+    def rebuilt(head: bytes) -> bytes:
+        hlen = struct.unpack_from("<I", buf, 4)[0]
+        start = (12 + hlen + 7) & ~7
+        pad = (-(12 + len(head))) % 8
+        return struct.pack("<3sBII", MAGIC, FORMAT_VERSION, len(head), zlib.crc32(head)) + head + bytes(pad) + buf[start:]
+
+    hlen = struct.unpack_from("<I", buf, 4)[0]
+    head = buf[12 : 12 + hlen]
+    lo, hi = head.find(b',"s":') + 5, head.rfind(b',"a":')
+    for scalars in (b'{"header":{"seq":-1}}', b'{"header":1}', b"[1]", b'{"header":{}},"x":{', b"{"):
+        with pytest.raises(DecodeError):
+            decode(rebuilt(head[:lo] + scalars + head[hi:]))
+    ok = decode(rebuilt(head[:lo] + b'{"header":{"seq":9}}' + head[hi:]))
+    assert ok.header.seq == 9 and np.array_equal(ok.data, msg.data)
+    with pytest.raises(DecodeError):
+        decode(buf[:-1])
