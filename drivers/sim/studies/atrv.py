@@ -28,7 +28,9 @@ imported: they are reached through the plugin registry only.
    ``max |e|`` (%), the normalised rmse ``sqrt(mean(e^2))``, the mean ``|e|`` (%) and the std of
    ``|e|`` (%), as the paper's table. Methods: ``integer`` = ``stereo.correspond`` ``regions``
    (integer-pixel region maxima, the paper's method on the robot); ``subpixel`` = ``correlation``
-   (Eq. 6 on the masks) with the parabolic sub-pixel peak. Monocular: ``integer`` = region maxima
+   (Eq. 6 on the masks) with the parabolic sub-pixel peak, searching +-8 rows (the toed-in, 10 deg
+   pitched cameras put the same corner up to ~6 rows apart; the paper's +-2 mismatches near corners
+   up to 30 % off). Monocular: ``integer`` = region maxima
    of two captures (``stereo.monocular`` ``interest_points``), ``subpixel`` = the Fig. 24 image
    subtraction + line scan (pixel-boundary edges, median per edge; its ground truth is the median
    over the rows of the true distance of the silhouette's left and right edge pixels, averaged).
@@ -39,12 +41,16 @@ imported: they are reached through the plugin registry only.
    for an uncalibrated pinhole; the profile's k1 = k2 = 0 anyway).
 
 2. **Colour spaces** (Fig. 29): the four-colour obstacle of ``atrv_colours.yaml`` at several
-   distances under the four lighting presets, thresholded in YCbCr, HSI and CMYK for red, green,
+   distances and two yaws (225 deg: red and green faces in view; 45 deg: blue and yellow) under the
+   four lighting presets, thresholded in YCbCr, HSI and CMYK for red, green,
    blue and yellow. Per space and colour: ``detected`` = fraction of that colour's object pixels
    (the faces of that colour, plus the single-colour box of that colour) given that colour's label;
    ``fp`` = fraction of all other pixels given that label. Ground truth per face from the
    simulator's segmentation render, per geom (faces are geoms ``box:face``). Both the thresholded
-   mask (``threshold/mask``) and the Gauss-filtered one (``gauss/filtered``) are scored.
+   mask (``threshold/mask``, ``raw``) and the Gauss-filtered one (``gauss/filtered``) are scored
+   over all frames, and the raw mask over only the frames in which that colour is in view
+   (``in_view``, >= 50 px): Eq. 1's adaptive yellow threshold labels the darkest-Cb thing in view
+   even when no yellow is there.
 
 3. **Navigation** (Figs. 13-22): the four ATRV worlds with vision + sonar, vision only and sonar
    only (``motion.params.use_sonar`` / ``use_vision``), each a full ``run_graph`` with a report dir
@@ -78,7 +84,9 @@ PAPER_RANGE = {"rotated": (3.5, 0.023, 1.58, 1.0), "parallel": (4.21, 0.025, 2.2
 RANGE_TARGETS = {"integer": (3.5, 1.58), "subpixel": (2.0, 1.0)}
 RANGE_METHODS = {
     "stereo": {"integer": [], "subpixel": ["correspond.params.method=correlation",
-                                           "correspond.params.subpixel=true"]},
+                                           "correspond.params.subpixel=true",
+                                           # toed-in + pitched cameras: corners differ by up to ~6 rows
+                                           "correspond.params.dy_range=8"]},
     "monocular": {"integer": [], "subpixel": ["mono.params.method=subtraction"]},
 }
 #: Type II box extents (m): x (length), y (width), z (height)
@@ -87,6 +95,10 @@ TARGET_SIZE = (0.4, 0.3, 0.2)
 COLOURS = {"red": 255, "green": 200, "blue": 150, "yellow": 100}  # labels of colour.threshold (Eq. 3)
 SPACES = ("ycbcr", "hsi", "cmyk")
 LIGHTS = ("lab", "dim", "bright", "window")
+#: yaws of the four-colour box: 225 deg shows the red (+x) and green (-y) faces, 45 deg blue and yellow
+COLOUR_YAWS = (math.radians(225.0), math.radians(45.0))
+#: a colour counts as in view in a frame with at least this many of its object pixels
+MIN_IN_VIEW_PX = 50
 #: paper (atrv.md "Reported segmentation results"): detected fraction of the yellow obstacle
 PAPER_COLOUR = {"ycbcr": "> 92 %, no background", "hsi": "> 70 %, many background px",
                 "cmyk": "> 85 %, many background px"}
@@ -426,11 +438,12 @@ def _world_with_light(out: Path, preset: str) -> Path:
 def run_colour(out: Path, distances: list[float], lights: tuple[str, ...], seed: int,
                progress: Progress | None = None) -> dict[str, Any]:
     """The colour-space experiment; writes ``colour_grid.png`` (Fig. 29: input + the three masks)."""
-    counts = {stage: {s: {c: np.zeros(4, np.int64) for c in COLOURS} for s in SPACES} for stage in ("raw", "filtered")}
+    stages = ("raw", "filtered", "in_view")
+    counts = {stage: {s: {c: np.zeros(4, np.int64) for c in COLOURS} for s in SPACES} for stage in stages}
     by_light = {s: {light: {c: np.zeros(4, np.int64) for c in COLOURS} for light in lights} for s in SPACES}
     grid: dict[str, dict[str, np.ndarray]] = {}
     show = distances[len(distances) // 2]
-    total, done = len(SPACES) * len(lights) * len(distances), 0
+    total, done = len(SPACES) * len(lights) * len(distances) * len(COLOUR_YAWS), 0
     for light in lights:
         world = _world_with_light(out, light)
         for space in SPACES:
@@ -439,9 +452,9 @@ def run_colour(out: Path, distances: list[float], lights: tuple[str, ...], seed:
                                                                  f"threshold.params.space={space}"])
             with LockstepExecutor(graph, seed=seed, on_output=tap) as ex:
                 sim = ex.plugin("sim").sim
-                bx, by, byaw = sim.box_pose["four_colour"]
-                for d in distances:
-                    sim.set_object_pose("four_colour", d, by, byaw)
+                _, by, _ = sim.box_pose["four_colour"]
+                for d, yaw in ((d, y) for d in distances for y in COLOUR_YAWS):
+                    sim.set_object_pose("four_colour", d, by, yaw)
                     tap.msgs.clear()
                     ex.step()
                     truth = colour_truth(sim)
@@ -455,7 +468,9 @@ def run_colour(out: Path, distances: list[float], lights: tuple[str, ...], seed:
                             counts[stage][space][c] += n
                             if stage == "raw":
                                 by_light[space][light][c] += n
-                    if d == show:
+                                if n[1] >= MIN_IN_VIEW_PX:
+                                    counts["in_view"][space][c] += n
+                    if d == show and yaw == COLOUR_YAWS[-1]:
                         grid.setdefault(light, {})["input"] = tap.get("sim", "image").data.copy()
                         grid[light][space] = tap.get("threshold", "mask").data.copy()
                     done += 1
@@ -466,8 +481,8 @@ def run_colour(out: Path, distances: list[float], lights: tuple[str, ...], seed:
         return {"detected": float(n[0] / n[1]) if n[1] else None, "fp": float(n[2] / n[3]) if n[3] else None,
                 "object_px": int(n[1]), "background_px": int(n[3])}
 
-    res: dict[str, Any] = {"distances_m": list(distances), "lights": list(lights)}
-    for stage in ("raw", "filtered"):
+    res: dict[str, Any] = {"distances_m": list(distances), "yaws_rad": list(COLOUR_YAWS), "lights": list(lights)}
+    for stage in stages:
         res[stage] = {s: {c: frac(counts[stage][s][c]) for c in COLOURS} for s in SPACES}
     res["by_light"] = {s: {light: {c: frac(by_light[s][light][c]) for c in COLOURS} for light in lights}
                        for s in SPACES}
@@ -498,10 +513,17 @@ def _plot_colour_grid(path: Path, grid: dict[str, dict[str, np.ndarray]], d: flo
             ax.set_xticks([])
             ax.set_yticks([])
             ax.set_title(f"{light}: {key}" if key == "input" else f"{key.upper()} masks", fontsize=9)
-    fig.suptitle(f"Four-colour obstacle at {d:.1f} m: input and thresholded labels (cf. paper Fig. 29)", fontsize=10)
+    fig.suptitle(f"Four-colour obstacle at {d:.1f} m, yaw 45 deg: input and thresholded labels (cf. paper Fig. 29)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def _world_goal(graph: Any) -> tuple[float, float] | None:
+    from drivers.sim.world import load_world
+
+    w = load_world(graph.base_dir / graph.nodes["sim"].params.world)
+    return (w.goal.x, w.goal.y) if w.goal is not None else None
 
 
 # --- 3. navigation ----------------------------------------------------------------------------------
@@ -523,10 +545,14 @@ def run_nav(out: Path, worlds: tuple[str, ...], modes: dict[str, list[str]], see
             graph = load_graph(STUDIES / "atrv_nav.yaml", [f"sim.params.world=../worlds/{world}.yaml", *ov])
             r = run_graph(graph, seed=seed, report_dir=rdir, progress=False, on_output=on_output)
             s = r.summary
+            with open(rdir / "trajectory.csv") as f:
+                last = f.read().strip().splitlines()[-1].split(",")
+            goal = graph.nodes["sim"].params.goal or _world_goal(graph)
+            final = math.hypot(float(last[1]) - goal[0], float(last[2]) - goal[1]) if goal else None
             res[world][mode] = {"goal_reached": bool(s.get("goal_reached")), "collisions": int(s.get("collisions", 0)),
                                 "collided_with": sorted(set(hits)), "min_clearance_m": s.get("min_clearance_m"),
                                 "path_length_m": s.get("path_length_m"), "sim_time_s": s.get("sim_time_s"),
-                                "exit_reason": r.reason, "trajectory_png": str(rdir / "trajectory.png")}
+                                "final_goal_distance_m": final, "exit_reason": r.reason, "trajectory_png": str(rdir / "trajectory.png")}
             done += 1
             if progress is not None:
                 progress(done, total)
@@ -581,11 +607,12 @@ def colour_light_table(res: dict[str, Any], colour: str = "yellow") -> str:
 def nav_table(res: dict[str, Any]) -> str:
     lines = ["Navigation (paper Figs. 13-22: goal reached without collision with vision, sonar and both; "
              "sonar alone cannot avoid Type II)",
-             "| world | sensors | goal | collisions (with) | min clearance | path length | sim time |",
-             "|---|---|---|---|---|---|---|"]
+             "| world | sensors | goal | final distance to goal | collisions (with) | min clearance | path length | sim time |",
+             "|---|---|---|---|---|---|---|---|"]
     for world, by in res.items():
         for mode, r in by.items():
-            lines.append(f"| {world} | {mode} | {'yes' if r['goal_reached'] else 'no'} | {r['collisions']}"
+            lines.append(f"| {world} | {mode} | {'yes' if r['goal_reached'] else 'no'} | "
+                         f"{_f(r['final_goal_distance_m'], '.2f')} m | {r['collisions']}"
                          f"{' (' + ', '.join(r['collided_with']) + ')' if r['collided_with'] else ''} | "
                          f"{_f(r['min_clearance_m'], '.2f')} m | {_f(r['path_length_m'], '.2f')} m | "
                          f"{_f(r['sim_time_s'], '.1f')} s |")
@@ -629,6 +656,7 @@ def main(argv: list[str] | None = None) -> int:
             bar.close()
         print(colour_table(results["colour"], "raw"), end="\n\n")
         print(colour_table(results["colour"], "filtered"), end="\n\n")
+        print(colour_table(results["colour"], "in_view"), end="\n\n")
         print(colour_light_table(results["colour"]), end="\n\n")
     if "nav" in only:
         bar = Progress("nav")

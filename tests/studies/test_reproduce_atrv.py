@@ -1,0 +1,73 @@
+"""``navflow reproduce atrv --quick``: results.json layout and sanity (spec atrv.md "Reported ...")."""
+
+import json
+import math
+
+import pytest
+
+from drivers.sim.studies import atrv
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("repro")
+    assert atrv.main(["--quick", "--out", str(out), "--seed", "0"]) == 0
+    return out, json.loads((out / "results.json").read_text())
+
+
+@pytest.mark.slow
+def test_layout_and_figures(quick):
+    out, res = quick
+    assert {"range", "colour", "nav", "seed", "quick"} <= set(res)
+    for rig in ("rotated", "parallel", "monocular"):
+        assert (out / f"range_{rig}.png").is_file()
+        for method in ("integer", "subpixel"):
+            r = res["range"]["rigs"][rig][method]
+            assert {"n", "max_pct", "nrmse", "mean_pct", "std_pct", "points"} <= set(r)
+            assert len(r["points"]) == len(res["range"]["poses"])
+    assert (out / "colour_grid.png").is_file()
+    for stage in ("raw", "filtered", "in_view"):
+        assert set(res["colour"][stage]) == set(atrv.SPACES)
+        for space in atrv.SPACES:
+            assert set(res["colour"][stage][space]) == set(atrv.COLOURS)
+    nav = res["nav"]["atrv_two_obstacles"]
+    assert (out / "nav" / "atrv_two_obstacles" / "vision_sonar" / "trajectory.png").is_file()
+    assert set(nav) == {"vision+sonar", "sonar"}
+
+
+@pytest.mark.slow
+def test_sanity(quick):
+    _, res = quick
+    # stereo rigs, integer-pixel regions: every quick pose measured, errors small
+    for rig in ("rotated", "parallel"):
+        r = res["range"]["rigs"][rig]["integer"]
+        assert r["n"] == r["n_total"]
+        assert r["mean_pct"] < 5.0
+        for p in r["points"]:
+            assert math.isfinite(p["true_m"]) and p["true_m"] > 0.5
+    # YCbCr finds the yellow face where it is in view, with little background
+    y = res["colour"]["in_view"]["ycbcr"]["yellow"]
+    assert y["detected"] > 0.9 and y["fp"] < 0.005
+    # vision + sonar reaches the goal without collision; sonar alone runs into the low Type II box
+    nav = res["nav"]["atrv_two_obstacles"]
+    assert nav["vision+sonar"]["goal_reached"] and nav["vision+sonar"]["collisions"] == 0
+    assert nav["sonar"]["collisions"] >= 1 and any("type_ii" in c for c in nav["sonar"]["collided_with"])
+
+
+def test_bad_only_is_a_usage_error(tmp_path, capsys):
+    assert atrv.main(["--only", "range,foo", "--out", str(tmp_path)]) == 2
+    assert "foo" in capsys.readouterr().err
+
+
+def test_poses_are_seeded_and_visible():
+    robot = atrv.load_graph(atrv.STUDIES / "atrv_range_rotated.yaml").robot
+    a, b = atrv.range_poses(robot, 32, 3), atrv.range_poses(robot, 32, 3)
+    assert a == b and a != atrv.range_poses(robot, 32, 4)
+    near, far = atrv.visible_span(robot)
+    assert len(a) >= 30 and a[0][0] == pytest.approx(near) and a[-1][0] == pytest.approx(far)
+    assert all(abs(y) <= 0.6 * d for d, y, _ in a)
+
+
+def test_combine_single_is_the_paper_rule():
+    assert atrv.combine_single([1.0, 2.0, 2.2, 9.0]) == pytest.approx(2.1)
+    assert atrv.combine_single([1.0, 3.0]) == pytest.approx(2.0)
