@@ -4,7 +4,9 @@ For a 64 B-class message (a Twist) and a 320x240x3 Image:
 
 (a) in-process hop between two nodes under ``nav_core.executors.realtime.RealtimeExecutor``
     (``on_output`` stamps: producer output -> pass-through node output, same seq);
-(b) two processes over navflow's ``ZenohTransport`` (encode + put + decode), ping-pong, RTT / 2;
+(b) two processes over the zenoh executor, ping-pong, RTT / 2: the pong process runs a
+    pass-through node under ``RealtimeExecutor`` + ``ZenohTransport`` (what ``navflow run --host``
+    runs); the ping process uses the same transport (encode + put; receive thread + decode);
 (c) two processes over raw zenoh-python pub/sub with the same payload sizes, same ping-pong
     (``arr.tobytes()`` + put, ``np.frombuffer(payload.to_bytes())`` on receive).
 
@@ -14,7 +16,10 @@ codec's own cost beside one ``tobytes()`` copy. Numbers swing between runs on th
 
 Usage::
 
-    .venv/bin/python benchmarks/transport.py [--n 2000] [--pin]
+    .venv/bin/python benchmarks/transport.py [--n 2000] [--rounds 3] [--warm 200] [--pin]
+
+Each message type runs ``--rounds`` alternating navflow/raw rounds of ``--n`` round trips after
+``--warm`` warm-up trips; the table pools the rounds and also prints each round's median ratio.
 
 ``--pin`` pins both ping-pong processes to CPU 0 (cross-core wake-ups cost ~70-140 us here).
 """
