@@ -585,8 +585,13 @@ def _yellow_ycbcr(bgr: np.ndarray, p: ThresholdParams, out: np.ndarray) -> np.nd
 def warmup() -> None:
     """Compile (or load from cache) every kernel of this module on a tiny image."""
     img = np.zeros((4, 4, 3), np.uint8)
+    img[1:3, 1:3] = (20, 220, 230)  # a yellow patch, so the yellow-only fast path labels something
     for space in ("ycbcr", "hsi", "cmyk"):
         threshold_image(img, space=space, colours=COLOUR_ORDER, h=0, neutral_band=None)
+        threshold_image(img, space=space, h=0)  # the default single-colour (yellow) path
+    wide = np.zeros((4, 8, 3), np.uint8)  # widths divisible by 8 take the in-place yellow band
+    wide[1:3, 2:6] = (20, 220, 230)
+    threshold_image(wide, h=0)
 
 
 # --- plugins --------------------------------------------------------------------------------

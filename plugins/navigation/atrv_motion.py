@@ -290,3 +290,10 @@ class AtrvMotion(Plugin):
             son = sonar_sighting(sonar, self._left, self._right, p.sonar_detect_m)
         v, w, self._state, reason = motion_step(self._state, odom, goal, vis, son, self._cfg, self._ctl)
         return self._out(now, v, w, self._state.phase, reason, self._state.reached)
+
+
+def warmup() -> None:
+    """Compile (or load from the cache) the goal controller's fuzzy kernel."""
+    from plugins.navigation.goal_controller import warmup as _goal_warmup
+
+    _goal_warmup()

@@ -164,3 +164,8 @@ class FuzzyGoal(Plugin):
             "cmd_vel": Twist(header=h, v=v, omega=w),
             "state": BehaviorState(header=h, active="go_to_goal", reason=f"d={dist:.2f} m e={err:.2f} rad"),
         }
+
+
+def warmup() -> None:
+    """Compile (or load from the cache) the fuzzy engine's kernel with the default rule table."""
+    GoalController.load(None).fractions(0.1, 1.0)

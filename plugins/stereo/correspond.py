@@ -605,3 +605,14 @@ class Correspond(Plugin):
             lp, rp, score = uv[keep], rp[keep], score[keep]
         return {"correspondences": Correspondences(
             header=header, left=lp, right=rp, score=score, method=p.method, image_width=w, image_height=h)}
+
+
+def warmup() -> None:
+    """Compile (or load from the cache) every correspondence kernel once on tiny inputs."""
+    img = np.zeros((24, 32), np.uint8)
+    img[8:16, 10:20] = 255
+    correlation_map(img, img[4:13, 6:15])
+    match_points(img, img, np.array([[14.0, 12.0]], np.float32), min_disparity=-4, max_disparity=4, subpixel=True)
+    pts = np.array([[10.0, 8.0], [19.0, 8.0], [10.0, 15.0], [19.0, 15.0]], np.float32)
+    sc = np.ones(4, np.float32)
+    correspond_regions(pts, sc, pts, sc, img, img)

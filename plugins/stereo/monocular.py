@@ -294,3 +294,10 @@ def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float
         ranges, lateral = combine(z[ok], y, u2[ok], p.combine)
     return {"ranges": ranges, "lateral": lateral, "bearings": np.arctan2(lateral, ranges), "valid": True,
             "reason": f"baseline {baseline_m:.3f} m"}
+
+
+def warmup() -> None:
+    """Compile (or load from the cache) the line-scan kernel once on tiny inputs."""
+    a = np.zeros((4, 20), np.uint8)
+    a[:, 8:12] = 255
+    edge_pairs(a, np.roll(a, 1, axis=1))
