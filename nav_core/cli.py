@@ -70,33 +70,35 @@ def _err(msg: str) -> None:
     print(f"navflow: error: {msg}", file=sys.stderr)
 
 
-def cmd_check(args) -> int:
+def _load(path: str, args):
+    """The validated graph, or None after printing every problem (one per line) to stderr."""
     from nav_core.errors import PipelineError
     from nav_core.graph import load_graph
 
+    try:
+        return load_graph(path, args.overrides, overlays=args.overlays)
+    except PipelineError as e:
+        for prob in e.problems:
+            print(prob, file=sys.stderr)
+        return None
+
+
+def cmd_check(args) -> int:
     bad = 0
     for path in args.pipelines:
-        try:
-            g = load_graph(path, args.overrides, overlays=args.overlays)
-        except PipelineError as e:
+        g = _load(path, args)
+        if g is None:
             bad += 1
-            for prob in e.problems:
-                print(prob, file=sys.stderr)
         else:
             print(f"{path}: ok ({len(g.nodes)} nodes, {len(g.edges)} edges)")
     return 2 if bad else 0
 
 
 def cmd_run(args) -> int:
-    from nav_core.errors import PipelineError
-    from nav_core.graph import load_graph
     from nav_core.run import run_graph
 
-    try:
-        graph = load_graph(args.pipeline, args.overrides, overlays=args.overlays)
-    except PipelineError as e:
-        for prob in e.problems:
-            print(prob, file=sys.stderr)
+    graph = _load(args.pipeline, args)
+    if graph is None:
         return 2
     try:
         if args.host is not None and args.host not in graph.spec.hosts:
@@ -194,14 +196,8 @@ def cmd_schema(args) -> int:
 
 
 def cmd_graph(args) -> int:
-    from nav_core.errors import PipelineError
-    from nav_core.graph import load_graph
-
-    try:
-        g = load_graph(args.pipeline, args.overrides, overlays=args.overlays)
-    except PipelineError as e:
-        for prob in e.problems:
-            print(prob, file=sys.stderr)
+    g = _load(args.pipeline, args)
+    if g is None:
         return 2
     print(render_graph(g, args.format))
     return 0
