@@ -28,7 +28,7 @@ from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams
 from plugins.stereo.correspond import region_maxima
-from plugins.stereo.range_uncalibrated import camera_setting, centred, combine, pixel_scale
+from plugins.stereo.range_uncalibrated import camera_setting, centred, combine, pixel_scale, untilt_u
 from schemas.messages import Header, InterestPoints, Mask, Message, Odometry, RangeEstimate
 
 
@@ -187,6 +187,8 @@ class Monocular(Plugin):
         combine: Literal["single", "edges"] = Field("single", description="combining rule (§3.8)")
         label: int = Field(0, ge=0, le=255, description="object label; 0 = any non-zero")
         row_step: int = Field(1, ge=1, description="subtraction: scan every n-th row")
+        tilt_rad: float | None = Field(None, gt=-0.5 * math.pi, lt=0.5 * math.pi,
+                                       description="downward camera pitch, rad; None = profile camera.tilt_rad (0 if absent); paper: 0")
 
     mask = Input(Mask, sync="capture", description="thresholded image of the current capture")
     points = Input(InterestPoints, sync="capture", required=False, description="Moravec points of the capture")
@@ -197,6 +199,8 @@ class Monocular(Plugin):
         p = self.params
         self._hfov = float(camera_setting(p.hfov_rad, self.ctx.robot, "hfov_rad", self.ctx.node_id or "stereo.monocular"))
         self._prev: dict[str, Any] | None = None
+        cam = (self.ctx.robot or {}).get("camera") or {}
+        self._tilt = float(p.tilt_rad if p.tilt_rad is not None else (cam.get("tilt_rad") or 0.0))
 
     def _capture(self, mask: Mask, points: InterestPoints | None, odom: Odometry) -> dict[str, Any]:
         cap: dict[str, Any] = {"odom": odom, "mask": mask.data}
@@ -235,7 +239,8 @@ class Monocular(Plugin):
         if b < p.min_baseline_m:
             return invalid(f"baseline {b:.3f} m < min_baseline_m {p.min_baseline_m}")
         self._prev = cur
-        fields = monocular_range(prev, cur, b, p, self._hfov, dtheta if derot else 0.0, lat if derot else 0.0)
+        fields = monocular_range(prev, cur, b, p, self._hfov, dtheta if derot else 0.0, lat if derot else 0.0,
+                                 self._tilt)
         return {"range": RangeEstimate(header=header, method=f"monocular:{p.method}", **fields)}
 
 
@@ -256,22 +261,27 @@ def derotate_u(u: np.ndarray, dtheta: float, width: int, hfov_rad: float) -> np.
 
 
 def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float, p: Any, hfov_rad: float,
-                    dtheta: float = 0.0, lateral_m: float = 0.0) -> dict[str, Any]:
+                    dtheta: float = 0.0, lateral_m: float = 0.0, tilt_rad: float = 0.0) -> dict[str, Any]:
     """RangeEstimate fields from two captures (see :class:`Monocular`); never raises on bad data.
 
     ``dtheta`` (rad) is the heading change between the captures, undone on the first capture's
     points before Eq. 8, and ``lateral_m`` the sideways travel (both 0 for the paper's straight
-    drive).
+    drive). A camera pitched down by ``tilt_rad`` is levelled first (:func:`untilt_u`).
     """
     w = int(p.width or cur["mask"].shape[1])
+    hgt = int(cur["mask"].shape[0])
+    kk = pixel_scale(hfov_rad, w)
     if p.method == "subtraction":
         pairs = edge_pairs(prev["mask"], cur["mask"], p.label, p.row_step)
-        u1, u2 = pairs[:, 0], pairs[:, 1]
+        u1 = untilt_u(pairs[:, 0], pairs[:, 2], w, hgt, kk, tilt_rad)
+        u2 = untilt_u(pairs[:, 1], pairs[:, 2], w, hgt, kk, tilt_rad)
     else:
         r1, r2 = prev.get("regions", {}), cur.get("regions", {})
         common = sorted(set(r1) & set(r2))
-        u1 = np.array([r1[r][0] for r in common], np.float64)
-        u2 = np.array([r2[r][0] for r in common], np.float64)
+        u1 = untilt_u(np.array([r1[r][0] for r in common], np.float64),
+                      np.array([r1[r][1] for r in common], np.float64), w, hgt, kk, tilt_rad)
+        u2 = untilt_u(np.array([r2[r][0] for r in common], np.float64),
+                      np.array([r2[r][1] for r in common], np.float64), w, hgt, kk, tilt_rad)
         if dtheta and u1.size:
             u1 = derotate_u(u1, dtheta, w, hfov_rad)
     if u1.size == 0:

@@ -52,6 +52,20 @@ def centred(u: np.ndarray, width: int) -> np.ndarray:
     return np.asarray(u, np.float64) - 0.5 * (width - 1)
 
 
+def untilt_u(u: np.ndarray, v: np.ndarray, width: int, height: int, k: float, tilt_rad: float) -> np.ndarray:
+    """The abscissa a level camera would see: ``x_p / (cos t - k y_p sin t)`` back in pixels.
+
+    For a camera pitched down by ``tilt_rad`` the tangent of a ray's horizontal bearing is
+    ``k x_p / (cos t - k y_p sin t)`` (``y_p = v - (H - 1) / 2``, down positive, square pixels);
+    this returns ``u`` such that the paper's ``k x_p`` gives that tangent. Identity at ``t = 0``.
+    """
+    xp = centred(u, width)
+    if not tilt_rad:
+        return xp + 0.5 * (width - 1)
+    den = math.cos(tilt_rad) - k * centred(v, height) * math.sin(tilt_rad)
+    return xp / den + 0.5 * (width - 1)
+
+
 def depth_parallel(xp1: np.ndarray, xp2: np.ndarray, baseline_m: float, k: float) -> np.ndarray:
     """Depth of a parallel rig, Eq. 9: ``Z = B / (k (x_p1 - x_p2))`` (m; NaN for disparity <= 0).
 
@@ -102,6 +116,8 @@ def triangulate(
     hfov_rad: float,
     width: int,
     toe_in_rad: float = 0.0,
+    tilt_rad: float = 0.0,
+    height: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Depth Z and lateral y of matched points (Eq. 7, 9, 10-12).
 
@@ -118,6 +134,14 @@ def triangulate(
         Image width W (px). Paper: 320.
     toe_in_rad : float
         Inward rotation of each camera for ``toed_in`` (rad). Paper: 12 deg.
+    tilt_rad : float
+        Downward pitch of both cameras (rad; the profile's ``camera.tilt_rad``), applied after the
+        toe-in (yaw about the vertical, then pitch in the camera frame). Eq. 9-12 need the tangent
+        of each ray's *horizontal* bearing, which for a pitched camera is
+        ``C' = k x_p / (cos t - k y_p sin t)`` with ``y_p = v - (H - 1) / 2`` (down positive, square
+        pixels) instead of ``C = k x_p``; at ``t = 0`` this is the paper's equation. Paper: 0.
+    height : int
+        Image height H (px), needed when ``tilt_rad`` is not 0.
 
     Returns
     -------
@@ -138,6 +162,11 @@ def triangulate(
     rp = np.asarray(right_uv, np.float64).reshape(-1, 2)
     k = pixel_scale(hfov_rad, width)
     xp1, xp2 = centred(lp[:, 0], width), centred(rp[:, 0], width)
+    if tilt_rad:
+        if not height:
+            raise ValueError("triangulate: the image height is needed to undo a camera tilt")
+        xp1 = centred(untilt_u(lp[:, 0], lp[:, 1], width, height, k, tilt_rad), width)
+        xp2 = centred(untilt_u(rp[:, 0], rp[:, 1], width, height, k, tilt_rad), width)
     alpha = float(toe_in_rad) if rig == "toed_in" else 0.0
     if rig == "parallel":
         z = depth_parallel(xp1, xp2, baseline_m, k)
@@ -233,6 +262,8 @@ def estimate_range(
     hfov_rad: float,
     width: int,
     toe_in_rad: float = 0.0,
+    tilt_rad: float = 0.0,
+    height: int | None = None,
     mode: Literal["single", "edges"] = "single",
     left_mask: np.ndarray | None = None,
     right_mask: np.ndarray | None = None,
@@ -251,7 +282,10 @@ def estimate_range(
     rp = np.asarray(right_uv, np.float64).reshape(-1, 2)
     if lp.shape[0] == 0 or lp.shape[0] != rp.shape[0]:
         return {"valid": False, "reason": f"no correspondences ({lp.shape[0]} left, {rp.shape[0]} right points)"}
-    z, y = triangulate(lp, rp, rig=rig, baseline_m=baseline_m, hfov_rad=hfov_rad, width=width, toe_in_rad=toe_in_rad)
+    if tilt_rad and not height:
+        return {"valid": False, "reason": "image height unknown: needed to undo the camera tilt"}
+    z, y = triangulate(lp, rp, rig=rig, baseline_m=baseline_m, hfov_rad=hfov_rad, width=width, toe_in_rad=toe_in_rad,
+                       tilt_rad=tilt_rad, height=height)
     ok = np.isfinite(z) & np.isfinite(y) & (z > 0)
     if not ok.any():
         return {"valid": False, "reason": f"no valid depth among {z.size} pairs (NaN or non-positive disparity)"}
@@ -303,6 +337,9 @@ class Range(Plugin):
             None, gt=0, lt=math.pi, description="horizontal field of view, rad; None = profile (paper: 48.8 deg)"
         )
         width: int | None = Field(None, ge=1, description="image width W, px; None = correspondences, else profile (paper: 320)")
+        tilt_rad: float | None = Field(
+            None, gt=-0.5 * math.pi, lt=0.5 * math.pi,
+            description="downward pitch of the cameras, rad; None = profile camera.tilt_rad (0 if absent); paper: 0")
         combine: Literal["single", "edges"] = Field(
             "single", description="single: drop min and max, average the rest; edges: one value per vertical edge (§3.8)"
         )
@@ -323,6 +360,8 @@ class Range(Plugin):
         self._hfov = float(camera_setting(p.hfov_rad, robot, "hfov_rad", node))
         cam = (robot or {}).get("camera") or {}
         self._width = p.width if p.width is not None else cam.get("width")
+        self._height = cam.get("height")
+        self._tilt = float(p.tilt_rad if p.tilt_rad is not None else (cam.get("tilt_rad") or 0.0))
 
     def process(self, correspondences: Correspondences, masks: StereoMasks | None = None) -> dict[str, Message]:
         if not hasattr(self, "_rig"):
@@ -336,7 +375,8 @@ class Range(Plugin):
                                            reason="image width unknown (param, correspondences and profile)")}
         fields = estimate_range(
             c.left, c.right, rig=self._rig, baseline_m=self._baseline, hfov_rad=self._hfov, width=int(width),
-            toe_in_rad=self._alpha, mode=self.params.combine,
+            toe_in_rad=self._alpha, tilt_rad=self._tilt, height=int(c.image_height or self._height or 0),
+            mode=self.params.combine,
             left_mask=None if masks is None else masks.left.data,
             right_mask=None if masks is None else masks.right.data, label=self.params.label,
         )

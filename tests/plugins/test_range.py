@@ -129,3 +129,31 @@ def test_plugin_from_profile_end_to_end():
     np.testing.assert_allclose(edges.lateral, [0.2, -0.2], atol=1e-4)
     with pytest.raises(ValueError, match="baseline_m"):
         Range({}, Context(robot={"camera": {"rig": "parallel"}})).setup()
+
+
+def _project_tilted(p, cam_y, yaw, tilt, k, w, h):
+    """Pixel (u, v) of world point p (x fwd, y left, z up) in a camera at (0, cam_y, 0) turned by yaw
+    about the vertical, then pitched down by tilt (the simulator's convention)."""
+    fwd = np.array([np.cos(tilt) * np.cos(yaw), np.cos(tilt) * np.sin(yaw), -np.sin(tilt)])
+    right = np.array([np.sin(yaw), -np.cos(yaw), 0.0])
+    up = np.cross(right, fwd)
+    d = np.asarray(p, float) - np.array([0.0, cam_y, 0.0])
+    zc, xc, yc = d @ fwd, d @ right, -(d @ up)
+    return (w - 1) / 2 + xc / (k * zc), (h - 1) / 2 + yc / (k * zc)
+
+
+@pytest.mark.parametrize("rig,alpha", [("parallel", 0.0), ("toed_in", np.deg2rad(12))])
+def test_tilted_cameras_give_exact_depth_along_x(rig, alpha):
+    """Cameras pitched 10 deg down: the horizontal-bearing correction makes Eq. 9-12 exact again."""
+    from plugins.stereo.range_uncalibrated import pixel_scale, triangulate
+
+    w, h, b, hfov, tilt = 320, 240, 0.45, np.deg2rad(48.8), np.deg2rad(10)
+    k = pixel_scale(hfov, w)
+    pts = np.array([[2.0, 0.1, -0.4], [3.5, -0.3, -0.5], [6.0, 0.5, -0.55], [1.2, 0.0, -0.3]])
+    lp = np.array([_project_tilted(p, b / 2, -alpha, tilt, k, w, h) for p in pts])
+    rp = np.array([_project_tilted(p, -b / 2, alpha, tilt, k, w, h) for p in pts])
+    z, y = triangulate(lp, rp, rig=rig, baseline_m=b, hfov_rad=hfov, width=w, toe_in_rad=alpha, tilt_rad=tilt, height=h)
+    np.testing.assert_allclose(z, pts[:, 0], rtol=1e-9)
+    np.testing.assert_allclose(y, pts[:, 1], atol=1e-9)
+    z0, _ = triangulate(lp, rp, rig=rig, baseline_m=b, hfov_rad=hfov, width=w, toe_in_rad=alpha)
+    assert np.max(np.abs(z0 / pts[:, 0] - 1)) > 0.005  # ignoring the tilt is measurably wrong
