@@ -111,15 +111,32 @@ class Sighting:
     source: str = ""
 
 
-def sonar_sighting(scan: SonarScan, left: Sequence[int], right: Sequence[int], detect_m: float) -> Sighting:
-    """Sonar sighting: an obstacle is seen when a valid front sensor reads below ``detect_m`` (m)."""
+def sonar_sighting(scan: SonarScan, left: Sequence[int], right: Sequence[int], detect_m: float,
+                   corridor_m: float = math.inf) -> Sighting:
+    """Sonar sighting: a valid front sensor reads below ``detect_m`` (m) *and* its echo can lie in
+    the robot's path.
+
+    An echo at range r may come from anywhere on the beam's arc ``[yaw - b/2, yaw + b/2]``; it is
+    in the path when some point of that arc is within ``corridor_m`` of the robot's x axis
+    (interpretation: the paper's "sonar sees an obstacle"; with ``corridor_m = inf`` every front
+    sensor below ``detect_m`` counts, so an obstacle beside the robot at 50 deg also triggers an
+    avoidance, which makes the robot circle). The free side is Eq. 13-14 on the same sensors.
+    """
     idx = list(left) + list(right)
     if max(idx) >= scan.ranges.shape[0]:
         raise ValueError(f"sonar indices {idx} out of range for a {scan.ranges.shape[0]}-sensor scan")
-    front = scan.ranges[idx][scan.valid[idx]]
-    nearest = float(front.min()) if front.size else math.inf
+    r = scan.ranges[idx]
+    hit = scan.valid[idx] & (r < detect_m)
+    if math.isfinite(corridor_m):
+        half = 0.5 * scan.beam_width_rad
+        sy = scan.poses[idx, 1]
+        y_lo = sy + r * np.sin(scan.poses[idx, 2] - half)
+        y_hi = sy + r * np.sin(scan.poses[idx, 2] + half)
+        lateral = np.where(np.sign(y_lo) != np.sign(y_hi), 0.0, np.minimum(np.abs(y_lo), np.abs(y_hi)))
+        hit &= lateral < corridor_m
+    nearest = float(r[hit].min()) if hit.any() else math.inf
     side, _, _ = sonar_side(scan.ranges, scan.valid, scan.max_range_m, left, right)
-    return Sighting(True, nearest < detect_m, nearest, side, "sonar")
+    return Sighting(True, bool(hit.any()), nearest, side, "sonar")
 
 
 def vision_sighting(est: RangeEstimate, detect_m: float) -> Sighting:
@@ -142,6 +159,7 @@ class MotionConfig:
     avoid_v_factor: float
     forward_extra_m: float
     stop_when_blind: bool
+    arrive_fraction: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -178,8 +196,9 @@ def motion_step(state: MotionState, odom: Odometry, goal: Goal, vision: Sighting
     if state.goal_xy != gxy:
         state = MotionState(goal_xy=gxy)
     dist = math.hypot(goal.x - odom.x, goal.y - odom.y)
-    if state.reached or dist <= goal.tolerance_m:
-        return 0.0, 0.0, MotionState(phase="goal_reached", goal_xy=gxy, reached=True), f"within {goal.tolerance_m} m"
+    if state.reached or dist <= goal.tolerance_m * cfg.arrive_fraction:
+        return (0.0, 0.0, MotionState(phase="goal_reached", goal_xy=gxy, reached=True),
+                f"within {goal.tolerance_m * cfg.arrive_fraction:.2f} m (odometry)")
     if cfg.stop_when_blind and not (vision.alive or sonar.alive):
         return 0.0, 0.0, MotionState(phase="stopped", goal_xy=gxy), "no fresh sensor data"
     primary = vision if vision.seen else sonar  # vision is the cardinal sensor
@@ -222,6 +241,7 @@ class AtrvMotion(Plugin):
         sonar_left: tuple[int, ...] | None = Field(None, description="front-left sonar indices (Eq. 13-14: 0-3 on the ATRV-mini); None: profile sonar.front_left")
         sonar_right: tuple[int, ...] | None = Field(None, description="front-right sonar indices (Eq. 13-14: 20-23); None: profile sonar.front_right")
         sonar_detect_m: float = Field(1.0, gt=0, description="a front sonar below this sees an obstacle (m); interpretation, within sonar's reliable 2 m (Sec. 1)")
+        corridor_margin_m: float | None = Field(0.2, ge=0, description="a sonar echo counts only if its beam arc comes within half the robot's width plus this of the path (m); None: every front echo below sonar_detect_m counts (interpretation)")
         vision_detect_m: float = Field(1.5, gt=0, description="a vision range below this sees an obstacle (m); interpretation")
         max_v: float | None = Field(None, gt=0, description="cruise speed (m/s); None: profile drive.max_v (ATRV-mini 0.6 m/s, Sec. 3.9)")
         max_omega: float | None = Field(None, gt=0, description="goal-seeking turn-rate limit (rad/s); None: profile drive.max_omega")
@@ -235,6 +255,7 @@ class AtrvMotion(Plugin):
         odom_timeout_s: float = Field(0.5, gt=0, description="odometry older than this (against the run clock) stops the robot (s)")
         stop_when_blind: bool = Field(True, description="stop while every enabled sensor is missing or stale")
         goal_controller: str | None = Field(None, description="fuzzy goal-controller YAML (relative to the pipeline file); None: the default table")
+        arrive_fraction: float = Field(0.5, gt=0, le=1, description="stop when the odometry puts the goal within this fraction of its tolerance, leaving the rest for odometry drift")
 
     odom = Input(Odometry, policy="fifo", depth=4, description="robot pose; triggers a step")
     goal = Input(Goal, policy="latest", description="goal point and tolerance")
@@ -263,9 +284,12 @@ class AtrvMotion(Plugin):
         self._cfg = MotionConfig(
             max_v=float(max_v), max_omega=float(max_omega), avoid_omega=float(p.avoid_omega or max_omega),
             avoid_v_factor=p.avoid_v_factor, forward_extra_m=p.forward_extra_m, stop_when_blind=p.stop_when_blind,
+            arrive_fraction=p.arrive_fraction,
         )
         path = None if p.goal_controller is None else self.ctx.resolve(p.goal_controller)
         self._ctl = GoalController.load(path)
+        half_width = 0.5 * float(((robot or {}).get("footprint") or {}).get("width_m", 0.5))
+        self._corridor = math.inf if p.corridor_margin_m is None else half_width + p.corridor_margin_m
         self._state = MotionState()
         self._seq = 0
 
@@ -287,7 +311,7 @@ class AtrvMotion(Plugin):
         if p.use_vision and range is not None and now - range.stamp_ns <= p.range_timeout_s * 1e9:
             vis = vision_sighting(range, p.vision_detect_m)
         if p.use_sonar and sonar is not None and now - sonar.stamp_ns <= p.sonar_timeout_s * 1e9:
-            son = sonar_sighting(sonar, self._left, self._right, p.sonar_detect_m)
+            son = sonar_sighting(sonar, self._left, self._right, p.sonar_detect_m, self._corridor)
         v, w, self._state, reason = motion_step(self._state, odom, goal, vis, son, self._cfg, self._ctl)
         return self._out(now, v, w, self._state.phase, reason, self._state.reached)
 

@@ -298,3 +298,29 @@ def test_goal_controller_yaml_is_swappable(tmp_path):
     (tmp_path / "bad.yaml").write_text(yaml.safe_dump(table))
     with pytest.raises(ValueError, match="outputs"):
         GoalController.load(tmp_path / "bad.yaml")
+
+
+def test_sonar_echo_beside_the_path_does_not_trigger_avoidance():
+    """A front sensor at 52.5 deg reading 0.9 m: its 30 deg beam arc stays > 0.47 m off the path
+    (corridor = half the width + margin), so it is not an obstacle in the way; at 7.5 deg it is."""
+    import math as _m
+
+    import numpy as _np
+
+    from plugins.navigation.atrv_motion import sonar_sighting
+    from schemas.messages import SonarScan
+
+    yaws = _np.deg2rad(7.5 + 15.0 * _np.arange(24))
+    poses = _np.c_[0.3 * _np.cos(yaws), 0.3 * _np.sin(yaws), yaws]
+
+    def scan(i, r):
+        ranges = _np.full(24, 2.0)
+        ranges[i] = r
+        return SonarScan(ranges=ranges, poses=poses, valid=_np.ones(24, bool), fire_time_ns=_np.zeros(24, _np.int64),
+                         max_range_m=2.0, beam_width_rad=_m.radians(30))
+
+    left, right = [0, 1, 2, 3], [20, 21, 22, 23]
+    assert not sonar_sighting(scan(3, 0.9), left, right, 1.0, corridor_m=0.47).seen
+    assert sonar_sighting(scan(3, 0.9), left, right, 1.0).seen  # the literal reading: any front echo
+    s = sonar_sighting(scan(0, 0.9), left, right, 1.0, corridor_m=0.47)
+    assert s.seen and s.range_m == 0.9
