@@ -71,6 +71,7 @@ class RealtimeExecutor:
         self.rts: dict[str, NodeRuntime] = instantiate(graph, local, seed, report_dir, self.name, self.now_ns)
         self._wake = {nid: threading.Event() for nid in self.rts}
         self._running = {nid: threading.Lock() for nid in self.rts}
+        self._go = threading.Event()  # set once every node is set up: sources start emitting
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._reason: str | None = None
@@ -165,6 +166,29 @@ class RealtimeExecutor:
             self._busy[nid] = False
 
     # threads --------------------------------------------------------------------------------
+    def _source_thread(self, nid: str, rt: NodeRuntime, max_emits: int | None, ready: threading.Event) -> None:
+        """A source's whole life on its own thread: setup, wait for the start, emit, teardown.
+
+        Thread-affine resources (a GL context, a camera handle) are opened, used and closed by
+        the same thread.
+        """
+        try:
+            rt.plugin.setup()
+        except Exception as e:
+            self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid)
+            ready.set()
+            return
+        ready.set()
+        try:
+            self._go.wait()
+            if not self._stop.is_set():
+                self._guard(nid, lambda: self._source_loop(nid, rt, max_emits))
+        finally:
+            try:
+                rt.plugin.teardown()
+            except Exception as e:  # the run's own outcome stays; a failing teardown is reported
+                self.stop(f"node '{nid}' teardown failed: {e}", 1, nid)
+
     def _source_loop(self, nid: str, rt: NodeRuntime, max_emits: int | None) -> None:
         period = 1.0 / max(rt.plugin.rate_hz(), 1e-6)
         nxt = time.monotonic()
@@ -236,12 +260,26 @@ class RealtimeExecutor:
                                                  lambda m, d=e.dst, p=e.dst_port: self.rts[d].push(p, m),
                                                  after=lambda d=e.dst: self._kick(d))
             for nid, rt in self.rts.items():
+                if rt.node.is_source:
+                    continue
                 try:
                     rt.plugin.setup()
                 except Exception as e:
                     self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid)
                     break
                 started.append(rt)
+            if not self._stop.is_set():
+                readies = []
+                for nid, rt in self.rts.items():
+                    if rt.node.is_source:
+                        ev = threading.Event()
+                        th = threading.Thread(target=self._source_thread, args=(nid, rt, frames, ev),
+                                              name=f"navflow:{nid}", daemon=True)
+                        threads.append(th)
+                        readies.append(ev)
+                        th.start()
+                for ev in readies:
+                    ev.wait()
             if self.transport is not None and not self._stop.is_set():
                 for nid in self.rts:
                     self.transport.announce(nid)
@@ -251,14 +289,17 @@ class RealtimeExecutor:
                 for src in sorted(self.remote_producers):
                     self.transport.watch(src, self._on_lost)
             if not self._stop.is_set():
+                # the run clock starts with the first tick, not before setup (opening a simulator or
+                # a camera takes a while): a source stamping tick * period stays in step with it
+                self._t0 = time.monotonic_ns()
                 for nid, rt in self.rts.items():
                     if rt.node.is_source:
-                        fn = (lambda n=nid, r=rt: self._source_loop(n, r, frames))
-                    else:
-                        fn = (lambda n=nid, r=rt: self._stage_loop(n, r))
-                    th = threading.Thread(target=self._guard, args=(nid, fn), name=f"navflow:{nid}", daemon=True)
+                        continue
+                    th = threading.Thread(target=self._guard, args=(nid, lambda n=nid, r=rt: self._stage_loop(n, r)),
+                                          name=f"navflow:{nid}", daemon=True)
                     threads.append(th)
                     th.start()
+                self._go.set()
             deadline = None if duration_s is None else time.monotonic() + duration_s
             while not self._stop.is_set():
                 self._stop.wait(0.02)
@@ -275,6 +316,7 @@ class RealtimeExecutor:
             self.stop("interrupted", 130)
         finally:
             self._stop.set()
+            self._go.set()  # release source threads still waiting, so they tear down
             for ev in self._wake.values():
                 ev.set()
             for th in threads:

@@ -76,3 +76,13 @@ def test_atrv_rotated_reaches_the_goal_without_collision(tmp_path):
     assert res.exit_code == 0 and s["goal_reached"] and s["collisions"] == 0, s["exit_reason"]
     assert (tmp_path / "trajectory.png").stat().st_size > 10_000
     assert math.isfinite(s["min_clearance_m"]) and s["min_clearance_m"] > 0.05
+
+
+@pytest.mark.slow
+def test_atrv_rotated_drives_under_the_real_time_executor(tmp_path):
+    """Wall-clock run: the simulator's stamps and the run clock start together, so the motion node's
+    staleness checks pass and the robot moves (it stood still when the clock started before setup)."""
+    res = run_graph(load_graph(REPO / "pipelines/atrv_rotated.yaml"), executor="realtime", duration_s=4.0,
+                    report_dir=tmp_path, progress=False)
+    assert res.exit_code == 0, res.summary["exit_reason"]
+    assert res.summary["path_length_m"] > 0.8 and res.summary["collisions"] == 0
