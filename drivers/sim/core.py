@@ -94,6 +94,8 @@ class Simulator:
     seed : seeds the world's variation, the textures' noise and every sensor noise.
     distortion : apply the profile's k1, k2 to rendered images.
     sonar_schedule : firing slots overriding the profile's (``None``: the profile's schedule).
+    msaa_samples : anti-aliasing of the colour images (``build_mjcf``'s ``offsamples``; 0 = off,
+        exact pixel-centre edges). Ground-truth masks and depth are unaffected.
 
     Examples
     --------
@@ -103,12 +105,15 @@ class Simulator:
 
     def __init__(self, robot: RobotProfile | dict | str | Path, world: World | str | Path, seed: int = 0,
                  distortion: bool = True, sonar_schedule: list[list[int]] | None = None,
-                 max_width: int | None = None, max_height: int | None = None):
+                 max_width: int | None = None, max_height: int | None = None, msaa_samples: int = 0):
         self.robot = _as_robot(robot)
         self.world = _as_world(world, seed)
         self.seed = seed
         self.rng = np.random.default_rng(seed)
-        self.xml = build_mjcf(self.world, self.robot, max_width, max_height)
+        if msaa_samples < 0:
+            raise ValueError(f"msaa_samples must be >= 0, got {msaa_samples}")
+        self.msaa_samples = int(msaa_samples)
+        self.xml = build_mjcf(self.world, self.robot, max_width, max_height, self.msaa_samples)
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
         self._fill_textures(self.world.texture_seed + seed)

@@ -38,6 +38,10 @@ class MujocoSim(Plugin):
         goal_tolerance_m: float | None = Field(None, gt=0, description="arrival tolerance (m); None = the world's")
         max_time_s: float = Field(120.0, gt=0, description="sim time limit (s)")
         distortion: bool = Field(True, description="apply the profile's radial distortion k1, k2")
+        msaa_samples: int = Field(
+            0, ge=0, le=16,
+            description="anti-aliasing: multisamples per pixel of the colour images (MuJoCo offsamples; llvmpipe "
+                        "caps at 4). 0 = off, exact pixel-centre edges; gt_mask / gt_depth are never anti-aliased")
         stop_on_collision: bool = Field(False, description="end the run at the first collision")
         ground_truth: bool = Field(True, description="render gt_mask and gt_depth with each camera frame")
         command_timeout_s: float = Field(0.5, gt=0, description="no fresh command for this long -> zero velocity")
@@ -71,7 +75,7 @@ class MujocoSim(Plugin):
                              f"pipeline's robot")
         seed = self.ctx.seed if p.seed is None else p.seed
         self.sim = Simulator(robot, self.ctx.resolve(p.world), seed=seed, distortion=p.distortion,
-                             sonar_schedule=p.sonar_schedule)
+                             sonar_schedule=p.sonar_schedule, msaa_samples=p.msaa_samples)
         w = self.sim.world
         if p.goal is not None:
             self._goal = (p.goal[0], p.goal[1], p.goal_tolerance_m or (w.goal.tolerance_m if w.goal else 0.2))

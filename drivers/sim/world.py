@@ -200,20 +200,26 @@ def _chessboard(c: Any) -> str:
 
 
 def build_mjcf(world: World, robot: RobotProfile, max_width: int | None = None,
-               max_height: int | None = None) -> str:
+               max_height: int | None = None, msaa_samples: int = 0) -> str:
     """MJCF text of ``world`` with ``robot`` in it (robot body ``robot``, cameras ``left``/``right``).
 
     Parameters
     ----------
     world, robot : validated models.
     max_width, max_height : size of the offscreen framebuffer (px); defaults to the camera's.
+    msaa_samples : MuJoCo ``<quality offsamples>``: multisamples of the offscreen colour buffer.
+        0 (default) = no anti-aliasing. With N > 0 an edge pixel's colour is the average over N
+        coverage samples (Mesa llvmpipe gives at most 4: coverage in steps of 1/4, i.e. edge
+        positions to ~1/4 px), as a real sensor integrates light over the pixel. Only RGB renders
+        are affected: MuJoCo draws segmentation without multisampling and the depth read-back takes
+        one sample, so ``gt_mask`` / ``gt_depth`` stay exact pixel-centre values either way.
 
     Returns
     -------
     str
-        A complete ``<mujoco>`` document. Shadows and multisampling are off (``shadowsize=0``,
-        ``offsamples=0``): on Mesa llvmpipe shadows cost ~30x the frame time, and without
-        multisampling edges are exact pixel-centre rasterisations (the pinhole tests rely on it).
+        A complete ``<mujoco>`` document. Shadows are off (``shadowsize=0``: on Mesa llvmpipe they
+        cost ~30x the frame time); multisampling is off by default (``offsamples=0``): edges are
+        then exact pixel-centre rasterisations (the pinhole tests rely on it).
     """
     a = world.arena
     cam = robot.camera
@@ -241,7 +247,7 @@ def build_mjcf(world: World, robot: RobotProfile, max_width: int | None = None,
          f'<statistic extent="{extent:.6g}" center="{_f(cx, cy, 0.5)}"/>',
          '<visual>',
          f'  <global offwidth="{offw}" offheight="{offh}"/>',
-         '  <quality shadowsize="0" offsamples="0"/>',
+         f'  <quality shadowsize="0" offsamples="{int(msaa_samples)}"/>',
          f'  <headlight ambient="{_f(*[ambient * k] * 3)}" diffuse="{_f(*[head * k] * 3)}" specular="0 0 0"/>',
          f'  <map znear="{0.01 / extent:.6g}" zfar="{60.0 / extent:.6g}"/>',
          '</visual>',

@@ -139,3 +139,29 @@ def test_intrinsics_and_fovy():
         cam_id = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_CAMERA, "left")
         fovy = math.radians(sim.model.cam_fovy[cam_id])
         assert 120 / math.tan(fovy / 2) == pytest.approx(k["fx"])
+
+
+def test_msaa_blends_colour_edges_only():
+    """``msaa_samples`` anti-aliases the colour image's edges (coverage steps of 1/4 on llvmpipe),
+    leaves the interior and far-from-edge pixels as they were, and never touches gt_mask / gt_depth;
+    the default (0) is exact pixel-centre rasterisation."""
+    robot = make_robot("mono", hfov_deg=60.0)
+    # frontal box taller than the camera: only its front face is seen, edges at sub-pixel offsets
+    world = make_world([{"name": "b", "size": [0.4, 0.4, 0.8], "pose": [3.0, 0.0137, 0.0], "rgba": [1, 1, 0, 1]}])
+    out = {}
+    for n in (0, 4):
+        with Simulator(robot, world, msaa_samples=n) as sim:
+            assert f'offsamples="{n}"' in sim.xml
+            out[n] = (sim.render_mono().astype(int), *sim.gt_mask(), sim.depth())
+    (a, ma, la, da), (b, mb, lb, db) = out[0], out[4]
+    assert la == lb and np.array_equal(ma, mb)
+    assert np.array_equal(np.isnan(da), np.isnan(db)) and np.allclose(da, db, equal_nan=True)
+    obj = ma == 1
+    edge = obj ^ cv2.erode(obj.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    edge |= cv2.dilate(obj.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & ~obj
+    changed = np.abs(a - b).max(axis=2) > 0
+    assert changed[edge].sum() > 20  # partly covered edge pixels are blended
+    inner = cv2.erode(obj.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    assert not changed[inner].any()
+    with pytest.raises(ValueError):
+        Simulator(robot, world, msaa_samples=-1)
