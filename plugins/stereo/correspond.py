@@ -20,6 +20,15 @@ Two methods:
 
 Kernels: :func:`correlation_map` (full-image map, the same array as ``cv2.matchTemplate``) and
 :func:`match_points` (all interest points of a frame in one call).
+
+Option ``refine: epipolar`` (not in the paper; used by the range study's sub-pixel variant): after
+the region method, each right region point is re-found in the left image by Eq. 6 along its
+*epipolar line* within ``refine_radius`` columns of the region's left point
+(:func:`match_epipolar`), on the grey images (``image: grey``) with the parabolic sub-pixel peak.
+The region maxima of the two images are not always the same physical point: Moravec responds all
+along the staircase of a slanted mask edge, and a side face seen by one camera only changes the
+silhouette's corners. The line follows from the paper's known quantities (W, HFOV, toe-in) plus
+the cameras' pitch, as in ``stereo.range``: :func:`epipolar_geometry`.
 """
 
 from __future__ import annotations
@@ -223,6 +232,126 @@ def _match_points(left, right, pts, half, dmin, dmax, dy_range, subpixel, out_uv
                 sub = min(0.5, max(-0.5, 0.5 * (a0 - a2) / den))
         out_uv[p, 0] = u + dlo + bx + sub
         out_uv[p, 1] = v + ylo + by
+        out_score[p] = best
+
+
+@njit(cache=True)
+def _bilinear_window(f, uc, vc, half, out):
+    """``out[j, i] = f`` bilinearly sampled at ``(uc - half + i, vc - half + j)``; False if outside."""
+    h, w = f.shape
+    v0 = np.int64(np.floor(vc))
+    u0 = np.int64(np.floor(uc))
+    if u0 - half < 0 or v0 - half < 0 or u0 + half + 1 >= w or v0 + half + 1 >= h:
+        return False
+    a = vc - v0
+    b = uc - u0
+    for j in range(2 * half + 1):
+        r0 = f[v0 - half + j]
+        r1 = f[v0 - half + j + 1]
+        for i in range(2 * half + 1):
+            x = u0 - half + i
+            out[j, i] = ((1.0 - a) * ((1.0 - b) * r0[x] + b * r0[x + 1])
+                         + a * ((1.0 - b) * r1[x] + b * r1[x + 1]))
+    return True
+
+
+@njit(cache=True)
+def _ncc(win, g, zero_mean):
+    """Eq. 6 (``TM_CCORR_NORMED``) of two equal windows; zero-mean (``TM_CCOEFF_NORMED``) if asked."""
+    n = win.shape[0] * win.shape[1]
+    mw = 0.0
+    mg = 0.0
+    if zero_mean:
+        for j in range(win.shape[0]):
+            for i in range(win.shape[1]):
+                mw += win[j, i]
+                mg += g[j, i]
+        mw /= n
+        mg /= n
+    num = 0.0
+    sw = 0.0
+    sg = 0.0
+    for j in range(win.shape[0]):
+        for i in range(win.shape[1]):
+            x = win[j, i] - mw
+            y = g[j, i] - mg
+            num += x * y
+            sw += x * x
+            sg += y * y
+    den = np.sqrt(sw * sg)
+    return num / den if den > 0.0 else 0.0
+
+
+@njit(cache=True)
+def _epipolar_match(left, right, guess, rpts, half, radius, geo, zero_mean, subpixel, out_uv, out_score):
+    """Re-find each right point ``rpts[p]`` in the left image along its epipolar line.
+
+    ``geo`` (16,) float64: ``f, cx, cy, sin_tilt`` then the left camera's forward, right, up axes
+    (base frame) in ``geo[4:13]`` and the right camera's forward x, z, right x, up x, up z... see
+    :func:`epipolar_geometry`. The right pixel's ray fixes ``q = d_z / d_x`` (the tangent of its
+    elevation about the baseline, which both cameras share); candidate left columns are
+    ``round(guess u) +- radius`` with the row on the line ``q``, windows sampled bilinearly; the
+    best Eq. 6 score wins and ``subpixel`` refines u by a parabola through it and its neighbours
+    (v follows the line). Unmatched points get NaN.
+    """
+    h, w = right.shape
+    th = 2 * half + 1
+    g = np.empty((th, th), np.float64)
+    win = np.empty((th, th), np.float64)
+    f, cx, cy, st = geo[0], geo[1], geo[2], geo[3]
+    lfx, lrx, lux, luz = geo[4], geo[5], geo[6], geo[7]
+    rfx, rfz, rrx, rux, ruz = geo[8], geo[9], geo[10], geo[11], geo[12]
+    nc = 2 * radius + 1
+    sc = np.empty(nc, np.float64)
+    vs = np.empty(nc, np.float64)
+    for p in range(rpts.shape[0]):
+        out_uv[p, 0] = np.nan
+        out_uv[p, 1] = np.nan
+        out_score[p] = np.nan
+        u = np.int64(rpts[p, 0])
+        v = np.int64(rpts[p, 1])
+        if u - half < 0 or v - half < 0 or u + half >= w or v + half >= h:
+            continue
+        for j in range(th):
+            for i in range(th):
+                g[j, i] = right[v - half + j, u - half + i]
+        xn = (u - cx) / f
+        yn = (v - cy) / f
+        dx = rfx + xn * rrx - yn * rux
+        dz = rfz - yn * ruz
+        if dx <= 0.0:
+            continue
+        q = dz / dx
+        den = q * lux - luz
+        if den == 0.0:
+            continue
+        c0 = np.int64(guess[p, 0])
+        best = -2.0
+        bk = -1
+        for k in range(nc):
+            uc = c0 - radius + k
+            yl = (q * (lfx + (uc - cx) / f * lrx) + st) / den
+            vc = yl * f + cy
+            vs[k] = vc
+            sc[k] = -2.0
+            if _bilinear_window(left, np.float64(uc), vc, half, win):
+                sc[k] = _ncc(win, g, zero_mean)
+                if sc[k] > best:
+                    best = sc[k]
+                    bk = k
+        if bk < 0:
+            continue
+        sub = 0.0
+        if subpixel and bk > 0 and bk < nc - 1 and sc[bk - 1] > -2.0 and sc[bk + 1] > -2.0:
+            a0 = sc[bk - 1]
+            a1 = sc[bk]
+            a2 = sc[bk + 1]
+            d2 = a0 - 2.0 * a1 + a2
+            if d2 < 0.0:
+                sub = min(0.5, max(-0.5, 0.5 * (a0 - a2) / d2))
+        nb = bk + 1 if sub > 0.0 else bk - 1
+        out_uv[p, 0] = c0 - radius + bk + sub
+        out_uv[p, 1] = vs[bk] + abs(sub) * (vs[nb] - vs[bk]) if 0 <= nb < nc else vs[bk]
         out_score[p] = best
 
 
@@ -533,6 +662,120 @@ def correspond_regions(
     )
 
 
+def epipolar_geometry(
+    *, rig: str, hfov_rad: float, width: int, height: int, toe_in_rad: float = 0.0, tilt_rad: float = 0.0
+) -> np.ndarray:
+    """The (13,) float64 rig description :func:`match_epipolar`'s kernel needs.
+
+    The uncalibrated rig of the paper plus the cameras' common downward pitch: pinhole cameras
+    with ``f = (W / 2) / tan(hfov / 2)``, principal point ``((W - 1) / 2, (H - 1) / 2)``, the left one
+    turned inward (yaw ``-alpha``) and the right one yaw ``+alpha`` for a ``toed_in`` rig, both
+    pitched down by ``tilt``, centres on one horizontal line (the baseline, the robot's y axis).
+    A pixel's ray in the robot frame is ``d = fwd + x_n right - y_n up`` (``x_n = (u - c_x) / f``,
+    ``y_n = (v - c_y) / f``); every plane through the baseline is an epipolar plane, so a left and
+    a right ray meet only if they share ``q = d_z / d_x``.
+
+    Returns
+    -------
+    (13,) float64
+        ``f, c_x, c_y, sin(tilt)``, left ``fwd_x, right_x, up_x, up_z``, right ``fwd_x, fwd_z,
+        right_x, up_x, up_z``.
+    """
+    alpha = float(toe_in_rad) if rig == "toed_in" else 0.0
+    t = float(tilt_rad)
+    f = 0.5 * width / math.tan(0.5 * hfov_rad)
+    out = [f, 0.5 * (width - 1), 0.5 * (height - 1), math.sin(t)]
+    for k, yaw in enumerate((-alpha, alpha)):
+        fwd = np.array([math.cos(t) * math.cos(yaw), math.cos(t) * math.sin(yaw), -math.sin(t)])
+        right = np.array([math.sin(yaw), -math.cos(yaw), 0.0])
+        up = np.cross(right, fwd)
+        out += [fwd[0], right[0], up[0], up[2]] if k == 0 else [fwd[0], fwd[2], right[0], up[0], up[2]]
+    return np.array(out, np.float64)
+
+
+def epipolar_row(u_left: np.ndarray, right_uv: np.ndarray, geo: np.ndarray) -> np.ndarray:
+    """Row ``v`` (px) of the left image's epipolar line of each right pixel at the columns ``u_left``.
+
+    ``right_uv`` (N, 2) and ``u_left`` (N,) pixels, ``geo`` from :func:`epipolar_geometry`
+    (a direct numpy transcription of the line the kernel follows).
+    """
+    f, cx, cy, st, lfx, lrx, lux, luz, rfx, rfz, rrx, rux, ruz = (float(x) for x in geo)
+    r = np.asarray(right_uv, np.float64).reshape(-1, 2)
+    xn, yn = (r[:, 0] - cx) / f, (r[:, 1] - cy) / f
+    q = (rfz - yn * ruz) / (rfx + xn * rrx - yn * rux)
+    yl = (q * (lfx + (np.asarray(u_left, np.float64) - cx) / f * lrx) + st) / (q * lux - luz)
+    return yl * f + cy
+
+
+def match_epipolar(
+    left: np.ndarray,
+    right: np.ndarray,
+    left_guess: np.ndarray,
+    right_points: np.ndarray,
+    geo: np.ndarray,
+    *,
+    radius: int = 8,
+    window: int = 9,
+    subpixel: bool = True,
+    zero_mean: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Re-find right-image points in the left image along their epipolar lines (Eq. 6 + geometry).
+
+    For each right point the ``window`` x ``window`` template around it (rounded to the nearest
+    pixel) is compared by Eq. 6 (``TM_CCORR_NORMED``; ``zero_mean``: ``TM_CCOEFF_NORMED``) with left
+    windows centred on the epipolar line (:func:`epipolar_row`) at the integer columns
+    ``round(left_guess u) +- radius``, sampled bilinearly where the line passes between rows.
+    ``subpixel`` fits a parabola through the best score and its two neighbours in u: on
+    anti-aliased images (a real lens, or the simulator's ``msaa_samples``) this locates edges to a
+    fraction of a pixel; on binary masks it has nothing to interpolate. Searching the line, not
+    rows +- d_y, removes the aperture problem on slanted edges (a window on an edge matches all
+    along it, and the rows cross it at the wrong point).
+
+    Parameters
+    ----------
+    left, right : (H, W) uint8
+        Grey (or Cb, or mask) images of the left and right camera.
+    left_guess : (N, 2) float
+        Where to search around in the left image (e.g. the region method's left points).
+    right_points : (N, 2) float
+        Right-image points to find, pixels.
+    geo : (13,) float64
+        :func:`epipolar_geometry` of the rig.
+
+    Returns
+    -------
+    uv : (N, 2) float64
+        Matched left points; NaN where the template leaves the image or no window fits.
+    score : (N,) float64
+        Best correlation, NaN where unmatched.
+
+    References
+    ----------
+    Tsalatsanis 2007, Eq. 6 (9x9 window); spec atrv.md §Correspondence.
+    """
+    if window < 1 or window % 2 == 0:
+        raise ValueError(f"window must be a positive odd number of pixels, got {window}")
+    if radius < 1:
+        raise ValueError(f"radius must be >= 1, got {radius}")
+    f = _as_u8(left, "left").astype(np.float64)
+    g = _as_u8(right, "right").astype(np.float64)
+    lg = np.asarray(left_guess, np.float64).reshape(-1, 2)
+    rp = np.asarray(right_points, np.float64).reshape(-1, 2)
+    if lg.shape != rp.shape:
+        raise ValueError(f"{lg.shape[0]} left guesses but {rp.shape[0]} right points")
+    n = rp.shape[0]
+    ok = np.isfinite(lg).all(axis=1) & np.isfinite(rp).all(axis=1)
+    ir = np.full((n, 2), -(10**6), np.int64)
+    il = np.zeros((n, 2), np.int64)
+    ir[ok] = np.rint(rp[ok]).astype(np.int64)
+    il[ok] = np.rint(lg[ok]).astype(np.int64)
+    uv = np.full((n, 2), np.nan)
+    score = np.full(n, np.nan)
+    _epipolar_match(f, g, il, ir, window // 2, int(radius), np.asarray(geo, np.float64), bool(zero_mean),
+                    bool(subpixel), uv, score)
+    return uv, score
+
+
 def to_grey(image: np.ndarray) -> np.ndarray:
     """(H, W) uint8 grey of a BGR or mono image (``cv2.COLOR_BGR2GRAY``, BT.601 weights)."""
     a = np.asarray(image)
@@ -568,6 +811,23 @@ class Correspond(Plugin):
             "mask", description="correlate the thresholded masks (paper) or the grey images of `stereo`"
         )
         min_score: float = Field(0.0, ge=0.0, le=1.0, description="drop correlation matches with r below this")
+        refine: Literal["none", "epipolar"] = Field(
+            "none", description="regions only. epipolar: re-find each right region point in the left image by Eq. 6 "
+            "along its epipolar line near the region's left point (match_epipolar; on `image`, with `subpixel` the "
+            "parabola in u). Not in the paper: the region maxima of slanted or one-camera-only silhouette edges are "
+            "different physical points in the two images")
+        refine_radius: int = Field(8, ge=1, le=64, description="epipolar refine: columns searched either side of the "
+                                   "region's left point, px")
+        zero_mean: bool = Field(False, description="epipolar refine: zero-mean correlation (TM_CCOEFF_NORMED) instead "
+                                "of Eq. 6's TM_CCORR_NORMED")
+        rig: Literal["parallel", "toed_in"] | None = Field(
+            None, description="epipolar refine: stereo rig; None = robot profile camera.rig")
+        hfov_rad: float | None = Field(None, gt=0, lt=math.pi, description="epipolar refine: horizontal FOV, rad; "
+                                       "None = profile (paper: 48.8 deg)")
+        toe_in_rad: float | None = Field(None, ge=0, lt=0.5 * math.pi, description="epipolar refine: inward rotation "
+                                         "of each camera, rad; None = profile (paper: 12 deg)")
+        tilt_rad: float | None = Field(None, gt=-0.5 * math.pi, lt=0.5 * math.pi, description="epipolar refine: "
+                                       "downward pitch of the cameras, rad; None = profile (0 if absent; paper: 0)")
 
     points = Input(StereoInterestPoints, sync="pair", description="Moravec interest points, left and right")
     masks = Input(StereoMasks, sync="pair", description="thresholded left and right images")
@@ -586,6 +846,17 @@ class Correspond(Plugin):
                 points.left.points, points.left.scores, points.right.points, points.right.scores, lm, rm,
                 left_region=points.left.region, right_region=points.right.region, label=p.label,
             )
+            if p.refine == "epipolar" and len(rp):
+                if p.image == "grey" and stereo is None:
+                    empty = np.zeros((0, 2), np.float32)
+                    return {"correspondences": Correspondences(
+                        header=header, left=empty, right=empty, score=np.zeros(0, np.float32),
+                        method="regions+epipolar:no-stereo", image_width=w, image_height=h)}
+                fl, fr = (to_grey(stereo.left.data), to_grey(stereo.right.data)) if p.image == "grey" else (lm, rm)
+                uv, sc = match_epipolar(fl, fr, lp, rp, self._geometry(w, h), radius=p.refine_radius,
+                                        window=p.window, subpixel=p.subpixel, zero_mean=p.zero_mean)
+                keep = np.isfinite(sc) & (sc >= p.min_score)
+                lp, rp, score = uv[keep].astype(np.float32), rp[keep], sc[keep].astype(np.float32)
         else:
             if p.image == "grey":
                 if stereo is None:
@@ -603,8 +874,34 @@ class Correspond(Plugin):
             )
             keep = np.isfinite(score) & (score >= p.min_score)
             lp, rp, score = uv[keep], rp[keep], score[keep]
+        method = "regions+epipolar" if p.method == "regions" and p.refine == "epipolar" else p.method
         return {"correspondences": Correspondences(
-            header=header, left=lp, right=rp, score=score, method=p.method, image_width=w, image_height=h)}
+            header=header, left=lp, right=rp, score=score, method=method, image_width=w, image_height=h)}
+
+    def _geometry(self, w: int, h: int) -> np.ndarray:
+        """:func:`epipolar_geometry` from the params, else the robot profile's camera (cached per size)."""
+        cache = getattr(self, "_geo", None)
+        if cache is not None and cache[0] == (w, h):
+            return cache[1]
+        p, node = self.params, self.ctx.node_id or "stereo.correspond"
+        cam = ((self.ctx.robot or {}).get("camera") or {})
+
+        def get(value, key, default=None):
+            if value is not None:
+                return value
+            if cam.get(key) is None:
+                if default is not None:
+                    return default
+                raise ValueError(f"{node}: refine=epipolar needs {key!r}: set it in the node's params or the robot "
+                                 f"profile's camera.{key}")
+            return cam[key]
+
+        rig = get(p.rig, "rig")
+        geo = epipolar_geometry(rig=rig, hfov_rad=float(get(p.hfov_rad, "hfov_rad")), width=w, height=h,
+                                toe_in_rad=float(get(p.toe_in_rad, "toe_in_rad", 0.0)) if rig == "toed_in" else 0.0,
+                                tilt_rad=float(get(p.tilt_rad, "tilt_rad", 0.0)))
+        self._geo = ((w, h), geo)
+        return geo
 
 
 def warmup() -> None:
@@ -616,3 +913,5 @@ def warmup() -> None:
     pts = np.array([[10.0, 8.0], [19.0, 8.0], [10.0, 15.0], [19.0, 15.0]], np.float32)
     sc = np.ones(4, np.float32)
     correspond_regions(pts, sc, pts, sc, img, img)
+    geo = epipolar_geometry(rig="toed_in", hfov_rad=0.85, width=32, height=24, toe_in_rad=0.2, tilt_rad=0.1)
+    match_epipolar(img, img, pts, pts, geo, radius=2)

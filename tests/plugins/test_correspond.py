@@ -141,3 +141,92 @@ def test_plugin(method):
     assert c.image_width == 100 and c.image_height == 60 and len(c.left) == 4
     np.testing.assert_allclose(c.left - c.right, np.tile([12, 0], (4, 1)))
     assert np.all(c.score > 0)
+
+
+# --- refine: epipolar -------------------------------------------------------------------------------
+def _cam_axes(yaw, tilt):
+    """Camera axes in the robot frame from elementary rotations (yaw about z, then pitch down)."""
+    Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    Ry = np.array([[np.cos(tilt), 0, np.sin(tilt)], [0, 1, 0], [-np.sin(tilt), 0, np.cos(tilt)]])
+    R = Rz @ Ry
+    return R @ [1, 0, 0], R @ [0, -1, 0], R @ [0, 0, 1]  # forward, right, up
+
+
+@pytest.mark.parametrize("rig,alpha,tilt", [("toed_in", np.radians(12), np.radians(10)), ("parallel", 0.0, 0.2),
+                                            ("toed_in", 0.3, 0.0)])
+def test_epipolar_row_passes_through_the_left_projection(rig, alpha, tilt):
+    """Closed form: project random 3-D points with cv2.projectPoints into both cameras; the left
+    pixel lies on the epipolar line of the right pixel."""
+    from plugins.stereo.correspond import epipolar_geometry, epipolar_row
+
+    W, H, hfov, B = 320, 240, np.radians(48.8), 0.45
+    f = W / 2 / np.tan(hfov / 2)
+    K = np.array([[f, 0, (W - 1) / 2], [0, f, (H - 1) / 2], [0, 0, 1.0]])
+    rng = np.random.default_rng(3)
+    P = np.column_stack([rng.uniform(1, 8, 50), rng.uniform(-1, 1, 50), rng.uniform(-0.6, 0.4, 50)])
+    uv = {}
+    for name, y, yaw in (("left", B / 2, -alpha), ("right", -B / 2, alpha)):
+        fwd, right, up = _cam_axes(yaw, tilt)
+        R_cw = np.stack([right, -up, fwd])  # rows: OpenCV x right, y down, z forward
+        C = np.array([0.0, y, 0.0])
+        rvec, _ = cv2.Rodrigues(R_cw)
+        uv[name] = cv2.projectPoints(P, rvec, -R_cw @ C, K, None)[0].reshape(-1, 2)
+    geo = epipolar_geometry(rig=rig, hfov_rad=hfov, width=W, height=H, toe_in_rad=alpha, tilt_rad=tilt)
+    v = epipolar_row(uv["left"][:, 0], uv["right"], geo)
+    np.testing.assert_allclose(v, uv["left"][:, 1], atol=1e-6)
+
+
+def _aa_texture(shift_px, seed=0, w=120, h=60):
+    """A smooth random texture and the same shifted right by ``shift_px`` (exact band-limited shift
+    by the Fourier shift theorem), both uint8: a sub-pixel disparity with a closed-form answer."""
+    rng = np.random.default_rng(seed)
+    base = cv2.GaussianBlur(rng.random((h, w)), (0, 0), 2.0)
+    F = np.fft.fft(base, axis=1)
+    k = np.fft.fftfreq(w)
+    shifted = np.real(np.fft.ifft(F * np.exp(-2j * np.pi * k * shift_px), axis=1))
+    lo, hi = base.min(), base.max()
+    to8 = lambda a: np.clip(np.rint(255 * (a - lo) / (hi - lo)), 0, 255).astype(np.uint8)  # noqa: E731
+    return to8(shifted), to8(base)
+
+
+@pytest.mark.parametrize("shift", [3.0, 3.25, 3.5, 3.8, -2.3])
+@pytest.mark.parametrize("zero_mean", [False, True])
+def test_match_epipolar_recovers_subpixel_shift(shift, zero_mean):
+    from plugins.stereo.correspond import epipolar_geometry, match_epipolar
+
+    left, right = _aa_texture(shift)  # left = right shifted by +shift: u_left = u_right + shift
+    geo = epipolar_geometry(rig="parallel", hfov_rad=1.0, width=120, height=60)  # rows are epipolar lines
+    rp = np.array([[40.0, 30.0], [60.0, 25.0], [70.0, 35.0]])
+    uv, score = match_epipolar(left, right, rp + [round(shift), 0], rp, geo, radius=4, zero_mean=zero_mean)
+    np.testing.assert_allclose(uv[:, 1], rp[:, 1], atol=1e-9)
+    np.testing.assert_allclose(uv[:, 0] - rp[:, 0], shift, atol=0.12)
+    uv0, _ = match_epipolar(left, right, rp + [round(shift), 0], rp, geo, radius=4, subpixel=False)
+    np.testing.assert_array_equal(uv0[:, 0] - rp[:, 0], np.rint(uv0[:, 0] - rp[:, 0]))
+
+
+@pytest.mark.parametrize("zero_mean,mode", [(False, cv2.TM_CCORR_NORMED), (True, cv2.TM_CCOEFF_NORMED)])
+def test_match_epipolar_scores_equal_opencv_on_rows(zero_mean, mode):
+    """Zero tilt and toe-in: the line is the row, windows are integer: argmax and peak of
+    cv2.matchTemplate over the searched columns."""
+    from plugins.stereo.correspond import epipolar_geometry, match_epipolar
+
+    rng = np.random.default_rng(5)
+    left = rng.integers(0, 256, (40, 80), dtype=np.uint8)
+    right = np.roll(left, -6, axis=1)
+    geo = epipolar_geometry(rig="parallel", hfov_rad=1.0, width=80, height=40)
+    rp = np.array([[30.0, 20.0], [41.0, 12.0]])
+    uv, score = match_epipolar(left, right, rp + [4, 0], rp, geo, radius=5, subpixel=False, zero_mean=zero_mean)
+    for (u, v), (lu, lv), s in zip(rp.astype(int), uv, score):
+        strip = left[v - 4: v + 5, u + 4 - 5 - 4: u + 4 + 5 + 5]
+        r = cv2.matchTemplate(strip, right[v - 4: v + 5, u - 4: u + 5], mode)[0]
+        assert lu == u + 4 - 5 + int(np.argmax(r)) == u + 6 and lv == v
+        assert s == pytest.approx(float(r.max()), abs=1e-5)
+
+
+def test_plugin_regions_refine_epipolar_needs_geometry_and_stereo():
+    from plugins.stereo.correspond import Correspond
+
+    p = Correspond.Params(refine="epipolar", image="grey", subpixel=True)
+    assert p.refine_radius == 8 and not p.zero_mean and p.rig is None
+    with pytest.raises(ValueError):
+        Correspond.Params(refine="sideways")
