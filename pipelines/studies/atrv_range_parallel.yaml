@@ -10,6 +10,9 @@ nodes:
       world: ../worlds/atrv_range.yaml
       camera_rate_hz: 20
       max_time_s: 100000
-      distortion: false
+      distortion: false         # uncalibrated rig: the paper's equations assume a pinhole
+      msaa_samples: 4           # anti-aliased colour images (edge pixels blend, as on a real sensor); gt stays exact
     inputs: {cmd_vel: null}
+  correspond:                   # the grey pair, for the sub-pixel variant (refine: epipolar, image: grey)
+    inputs: {stereo: sim/stereo}
   motion: null

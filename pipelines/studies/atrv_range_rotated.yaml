@@ -2,7 +2,8 @@
 # Range study (atrv.md "Reported range results"), rotated (toed-in) rig: the shipped pipeline without
 # the motion node; `navflow reproduce atrv` moves the yellow Type II box `target` between ticks and
 # reads range/range, correspond/correspondences and the sim's gt_depth / gt_mask.
-# Sub-pixel variant: --set correspond.params.method=correlation --set correspond.params.subpixel=true
+# Sub-pixel variant: --set correspond.params.refine=epipolar --set correspond.params.image=grey
+#   --set correspond.params.subpixel=true --set correspond.params.zero_mean=true
 include: [../atrv_rotated.yaml]
 name: study_atrv_range_rotated
 description: ATRV-mini range experiment, toed-in rig (Eq. 10-12), no motion
@@ -14,5 +15,8 @@ nodes:
       camera_rate_hz: 20        # a frame every tick: one tick = one range measurement
       max_time_s: 100000
       distortion: false         # uncalibrated rig: the paper's equations assume a pinhole
+      msaa_samples: 4           # anti-aliased colour images (edge pixels blend, as on a real sensor); gt stays exact
     inputs: {cmd_vel: null}
+  correspond:                   # the grey pair, for the sub-pixel variant (refine: epipolar, image: grey)
+    inputs: {stereo: sim/stereo}
   motion: null

@@ -27,10 +27,13 @@ imported: they are reached through the plugin registry only.
    Per rig and method the error of one measurement is ``e = (Z - Z_true) / Z_true``; reported are
    ``max |e|`` (%), the normalised rmse ``sqrt(mean(e^2))``, the mean ``|e|`` (%) and the std of
    ``|e|`` (%), as the paper's table. Methods: ``integer`` = ``stereo.correspond`` ``regions``
-   (integer-pixel region maxima, the paper's method on the robot); ``subpixel`` = ``correlation``
-   (Eq. 6 on the masks) with the parabolic sub-pixel peak, searching +-8 rows (the toed-in, 10 deg
-   pitched cameras put the same corner up to ~6 rows apart; the paper's +-2 mismatches near corners
-   up to 30 % off). Monocular: ``integer`` = region maxima
+   (integer-pixel region maxima, the paper's method on the robot); ``subpixel`` = the region pairs
+   with ``refine: epipolar`` (each right region point re-found in the left grey image along its
+   epipolar line, zero-mean Eq. 6, parabolic sub-pixel peak in u). The stereo studies render with
+   ``msaa_samples: 4`` (anti-aliased edges, as a real sensor integrates light over a pixel; without
+   it a binary edge carries no sub-pixel information) while ``gt_mask`` / ``gt_depth`` stay exact.
+   Each stereo result also has ``by_yaw`` (``small``: ``|yaw| < YAW_SPLIT_RAD``, ``large``), since
+   with a larger yaw a side face is seen by one camera only. Monocular: ``integer`` = region maxima
    of two captures (``stereo.monocular`` ``interest_points``), ``subpixel`` = the Fig. 24 image
    subtraction + line scan (pixel-boundary edges, median per edge; its ground truth is the median
    over the rows of the true distance of the silhouette's left and right edge pixels, averaged).
@@ -83,12 +86,16 @@ PAPER_RANGE = {"rotated": (3.5, 0.023, 1.58, 1.0), "parallel": (4.21, 0.025, 2.2
 #: targets for both stereo rigs (task): integer max/mean, sub-pixel max/mean (%)
 RANGE_TARGETS = {"integer": (3.5, 1.58), "subpixel": (2.0, 1.0)}
 RANGE_METHODS = {
-    "stereo": {"integer": [], "subpixel": ["correspond.params.method=correlation",
+    # sub-pixel: the region pairs, each right point re-found along its epipolar line in the
+    # anti-aliased grey image (zero-mean Eq. 6, parabola in u): stereo.correspond refine=epipolar
+    "stereo": {"integer": [], "subpixel": ["correspond.params.refine=epipolar",
+                                           "correspond.params.image=grey",
                                            "correspond.params.subpixel=true",
-                                           # toed-in + pitched cameras: corners differ by up to ~6 rows
-                                           "correspond.params.dy_range=8"]},
+                                           "correspond.params.zero_mean=true"]},
     "monocular": {"integer": [], "subpixel": ["mono.params.method=subtraction"]},
 }
+#: the range table is also reported split at this |yaw| (rad) of the target
+YAW_SPLIT_RAD = 0.09
 #: Type II box extents (m): x (length), y (width), z (height)
 TARGET_SIZE = (0.4, 0.3, 0.2)
 
@@ -266,7 +273,18 @@ def _range_stereo(rig: str, overrides: list[str], poses, seed: int, tick: Callab
             true = combine_single(np.array(good)) if good else float("nan")
             rows.append({"d_m": d, "lateral_m": y, "yaw_rad": yaw, "true_m": true, "measured_m": z,
                          "pairs": len(pts_true), "reason": "" if rng is None else rng.reason})
-    return {"points": rows, **_stats(np.array([r["measured_m"] for r in rows]), np.array([r["true_m"] for r in rows]))}
+    return {"points": rows, **_stats(np.array([r["measured_m"] for r in rows]), np.array([r["true_m"] for r in rows])),
+            "by_yaw": _by_yaw(rows)}
+
+
+def _by_yaw(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """:func:`_stats` of the poses with ``|yaw| <`` and ``>=`` :data:`YAW_SPLIT_RAD`: with a larger yaw
+    a side face is seen by one camera only and the silhouettes' corners differ."""
+    out = {}
+    for key, sel in (("small", lambda a: abs(a) < YAW_SPLIT_RAD), ("large", lambda a: abs(a) >= YAW_SPLIT_RAD)):
+        pick = [r for r in rows if sel(r["yaw_rad"])]
+        out[key] = _stats(np.array([r["measured_m"] for r in pick], float), np.array([r["true_m"] for r in pick], float))
+    return out
 
 
 def _drive(sim: Any, distance_m: float, v: float = 0.4, dt: float = 0.05) -> None:
@@ -576,6 +594,15 @@ def range_table(res: dict[str, Any]) -> str:
                          f"{_f(r['nrmse'], '.4f')} | {_f(r['mean_pct'], '.2f')} % | {_f(r['std_pct'], '.2f')} | "
                          f"{p[0]} % / {p[1]} / {p[2]} % / {p[3]} |")
     lines.append("targets (both stereo rigs): integer max <= 3.5 %, mean <= 1.58 %; sub-pixel max <= 2.0 %, mean <= 1.0 %")
+    lines.append(f"split by target yaw (|yaw| < {YAW_SPLIT_RAD} rad / >= {YAW_SPLIT_RAD} rad): max, mean")
+    for rig, by in res["rigs"].items():
+        for method, r in by.items():
+            if "by_yaw" not in r:
+                continue
+            sm, lg = r["by_yaw"]["small"], r["by_yaw"]["large"]
+            lines.append(f"  {rig} {method}: small yaw (n={sm['n']}) {_f(sm['max_pct'], '.2f')} % / "
+                         f"{_f(sm['mean_pct'], '.2f')} %; large yaw (n={lg['n']}) {_f(lg['max_pct'], '.2f')} % / "
+                         f"{_f(lg['mean_pct'], '.2f')} %")
     return "\n".join(lines)
 
 
