@@ -23,7 +23,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from numba import njit
+from nav_core.jit import njit
 from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams

@@ -65,7 +65,7 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from numba import njit
+from nav_core.jit import njit
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 __all__ = ["Term", "Variable", "Rule", "FuzzySystem", "CompiledSystem", "evaluate", "membership"]

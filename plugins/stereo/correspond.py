@@ -37,7 +37,7 @@ import math
 from typing import Literal
 
 import numpy as np
-from numba import njit
+from nav_core.jit import njit
 from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams

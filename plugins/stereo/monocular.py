@@ -23,7 +23,7 @@ import math
 from typing import Any, Literal
 
 import numpy as np
-from numba import njit
+from nav_core.jit import njit
 from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams

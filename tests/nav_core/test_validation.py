@@ -217,7 +217,7 @@ def test_cli_check_exit_code_and_lines(write_yaml):
 
 
 def test_cli_check_does_not_import_heavy_libraries():
-    code = ("import sys; from nav_core.cli import main; rc = main(['check', 'pipelines/examples/counter.yaml']);"
+    code = ("import sys; from nav_core.cli import main; rc = main(['check', 'pipelines/examples/counter.yaml', 'pipelines/atrv_rotated.yaml', 'pipelines/atrv_monocular.yaml']);"
             "print(sorted(m for m in ('numba', 'cv2', 'zenoh', 'mujoco') if m in sys.modules)); sys.exit(rc)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=str(Path(__file__).resolve().parents[2]))
     assert r.returncode == 0, r.stderr

@@ -1,0 +1,68 @@
+"""``njit`` that imports numba on a kernel's first call, not when its module is imported.
+
+Plugin modules declare kernels exactly as with numba::
+
+    from nav_core.jit import njit
+
+    @njit(cache=True)
+    def _kernel(a, out): ...
+
+so importing a plugin (what ``navflow check``, ``describe`` and ``plugins`` do) costs no numba
+import (~0.15-0.5 s). On the first call of any lazy kernel, numba is imported and every lazy kernel
+reachable from it — in its own module's globals and, recursively, in those of the kernels it
+calls — is replaced in those globals by the real numba dispatcher, so kernels calling kernels
+compile exactly as with ``numba.njit`` and ``cache=True`` caching is unchanged (the dispatcher is
+made from the same function object). Later calls through a name bound to the lazy object (e.g.
+``from mod import _kernel``) forward to the dispatcher.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any, Callable
+
+
+class LazyKernel:
+    """A numba kernel made on first use (see the module docstring)."""
+
+    def __init__(self, fn: Callable, options: dict[str, Any]):
+        self.py_func = fn
+        self.options = options
+        self._dispatcher: Any = None
+        functools.update_wrapper(self, fn)
+
+    @property
+    def dispatcher(self) -> Any:
+        """The numba dispatcher (imports numba and resolves reachable lazy kernels once)."""
+        if self._dispatcher is None:
+            _resolve(self, set())
+        return self._dispatcher
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self.dispatcher(*args, **kwargs)
+
+    def __repr__(self) -> str:
+        state = "compiled" if self._dispatcher is not None else "lazy"
+        return f"<{state} kernel {self.py_func.__module__}.{self.py_func.__qualname__}>"
+
+
+def _resolve(kernel: LazyKernel, seen: set[int]) -> None:
+    import numba
+
+    if id(kernel) in seen:
+        return
+    seen.add(id(kernel))
+    if kernel._dispatcher is None:
+        kernel._dispatcher = numba.njit(**kernel.options)(kernel.py_func)
+    g = kernel.py_func.__globals__
+    for name, val in list(g.items()):
+        if isinstance(val, LazyKernel):
+            _resolve(val, seen)
+            g[name] = val._dispatcher
+
+
+def njit(fn: Callable | None = None, **options: Any) -> Any:
+    """Drop-in for ``numba.njit`` (``@njit``, ``@njit(cache=True, ...)``), resolved lazily."""
+    if fn is not None and callable(fn):
+        return LazyKernel(fn, options)
+    return lambda f: LazyKernel(f, options)
