@@ -12,7 +12,8 @@ from typing import Any
 
 from pydantic import Field
 
-from nav_core.plugin import Output, Plugin, PluginParams
+from drivers.sources.video import CaptureSource
+from nav_core.plugin import Output, PluginParams
 from schemas.messages import Header, Image
 
 
@@ -20,7 +21,7 @@ class CameraTimeout(RuntimeError):
     """The camera delivered no frame within the timeout."""
 
 
-class CameraSource(Plugin):
+class CameraSource(CaptureSource):
     """Frames of a live camera."""
 
     source = True
@@ -78,9 +79,3 @@ class CameraSource(Plugin):
         msg = Image(header=Header(seq=self.seq, stamp_ns=stamp, frame_id=f"camera{self.params.device}"), data=frame)
         self.seq += 1
         return {"image": msg}
-
-    def teardown(self) -> None:
-        cap = getattr(self, "cap", None)
-        if cap is not None:
-            cap.release()
-            self.cap = None

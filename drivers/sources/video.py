@@ -14,7 +14,19 @@ from nav_core.plugin import EndOfStream, Output, Plugin, PluginParams
 from schemas.messages import Header, Image
 
 
-class VideoSource(Plugin):
+class CaptureSource(Plugin):
+    """Base of the sources that read a ``cv2.VideoCapture`` (video files, cameras)."""
+
+    source = True
+
+    def teardown(self) -> None:
+        cap = getattr(self, "cap", None)
+        if cap is not None:
+            cap.release()
+            self.cap = None
+
+
+class VideoSource(CaptureSource):
     """Frames of a video file; loops or ends with EndOfStream."""
 
     source = True
@@ -61,9 +73,3 @@ class VideoSource(Plugin):
                     data=frame)
         self.seq += 1
         return {"image": msg}
-
-    def teardown(self) -> None:
-        cap = getattr(self, "cap", None)
-        if cap is not None:
-            cap.release()
-            self.cap = None
