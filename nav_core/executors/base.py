@@ -121,6 +121,12 @@ class NodeRuntime:
                 groups.setdefault(g, []).append(p)
         self.sync_groups = [ports for ports in groups.values() if len(ports) > 1]
         self.triggers = [p for p, q in self.queues.items() if q.spec.policy == "fifo"]
+        # hot-path lookups, resolved once
+        self.is_source = bool(node.cls.source)
+        self._trigger_bufs = [self.queues[p].buf for p in self.triggers]
+        self._required_bufs = [q.buf for q in self.queues.values() if q.spec.required]
+        self._outputs = {name: port.type for name, port in node.cls.outputs.items()}
+        self._arg_names = tuple(node.cls.inputs)
 
     def push(self, port: str, msg: Message) -> None:
         with self.lock:
@@ -153,19 +159,20 @@ class NodeRuntime:
     def ready(self) -> bool:
         """True when the node should run now (caller holds no lock)."""
         with self.lock:
-            if self.node.is_source:
-                return not self.ended and all(
-                    q.has_data for q in self.queues.values() if q.spec.required)
-            if not any(self.queues[p].has_data for p in self.triggers):
+            if self.is_source:
+                return not self.ended and all(self._required_bufs)
+            for buf in self._trigger_bufs:
+                if buf:
+                    break
+            else:
                 return False
-            for p, q in self.queues.items():
-                if q.spec.required and not q.has_data:
-                    return False
-            return self._sync_ready()
+            if not all(self._required_bufs):
+                return False
+            return self._sync_ready() if self.sync_groups else True
 
     def take_inputs(self) -> dict[str, Message | None]:
         with self.lock:
-            args: dict[str, Message | None] = {p: None for p in self.node.cls.inputs}
+            args: dict[str, Message | None] = dict.fromkeys(self._arg_names)
             for p, q in self.queues.items():
                 msg = q.take()
                 if msg is not None:
@@ -180,12 +187,13 @@ class NodeRuntime:
         self.stats.calls += 1
         if not out:
             return {}
-        outs = self.node.cls.outputs
+        outs = self._outputs
         for port, msg in out.items():
-            if port not in outs:
+            want = outs.get(port)
+            if want is None:
                 raise TypeError(f"node {self.node.id!r} emitted on unknown output {port!r}")
-            if not isinstance(msg, outs[port].type):
-                raise TypeError(f"node {self.node.id!r} output {port!r} must be {outs[port].type.__name__}, "
+            if not isinstance(msg, want):
+                raise TypeError(f"node {self.node.id!r} output {port!r} must be {want.__name__}, "
                                 f"got {type(msg).__name__}")
         self.stats.msgs_out += len(out)
         return out

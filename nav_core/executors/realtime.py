@@ -132,7 +132,7 @@ class RealtimeExecutor:
     def _push_local(self, dst: str, port: str, msg: Message) -> None:
         rt = self.rts[dst]
         rt.push(port, msg)
-        if self.inline and not rt.node.is_source and self._running[dst].acquire(blocking=False):
+        if self.inline and not rt.is_source and self._running[dst].acquire(blocking=False):
             try:
                 while not self._stop.is_set() and rt.ready():
                     self._run_once(dst, rt)
