@@ -239,7 +239,7 @@ def _pingpong(mode: str, kind: str, n: int, warm: int, pin: bool) -> np.ndarray:
 
 
 # --- (a) in-process hop under the real-time executor -------------------------------------------
-def _inprocess(kind: str, n: int) -> np.ndarray:
+def _inprocess(kind: str, n: int, rate_hz: float = 500.0) -> np.ndarray:
     from nav_core.executors.realtime import RealtimeExecutor
     from nav_core.graph import build_graph
     from nav_core.loader import load_document
@@ -256,7 +256,7 @@ def _inprocess(kind: str, n: int) -> np.ndarray:
         "nodes:",
         "  src:",
         "    plugin: core.counter",
-        f"    params: {{count: {n}, rate_hz: 500, width: {w}, height: {240 if w else 0}}}",
+        f"    params: {{count: {n}, rate_hz: {rate_hz}, width: {w}, height: {240 if w else 0}}}",
         "  fwd:",
         f"    plugin: {fwd_plugin}",
         f"    inputs: {fwd_inputs}",
@@ -322,6 +322,10 @@ def main() -> None:
         label = "Twist (64 B)" if kind == "twist" else "Image 230 KB"
         print(f"{label:<14}{a[0]:>9.1f} /{a[1]:>7.1f}{b[0]:>12.1f} /{b[1]:>7.1f}{c[0]:>9.1f} /{c[1]:>7.1f}"
               f"{b[0] / c[0]:>12.2f}{b[1] / c[1]:>10.2f}   {' '.join(f'{x:.2f}' for x in ratios)}")
+    print("\n(a) is at a 500 Hz source: the CPU idles 2 ms between hops, so caches are cold on each one.")
+    for kind in ("twist", "image"):
+        m, p99 = _stats(_inprocess(kind, args.n * 2, rate_hz=20000.0))
+        print(f"(a) back to back (20 kHz source), {kind}: median {m:.1f} us, p99 {p99:.1f} us")
 
 if __name__ == "__main__":
     main()
