@@ -32,6 +32,8 @@ class Transport(Protocol):
     def watch(self, node: str, on_lost: Callable[[str], None],
               on_alive: Callable[[str], None] | None = None) -> None: ...
     def wait_for_peers(self, nodes: list[str], timeout_s: float) -> list[str]: ...
+    def finish(self, node: str, reason: str) -> None: ...
+    def watch_end(self, node: str, on_end: Callable[[str, str], None]) -> None: ...
     def close(self) -> None: ...
 
 
@@ -83,6 +85,7 @@ class RealtimeExecutor:
         self._local: dict[tuple[str, str], list[tuple[str, str]]] = {}
         self._remote: dict[tuple[str, str], Callable[[Message], None]] = {}
         self.remote_producers: set[str] = set()
+        self.remote_ended: dict[str, str] = {}  # remote producer -> the reason it ended with
         for e in graph.edges:
             if e.dst in self.rts and e.src in self.rts:
                 self._local.setdefault((e.src, e.src_port), []).append((e.dst, e.dst_port))
@@ -235,7 +238,12 @@ class RealtimeExecutor:
                 return False
             if self._busy[nid] or (not rt.node.is_source and rt.ready()):
                 return False
-        return not self.remote_producers
+        return all(p in self.remote_ended for p in self.remote_producers)
+
+    def _on_remote_end(self, node: str, reason: str) -> None:
+        self.remote_ended[node] = reason
+        for ev in self._wake.values():
+            ev.set()
 
     def _on_lost(self, node: str) -> None:
         self.stop(f"producer '{node}' (host {host_of(self.graph, node)}) was lost", 1, node)
@@ -288,6 +296,7 @@ class RealtimeExecutor:
                     self.stop(f"remote producers not found within {self.peer_timeout_s:g} s: {', '.join(missing)}", 1)
                 for src in sorted(self.remote_producers):
                     self.transport.watch(src, self._on_lost)
+                    self.transport.watch_end(src, self._on_remote_end)
             if not self._stop.is_set():
                 # the run clock starts with the first tick, not before setup (opening a simulator or
                 # a camera takes a while): a source stamping tick * period stays in step with it
@@ -309,7 +318,13 @@ class RealtimeExecutor:
                     self._stop.wait(0.02)  # let in-flight deliveries land before the final check
                     if self._idle():
                         ended = frames is not None and all(v >= frames for v in self._emitted.values())
-                        self.stop(f"frames limit reached ({frames})" if ended else "end of stream")
+                        if ended:
+                            self.stop(f"frames limit reached ({frames})")
+                        elif self.remote_ended:
+                            why = "; ".join(f"{n}: {r}" for n, r in sorted(self.remote_ended.items()))
+                            self.stop(f"end of stream (remote producers ended: {why})")
+                        else:
+                            self.stop("end of stream")
                 if progress is not None and frames:
                     progress(min(self._emitted.values(), default=0), frames)
         except KeyboardInterrupt:
@@ -330,6 +345,12 @@ class RealtimeExecutor:
                 except Exception as e:  # keep tearing the others down; report the first failure
                     self.stop(f"node '{rt.node.id}' teardown failed: {e}", 1, rt.node.id)
             if self.transport is not None:
+                if self._code == 0:  # a normal end: peers consuming our outputs finish instead of failing
+                    for nid in self.rts:
+                        try:
+                            self.transport.finish(nid, self._reason or "stopped")
+                        except Exception as e:  # the run's outcome stands; the peers will see a loss
+                            self._reason = f"{self._reason}; could not announce the end: {e}"
                 self.transport.close()
             sys.setswitchinterval(switch)
         ticks = max(self._emitted.values(), default=0)

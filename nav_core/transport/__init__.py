@@ -19,7 +19,9 @@ class Transport(Protocol):
     per batch (everything that had arrived), both on a receive thread the transport owns for that
     subscription, never on a thread of the network library: ``after`` may run node code.
     ``on_lost`` and ``on_alive`` may run on the network library's threads: they must only enqueue
-    or set a flag, never block.
+    or set a flag, never block. ``finish(node, reason)`` tells the peers a local node ended
+    normally; ``watch_end`` reports such an end of a remote node (and its token then going away is
+    not a loss).
     """
 
     def open(self, pipeline: str, host: str) -> object: ...
@@ -37,6 +39,10 @@ class Transport(Protocol):
     ) -> None: ...
 
     def wait_for_peers(self, nodes: list[str], timeout_s: float) -> list[str]: ...
+
+    def finish(self, node: str, reason: str) -> None: ...
+
+    def watch_end(self, node: str, on_end: Callable[[str, str], None]) -> None: ...
 
     def close(self) -> None: ...
 

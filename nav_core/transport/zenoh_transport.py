@@ -42,6 +42,7 @@ from schemas.messages import Message
 
 ROOT = "navflow"
 ALIVE = "@alive"
+END = "@end"
 _CHUNK = re.compile(r"^[^/*$?#@\s][^/*$?#\s]*$")
 
 
@@ -64,6 +65,11 @@ def alive_key(pipeline: str, node: str) -> str:
     return f"{ROOT}/{_chunk('pipeline', pipeline)}/{ALIVE}/{_chunk('node', node)}"
 
 
+def end_key(pipeline: str, node: str) -> str:
+    """``navflow/<pipeline>/@end/<node>``: a node that finished normally says so here (UTF-8 reason)."""
+    return f"{ROOT}/{_chunk('pipeline', pipeline)}/{END}/{_chunk('node', node)}"
+
+
 class ZenohTransport:
     """The :class:`nav_core.transport.Transport` of the zenoh executor.
 
@@ -77,6 +83,8 @@ class ZenohTransport:
         lost (measured-facts); after the first match no send waits again.
     congestion : ``"block"`` (default: a full link queue blocks the sender, nothing is dropped)
         or ``"drop"`` (zenoh drops the sample instead).
+    end_grace_s : after a remote node's liveliness token disappears, how long to wait for its
+        end announcement (``finish``) before reporting it lost (s).
     rx_capacity : capacity (samples) of each subscription's zenoh FIFO channel. The receive thread
         drains it completely after each ``after()``, so it only fills while one ``after()`` (a node
         run) lasts; when full, zenoh's network thread waits (back-pressure, nothing is lost).
@@ -90,6 +98,7 @@ class ZenohTransport:
         match_timeout_s: float = 2.0,
         congestion: str = "block",
         rx_capacity: int = 64,
+        end_grace_s: float = 0.25,
     ):
         if congestion not in ("block", "drop"):
             raise ValueError(f"congestion must be 'block' or 'drop', got {congestion!r}")
@@ -98,6 +107,7 @@ class ZenohTransport:
         self.match_timeout_s = float(match_timeout_s)
         self.congestion = congestion
         self.rx_capacity = int(rx_capacity)
+        self.end_grace_s = float(end_grace_s)
         self._threads: list[threading.Thread] = []
         self.pipeline = ""
         self.host: str | None = None
@@ -107,7 +117,9 @@ class ZenohTransport:
         self._lock = threading.Lock()
         self._alive_cv = threading.Condition(self._lock)
         self._alive: set[str] = set()
+        self._ended: dict[str, str] = {}  # node -> reason it finished with (normal end, not a loss)
         self._watchers: dict[str, list[tuple[Callable[[str], None], Callable[[str], None] | None]]] = defaultdict(list)
+        self._end_watchers: dict[str, list[Callable[[str, str], None]]] = defaultdict(list)
         self.sent: dict[str, int] = defaultdict(int)
         self.received: dict[str, int] = defaultdict(int)
         self.unmatched: dict[str, int] = defaultdict(int)
@@ -144,6 +156,7 @@ class ZenohTransport:
             f"{ROOT}/{pipeline}/{ALIVE}/*", self._on_liveliness, history=True
         )
         self._entities.append(sub)
+        self._entities.append(self._session.declare_subscriber(f"{ROOT}/{pipeline}/{END}/*", self._on_end))
         return self
 
     def close(self) -> None:
@@ -279,6 +292,28 @@ class ZenohTransport:
         if node not in self._tokens:
             self._tokens[node] = session.liveliness().declare_token(key)
 
+    def finish(self, node: str, reason: str) -> None:
+        """Tell the peers that local ``node`` ended normally (before its token goes away with close)."""
+        import zenoh
+
+        session = self._require()
+        session.put(end_key(self.pipeline, node), reason.encode("utf-8", "replace"),
+                    congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+
+    def _on_end(self, sample) -> None:
+        node = str(sample.key_expr).rsplit("/", 1)[-1]
+        reason = sample.payload.to_bytes().decode("utf-8", "replace")
+        with self._lock:
+            self._ended[node] = reason
+            watchers = list(self._end_watchers.get(node, ()))
+        for fn in watchers:
+            try:
+                fn(node, reason)
+            except Exception as e:  # never raise into zenoh's thread
+                with self._lock:
+                    self.deliver_errors += 1
+                    self.callback_errors.append(f"end callback for {node!r} raised {type(e).__name__}: {e}")
+
     def _on_liveliness(self, sample) -> None:
         import zenoh
 
@@ -287,12 +322,27 @@ class ZenohTransport:
         with self._alive_cv:
             if alive:
                 self._alive.add(node)
+                self._ended.pop(node, None)
             else:
                 self._alive.discard(node)
             self._alive_cv.notify_all()
             watchers = list(self._watchers.get(node, ()))
-        for on_lost, on_alive in watchers:
-            self._call(on_alive if alive else on_lost, node)
+        if alive:
+            for _, on_alive in watchers:
+                self._call(on_alive, node)
+        elif watchers:
+            # the end announcement and the token's removal travel separately: give the first
+            # end_grace_s to arrive before calling the disappearance a loss
+            t = threading.Timer(self.end_grace_s, self._lost_unless_ended, args=(node, watchers))
+            t.daemon = True
+            t.start()
+
+    def _lost_unless_ended(self, node: str, watchers: list) -> None:
+        with self._lock:
+            if node in self._ended or node in self._alive:
+                return  # it said it ended normally (or came back): not a loss
+        for on_lost, _ in watchers:
+            self._call(on_lost, node)
 
     def _call(self, fn: Callable[[str], None] | None, node: str) -> None:
         if fn is None:
@@ -318,6 +368,17 @@ class ZenohTransport:
             alive_now = node in self._alive
         if alive_now:
             self._call(on_alive, node)
+
+    def watch_end(self, node: str, on_end: Callable[[str, str], None]) -> None:
+        """Call ``on_end(node, reason)`` when ``node`` announces a normal end (runs on zenoh's thread:
+        it must only set a flag or enqueue)."""
+        self._require()
+        _chunk("node", node)
+        with self._lock:
+            self._end_watchers[node].append(on_end)
+            done = self._ended.get(node)
+        if done is not None:
+            on_end(node, done)
 
     def alive(self) -> set[str]:
         """Names of the nodes whose liveliness token is currently seen (local ones included)."""

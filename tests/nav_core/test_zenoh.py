@@ -204,6 +204,28 @@ def test_cli_two_hosts_killed_robot_stops_base(tmp_path):
                 p.wait()
 
 
+@pytest.mark.slow
+def test_cli_two_hosts_normal_end_is_not_a_loss(tmp_path):
+    """The robot's source ends normally (count reached): it announces the end, so the base finishes
+    with exit 0 instead of reporting a lost producer."""
+    port = free_port()
+    base = spawn_cli("base", port, "--report", str(tmp_path), "--peer-timeout", "30")
+    robot = spawn_cli("robot", port, "--set", "ticks.params.count=40")
+    try:
+        r_out, r_err = robot.communicate(timeout=60)
+        assert robot.returncode == 0, (r_out, r_err)
+        out, err = base.communicate(timeout=30)
+        assert base.returncode == 0, (out, err)
+        assert "remote producers ended: ticks: end of stream" in out + err, (out, err)
+        summary = json.loads((tmp_path / "summary.json").read_text())
+        assert summary["exit_code"] == 0 and summary["nodes"]["limit"]["msgs_in"] > 5
+    finally:
+        for p in (base, robot):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+
+
 if __name__ == "__main__":
     role, port, count, *rest = sys.argv[1:]
     if role == "producer":
