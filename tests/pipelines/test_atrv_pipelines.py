@@ -86,3 +86,63 @@ def test_atrv_rotated_drives_under_the_real_time_executor(tmp_path):
                     report_dir=tmp_path, progress=False)
     assert res.exit_code == 0, res.summary["exit_reason"]
     assert res.summary["path_length_m"] > 0.8 and res.summary["collisions"] == 0
+
+
+def _split(host, port, *extra):
+    import os
+
+    args = [sys.executable, "-m", "nav_core.cli", "run", "pipelines/atrv_rotated_split.yaml", "--host", host,
+            "--set", f"hosts.robot.listen=[tcp/127.0.0.1:{port}]",
+            "--set", f"hosts.laptop.connect=[tcp/127.0.0.1:{port}]", *extra]
+    return subprocess.Popen(args, cwd=REPO, env=dict(os.environ, PYTHONUNBUFFERED="1"), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _free_port():
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_split_pipeline_over_zenoh_and_the_robot_stops_when_the_laptop_dies(tmp_path):
+    """Simulator + motion on 'robot', vision on 'laptop', two processes over zenoh on 127.0.0.1.
+    A normal end (time limit) ends both with exit 0 and ranges crossed the link; killing the
+    laptop makes the robot stop and exit 1."""
+    import signal
+    import time
+
+    port = _free_port()
+    laptop = _split("laptop", port, "--report", str(tmp_path / "laptop"))
+    robot = _split("robot", port, "--set", "sim.params.max_time_s=4", "--report", str(tmp_path / "robot"))
+    try:
+        r_out, r_err = robot.communicate(timeout=90)
+        l_out, l_err = laptop.communicate(timeout=30)
+    finally:
+        for p in (robot, laptop):
+            if p.poll() is None:
+                p.kill()
+    assert robot.returncode == 0 and "time limit" in r_out + r_err, (r_out, r_err)
+    assert laptop.returncode == 0 and "remote producers ended" in l_out + l_err, (l_out, l_err)
+    rs = json.loads((tmp_path / "robot" / "summary.json").read_text())
+    ls = json.loads((tmp_path / "laptop" / "summary.json").read_text())
+    assert ls["nodes"]["range"]["msgs_out"] > 10 and rs["nodes"]["motion"]["msgs_in"] > ls["nodes"]["range"]["msgs_out"]
+    assert rs["path_length_m"] > 0.5
+
+    port = _free_port()
+    laptop = _split("laptop", port)
+    robot = _split("robot", port, "--report", str(tmp_path / "robot2"))
+    try:
+        time.sleep(8)
+        assert robot.poll() is None, robot.communicate()
+        laptop.send_signal(signal.SIGKILL)
+        r_out, r_err = robot.communicate(timeout=30)
+    finally:
+        for p in (robot, laptop):
+            if p.poll() is None:
+                p.kill()
+    assert robot.returncode == 1 and "was lost" in r_out + r_err, (r_out, r_err)
+    s2 = json.loads((tmp_path / "robot2" / "summary.json").read_text())
+    assert s2["exit_code"] == 1 and s2["collisions"] == 0
