@@ -12,6 +12,9 @@ nodes:
       world: ../worlds/atrv_range.yaml
       camera_rate_hz: 20
       max_time_s: 100000
-      distortion: false
+      distortion: false         # uncalibrated camera: the paper's equations assume a pinhole
+      msaa_samples: 4           # anti-aliased colour images (edge pixels blend, as on a real sensor); gt stays exact
     inputs: {cmd_vel: null}
+  mono:                         # the capture's image, for refine=radial (epipolar rays from the focus of expansion)
+    inputs: {image: sim/image}
   motion: null

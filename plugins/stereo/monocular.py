@@ -10,6 +10,15 @@ parallel to the direction of travel (a mono camera, or the reference camera of a
 Correspondence between the captures:
 
 - ``interest_points``: the Moravec region maxima of both captures, paired by region index.
+  With ``refine: radial`` each region maximum of the second capture is instead re-found in the
+  first capture along its epipolar line, which for a straight drive is the ray from the focus of
+  expansion (the level image centre) through the point: the first capture's zero-mean Eq. 6
+  window is sampled at the levelled positions ``s (a, b)`` for scales ``s = Z2 / Z1`` in 1-px
+  steps of the point's radius, the best ``s`` (parabolic sub-pixel peak with ``subpixel``) gives
+  the point in the first capture, and Eq. 8 is applied to the radial distance from the focus of
+  expansion (``r1 = s r2``, ``Z2 = r1 B / (r2 - r1)``; on the x axis this is Eq. 8 itself). Region
+  maxima of the two captures are not generally the same physical corner (a quadrant's strongest
+  Moravec corner changes with scale and with the box's top face), which this avoids.
 - ``subtraction`` (Fig. 24): the two thresholded images are XOR-ed; each row of the difference is
   line-scanned for runs, and a run bounded on one side by the old object and on the other by the
   new one gives one edge's old and new position (pixel boundaries, ``u -/+ 0.5``).
@@ -29,7 +38,7 @@ from pydantic import Field
 from nav_core.plugin import Input, Output, Plugin, PluginParams
 from plugins.stereo.correspond import region_maxima
 from plugins.stereo.range_uncalibrated import camera_setting, centred, combine, pixel_scale, untilt_u
-from schemas.messages import Header, InterestPoints, Mask, Message, Odometry, RangeEstimate
+from schemas.messages import Header, Image, InterestPoints, Mask, Message, Odometry, RangeEstimate
 
 
 @njit(cache=True)
@@ -189,10 +198,18 @@ class Monocular(Plugin):
         row_step: int = Field(1, ge=1, description="subtraction: scan every n-th row")
         tilt_rad: float | None = Field(None, gt=-0.5 * math.pi, lt=0.5 * math.pi,
                                        description="downward camera pitch, rad; None = profile camera.tilt_rad (0 if absent); paper: 0")
+        refine: Literal["none", "radial"] = Field(
+            "none", description="interest_points: none = pair region maxima by region index (paper); radial = re-find each "
+                                "second-capture region maximum in the first capture along its epipolar ray from the focus "
+                                "of expansion by zero-mean Eq. 6 on the image input's Cb plane (needs the image input)")
+        subpixel: bool = Field(False, description="refine=radial: parabolic sub-pixel peak of the correlation over the scale")
+        window: int = Field(9, ge=3, description="refine=radial: correlation window side, px (paper Eq. 6: 9)")
+        min_scale: float = Field(0.2, gt=0, lt=1, description="refine=radial: smallest Z2 / Z1 searched (B <= 4 Z2)")
 
     mask = Input(Mask, sync="capture", description="thresholded image of the current capture")
     points = Input(InterestPoints, sync="capture", required=False, description="Moravec points of the capture")
     odom = Input(Odometry, policy="latest", description="odometry at the capture (latest)")
+    image = Input(Image, sync="capture", required=False, description="colour image of the capture (refine=radial)")
     range = Output(RangeEstimate)
 
     def setup(self) -> None:
@@ -202,19 +219,23 @@ class Monocular(Plugin):
         cam = (self.ctx.robot or {}).get("camera") or {}
         self._tilt = float(p.tilt_rad if p.tilt_rad is not None else (cam.get("tilt_rad") or 0.0))
 
-    def _capture(self, mask: Mask, points: InterestPoints | None, odom: Odometry) -> dict[str, Any]:
+    def _capture(self, mask: Mask, points: InterestPoints | None, odom: Odometry,
+                 image: Image | None = None) -> dict[str, Any]:
         cap: dict[str, Any] = {"odom": odom, "mask": mask.data}
+        if image is not None and self.params.refine == "radial":
+            cap["plane"] = cb_plane(image.data)
         if points is not None and len(points.points):
             best = region_maxima(points.points, points.scores, mask.data, points.region, self.params.label)
             cap["regions"] = {r: points.points[i].astype(np.float64) for r, i in enumerate(best) if i >= 0}
         return cap
 
-    def process(self, mask: Mask, odom: Odometry, points: InterestPoints | None = None) -> dict[str, Message]:
+    def process(self, mask: Mask, odom: Odometry, points: InterestPoints | None = None,
+                image: Image | None = None) -> dict[str, Message]:
         if not hasattr(self, "_prev"):
             self.setup()
         p = self.params
         header = Header(seq=mask.header.seq, stamp_ns=mask.header.stamp_ns, frame_id="camera")
-        cur = self._capture(mask, points, odom)
+        cur = self._capture(mask, points, odom, image)
 
         def invalid(reason: str) -> dict[str, Message]:
             return {"range": RangeEstimate(header=header, method=f"monocular:{p.method}", valid=False, reason=reason)}
@@ -225,7 +246,7 @@ class Monocular(Plugin):
             return invalid("first capture kept; waiting for the robot to move")
         o1 = prev["odom"]
         dtheta = math.atan2(math.sin(odom.theta - o1.theta), math.cos(odom.theta - o1.theta))
-        derot = p.derotate and p.method == "interest_points"
+        derot = p.derotate and p.method == "interest_points" and p.refine == "none"
         limit = p.max_derotate_rad if derot else p.max_turn_rad
         if abs(dtheta) > limit:
             self._prev = cur
@@ -242,6 +263,142 @@ class Monocular(Plugin):
         fields = monocular_range(prev, cur, b, p, self._hfov, dtheta if derot else 0.0, lat if derot else 0.0,
                                  self._tilt)
         return {"range": RangeEstimate(header=header, method=f"monocular:{p.method}", **fields)}
+
+
+def cb_plane(image: np.ndarray) -> np.ndarray:
+    """The Cb plane (BT.601 full range, spec atrv.md Eq. 1-2) of a BGR image as float32 (grey: as is).
+
+    Examples
+    --------
+    >>> float(cb_plane(np.full((1, 1, 3), 128, np.uint8))[0, 0])
+    128.0
+    """
+    img = np.asarray(image)
+    if img.ndim == 2:
+        return img.astype(np.float32)
+    b, g, r = (img[..., i].astype(np.float32) for i in range(3))
+    return np.float32(128.0) - 0.168736 * r - 0.331264 * g + 0.5 * b
+
+
+def _level(u: np.ndarray, v: np.ndarray, width: int, height: int, k: float, tilt_rad: float):
+    """Levelled normalised image coordinates ``(X/Z, Y/Z)`` (right, down) of pixels of a camera
+    pitched down by ``tilt_rad`` (the inverse of :func:`_unlevel`)."""
+    xn, yn = k * centred(u, width), k * centred(v, height)
+    c, s = math.cos(tilt_rad), math.sin(tilt_rad)
+    den = c - yn * s
+    return xn / den, (yn * c + s) / den
+
+
+def _unlevel(a: np.ndarray, b: np.ndarray, width: int, height: int, k: float, tilt_rad: float):
+    """Pixel ``(u, v)`` of the levelled normalised coordinates ``(a, b)`` (see :func:`_level`)."""
+    c, s = math.cos(tilt_rad), math.sin(tilt_rad)
+    zn = b * s + c
+    return a / zn / k + 0.5 * (width - 1), (b * c - s) / zn / k + 0.5 * (height - 1)
+
+
+def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Bilinear samples of ``img`` at float pixel positions (NaN outside the image)."""
+    h, w = img.shape
+    u0, v0 = np.floor(u), np.floor(v)
+    ok = (u0 >= 0) & (v0 >= 0) & (u0 < w - 1) & (v0 < h - 1)
+    iu, iv = np.where(ok, u0, 0).astype(np.intp), np.where(ok, v0, 0).astype(np.intp)
+    fu, fv = u - iu, v - iv
+    out = (img[iv, iu] * (1 - fu) * (1 - fv) + img[iv, iu + 1] * fu * (1 - fv)
+           + img[iv + 1, iu] * (1 - fu) * fv + img[iv + 1, iu + 1] * fu * fv)
+    return np.where(ok, out, np.nan)
+
+
+def radial_match(plane1: np.ndarray, plane2: np.ndarray, points2: np.ndarray, hfov_rad: float,
+                 tilt_rad: float = 0.0, window: int = 9, min_scale: float = 0.2,
+                 subpixel: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Re-find second-capture points in the first capture along their radial epipolar lines.
+
+    For a straight drive toward the scene (the paper's monocular set-up) a point at levelled
+    normalised coordinates ``(a, b)`` in the second capture was at ``s (a, b)`` in the first, with
+    ``s = Z2 / Z1`` in ``(0, 1)``. The ``window`` x ``window`` patch of ``plane2`` around each point
+    is compared by zero-mean Eq. 6 (normalised cross-correlation) with ``plane1`` sampled
+    bilinearly at the scaled positions of the same pixels, for ``s`` in steps that move the point
+    by 1 px; the best ``s`` (refined by a parabola through the peak and its neighbours when
+    ``subpixel``) is returned. Tsalatsanis 2007 Eq. 6 and Eq. 8/18; spec atrv.md §Correspondence.
+
+    Parameters
+    ----------
+    plane1, plane2 : (H, W) float
+        One image plane (e.g. :func:`cb_plane`) of the first and the second capture.
+    points2 : (N, 2) float
+        ``(u, v)`` of the points in the second capture (px).
+    hfov_rad : float
+        Horizontal field of view (rad).
+    tilt_rad : float
+        Downward camera pitch (rad).
+    window : int
+        Correlation window side (px).
+    min_scale : float
+        Smallest ``s`` searched.
+    subpixel : bool
+        Parabolic peak of the correlation over ``s``.
+
+    Returns
+    -------
+    scale : (N,) float64
+        ``s = Z2 / Z1`` (NaN where no peak inside the search range, or too near the focus of
+        expansion for 1 px of motion).
+    score : (N,) float64
+        The correlation at the peak.
+
+    Examples
+    --------
+    >>> yy, xx = np.mgrid[0:60, 0:80].astype(np.float64)
+    >>> p1 = np.exp(-((xx - 52.5) ** 2 + (yy - 29.5) ** 2) / 8.0)
+    >>> p2 = np.exp(-((xx - 62.5) ** 2 + (yy - 29.5) ** 2) / 8.0)
+    >>> s, _ = radial_match(p1, p2, np.array([[62.5, 29.5]]), 1.0)
+    >>> round(float(s[0]), 2)
+    0.57
+    """
+    p1 = np.asarray(plane1, np.float64)
+    p2 = np.asarray(plane2, np.float64)
+    h, w = p2.shape
+    k = pixel_scale(hfov_rad, w)
+    half = int(window) // 2
+    dv, du = np.mgrid[-half:half + 1, -half:half + 1]
+    du, dv = du.ravel().astype(np.float64), dv.ravel().astype(np.float64)
+    pts = np.asarray(points2, np.float64).reshape(-1, 2)
+    scale = np.full(len(pts), np.nan)
+    score = np.full(len(pts), np.nan)
+    for i, (u, v) in enumerate(pts):
+        uu, vv = u + du, v + dv
+        g = _bilinear(p2, uu, vv)
+        if not np.isfinite(g).all():
+            continue
+        g = g - g.mean()
+        gn = math.sqrt(float(g @ g))
+        a, b = _level(uu, vv, w, h, k, tilt_rad)
+        r_px = math.hypot(float(_level(np.array([u]), np.array([v]), w, h, k, tilt_rad)[0][0]),
+                          float(_level(np.array([u]), np.array([v]), w, h, k, tilt_rad)[1][0])) / k
+        if r_px < 1.0 or gn == 0:
+            continue
+        steps = np.arange(1.0, (1.0 - min_scale) * r_px + 1e-9, 1.0)
+        if steps.size < 3:
+            continue
+        ss = 1.0 - steps / r_px
+        u1, v1 = _unlevel(ss[:, None] * a[None], ss[:, None] * b[None], w, h, k, tilt_rad)
+        f = _bilinear(p1, u1, v1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = f - np.mean(f, axis=1, keepdims=True)  # rows with a sample outside the image stay NaN
+            num = f @ g
+            den = np.sqrt(np.sum(f * f, axis=1)) * gn
+            r = np.where(np.isfinite(num) & (den > 0), num / den, -np.inf)
+        j = int(np.argmax(r))
+        if not np.isfinite(r[j]) or j == 0 or j == r.size - 1:
+            continue
+        off = 0.0
+        if subpixel:
+            c0, c1, c2 = r[j - 1], r[j], r[j + 1]
+            d = c0 - 2 * c1 + c2
+            off = 0.5 * (c0 - c2) / d if np.isfinite(c0) and np.isfinite(c2) and d < 0 else 0.0
+        scale[i] = 1.0 - (steps[j] + off) / r_px
+        score[i] = r[j]
+    return scale, score
 
 
 def derotate_u(u: np.ndarray, dtheta: float, width: int, hfov_rad: float) -> np.ndarray:
@@ -275,6 +432,27 @@ def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float
         pairs = edge_pairs(prev["mask"], cur["mask"], p.label, p.row_step)
         u1 = untilt_u(pairs[:, 0], pairs[:, 2], w, hgt, kk, tilt_rad)
         u2 = untilt_u(pairs[:, 1], pairs[:, 2], w, hgt, kk, tilt_rad)
+    elif p.refine == "radial":
+        if "plane" not in prev or "plane" not in cur:
+            return {"valid": False, "reason": "refine=radial needs the image input of both captures"}
+        r2 = cur.get("regions", {})
+        if not r2:
+            return {"valid": False, "reason": "no region maxima in the second capture"}
+        pts2 = np.array([r2[r] for r in sorted(r2)], np.float64)
+        sc, _ = radial_match(prev["plane"], cur["plane"], pts2, hfov_rad, tilt_rad, p.window, p.min_scale,
+                             p.subpixel)
+        a2, b2 = _level(pts2[:, 0], pts2[:, 1], w, hgt, kk, tilt_rad)
+        with np.errstate(invalid="ignore"):
+            shift = (1.0 - sc) * np.hypot(a2, b2) / kk  # radial image motion, px
+            z = np.where(np.isfinite(sc) & (shift >= p.min_shift_px), baseline_m * sc / (1.0 - sc), np.nan)
+        u2 = untilt_u(pts2[:, 0], pts2[:, 1], w, hgt, kk, tilt_rad)
+        ok = np.isfinite(z)
+        if not ok.any():
+            return {"valid": False, "reason": f"no radial match among {z.size} points"}
+        y = -a2[ok] * z[ok]
+        ranges, lateral = combine(z[ok], y, u2[ok], p.combine)
+        return {"ranges": ranges, "lateral": lateral, "bearings": np.arctan2(lateral, ranges), "valid": True,
+                "reason": f"baseline {baseline_m:.3f} m, {int(ok.sum())} radial matches"}
     else:
         r1, r2 = prev.get("regions", {}), cur.get("regions", {})
         common = sorted(set(r1) & set(r2))

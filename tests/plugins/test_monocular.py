@@ -128,3 +128,80 @@ def test_range_while_turning_matches_the_closed_form():
     assert est.valid, est.reason
     # the two inner measurements (drop min and max) of depths 2.51, 2.51, 2.43, 2.43 m
     assert est.ranges[0] == pytest.approx(float(np.median(z2)), rel=1e-3)
+
+
+# --- refine=radial: epipolar rays from the focus of expansion (regression: region-index pairing) ---
+def _plane_image(z, tilt):
+    """Cb-like plane of a fronto-parallel textured wall at depth z (m) seen by a camera pitched down
+    by tilt: pixel (u, v) -> levelled ray (a, b) (closed form, independent of the plugin) -> the wall
+    point (a z, b z) -> a smooth texture of blobs (m)."""
+    from math import cos, sin
+    k = 1.0 / F
+    vv, uu = np.mgrid[0:H, 0:W].astype(np.float64)
+    xn, yn = k * (uu - (W - 1) / 2), k * (vv - (H - 1) / 2)
+    den = cos(tilt) - yn * sin(tilt)
+    X, Y = xn / den * z, (yn * cos(tilt) + sin(tilt)) / den * z
+    img = np.full((H, W), 128.0)
+    for cx, cy, amp in ((0.3, 0.1, 60), (-0.25, 0.2, -50), (0.1, -0.15, 40), (-0.1, 0.35, 55)):
+        img += amp * np.exp(-((X - cx) ** 2 + (Y - cy) ** 2) / (2 * 0.08 ** 2))
+    return img, X, Y
+
+
+def _flank_pixels(X, Y):
+    """Pixels nearest to points on the four blobs' flanks (one blob sigma off the centre), (4, 2)."""
+    out = []
+    for wx, wy in ((0.38, 0.1), (-0.33, 0.2), (0.1, -0.07), (-0.1, 0.43)):
+        v, u = np.unravel_index(np.argmin((X - wx) ** 2 + (Y - wy) ** 2), X.shape)
+        out.append((u, v))
+    return np.array(out, float)
+
+
+@pytest.mark.parametrize("tilt", [0.0, math.radians(10)])
+def test_radial_match_finds_the_scale_of_a_receding_wall(tilt):
+    from plugins.stereo.monocular import radial_match
+    z2, b = 2.0, 0.8
+    p1, _, _ = _plane_image(z2 + b, tilt)
+    p2, X, Y = _plane_image(z2, tilt)
+    pts = _flank_pixels(X, Y)[:3]
+    s, score = radial_match(p1, p2, pts, HFOV, tilt, 9, 0.2, subpixel=True)
+    np.testing.assert_allclose(s, z2 / (z2 + b), atol=0.01)
+    assert np.all(score > 0.95)
+    s_int, _ = radial_match(p1, p2, pts, HFOV, tilt, 9, 0.2, subpixel=False)
+    assert np.all(np.abs(s - z2 / (z2 + b)) <= np.abs(s_int - z2 / (z2 + b)) + 1e-3)
+
+
+def test_plugin_radial_refine_recovers_depth_where_region_pairs_swap():
+    """The region maximum of a quadrant is a different corner in the two captures (swapped here):
+    region-index pairing is wrong, the radial re-finding along the epipolar ray is right."""
+    from schemas.messages import Image
+    tilt = math.radians(10)
+    z2, b = 2.0, 0.8
+    p1, _, _ = _plane_image(z2 + b, tilt)
+    p2, X, Y = _plane_image(z2, tilt)
+    def img(p):  # the texture in the blue channel: Cb = 64 + p / 2
+        bgr = np.full((H, W, 3), 128, np.uint8)
+        bgr[..., 0] = np.clip(p, 0, 255).astype(np.uint8)
+        return Image(data=bgr)
+
+    m = np.zeros((H, W), np.uint8)
+    m[60:200, 40:280] = 100
+    pts2 = _flank_pixels(X, Y).astype(np.float32)
+    pts1 = pts2[[1, 0, 3, 2]]  # another corner per region
+    ip = lambda pts: InterestPoints(points=pts, scores=np.ones(4, np.float32), region=np.arange(4, dtype=np.int32))
+    ctx = Context(robot={"camera": {"hfov_rad": HFOV, "x_m": 0.0, "tilt_rad": tilt}})
+    res = {}
+    for refine in ("none", "radial"):
+        node = Monocular({"refine": refine, "subpixel": True, "derotate": False}, ctx)
+        node.setup()
+        node.process(mask=Mask(data=m), points=ip(pts1), odom=Odometry(x=0.0), image=img(p1))
+        res[refine] = node.process(mask=Mask(data=m), points=ip(pts2), odom=Odometry(x=b), image=img(p2))["range"]
+    assert res["radial"].valid and res["radial"].ranges[0] == pytest.approx(z2, rel=0.02)
+    assert not res["none"].valid or abs(res["none"].ranges[0] - z2) > 0.1 * z2
+
+
+def test_cb_plane_is_opencv_ycrcb():
+    import cv2
+    from plugins.stereo.monocular import cb_plane
+    rng = np.random.default_rng(0)
+    bgr = rng.integers(0, 256, (8, 8, 3), dtype=np.uint8)
+    np.testing.assert_allclose(cb_plane(bgr), cv2.cvtColor(bgr, cv2.COLOR_BGR2YCrCb)[..., 2], atol=1.0)  # OpenCV rounds to uint8

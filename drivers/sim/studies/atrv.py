@@ -33,13 +33,24 @@ imported: they are reached through the plugin registry only.
    ``msaa_samples: 4`` (anti-aliased edges, as a real sensor integrates light over a pixel; without
    it a binary edge carries no sub-pixel information) while ``gt_mask`` / ``gt_depth`` stay exact.
    Each stereo result also has ``by_yaw`` (``small``: ``|yaw| < YAW_SPLIT_RAD``, ``large``), since
-   with a larger yaw a side face is seen by one camera only. Monocular: ``integer`` = region maxima
-   of two captures (``stereo.monocular`` ``interest_points``), ``subpixel`` = the Fig. 24 image
+   with a larger yaw a side face is seen by one camera only. Monocular (``stereo.monocular``,
+   anti-aliased renders too): ``integer`` / ``subpixel`` = ``refine: radial``: each region maximum
+   of the second capture re-found in the first capture along its epipolar line (the ray from the
+   focus of expansion), zero-mean Eq. 6 on the Cb plane in 1-px steps / with the parabolic
+   sub-pixel peak, Eq. 8 on the radial coordinate; ``region_pairs`` = the paper's pairing of the
+   two captures' region maxima by region index (a quadrant's strongest corner is often a different
+   physical corner in the two captures: errors of 10-45 %); ``subtraction`` = the Fig. 24 image
    subtraction + line scan (pixel-boundary edges, median per edge; its ground truth is the median
-   over the rows of the true distance of the silhouette's left and right edge pixels, averaged).
-   The monocular rig takes its first capture at ``d + B``, drives straight toward the box by
-   ``B`` (the pipeline's ``min_baseline_m``, 0.4 m) through ``Simulator.step`` so that the noisy
-   encoder odometry measures B, and takes the second capture at ``d``.
+   over the rows of the true distance of the silhouette's left and right edge pixels, averaged;
+   the same row of the two captures is not the same point on the top face's receding edges, and
+   once the edge moves by more than the face is wide no run is bounded by the old object).
+   Ground truth of the others: as the stereo rigs, at the second capture's region maxima (the
+   depth is reported at the second capture, ``Z - B``). The rig takes its first capture at
+   ``d + B`` with ``B`` = :func:`mono_baseline` (``max(0.4 m, d / 2)``: the paper does not state B;
+   Eq. 8's error grows as ``Z^2 / B``), drives straight toward the box through ``Simulator.step``
+   (exact travel, :func:`_drive`) and takes the second capture at ``d``. Each row has exact B (the
+   encoder noise off: the paper's "no odometry" row); ``integer+odometry`` / ``subpixel+odometry``
+   repeat them with the profile's encoder noise measuring B.
    Images are rendered without lens distortion (``distortion: false``: the paper's equations are
    for an uncalibrated pinhole; the profile's k1 = k2 = 0 anyway).
 
@@ -92,10 +103,30 @@ RANGE_METHODS = {
                                            "correspond.params.image=grey",
                                            "correspond.params.subpixel=true",
                                            "correspond.params.zero_mean=true"]},
-    "monocular": {"integer": [], "subpixel": ["mono.params.method=subtraction"]},
+    # monocular: each second-capture region maximum re-found in the first capture along its radial
+    # epipolar line (zero-mean Eq. 6 on the anti-aliased Cb plane; 1-px steps, or the parabolic
+    # sub-pixel peak); the paper's region-index pairing and the Fig. 24 subtraction are kept as
+    # reference rows. Every row has exact B (the paper's "no odometry"); MONO_ODOMETRY_ROWS also
+    # with the profile's encoder noise.
+    "monocular": {"integer": ["mono.params.refine=radial"],
+                  "subpixel": ["mono.params.refine=radial", "mono.params.subpixel=true"],
+                  "region_pairs": [], "subtraction": ["mono.params.method=subtraction"]},
 }
+#: monocular rows also run with the simulated encoder noise (reported as "<method>+odometry")
+MONO_ODOMETRY_ROWS = ("integer", "subpixel")
 #: the range table is also reported split at this |yaw| (rad) of the target
 YAW_SPLIT_RAD = 0.09
+#: monocular study: B between the captures = max(MONO_MIN_B_M, MONO_B_FRACTION * d) for a second
+#: capture at d (the paper does not state its B). Eq. 8's relative depth error is about
+#: sigma_px (Z + B) Z / (f X B) for a point X off the axis: a B proportional to Z keeps it from growing
+#: as Z^2 (with B fixed at 0.4 m, 1 px is 30-60 % at 4-8 m for the box's edges at X ~ 0.15 m).
+MONO_B_FRACTION = 0.5
+MONO_MIN_B_M = 0.4
+#: robot x (m, from the world start) of the teleport before each pose; the first capture is
+#: min_baseline_m + 2 cm further on, so that d + B <= 12 m (8 m + 4 m) fits the 14 m arena
+MONO_START_X_M = -1.3
+#: where the target waits (y, m) while the robot is teleported back (out of its path)
+PARK_Y_M = 3.0
 #: Type II box extents (m): x (length), y (width), z (height)
 TARGET_SIZE = (0.4, 0.3, 0.2)
 
@@ -287,46 +318,72 @@ def _by_yaw(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def _drive(sim: Any, distance_m: float, v: float = 0.4, dt: float = 0.05) -> None:
+def _drive(sim: Any, distance_m: float, v: float = 0.4, dt: float = 0.05) -> float:
     """Drive straight ``distance_m`` forward by true travel (the encoder odometry measures it, with
-    its noise), then brake to a stop; the graph does not tick meanwhile."""
+    its noise) and stop there; the graph does not tick meanwhile. Returns the true travel (m).
+
+    The speed follows the braking profile ``v <= sqrt(2 a s)`` of the travel ``s`` left and the last
+    tick is shortened to land on the distance (a plain "brake once there" overshoots by
+    ``v^2 / 2a``, 0.1 m at 0.4 m/s, so the second capture was ~8 cm nearer than planned).
+    """
     x0, y0, _ = sim.pose()
-    for _ in range(10_000):
+    acc = float(sim.robot.drive.max_accel)
+    for _ in range(100_000):
         x, y, _ = sim.pose()
         left = distance_m - math.hypot(x - x0, y - y0)
-        if left <= 1e-4:
+        if left <= 2e-4:
             break
-        stop = sim.v * sim.v / (2 * sim.robot.drive.max_accel)
-        sim.step(v if left > stop + v * dt else min(v, left / dt), 0.0, dt)
+        target = max(min(v, math.sqrt(2.0 * acc * left)), 0.02)
+        sim.step(target, 0.0, dt if target * dt <= left else left / target)
     for _ in range(1000):
         if abs(sim.v) < 1e-9:
             break
         sim.step(0.0, 0.0, dt)
+    x, y, _ = sim.pose()
+    return math.hypot(x - x0, y - y0)
 
 
-def _range_monocular(overrides: list[str], poses, seed: int, tick: Callable[[], None]) -> dict[str, Any]:
+def mono_baseline(d_m: float) -> float:
+    """B (m) of the monocular study for a second capture at ``d_m`` (see :data:`MONO_B_FRACTION`)."""
+    return max(MONO_MIN_B_M, MONO_B_FRACTION * float(d_m))
+
+
+def _range_monocular(overrides: list[str], poses, seed: int, tick: Callable[[], None],
+                     odometry_noise: bool = True) -> dict[str, Any]:
+    """Monocular range (Eq. 8/18): per pose, capture 1 at ``d + B``, drive ``B`` straight, capture 2.
+
+    ``B`` = :func:`mono_baseline` (``d``). With ``odometry_noise`` False the encoder noise is off, so
+    the odometry gives the exact B (the paper's "no odometry" row); otherwise the profile's
+    ``drive.encoder_noise`` perturbs B (and the heading).
+    """
     tap = _Tap()
     graph = load_graph(STUDIES / "atrv_range_monocular.yaml", overrides)
     robot = graph.robot
-    baseline = float(graph.nodes["mono"].params.min_baseline_m) + 0.02
+    pre = float(graph.nodes["mono"].params.min_baseline_m) + 0.02
     subtraction = graph.nodes["mono"].params.method == "subtraction"
     rows = []
     with LockstepExecutor(graph, seed=seed, on_output=tap) as ex:
         sim = ex.plugin("sim").sim
+        if not odometry_noise:
+            sim.odom.noise = 0.0
         x0, y0, th0 = sim.world.start
         gt = GroundTruth(sim.camera_intrinsics(), robot["camera"]["x_m"])
         for d, y, yaw in poses:
-            # capture 1 (pairs with the previous point's capture: discarded) after > B of travel
-            sim.set_object_pose("target", x0 - 1.5, y0, 0.0)
-            sim.set_robot_pose(x0, y0, th0)  # a teleport: the odometry does not see it
-            _drive(sim, baseline)
-            _place_target(sim, robot, d + baseline, y, yaw)
-            ex.step()
-            tick()
-            _drive(sim, baseline)  # capture 2, B later: the measurement
+            b = mono_baseline(d)
+            # capture 1 pairs with the previous pose's capture 2 (discarded): drive > min_baseline_m first
+            sim.set_object_pose("target", x0 - 1.5, y0 + PARK_Y_M, 0.0)
+            sim.set_robot_pose(x0 + MONO_START_X_M, y0, th0)  # a teleport: the odometry does not see it
+            _drive(sim, pre)
+            _place_target(sim, robot, d + b, y, yaw)
             tap.msgs.clear()
             ex.step()
             tick()
+            o1 = tap.get("sim", "odom")
+            b_true = _drive(sim, b)  # capture 2, B later: the measurement
+            tap.msgs.clear()
+            ex.step()
+            tick()
+            o2 = tap.get("sim", "odom")
             rng, pts = tap.get("mono", "range"), tap.get("moravec", "points")
             depth, gmask = tap.get("sim", "gt_depth"), tap.get("sim", "gt_mask")
             label = _label_of(gmask.labels, "target")
@@ -340,16 +397,20 @@ def _range_monocular(overrides: list[str], poses, seed: int, tick: Callable[[], 
                         if math.isfinite(t)]
                 true = combine_single(np.array(good)) if good else float("nan")
                 npts = len(uv)
+            b_odom = math.hypot(o2.x - o1.x, o2.y - o1.y) if o1 is not None and o2 is not None else float("nan")
             rows.append({"d_m": d, "lateral_m": y, "yaw_rad": yaw, "true_m": true, "measured_m": z,
+                         "baseline_m": b_true, "baseline_odom_m": b_odom,
                          "pairs": npts, "reason": "" if rng is None else rng.reason})
-    return {"points": rows, **_stats(np.array([r["measured_m"] for r in rows]), np.array([r["true_m"] for r in rows]))}
+    return {"points": rows, "odometry_noise": bool(odometry_noise),
+            **_stats(np.array([r["measured_m"] for r in rows]), np.array([r["true_m"] for r in rows])),
+            "by_yaw": _by_yaw(rows)}
 
 
 def run_range(out: Path, n: int, seed: int, progress: Progress | None = None) -> dict[str, Any]:
     """The range experiment for the three rigs and two methods; writes ``range_<rig>.png``."""
     robot = load_graph(STUDIES / "atrv_range_rotated.yaml").robot
     poses = range_poses(robot, n, seed)
-    total = n * (2 + 2 + 2 * 2)
+    total = n * (2 + 2 + 2 * (len(RANGE_METHODS["monocular"]) + len(MONO_ODOMETRY_ROWS)))
     done = [0]
 
     def tick() -> None:
@@ -364,10 +425,11 @@ def run_range(out: Path, n: int, seed: int, progress: Progress | None = None) ->
         kind = "monocular" if rig == "monocular" else "stereo"
         for method, ov in RANGE_METHODS[kind].items():
             if rig == "monocular":
-                r = _range_monocular(ov, poses, seed, tick)
+                res["rigs"][rig][method] = _range_monocular(ov, poses, seed, tick, odometry_noise=False)
+                if method in MONO_ODOMETRY_ROWS:
+                    res["rigs"][rig][f"{method}+odometry"] = _range_monocular(ov, poses, seed, tick, odometry_noise=True)
             else:
-                r = _range_stereo(rig, ov, poses, seed, tick)
-            res["rigs"][rig][method] = r
+                res["rigs"][rig][method] = _range_stereo(rig, ov, poses, seed, tick)
         _plot_range(out / f"range_{rig}.png", rig, res["rigs"][rig])
     return res
 
@@ -380,7 +442,7 @@ def _plot_range(path: Path, rig: str, by_method: dict[str, Any]) -> None:
 
     fig, ax = plt.subplots(figsize=(6, 5), dpi=100)
     top = 0.0
-    for (method, r), mk in zip(by_method.items(), ("o", "x")):
+    for (method, r), mk in zip(by_method.items(), ("o", "x", "s", "+", "^", "v")):
         t = np.array([p["true_m"] for p in r["points"]], float)
         m = np.array([p["measured_m"] for p in r["points"]], float)
         ok = np.isfinite(t) & np.isfinite(m)
