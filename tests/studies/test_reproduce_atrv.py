@@ -71,3 +71,28 @@ def test_poses_are_seeded_and_visible():
 def test_combine_single_is_the_paper_rule():
     assert atrv.combine_single([1.0, 2.0, 2.2, 9.0]) == pytest.approx(2.1)
     assert atrv.combine_single([1.0, 3.0]) == pytest.approx(2.0)
+
+
+def test_mono_baseline_grows_with_distance_and_fits_the_arena():
+    assert atrv.mono_baseline(0.78) == pytest.approx(atrv.MONO_MIN_B_M)
+    assert atrv.mono_baseline(8.0) == pytest.approx(4.0)
+    # first capture at d + B from the rig centre, box 0.4 m deep: inside the 14 m arena (x <= 12 m)
+    first_x = atrv.MONO_START_X_M + 0.42 + 0.2
+    assert first_x + 8.0 + atrv.mono_baseline(8.0) + atrv.TARGET_SIZE[0] < 12.0
+
+
+def test_drive_lands_on_the_distance():
+    """Regression: braking only once there overshot by v^2 / 2a (~8 cm at 0.4 m/s), so the second
+    capture was not at the planned distance."""
+    from drivers.sim.core import Simulator
+
+    root = atrv.STUDIES.parent
+    sim = Simulator(root / "robots" / "atrv_mini.yaml", root / "worlds" / "atrv_range.yaml", seed=0)
+    try:
+        sim.set_object_pose("target", -1.5, 3.0, 0.0)
+        for dist in (0.42, 1.5, 4.0):
+            travel = atrv._drive(sim, dist)
+            assert travel == pytest.approx(dist, abs=0.015)
+            sim.set_robot_pose(-1.3, 0.0, 0.0)
+    finally:
+        sim.close()
