@@ -15,7 +15,7 @@ from pathlib import Path
 EPILOG = """examples:
   navflow check pipelines/atrv_rotated.yaml
   navflow run pipelines/atrv_rotated.yaml --set threshold.params.space=hsi --report runs/hsi
-  navflow run pipelines/split.yaml --host onboard
+  navflow run pipelines/atrv_rotated_split.yaml --host robot     # and --host laptop in another shell
   navflow describe colour.threshold
   navflow graph pipelines/atrv_rotated.yaml > graph.mmd
 """

@@ -64,12 +64,6 @@ class Graph:
     def name(self) -> str:
         return self.spec.name
 
-    def consumers(self, node: str, port: str) -> list[Edge]:
-        return [e for e in self.edges if e.src == node and e.src_port == port]
-
-    def placed_on(self, host: str | None) -> list[str]:
-        """Nodes that run on ``host`` (all of them when host is None)."""
-        return [n for n in self.order if host is None or self.nodes[n].host in (None, host)]
 
 
 def _loc_field(loc: tuple) -> str:
@@ -236,15 +230,21 @@ def _toposort(ids: list[str], edges: list[Edge]) -> tuple[list[str], list[str] |
                 ready.append(s)
     if len(order) == len(ids):
         return order, None
-    # find one cycle among the remaining nodes for the message
-    rest = [i for i in ids if i not in order]
-    start = rest[0]
+    # find one cycle among the remaining nodes for the message: every node left has a fifo
+    # predecessor that is also left, so walking predecessors must come back to a node seen
+    rest = set(ids) - set(order)
+    pred: dict[str, list[str]] = {i: [] for i in ids}
+    for e in edges:
+        if e.policy != "latest":
+            pred[e.dst].append(e.src)
+    cur = next(i for i in ids if i in rest)
     seen: list[str] = []
-    cur = start
     while cur not in seen:
         seen.append(cur)
-        cur = next(s for s in succ[cur] if s in rest)
-    return order, seen[seen.index(cur):]
+        cur = next(p for p in pred[cur] if p in rest)
+    cycle = seen[seen.index(cur):][::-1]  # in edge direction
+    first = min(range(len(cycle)), key=lambda k: ids.index(cycle[k]))  # start at the first-declared node
+    return order, cycle[first:] + cycle[:first]
 
 
 def load_graph(path: str | Path, overrides: list[str] | None = None, registry: Registry | None = None,

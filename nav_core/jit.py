@@ -19,7 +19,10 @@ made from the same function object). Later calls through a name bound to the laz
 from __future__ import annotations
 
 import functools
+import threading
 from typing import Any, Callable
+
+_LOCK = threading.RLock()  # two threads calling their first kernel at once resolve once
 
 
 class LazyKernel:
@@ -35,7 +38,9 @@ class LazyKernel:
     def dispatcher(self) -> Any:
         """The numba dispatcher (imports numba and resolves reachable lazy kernels once)."""
         if self._dispatcher is None:
-            _resolve(self, set())
+            with _LOCK:
+                if self._dispatcher is None:
+                    _resolve(self, set())
         return self._dispatcher
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:

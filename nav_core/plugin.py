@@ -115,6 +115,7 @@ class Context:
     report_dir: Path | None = None
     executor: str = "lockstep"
     clock_ns: Callable[[], int] = lambda: 0
+    tick_s: float | None = None  # the lockstep clock's period (s); None under the real-time executors
 
     def resolve(self, path: str | Path) -> Path:
         """A path relative to the pipeline file's folder."""

@@ -83,6 +83,12 @@ class MujocoSim(Plugin):
             self._goal = (w.goal.x, w.goal.y, p.goal_tolerance_m or w.goal.tolerance_m)
         else:
             self._goal = None
+        tick = self.ctx.tick_s
+        if tick is not None and abs(tick - p.dt) > 1e-9 * max(tick, p.dt):
+            raise ValueError(f"node {self.ctx.node_id or 'sim'}: params.dt = {p.dt:g} s but the pipeline's clock ticks "
+                             f"every {tick:g} s (clock.rate_hz = {1 / tick:g}); sim time and the run clock would drift "
+                             f"apart and the motion node would see stale data: set clock.rate_hz = {1 / p.dt:g} "
+                             f"or params.dt = {tick:g}")
         self.dt_ns = int(round(p.dt * 1e9))
         cam_hz = p.camera_rate_hz or self.sim.robot.camera.fps
         self.cam_every = max(1, int(round(1.0 / (cam_hz * p.dt))))
@@ -125,7 +131,9 @@ class MujocoSim(Plugin):
         else:
             sim.step(a, b, p.dt)
         self.tick += 1
-        t = self.tick * self.dt_ns
+        # lockstep: sim time is the clock; real time: stamp with the run clock, so a simulator that
+        # falls behind wall-clock rate still gives data the motion node does not see as stale
+        t = self.tick * self.dt_ns if self.ctx.executor == "lockstep" else int(self.ctx.clock_ns())
         x, y, th = sim.pose()
         out: dict[str, Any] = {"gt_pose": Pose2D(header=self._header("gt_pose", t, "map"), x=x, y=y, theta=th)}
         o = sim.odom

@@ -74,8 +74,7 @@ class CameraSource(CaptureSource):
         self.last_frame = now
         if self.params.grayscale and frame.ndim == 3:
             frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-        clock = self.ctx.clock_ns()
-        stamp = clock if clock else time.monotonic_ns()
+        stamp = int(self.ctx.clock_ns())  # the run's clock (tick 0 is 0 under lockstep, not "no clock")
         msg = Image(header=Header(seq=self.seq, stamp_ns=stamp, frame_id=f"camera{self.params.device}"), data=frame)
         self.seq += 1
         return {"image": msg}

@@ -13,7 +13,6 @@ matched by ``seq`` (or by stamp within the plugin's tolerance); older unmatched 
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections import deque
@@ -201,8 +200,9 @@ class NodeRuntime:
 
 def make_context(graph: Graph, node: Node, seed: int, report_dir: Path | None, executor: str,
                  clock_ns) -> Context:
+    tick = 1.0 / graph.spec.clock.rate_hz if executor == "lockstep" else None
     return Context(pipeline=graph.name, node_id=node.id, robot=graph.robot, seed=seed, base_dir=graph.base_dir,
-                   report_dir=report_dir, executor=executor, clock_ns=clock_ns)
+                   report_dir=report_dir, executor=executor, clock_ns=clock_ns, tick_s=tick)
 
 
 def instantiate(graph: Graph, ids: list[str], seed: int, report_dir: Path | None, executor: str,
@@ -212,17 +212,10 @@ def instantiate(graph: Graph, ids: list[str], seed: int, report_dir: Path | None
         node = graph.nodes[nid]
         # each node's seed differs but is a pure function of the run seed and the node id
         nseed = (seed * 1_000_003 + sum((i + 1) * ord(c) for i, c in enumerate(nid))) % (2**31)
-        ctx = make_context(graph, node, nseed if seed is not None else 0, report_dir, executor, clock_ns)
-        ctx.seed = nseed
+        ctx = make_context(graph, node, nseed, report_dir, executor, clock_ns)
         rts[nid] = NodeRuntime(node, node.cls(node.params, ctx))
     return rts
 
 
 def metrics_of(rts: dict[str, NodeRuntime]) -> dict[str, dict[str, Any]]:
     return {nid: rt.stats.summary(rt.queues) for nid, rt in rts.items()}
-
-
-def finite_or_none(x: Any) -> Any:
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x

@@ -79,7 +79,10 @@ class LockstepExecutor:
             else:
                 guard = 0
                 while rt.ready():
-                    self._run_node(nid, rt)
+                    try:
+                        self._run_node(nid, rt)
+                    except EndOfStream as e:  # only sources end streams
+                        raise NodeFailed(nid, RuntimeError(f"EndOfStream raised by a non-source node: {e}")) from e
                     guard += 1
                     if guard > 10_000:
                         raise NodeFailed(nid, RuntimeError("node ran 10000 times in one tick (feedback storm?)"))
@@ -97,7 +100,8 @@ class LockstepExecutor:
             try:
                 rt.plugin.setup()
             except Exception as e:
-                self.close()
+                self._started.append(rt)  # torn down too: a half-done setup may hold resources
+                self.close()  # the setup failure is the error reported
                 raise NodeFailed(nid, e) from e
             self._started.append(rt)
 

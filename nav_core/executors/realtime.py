@@ -45,6 +45,14 @@ def host_of(graph: Graph, node_id: str) -> str | None:
     return h
 
 
+def _quiet_teardown(rt: NodeRuntime) -> None:
+    """Teardown of a node whose setup failed: the setup's error is the one reported."""
+    try:
+        rt.plugin.teardown()
+    except Exception:  # noqa: BLE001 - the setup failure already stopped the run and is reported
+        return
+
+
 class _Unwind(Exception):
     """A consumer run inline on this thread failed; the run is already stopping."""
 
@@ -114,8 +122,10 @@ class RealtimeExecutor:
         thread, never zenoh's) if it is idle, so a remote message wakes one thread, not two; a busy
         or non-inline consumer is woken on its own thread instead."""
         rt = self.rts[dst]
-        if not (self.inline and self._running[dst].acquire(blocking=False)):
-            self._wake[dst].set()
+        if rt.is_source:
+            return  # a source reads its (latest) inputs on its own thread, at its own rate
+        if not (self._go.is_set() and self.inline and self._running[dst].acquire(blocking=False)):
+            self._wake[dst].set()  # before the start (setup still running) or busy: its own thread runs it
             return
         try:
             while not self._stop.is_set() and rt.ready():
@@ -141,6 +151,11 @@ class RealtimeExecutor:
                     self._run_once(dst, rt)
             except _Unwind:
                 raise
+            except StopPipeline as e:  # a normal end requested by the consumer
+                self.stop(f"stopped: {e}" if str(e) else "stopped")
+                raise _Unwind() from e
+            except EndOfStream:
+                rt.ended = True
             except Exception as e:
                 rt.stats.errors += 1
                 self.stop(f"node '{dst}' failed: {type(e).__name__}: {e}", 1, dst)
@@ -179,6 +194,7 @@ class RealtimeExecutor:
             rt.plugin.setup()
         except Exception as e:
             self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid)
+            _quiet_teardown(rt)  # release what a half-done setup opened (teardown is idempotent)
             ready.set()
             return
         ready.set()
@@ -274,6 +290,7 @@ class RealtimeExecutor:
                     rt.plugin.setup()
                 except Exception as e:
                     self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid)
+                    _quiet_teardown(rt)  # release what a half-done setup opened
                     break
                 started.append(rt)
             if not self._stop.is_set():

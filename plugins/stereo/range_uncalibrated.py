@@ -364,8 +364,6 @@ class Range(Plugin):
         self._tilt = float(p.tilt_rad if p.tilt_rad is not None else (cam.get("tilt_rad") or 0.0))
 
     def process(self, correspondences: Correspondences, masks: StereoMasks | None = None) -> dict[str, Message]:
-        if not hasattr(self, "_rig"):
-            self.setup()
         c = correspondences
         width = self.params.width or c.image_width or self._width
         header = Header(seq=c.header.seq, stamp_ns=c.header.stamp_ns, frame_id="stereo_rig")

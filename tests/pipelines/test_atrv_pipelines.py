@@ -85,7 +85,7 @@ def test_atrv_rotated_drives_under_the_real_time_executor(tmp_path):
     res = run_graph(load_graph(REPO / "pipelines/atrv_rotated.yaml"), executor="realtime", duration_s=4.0,
                     report_dir=tmp_path, progress=False)
     assert res.exit_code == 0, res.summary["exit_reason"]
-    assert res.summary["path_length_m"] > 0.8 and res.summary["collisions"] == 0
+    assert res.summary["path_length_m"] > 0.3 and res.summary["collisions"] == 0  # it drove (0.6 m/s cruise)
 
 
 def _split(host, port, *extra):

@@ -86,6 +86,7 @@ def test_invalid_inputs_never_raise():
     out = estimate_range(np.array([[100.0, 5], [np.nan, 5]]), np.array([[120.0, 5], [3.0, 5]]), **kw)
     assert out["valid"] is False and "non-positive" in out["reason"]
     node = Range({"rig": "toed_in", "baseline_m": B, "toe_in_rad": ALPHA, "hfov_rad": HFOV})
+    node.setup()
     msg = Correspondences(left=np.zeros((0, 2), np.float32), right=np.zeros((0, 2), np.float32),
                           score=np.zeros(0, np.float32), image_width=W)
     est = node.process(correspondences=msg)["range"]
@@ -125,7 +126,9 @@ def test_plugin_from_profile_end_to_end():
     assert est.valid and est.ranges[0] == pytest.approx(1.5, rel=1e-4)
     assert est.lateral[0] == pytest.approx(0.0, abs=1e-4) and est.bearings[0] == pytest.approx(0.0, abs=1e-4)
     assert est.free_left_m > 0 and est.free_right_m > 0
-    edges = Range({"combine": "edges"}, Context(robot=robot)).process(correspondences=msg)["range"]
+    edges_node = Range({"combine": "edges"}, Context(robot=robot))
+    edges_node.setup()
+    edges = edges_node.process(correspondences=msg)["range"]
     np.testing.assert_allclose(edges.lateral, [0.2, -0.2], atol=1e-4)
     with pytest.raises(ValueError, match="baseline_m"):
         Range({}, Context(robot={"camera": {"rig": "parallel"}})).setup()
