@@ -7,7 +7,6 @@ command line is wrong (every problem printed, one per line, as file:line:col: no
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path

@@ -16,7 +16,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from nav_core.errors import Mark, PipelineError, Problem
+from nav_core.errors import PipelineError, Problem
 from nav_core.loader import Document, _merge, load_document, parse_yaml
 from nav_core.plugin import Input, Plugin, PluginParams
 from nav_core.registry import Registry, default_registry

@@ -117,6 +117,27 @@ class Context:
     clock_ns: Callable[[], int] = lambda: 0
     tick_s: float | None = None  # the lockstep clock's period (s); None under the real-time executors
 
+    def profile(self, section: str, key: str, default: Any = None) -> Any:
+        """``robot[section][key]`` of the robot profile, or ``default`` when absent (or null)."""
+        sec = self.robot.get(section) if isinstance(self.robot, dict) else None
+        value = sec.get(key) if isinstance(sec, dict) else None
+        return default if value is None else value
+
+    def setting(self, value: Any, section: str, key: str, param: str | None = None) -> Any:
+        """A param if it is set (not None), else the robot profile's ``section.key``.
+
+        Raises ValueError naming the node, the param and the profile key when neither is set.
+        """
+        if value is not None:
+            return value
+        found = self.profile(section, key)
+        if found is None:
+            raise ValueError(
+                f"node {self.node_id or '?'}: parameter {param or key!r} is not set and the robot profile has no "
+                f"{section}.{key}; set it in the node's params or in the robot profile"
+            )
+        return found
+
     def resolve(self, path: str | Path) -> Path:
         """A path relative to the pipeline file's folder."""
         p = Path(path).expanduser()

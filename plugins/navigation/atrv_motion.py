@@ -50,7 +50,7 @@ import numpy as np
 from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams
-from plugins.navigation.goal_controller import GoalController, profile_value
+from plugins.navigation.goal_controller import GoalController
 from schemas.messages import BehaviorState, Goal, Header, Message, Odometry, RangeEstimate, SonarScan, Twist
 
 __all__ = ["sonar_side", "vision_side", "Sighting", "sonar_sighting", "vision_sighting", "MotionState",
@@ -265,16 +265,16 @@ class AtrvMotion(Plugin):
     state = Output(BehaviorState, description="the phase in control and why")
 
     def setup(self) -> None:
-        p, robot = self.params, self.ctx.robot
-        max_v = p.max_v or profile_value(robot, "drive", "max_v")
-        max_omega = p.max_omega or profile_value(robot, "drive", "max_omega")
+        p = self.params
+        max_v = p.max_v or self.ctx.profile("drive", "max_v")
+        max_omega = p.max_omega or self.ctx.profile("drive", "max_omega")
         if not max_v or not max_omega:
             raise ValueError(
                 f"node {self.ctx.node_id!r}: max_v/max_omega not set and not in the robot profile "
                 "(set params max_v and max_omega, or give the pipeline a robot profile)"
             )
-        self._left = tuple(p.sonar_left if p.sonar_left is not None else profile_value(robot, "sonar", "front_left") or ())
-        self._right = tuple(p.sonar_right if p.sonar_right is not None else profile_value(robot, "sonar", "front_right") or ())
+        self._left = tuple(p.sonar_left if p.sonar_left is not None else self.ctx.profile("sonar", "front_left") or ())
+        self._right = tuple(p.sonar_right if p.sonar_right is not None else self.ctx.profile("sonar", "front_right") or ())
         if p.use_sonar and not (self._left and self._right):
             raise ValueError(
                 f"node {self.ctx.node_id!r}: use_sonar is on but no front sonar indices are known "
@@ -288,7 +288,7 @@ class AtrvMotion(Plugin):
         )
         path = None if p.goal_controller is None else self.ctx.resolve(p.goal_controller)
         self._ctl = GoalController.load(path)
-        half_width = 0.5 * float(((robot or {}).get("footprint") or {}).get("width_m", 0.5))
+        half_width = 0.5 * float(self.ctx.profile("footprint", "width_m", 0.5))
         self._corridor = math.inf if p.corridor_margin_m is None else half_width + p.corridor_margin_m
         self._state = MotionState()
         self._seq = 0

@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+
 
 import numpy as np
 from pydantic import Field
@@ -50,7 +50,7 @@ from nav_core.plugin import Input, Output, Plugin, PluginParams
 from plugins.fuzzy.mamdani import CompiledSystem, FuzzySystem, evaluate
 from schemas.messages import BehaviorState, Goal, Header, Message, Odometry, Twist
 
-__all__ = ["DEFAULT_RULES", "GoalController", "FuzzyGoal", "wrap_angle", "profile_value"]
+__all__ = ["DEFAULT_RULES", "GoalController", "FuzzyGoal", "wrap_angle"]
 
 #: The default rule table (YAML), see the module docstring.
 DEFAULT_RULES = Path(__file__).with_name("goal_controller.yaml")
@@ -59,12 +59,6 @@ DEFAULT_RULES = Path(__file__).with_name("goal_controller.yaml")
 def wrap_angle(a: float) -> float:
     """An angle wrapped to [-pi, pi) (rad)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def profile_value(robot: dict[str, Any], section: str, key: str) -> Any:
-    """``robot[section][key]`` of a robot profile dict, or None when absent (or the section is null)."""
-    sec = robot.get(section) if isinstance(robot, dict) else None
-    return sec.get(key) if isinstance(sec, dict) else None
 
 
 class GoalController:
@@ -136,8 +130,8 @@ class FuzzyGoal(Plugin):
 
     def setup(self) -> None:
         p = self.params
-        self._max_v = p.max_v or profile_value(self.ctx.robot, "drive", "max_v")
-        self._max_omega = p.max_omega or profile_value(self.ctx.robot, "drive", "max_omega")
+        self._max_v = p.max_v or self.ctx.profile("drive", "max_v")
+        self._max_omega = p.max_omega or self.ctx.profile("drive", "max_omega")
         if not self._max_v or not self._max_omega:
             raise ValueError(
                 f"node {self.ctx.node_id!r}: max_v/max_omega not set and not in the robot profile "

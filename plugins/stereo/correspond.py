@@ -41,10 +41,8 @@ from nav_core.jit import njit
 from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams
+from plugins.stereo.geometry import _as_u8, region_maxima
 from schemas.messages import Correspondences, Header, Message, StereoInterestPoints, StereoMasks, StereoPair
-
-#: number of regions of the region method (2x2 quadrants of the object's bounding box)
-N_REGIONS = 4
 
 
 # --- kernels ------------------------------------------------------------------------------------
@@ -355,87 +353,7 @@ def _epipolar_match(left, right, guess, rpts, half, radius, geo, zero_mean, subp
         out_score[p] = best
 
 
-@njit(cache=True)
-def _mask_bbox(mask, label, out):
-    """Inclusive bbox ``out = (u0, v0, u1, v1)`` of the object pixels; -1s when there are none.
-
-    Object pixels are ``mask != 0`` for ``label == 0``, else ``mask == label``. Column and row
-    "any" flags are accumulated with vectorisable maxima, then scanned.
-    """
-    h, w = mask.shape
-    colany = np.zeros(w, np.uint8)
-    v0 = -1
-    v1 = -1
-    for v in range(h):
-        row = mask[v]
-        rmax = np.uint8(0)
-        if label == 0:
-            for u in range(w):
-                a = np.uint8(1) if row[u] != 0 else np.uint8(0)
-                colany[u] = max(colany[u], a)
-                rmax = max(rmax, a)
-        else:
-            for u in range(w):
-                a = np.uint8(1) if row[u] == label else np.uint8(0)
-                colany[u] = max(colany[u], a)
-                rmax = max(rmax, a)
-        if rmax:
-            if v0 < 0:
-                v0 = v
-            v1 = v
-    u0 = -1
-    u1 = -1
-    for u in range(w):
-        if colany[u]:
-            if u0 < 0:
-                u0 = u
-            u1 = u
-    out[0] = u0
-    out[1] = v0
-    out[2] = u1
-    out[3] = v1
-
-
-@njit(cache=True)
-def _region_argmax(points, scores, region, given, u0, v0, u1, v1, n_regions, best):
-    """Index of the highest-score point per region (-1 if the region is empty).
-
-    With ``given`` the points' own region indices are used; otherwise a point's region is its 2x2
-    quadrant of the inclusive bbox (u0, v0, u1, v1) and points outside the bbox are ignored.
-    Ties keep the first point.
-    """
-    cu = 0.5 * (u0 + u1 + 1)
-    cv = 0.5 * (v0 + v1 + 1)
-    for r in range(n_regions):
-        best[r] = -1
-    for p in range(points.shape[0]):
-        if given:
-            r = region[p]
-        else:
-            u = points[p, 0]
-            v = points[p, 1]
-            if u < u0 - 0.5 or u > u1 + 0.5 or v < v0 - 0.5 or v > v1 + 0.5:
-                continue
-            r = (2 if v >= cv else 0) + (1 if u >= cu else 0)
-        if r < 0 or r >= n_regions:
-            continue
-        s = scores[p]
-        if not (s == s):
-            continue
-        if best[r] < 0 or s > scores[best[r]]:
-            best[r] = p
-
-
 # --- public functions ---------------------------------------------------------------------------
-def _as_u8(image: np.ndarray, name: str) -> np.ndarray:
-    a = np.asarray(image)
-    if a.ndim != 2:
-        raise ValueError(f"{name} must be a 2-D (H, W) uint8 image, got shape {a.shape}")
-    if a.dtype != np.uint8:
-        raise ValueError(f"{name} must be uint8, got {a.dtype}")
-    return np.ascontiguousarray(a)
-
-
 def correlation_map(image: np.ndarray, template: np.ndarray) -> np.ndarray:
     """Correlation coefficient (Eq. 6) of ``template`` at every position of ``image``.
 
@@ -540,80 +458,6 @@ def match_points(
     ipts[~finite] = -(10**6)  # outside every image: the kernel leaves them NaN
     _match_points(f, g, ipts, window // 2, int(min_disparity), int(max_disparity), int(dy_range), bool(subpixel), uv, score)
     return uv, score
-
-
-def mask_bbox(mask: np.ndarray, label: int = 0) -> tuple[int, int, int, int] | None:
-    """Inclusive bounding box ``(u0, v0, u1, v1)`` (pixels) of the object in a mask, or None.
-
-    Parameters
-    ----------
-    mask : (H, W) uint8
-        Label image, 0 = background.
-    label : int
-        Object label; 0 means any non-zero pixel.
-
-    Examples
-    --------
-    >>> m = np.zeros((10, 10), np.uint8); m[2:4, 3:7] = 100
-    >>> mask_bbox(m)
-    (3, 2, 6, 3)
-    """
-    out = np.empty(4, np.int64)
-    _mask_bbox(_as_u8(mask, "mask"), int(label), out)
-    if out[0] < 0:
-        return None
-    return int(out[0]), int(out[1]), int(out[2]), int(out[3])
-
-
-def region_maxima(
-    points: np.ndarray,
-    scores: np.ndarray,
-    mask: np.ndarray,
-    region: np.ndarray | None = None,
-    label: int = 0,
-) -> np.ndarray:
-    """Index of each 2x2-quadrant region's interest point (its maximum interest value).
-
-    Parameters
-    ----------
-    points : (N, 2) float
-        Interest points ``(u, v)``, pixels.
-    scores : (N,) float
-        Moravec interest values (Eq. 5).
-    mask : (H, W) uint8
-        Thresholded image whose object bounding box defines the quadrants.
-    region : (N,) int or None
-        Region indices already assigned by the feature stage (``4 * object_rank + quadrant``,
-        quadrants 0..3 row-major, -1 none; ``features.moravec``'s numbering); used when given and
-        any is >= 0, otherwise the 2x2 quadrants of the mask's object bbox are computed here.
-    label : int
-        Object label in ``mask`` (0 = any non-zero).
-
-    Returns
-    -------
-    (R,) int64
-        Point index per region (R >= 4), -1 where a region has no point (or the mask no object).
-
-    References
-    ----------
-    Tsalatsanis 2007, §3.6-3.7 (region maxima, four regions); spec atrv.md §Correspondence.
-    """
-    pts = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 2))
-    sc = np.ascontiguousarray(np.asarray(scores, np.float64).reshape(-1))
-    if sc.shape[0] != pts.shape[0]:
-        raise ValueError(f"{pts.shape[0]} points but {sc.shape[0]} scores")
-    given = region is not None and len(region) == len(pts) and bool(np.any(np.asarray(region) >= 0))
-    if given:
-        reg = np.ascontiguousarray(np.asarray(region, np.int64))
-        best = np.full(max(int(reg.max()) + 1, N_REGIONS), -1, np.int64)
-        _region_argmax(pts, sc, reg, True, 0, 0, 0, 0, best.shape[0], best)
-        return best
-    best = np.full(N_REGIONS, -1, np.int64)
-    bbox = mask_bbox(mask, label)
-    if bbox is None:
-        return best
-    _region_argmax(pts, sc, np.zeros(0, np.int64), False, *bbox, N_REGIONS, best)
-    return best
 
 
 def correspond_regions(
@@ -883,23 +727,12 @@ class Correspond(Plugin):
         cache = getattr(self, "_geo", None)
         if cache is not None and cache[0] == (w, h):
             return cache[1]
-        p, node = self.params, self.ctx.node_id or "stereo.correspond"
-        cam = ((self.ctx.robot or {}).get("camera") or {})
-
-        def get(value, key, default=None):
-            if value is not None:
-                return value
-            if cam.get(key) is None:
-                if default is not None:
-                    return default
-                raise ValueError(f"{node}: refine=epipolar needs {key!r}: set it in the node's params or the robot "
-                                 f"profile's camera.{key}")
-            return cam[key]
-
-        rig = get(p.rig, "rig")
-        geo = epipolar_geometry(rig=rig, hfov_rad=float(get(p.hfov_rad, "hfov_rad")), width=w, height=h,
-                                toe_in_rad=float(get(p.toe_in_rad, "toe_in_rad", 0.0)) if rig == "toed_in" else 0.0,
-                                tilt_rad=float(get(p.tilt_rad, "tilt_rad", 0.0)))
+        p, ctx = self.params, self.ctx
+        rig = ctx.setting(p.rig, "camera", "rig")
+        alpha = float(p.toe_in_rad if p.toe_in_rad is not None else ctx.profile("camera", "toe_in_rad", 0.0))
+        geo = epipolar_geometry(rig=rig, hfov_rad=float(ctx.setting(p.hfov_rad, "camera", "hfov_rad")), width=w,
+                                height=h, toe_in_rad=alpha if rig == "toed_in" else 0.0,
+                                tilt_rad=float(p.tilt_rad if p.tilt_rad is not None else ctx.profile("camera", "tilt_rad", 0.0)))
         self._geo = ((w, h), geo)
         return geo
 

@@ -36,8 +36,7 @@ from nav_core.jit import njit
 from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams
-from plugins.stereo.correspond import region_maxima
-from plugins.stereo.range_uncalibrated import camera_setting, centred, combine, pixel_scale, untilt_u
+from plugins.stereo.geometry import centred, combine, pixel_scale, region_maxima, untilt_u
 from schemas.messages import Header, Image, InterestPoints, Mask, Message, Odometry, RangeEstimate
 
 
@@ -214,10 +213,9 @@ class Monocular(Plugin):
 
     def setup(self) -> None:
         p = self.params
-        self._hfov = float(camera_setting(p.hfov_rad, self.ctx.robot, "hfov_rad", self.ctx.node_id or "stereo.monocular"))
+        self._hfov = float(self.ctx.setting(p.hfov_rad, "camera", "hfov_rad"))
         self._prev: dict[str, Any] | None = None
-        cam = (self.ctx.robot or {}).get("camera") or {}
-        self._tilt = float(p.tilt_rad if p.tilt_rad is not None else (cam.get("tilt_rad") or 0.0))
+        self._tilt = float(p.tilt_rad if p.tilt_rad is not None else self.ctx.profile("camera", "tilt_rad", 0.0))
 
     def _capture(self, mask: Mask, points: InterestPoints | None, odom: Odometry,
                  image: Image | None = None) -> dict[str, Any]:
@@ -252,7 +250,7 @@ class Monocular(Plugin):
             self._prev = cur
             return invalid(f"robot turned {dtheta:.3f} rad between captures; restarting")
         # camera centres from odometry and the mount offset; B is the travel along the current axis
-        cx = float((self.ctx.robot.get("camera") or {}).get("x_m", 0.0) or 0.0)
+        cx = float(self.ctx.profile("camera", "x_m", 0.0))
         c1 = (o1.x + cx * math.cos(o1.theta), o1.y + cx * math.sin(o1.theta))
         c2 = (odom.x + cx * math.cos(odom.theta), odom.y + cx * math.sin(odom.theta))
         b = (c2[0] - c1[0]) * math.cos(odom.theta) + (c2[1] - c1[1]) * math.sin(odom.theta)

@@ -38,32 +38,8 @@ import numpy as np
 from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams
-from plugins.stereo.correspond import mask_bbox
+from plugins.stereo.geometry import centred, combine, mask_bbox, pixel_scale, untilt_u
 from schemas.messages import Correspondences, Header, Message, RangeEstimate, StereoMasks
-
-
-def pixel_scale(hfov_rad: float, width: int) -> float:
-    """``k = (2 / W) tan(hfov / 2)`` (rad-free, per px): Eq. 7 and 11-12's ``(2/320) tan 24.4``."""
-    return 2.0 / float(width) * math.tan(0.5 * float(hfov_rad))
-
-
-def centred(u: np.ndarray, width: int) -> np.ndarray:
-    """The paper's centred abscissa ``x_p = u - (W - 1) / 2`` (px, right positive)."""
-    return np.asarray(u, np.float64) - 0.5 * (width - 1)
-
-
-def untilt_u(u: np.ndarray, v: np.ndarray, width: int, height: int, k: float, tilt_rad: float) -> np.ndarray:
-    """The abscissa a level camera would see: ``x_p / (cos t - k y_p sin t)`` back in pixels.
-
-    For a camera pitched down by ``tilt_rad`` the tangent of a ray's horizontal bearing is
-    ``k x_p / (cos t - k y_p sin t)`` (``y_p = v - (H - 1) / 2``, down positive, square pixels);
-    this returns ``u`` such that the paper's ``k x_p`` gives that tangent. Identity at ``t = 0``.
-    """
-    xp = centred(u, width)
-    if not tilt_rad:
-        return xp + 0.5 * (width - 1)
-    den = math.cos(tilt_rad) - k * centred(v, height) * math.sin(tilt_rad)
-    return xp / den + 0.5 * (width - 1)
 
 
 def depth_parallel(xp1: np.ndarray, xp2: np.ndarray, baseline_m: float, k: float) -> np.ndarray:
@@ -178,50 +154,6 @@ def triangulate(
     return z, 0.5 * baseline_m - x_left
 
 
-def combine(
-    z: np.ndarray, y: np.ndarray, u: np.ndarray, mode: Literal["single", "edges"] = "single"
-) -> tuple[np.ndarray, np.ndarray]:
-    """The paper's combining rule for the region measurements (§3.8).
-
-    Parameters
-    ----------
-    z, y : (N,) float
-        Valid depths (m) and lateral offsets (m).
-    u : (N,) float
-        Image abscissa (px) of each measurement, to tell the left vertical edge from the right.
-    mode : ``"single"`` or ``"edges"``
-
-    Returns
-    -------
-    ranges, lateral : (M,) float64
-        ``single``: M = 1, the mean of all but the smallest and the largest Z (the mean of all
-        when N <= 2); its lateral the mean of the same measurements'. ``edges``: M = 2 (left
-        edge, right edge; 1 if all points share one side), each the mean of that edge's values.
-
-    Examples
-    --------
-    >>> combine(np.array([1.0, 2.0, 2.2, 9.0]), np.zeros(4), np.arange(4.0))[0].tolist()
-    [2.1]
-    """
-    z = np.asarray(z, np.float64)
-    y = np.asarray(y, np.float64)
-    u = np.asarray(u, np.float64)
-    if z.size == 0:
-        return np.zeros(0), np.zeros(0)
-    if mode == "single":
-        if z.size <= 2:
-            return np.array([z.mean()]), np.array([y.mean()])
-        order = np.argsort(z, kind="stable")
-        mid = order[1:-1]
-        return np.array([z[mid].mean()]), np.array([y[mid].mean()])
-    if mode != "edges":
-        raise ValueError(f"combine must be 'single' or 'edges', got {mode!r}")
-    split = 0.5 * (u.min() + u.max())
-    left = u < split
-    groups = [g for g in (left, ~left) if g.any()]
-    return np.array([z[g].mean() for g in groups]), np.array([y[g].mean() for g in groups])
-
-
 def free_space(
     left_mask: np.ndarray,
     right_mask: np.ndarray,
@@ -304,19 +236,6 @@ def estimate_range(
     return out
 
 
-def camera_setting(value: Any, robot: dict, key: str, node: str) -> Any:
-    """A param if set, else ``robot["camera"][key]``; a ValueError naming both if neither is."""
-    if value is not None:
-        return value
-    cam = (robot or {}).get("camera") or {}
-    if cam.get(key) is None:
-        raise ValueError(
-            f"{node}: parameter {key!r} is not set and the robot profile has no camera.{key}; "
-            f"set it in the node's params or in the robot profile"
-        )
-    return cam[key]
-
-
 class Range(Plugin):
     """Range, bearing and free space from correspondences of uncalibrated cameras (Eq. 7-12, 15-17).
 
@@ -350,18 +269,17 @@ class Range(Plugin):
     range = Output(RangeEstimate)
 
     def setup(self) -> None:
-        p, robot, node = self.params, self.ctx.robot, self.ctx.node_id or "stereo.range"
-        self._rig = camera_setting(p.rig, robot, "rig", node)
+        p, ctx, node = self.params, self.ctx, self.ctx.node_id or "stereo.range"
+        self._rig = ctx.setting(p.rig, "camera", "rig")
         if self._rig not in ("parallel", "toed_in"):
             raise ValueError(f"{node}: camera rig {self._rig!r} has no stereo range; expected parallel or toed_in "
                              f"(use stereo.monocular for a single camera)")
-        self._baseline = float(camera_setting(p.baseline_m, robot, "baseline_m", node))
-        self._alpha = float(camera_setting(p.toe_in_rad, robot, "toe_in_rad", node)) if self._rig == "toed_in" else 0.0
-        self._hfov = float(camera_setting(p.hfov_rad, robot, "hfov_rad", node))
-        cam = (robot or {}).get("camera") or {}
-        self._width = p.width if p.width is not None else cam.get("width")
-        self._height = cam.get("height")
-        self._tilt = float(p.tilt_rad if p.tilt_rad is not None else (cam.get("tilt_rad") or 0.0))
+        self._baseline = float(ctx.setting(p.baseline_m, "camera", "baseline_m"))
+        self._alpha = float(ctx.setting(p.toe_in_rad, "camera", "toe_in_rad")) if self._rig == "toed_in" else 0.0
+        self._hfov = float(ctx.setting(p.hfov_rad, "camera", "hfov_rad"))
+        self._width = p.width if p.width is not None else ctx.profile("camera", "width")
+        self._height = ctx.profile("camera", "height")
+        self._tilt = float(p.tilt_rad if p.tilt_rad is not None else ctx.profile("camera", "tilt_rad", 0.0))
 
     def process(self, correspondences: Correspondences, masks: StereoMasks | None = None) -> dict[str, Message]:
         c = correspondences

@@ -5,9 +5,8 @@ import numpy as np
 import pytest
 
 from nav_core.plugin import check_plugin_class
-from plugins.stereo.correspond import (
-    Correspond, correlation_map, correspond_regions, mask_bbox, match_points, region_maxima,
-)
+from plugins.stereo.correspond import Correspond, correlation_map, correspond_regions, match_points
+from plugins.stereo.geometry import mask_bbox, region_maxima
 from schemas.messages import InterestPoints, Mask, StereoInterestPoints, StereoMasks
 
 
