@@ -283,16 +283,26 @@ class World(_Model):
         return self
 
 
-def load_robot_profile(path: str | Path) -> RobotProfile:
-    """Read and validate a robot profile YAML file (errors name the file)."""
+def load_model_file(path: str | Path, model: type[BaseModel], what: str) -> Any:
+    """Read a YAML file and validate it as ``model``; every error names the file (and the line
+    for YAML syntax errors). ``what`` names the kind of file in messages ("world", "robot profile")."""
     import yaml
 
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
     except OSError as e:
-        raise FileNotFoundError(f"robot profile {path}: {e.strerror}") from None
+        raise FileNotFoundError(f"{what} {path}: {e.strerror}") from None
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark is not None else str(path)
+        raise ValueError(f"{what} {where}: YAML syntax error: {getattr(e, 'problem', None) or e}") from None
     try:
-        return RobotProfile.model_validate(data)
+        return model.model_validate(data)
     except ValueError as e:
-        raise ValueError(f"robot profile {path}: {e}") from None
+        raise ValueError(f"{what} {path}: {e}") from None
+
+
+def load_robot_profile(path: str | Path) -> RobotProfile:
+    """Read and validate a robot profile YAML file (errors name the file)."""
+    return load_model_file(path, RobotProfile, "robot profile")

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from schemas.robot import FACE_NAMES, Ball, Box, RobotProfile, World
+from schemas.robot import FACE_NAMES, Ball, Box, RobotProfile, World, load_model_file
 
 #: geom group of the robot's own body (hidden from its cameras)
 ROBOT_GROUP = 3
@@ -53,18 +53,7 @@ def load_world(path: str | Path, seed: int = 0) -> World:
     --------
     >>> w = load_world("pipelines/worlds/atrv_two_obstacles.yaml", seed=1)  # doctest: +SKIP
     """
-    import yaml
-
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as e:
-        raise FileNotFoundError(f"world {path}: {e.strerror}") from None
-    try:
-        world = World.model_validate(data)
-    except ValueError as e:
-        raise ValueError(f"world {path}: {e}") from None
-    return vary_world(world, seed)
+    return vary_world(load_model_file(path, World, "world"), seed)
 
 
 def vary_world(world: World, seed: int) -> World:
