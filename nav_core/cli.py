@@ -1,7 +1,8 @@
 """``navflow`` command line. Heavy imports (numba, cv2, zenoh, mujoco) happen inside commands.
 
 Exit codes: 0 success, 1 the run failed (a node raised, a producer was lost), 2 the pipeline or the
-command line is wrong (every problem printed, one per line, as file:line:col: node 'id' field: msg).
+command line is wrong (every problem printed, one per line, as file:line:col: node 'id' field: msg),
+130 interrupted.
 """
 
 from __future__ import annotations

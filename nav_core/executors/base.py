@@ -92,7 +92,8 @@ class NodeStats:
 @dataclass
 class RunResult:
     """How a run ended. ``exit_code`` 0 = normal end (frames/duration reached, end of stream,
-    StopPipeline), 1 = a node failed or a producer was lost."""
+    StopPipeline, remote producers ended), 1 = a node failed (setup, process or teardown) or a
+    producer was lost, 130 = interrupted."""
 
     reason: str
     exit_code: int
