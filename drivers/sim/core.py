@@ -22,19 +22,27 @@ from typing import Any
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import cv2  # noqa: E402
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-
-from drivers.sim import odometry as odo  # noqa: E402
-from drivers.sim import sonar as sonar_model  # noqa: E402
-from drivers.sim.world import ROBOT_GROUP, ball_position, build_mjcf, camera_frames, load_world  # noqa: E402
-from schemas.robot import RobotProfile, World, load_robot_profile  # noqa: E402
 
 GL_HELP = {
     "egl": "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1",
     "osmesa": "apt-get install libosmesa6",
     "glfw": "apt-get install libglfw3 (and a display)",
 }
+
+try:
+    import mujoco  # noqa: E402  (with MUJOCO_GL set, this loads the GL backend's library)
+except (ImportError, OSError, AttributeError, RuntimeError) as _e:  # PyOpenGL reports a missing lib as AttributeError
+    _gl = os.environ.get("MUJOCO_GL", "egl")
+    raise ImportError(f"MuJoCo could not load its headless GL backend (MUJOCO_GL={_gl}): {type(_e).__name__}: {_e}. "
+                      f"Install it: {GL_HELP.get(_gl, GL_HELP['egl'])} (or use MUJOCO_GL=egl with "
+                      f"{GL_HELP['egl'].split('install ')[1]})") from None
+
+from drivers.sim import odometry as odo  # noqa: E402
+from drivers.sim import sonar as sonar_model  # noqa: E402
+from drivers.sim.world import ROBOT_GROUP, ball_position, build_mjcf, camera_frames, load_world  # noqa: E402
+from schemas.robot import RobotProfile, World, load_robot_profile  # noqa: E402
+
 
 
 def _as_robot(robot: RobotProfile | dict | str | Path) -> RobotProfile:
