@@ -70,3 +70,15 @@ def test_run_bad_override_and_unknown_host_exit_2(tmp_path):
     assert r.returncode == 2 and r.stderr.startswith("--set:1:") and "node 'ticks' params.count" in r.stderr
     r = navflow("run", "pipelines/examples/counter.yaml", "--host", "mars")
     assert r.returncode == 2 and "host 'mars' is not declared" in r.stderr
+
+
+def test_every_registered_plugin_loads_and_describes(capsys):
+    from nav_core.registry import default_registry
+
+    reg = default_registry()
+    recs = reg.all_records()
+    assert len(recs) >= 19 and not [r.error for r in recs if not r.ok]
+    for r in recs:
+        assert main(["describe", r.name]) == 0
+        out = capsys.readouterr().out
+        assert out.startswith(r.name) and "inputs:" in out and "params:" in out
