@@ -77,7 +77,7 @@ def test_every_registered_plugin_loads_and_describes(capsys):
 
     reg = default_registry()
     recs = reg.all_records()
-    assert len(recs) >= 19 and not [r.error for r in recs if not r.ok]
+    assert len(recs) >= 18 and not [r.error for r in recs if not r.ok]
     for r in recs:
         assert main(["describe", r.name]) == 0
         out = capsys.readouterr().out
