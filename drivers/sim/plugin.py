@@ -108,7 +108,11 @@ class MujocoSim(Plugin):
         return Header(seq=n, stamp_ns=stamp, frame_id=frame)
 
     def _command(self, cmd_vel: Twist | None, track_cmd: TrackCommand | None) -> tuple[str, float, float]:
-        msg = track_cmd if track_cmd is not None else cmd_vel
+        # both wired: the newer command drives (a stale one of either kind never overrides a fresh one)
+        if track_cmd is not None and cmd_vel is not None:
+            msg = track_cmd if track_cmd.header.stamp_ns >= cmd_vel.header.stamp_ns else cmd_vel
+        else:
+            msg = track_cmd if track_cmd is not None else cmd_vel
         if msg is None:
             return "twist", 0.0, 0.0
         key = (id(msg), msg.header.seq, msg.header.stamp_ns)
