@@ -351,16 +351,21 @@ class RealtimeExecutor:
             self._go.set()  # release source threads still waiting, so they tear down
             for ev in self._wake.values():
                 ev.set()
+            deadline = time.monotonic() + 5.0  # one budget for every thread, not 5 s each
             for th in threads:
-                th.join(timeout=5.0)
-            for lock in self._running.values():  # let a run on a transport's receive thread finish
-                if lock.acquire(timeout=5.0):
-                    lock.release()
+                th.join(timeout=max(0.0, deadline - time.monotonic()))
             for rt in reversed(started):
+                # wait (within the budget) for a run still in progress on another thread, so a node
+                # is never torn down while its process() runs; a motion sink stops either way
+                lock = self._running[rt.node.id]
+                held = lock.acquire(timeout=max(0.0, deadline - time.monotonic()))
                 try:
                     rt.plugin.teardown()
                 except Exception as e:  # keep tearing the others down; report the first failure
                     self.stop(f"node '{rt.node.id}' teardown failed: {e}", 1, rt.node.id)
+                finally:
+                    if held:
+                        lock.release()
             if self.transport is not None:
                 if self._code == 0:  # a normal end: peers consuming our outputs finish instead of failing
                     for nid in self.rts:
