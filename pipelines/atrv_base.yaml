@@ -20,7 +20,11 @@ nodes:
     inputs: {cmd_vel: motion/cmd_vel}
   threshold:
     plugin: colour.threshold_stereo
-    params: {space: ycbcr, colours: [yellow]}
+    # h = 200 px for navigation: Eq. 1 takes the lowest Cb bin holding more than h pixels, so with the
+    # 50 px default a far box's small sunlit top face can set T and its +-10 % band then hides a
+    # nearer yellow box (seen in atrv_vision_only, seed 1). 200 px is a Type II face at ~4 m; the
+    # range study (pipelines/studies/) keeps 50 px to measure out to 8 m.
+    params: {space: ycbcr, colours: [yellow], h: 200}
     inputs: {stereo: sim/stereo}
   gauss:
     plugin: features.gauss_stereo

@@ -18,7 +18,7 @@ nodes:
     inputs: {cmd_vel: null}
   threshold:
     plugin: colour.threshold
-    params: {space: ycbcr, colours: [red, green, blue, yellow]}
+    params: {space: ycbcr, colours: [red, green, blue, yellow], h: 50}
     inputs: {stereo: null, image: sim/image}
   gauss:
     plugin: features.gauss

@@ -18,3 +18,5 @@ nodes:
   mono:                         # the capture's image, for refine=radial (epipolar rays from the focus of expansion)
     inputs: {image: sim/image}
   motion: null
+  threshold:                    # Eq. 1's h = 50 px: boxes out to 8 m count (the navigation base uses 200)
+    params: {h: 50}

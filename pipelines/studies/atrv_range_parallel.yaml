@@ -16,3 +16,5 @@ nodes:
   correspond:                   # the grey pair, for the sub-pixel variant (refine: epipolar, image: grey)
     inputs: {stereo: sim/stereo}
   motion: null
+  threshold:                    # Eq. 1's h = 50 px: boxes out to 8 m count (the navigation base uses 200)
+    params: {h: 50}
