@@ -34,7 +34,9 @@ nodes:
     inputs: {masks: gauss/filtered}
   correspond:
     plugin: stereo.correspond
-    params: {method: regions}
+    # epipolar_check_px: a region pair whose left point is > 2 rows off the right point's epipolar line
+    # is two different physical corners (a side face seen by one camera, a corner cut by the border)
+    params: {method: regions, epipolar_check_px: 2.0}
     inputs: {points: moravec/points, masks: gauss/filtered}
   range:
     plugin: stereo.range

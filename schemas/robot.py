@@ -239,9 +239,9 @@ class Arena(_Model):
 
 
 class Lighting(_Model):
-    """Lighting preset and scale: ``lab`` (even overhead), ``dim``, ``bright``, ``window`` (one side)."""
+    """Lighting preset and scale: ``lab`` (even overhead), ``dim``, ``bright``, ``window`` (one side), ``diffuse`` (area lighting, faces within a few percent)."""
 
-    preset: Literal["lab", "dim", "bright", "window"] = "lab"
+    preset: Literal["lab", "dim", "bright", "window", "diffuse"] = "lab"
     intensity: float = Field(1.0, ge=0, description="scale of every light's diffuse colour")
 
 

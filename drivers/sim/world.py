@@ -32,6 +32,9 @@ _LIGHT_PRESETS: dict[str, tuple[float, float, list[tuple[tuple[float, float, flo
     "dim": (0.15, 0.2, [((0.0, 0.0, -1.0), 0.2)]),
     "bright": (0.4, 0.45, [((0.0, 0.0, -1.0), 0.45), ((0.5, -0.3, -0.8), 0.3)]),
     "window": (0.2, 0.2, [((0.2, -1.0, -0.5), 0.7)]),
+    # area lighting (overcast, large ceiling panels): mostly ambient, so the faces of a box differ in
+    # brightness by a few percent only (top and front within Eq. 2's +-10 % band on Cb)
+    "diffuse": (0.7, 0.15, [((0.0, 0.0, -1.0), 0.1)]),
 }
 
 

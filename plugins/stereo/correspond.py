@@ -551,6 +551,29 @@ def epipolar_row(u_left: np.ndarray, right_uv: np.ndarray, geo: np.ndarray) -> n
     return yl * f + cy
 
 
+def check_epipolar(
+    left: np.ndarray, right: np.ndarray, score: np.ndarray, geo: np.ndarray, tol_px: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Keep the pairs whose left point lies within ``tol_px`` rows of the right point's epipolar line.
+
+    A pair of region maxima that are different physical corners (a side face seen by one camera
+    only, a corner cut by the image border) shows points at different depths, and on the ground or
+    the top face a different depth is a different row. If no pair passes, all are returned (the
+    paper's pairing, unchecked).
+
+    Returns the kept ``left, right, score`` (same dtypes).
+    """
+    lp = np.asarray(left).reshape(-1, 2)
+    rp = np.asarray(right).reshape(-1, 2)
+    if lp.shape[0] == 0:
+        return left, right, score
+    dv = np.abs(lp[:, 1].astype(np.float64) - epipolar_row(lp[:, 0], rp, geo))
+    keep = dv <= tol_px
+    if not keep.any():
+        return left, right, score
+    return left[keep], right[keep], score[keep]
+
+
 def match_epipolar(
     left: np.ndarray,
     right: np.ndarray,
@@ -662,6 +685,15 @@ class Correspond(Plugin):
             "different physical points in the two images")
         refine_radius: int = Field(8, ge=1, le=64, description="epipolar refine: columns searched either side of the "
                                    "region's left point, px")
+        refine_max_shift_px: float | None = Field(
+            None, gt=0, description="epipolar refine: a refined left point more than this many columns from the region "
+            "point keeps the region point (the match left the corner: a silhouette corner's window holds different "
+            "background in the two views); None = no bound")
+        epipolar_check_px: float | None = Field(
+            None, gt=0, description="regions: drop pairs whose left point lies more than this many rows from the right "
+            "point's epipolar line (epipolar_row): two different physical corners (a side face seen by one camera, "
+            "a corner cut by the image border) are at different depths, hence rows; if no pair passes all are kept. "
+            "Not in the paper; None = off")
         zero_mean: bool = Field(False, description="epipolar refine: zero-mean correlation (TM_CCOEFF_NORMED) instead "
                                 "of Eq. 6's TM_CCORR_NORMED")
         rig: Literal["parallel", "toed_in"] | None = Field(
@@ -690,6 +722,8 @@ class Correspond(Plugin):
                 points.left.points, points.left.scores, points.right.points, points.right.scores, lm, rm,
                 left_region=points.left.region, right_region=points.right.region, label=p.label,
             )
+            if p.epipolar_check_px is not None and len(rp):
+                lp, rp, score = check_epipolar(lp, rp, score, self._geometry(w, h), p.epipolar_check_px)
             if p.refine == "epipolar" and len(rp):
                 if p.image == "grey" and stereo is None:
                     empty = np.zeros((0, 2), np.float32)
@@ -699,6 +733,9 @@ class Correspond(Plugin):
                 fl, fr = (to_grey(stereo.left.data), to_grey(stereo.right.data)) if p.image == "grey" else (lm, rm)
                 uv, sc = match_epipolar(fl, fr, lp, rp, self._geometry(w, h), radius=p.refine_radius,
                                         window=p.window, subpixel=p.subpixel, zero_mean=p.zero_mean)
+                if p.refine_max_shift_px is not None:
+                    far = ~(np.abs(uv[:, 0] - lp[:, 0]) <= p.refine_max_shift_px)
+                    uv[far], sc[far] = lp[far], score[far]
                 keep = np.isfinite(sc) & (sc >= p.min_score)
                 lp, rp, score = uv[keep].astype(np.float32), rp[keep], sc[keep].astype(np.float32)
         else:

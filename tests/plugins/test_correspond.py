@@ -175,6 +175,44 @@ def test_epipolar_row_passes_through_the_left_projection(rig, alpha, tilt):
     np.testing.assert_allclose(v, uv["left"][:, 1], atol=1e-6)
 
 
+def _project_rig(P, alpha, tilt, W=320, H=240, hfov=np.radians(48.8), B=0.45):
+    """Pixels of robot-frame points ``P`` (N, 3) in the left and right camera (cv2.projectPoints)."""
+    f = W / 2 / np.tan(hfov / 2)
+    K = np.array([[f, 0, (W - 1) / 2], [0, f, (H - 1) / 2], [0, 0, 1.0]])
+    uv = {}
+    for name, y, yaw in (("left", B / 2, -alpha), ("right", -B / 2, alpha)):
+        fwd, right, up = _cam_axes(yaw, tilt)
+        R_cw = np.stack([right, -up, fwd])
+        rvec, _ = cv2.Rodrigues(R_cw)
+        uv[name] = cv2.projectPoints(np.asarray(P, float), rvec, -R_cw @ np.array([0.0, y, 0.0]), K, None)[0].reshape(-1, 2)
+    return uv["left"], uv["right"]
+
+
+@pytest.mark.parametrize("rig,alpha", [("toed_in", np.radians(12)), ("parallel", 0.0)])
+def test_check_epipolar_drops_a_pair_of_two_different_corners(rig, alpha):
+    """Four corners of a box's front face on the ground and at 0.2 m, seen by both cameras of a rig
+    pitched down 10 deg; in the right image the bottom-right corner is replaced by the side face's
+    far corner (0.3 m deeper, as when only that camera sees the side face): that pair is dropped."""
+    from plugins.stereo.correspond import check_epipolar, epipolar_geometry
+
+    tilt = np.radians(10)
+    cam_z = 0.6
+    front = np.array([[3.0, 0.2, 0.2], [3.0, -0.2, 0.2], [3.0, 0.2, 0.0], [3.0, -0.2, 0.0]]) - [0, 0, cam_z]
+    lp, rp = _project_rig(front, alpha, tilt)
+    _, far = _project_rig(np.array([[3.3, -0.2, 0.0 - cam_z]]), alpha, tilt)
+    rp_bad = rp.copy()
+    rp_bad[3] = far[0]
+    geo = epipolar_geometry(rig=rig, hfov_rad=np.radians(48.8), width=320, height=240, toe_in_rad=alpha, tilt_rad=tilt)
+    score = np.arange(4, dtype=np.float32)
+    kl, kr, ks = check_epipolar(np.round(lp).astype(np.float32), np.round(rp_bad).astype(np.float32), score, geo, 2.0)
+    assert ks.tolist() == [0.0, 1.0, 2.0]
+    np.testing.assert_array_equal(kr, np.round(rp[:3]).astype(np.float32))
+    # the true pairs all pass, even rounded to integer pixels
+    assert check_epipolar(np.round(lp), np.round(rp), score, geo, 2.0)[2].tolist() == [0.0, 1.0, 2.0, 3.0]
+    # nothing passes: the pairs are kept unchecked (the paper's pairing) rather than no range at all
+    assert check_epipolar(lp, rp + [0, 9.0], score, geo, 2.0)[2].tolist() == [0.0, 1.0, 2.0, 3.0]
+
+
 def _aa_texture(shift_px, seed=0, w=120, h=60):
     """A smooth random texture and the same shifted right by ``shift_px`` (exact band-limited shift
     by the Fourier shift theorem), both uint8: a sub-pixel disparity with a closed-form answer."""

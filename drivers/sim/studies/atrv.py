@@ -13,6 +13,14 @@ imported: they are reached through the plugin registry only.
    view) and yaws (+-8 deg). One tick = one measurement: the sim renders, the pipeline thresholds,
    filters, finds Moravec points, pairs them and triangulates (``range/range``, the combined value
    of the paper's rule: four region pairs, drop the min and the max, average the other two).
+   The world is lit by the ``diffuse`` preset (area lighting): the box's top and front faces then
+   differ by ~3 Cb levels and Eq. 1-2 segment the whole silhouette, as in the paper's range images;
+   under ``lab`` the top face is ~30 % brighter (Cb 23 vs 47) and Eq. 2's +-10 % band keeps the
+   thin top face alone (its corners are 2-5 rows apart and pair badly). Region pairs whose left
+   point lies more than 2 rows off the right point's epipolar line are dropped first
+   (``correspond.params.epipolar_check_px``, set in ``atrv_base.yaml``): such a pair is two
+   different physical corners (a side face seen by one camera only, a corner cut by the image
+   border); before that check the yawed poses gave max errors of 4-9 %.
 
    **Ground truth**, per matched point: the left camera's ground-truth depth image at the matched
    left-image pixel (the nearest pixel of the target within 3 px, since region maxima sit on the
@@ -29,7 +37,9 @@ imported: they are reached through the plugin registry only.
    ``|e|`` (%), as the paper's table. Methods: ``integer`` = ``stereo.correspond`` ``regions``
    (integer-pixel region maxima, the paper's method on the robot); ``subpixel`` = the region pairs
    with ``refine: epipolar`` (each right region point re-found in the left grey image along its
-   epipolar line, zero-mean Eq. 6, parabolic sub-pixel peak in u). The stereo studies render with
+   epipolar line within 2 columns, zero-mean Eq. 6, parabolic sub-pixel peak in u; a refined point
+   more than 1 column from the region point keeps the region point: at a silhouette corner the
+   window holds different background in the two views). The stereo studies render with
    ``msaa_samples: 4`` (anti-aliased edges, as a real sensor integrates light over a pixel; without
    it a binary edge carries no sub-pixel information) while ``gt_mask`` / ``gt_depth`` stay exact.
    Each stereo result also has ``by_yaw`` (``small``: ``|yaw| < YAW_SPLIT_RAD``, ``large``), since
@@ -102,7 +112,9 @@ RANGE_METHODS = {
     "stereo": {"integer": [], "subpixel": ["correspond.params.refine=epipolar",
                                            "correspond.params.image=grey",
                                            "correspond.params.subpixel=true",
-                                           "correspond.params.zero_mean=true"]},
+                                           "correspond.params.zero_mean=true",
+                                           "correspond.params.refine_radius=2",
+                                           "correspond.params.refine_max_shift_px=1.0"]},
     # monocular: each second-capture region maximum re-found in the first capture along its radial
     # epipolar line (zero-mean Eq. 6 on the anti-aliased Cb plane; 1-px steps, or the parabolic
     # sub-pixel peak); the paper's region-index pairing and the Fig. 24 subtraction are kept as
