@@ -34,9 +34,11 @@ nodes:
     inputs: {masks: gauss/filtered}
   correspond:
     plugin: stereo.correspond
-    # epipolar_check_px: a region pair whose left point is > 2 rows off the right point's epipolar line
-    # is two different physical corners (a side face seen by one camera, a corner cut by the border)
-    params: {method: regions, epipolar_check_px: 2.0}
+    # The range studies add epipolar_check_px: 2.0 (drop a region pair > 2 rows off the epipolar line:
+    # two different physical corners). Not here: under the worlds' `lab` lighting the mask is often the
+    # box's thin sunlit top face, whose quadrant maxima are 2-5 rows apart, and the check then keeps
+    # the wrong pairs (atrv_vision_only collided with it on).
+    params: {method: regions}
     inputs: {points: moravec/points, masks: gauss/filtered}
   range:
     plugin: stereo.range

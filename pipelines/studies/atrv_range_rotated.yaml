@@ -19,6 +19,9 @@ nodes:
     inputs: {cmd_vel: null}
   correspond:                   # the grey pair, for the sub-pixel variant (refine: epipolar, image: grey)
     inputs: {stereo: sim/stereo}
+    # drop region pairs whose left point is > 2 rows off the right point's epipolar line: two different
+    # physical corners (a side face seen by one camera only, a corner cut by the image border)
+    params: {epipolar_check_px: 2.0}
   motion: null
   threshold:                    # Eq. 1's h = 50 px: boxes out to 8 m count (the navigation base uses 200)
     params: {h: 50}

@@ -18,7 +18,7 @@ imported: they are reached through the plugin registry only.
    under ``lab`` the top face is ~30 % brighter (Cb 23 vs 47) and Eq. 2's +-10 % band keeps the
    thin top face alone (its corners are 2-5 rows apart and pair badly). Region pairs whose left
    point lies more than 2 rows off the right point's epipolar line are dropped first
-   (``correspond.params.epipolar_check_px``, set in ``atrv_base.yaml``): such a pair is two
+   (``correspond.params.epipolar_check_px`` in ``pipelines/studies/atrv_range_<rig>.yaml``): such a pair is two
    different physical corners (a side face seen by one camera only, a corner cut by the image
    border); before that check the yawed poses gave max errors of 4-9 %.
 
