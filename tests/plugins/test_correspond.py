@@ -267,3 +267,20 @@ def test_plugin_regions_refine_epipolar_needs_geometry_and_stereo():
     assert p.refine_radius == 8 and not p.zero_mean and p.rig is None
     with pytest.raises(ValueError):
         Correspond.Params(refine="sideways")
+
+
+@pytest.mark.parametrize("bound,expect_u", [(None, 42.0), (1.0, 45.0)])
+def test_plugin_refine_max_shift_keeps_the_region_point(bound, expect_u):
+    """The left region points sit 3 px inside the true corners: the epipolar refinement (radius 4,
+    on the masks) moves them onto the corners (disparity 12), unless the bound keeps them."""
+    pts, masks = _stereo_messages()
+    moved = pts.left.points + np.array([3, 0], np.float32) * np.array([[1], [-1], [1], [-1]], np.float32)
+    pts = StereoInterestPoints(left=InterestPoints(points=moved, scores=pts.left.scores, region=pts.left.region),
+                               right=pts.right)
+    node = Correspond({"refine": "epipolar", "refine_radius": 4, "refine_max_shift_px": bound, "rig": "parallel",
+                       "hfov_rad": 1.0, "toe_in_rad": 0.0, "tilt_rad": 0.0})
+    c = node.process(points=pts, masks=masks)["correspondences"]
+    assert len(c.left) == 4
+    assert c.left[0, 0] == pytest.approx(expect_u)
+    if bound is None:
+        np.testing.assert_allclose(c.left - c.right, np.tile([12, 0], (4, 1)))
