@@ -62,6 +62,20 @@ def median_time(fn: Callable[[], object], repeats: int) -> float:
     return float(np.median(ts))
 
 
+def paired(fn: Callable[[], object], ref: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """Median wall times (s) of ``fn()`` and ``ref()`` over ``repeats`` calls each, interleaved
+    (fn, ref, fn, ref, ...): both see the same machine state, so their ratio is steadier on a shared
+    host than two back-to-back series."""
+    a, b = np.empty(repeats), np.empty(repeats)
+    for k in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        t1 = time.perf_counter()
+        ref()
+        a[k], b[k] = t1 - t0, time.perf_counter() - t1
+    return float(np.median(a)), float(np.median(b))
+
+
 def cold(name: str, fn: Callable[[], object]) -> None:
     t0 = time.perf_counter()
     fn()
@@ -110,7 +124,7 @@ def rows(repeats: int = 300) -> list[Row]:
 
     out: list[Row] = []
     out.append(("ycbcr conv+hist+threshold vs cvtColor+extract+inRange",
-                median_time(lambda: threshold_image(img, p), repeats), median_time(cv_threshold, repeats)))
+                *paired(lambda: threshold_image(img, p), cv_threshold, repeats)))
     rnd = np.random.default_rng(1).integers(0, 256, img.shape, dtype=np.uint8)
 
     def cv_threshold_rnd():
@@ -118,14 +132,14 @@ def rows(repeats: int = 300) -> list[Row]:
 
     # worst case of the yellow path: Cb below the neutral band in every 32-px chunk (all histogrammed)
     out.append(("ycbcr yellow, random image vs cvtColor+extract+inRange",
-                median_time(lambda: threshold_image(rnd, p), repeats), median_time(cv_threshold_rnd, repeats)))
+                *paired(lambda: threshold_image(rnd, p), cv_threshold_rnd, repeats)))
     out.append(("gauss5 blur vs GaussianBlur",
-                median_time(lambda: gauss5(filt), repeats),
-                median_time(lambda: cv2.GaussianBlur(filt, (5, 5), 0, borderType=cv2.BORDER_REFLECT_101), repeats)))
+                *paired(lambda: gauss5(filt),
+                        lambda: cv2.GaussianBlur(filt, (5, 5), 0, borderType=cv2.BORDER_REFLECT_101), repeats)))
     out.append(("gauss filter+rebinarise vs where+GaussianBlur+threshold",
-                median_time(lambda: gauss_filter_mask(mask, 128, [100]), repeats), median_time(cv_gauss_bin, repeats)))
+                *paired(lambda: gauss_filter_mask(mask, 128, [100]), cv_gauss_bin, repeats)))
     out.append(("moravec Eq.4-5 vs cornerMinEigenVal(5)",
-                median_time(lambda: moravec(filt), repeats), median_time(lambda: cv2.cornerMinEigenVal(filt, 5), repeats)))
+                *paired(lambda: moravec(filt), lambda: cv2.cornerMinEigenVal(filt, 5), repeats)))
     out.append(("moravec Eq.4-5 vs numpy transcription",
                 median_time(lambda: moravec(filt), repeats), median_time(lambda: moravec_numpy(filt), max(repeats // 10, 5))))
     assert np.array_equal(moravec(filt), moravec_numpy(filt))

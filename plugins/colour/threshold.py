@@ -68,6 +68,13 @@ class ThresholdParams(PluginParams):
         description="interpretation (spec atrv.md): a histogram peak is a bin with count > h that is >= every "
         "bin within this radius (bins); 0 = any bin above h",
     )
+    yellow_hue_check: bool = Field(
+        True,
+        description="interpretation (not in the paper): Eq. 1's darkest-Cb bin T is taken as yellow only if its "
+        "pixels are yellow in hue: mean Cr > 128 (warm: rejects green, Cr < 128) and 128 - T >= mean Cr - 128 "
+        "(nearer yellow than orange or red). Without yellow in view Eq. 1 otherwise labels the darkest-Cb thing "
+        "(a green or red face) yellow. The mean is over the first 64 pixels of bin T in raster order. YCbCr only",
+    )
     neutral_band: int | None = Field(
         10, ge=0, le=127,
         description="interpretation (not in the paper): a YCbCr threshold T within this many levels of the "
@@ -159,7 +166,7 @@ def _y601(b, g, r):
 
 
 @njit(cache=True)
-def _cb_eq1_below(bgr, cb, words, limit, h_min):
+def _cb_eq1_below(bgr, cb, words, limit, h_min, rowmin):
     """BGR -> Cb plane (OpenCV 14-bit fixed point; Y computed, not stored) and Eq. 1's
     ``T = min{t < limit : H_Cb(t) > h_min}`` (-1 if none), for the yellow-only case.
 
@@ -168,6 +175,7 @@ def _cb_eq1_below(bgr, cb, words, limit, h_min):
     ``limit``, the only ones T is searched in. With ``limit <= 128`` only the 32-pixel chunks holding a value below ``limit`` are
     counted (a vectorised row minimum, then a SWAR byte test on four words, decide), so the
     scalar scatter touches only chunks crossing a dark-Cb object; otherwise every pixel is.
+    ``rowmin`` (H,) uint8 receives each row's minimum Cb when ``limit <= 128`` (for :func:`_cr_mean_at`).
     """
     h, w = bgr.shape[0], bgr.shape[1]
     flat = bgr.reshape(h, w * 3)
@@ -203,6 +211,7 @@ def _cb_eq1_below(bgr, cb, words, limit, h_min):
             for j in range(o.shape[0]):  # loop from 0 over the row view: vectorised minimum
                 v = o[j]
                 m = v if v < m else m
+            rowmin[i] = m
             if m >= lim8:
                 continue
             wr = words[i]
@@ -251,6 +260,48 @@ def _band_inplace(plane, lo, hi, value):
         for j in range(w):
             x = o[j]
             o[j] = v if (x >= a) & (x <= b) else np.uint8(0)
+
+
+@njit(cache=True)
+def _cr_mean_at(bgr, cb, words, limit, t, max_n, rowmin):
+    """Mean Cr (OpenCV's 14-bit fixed point) of up to ``max_n`` pixels whose Cb equals ``t``
+    (``t < limit <= 128``), scanned from the top: rows whose minimum Cb (``rowmin``, from
+    :func:`_cb_eq1_below`, or 0 = unknown) is above ``t`` are skipped, then the SWAR chunk filter of
+    :func:`_cb_eq1_below`; -1.0 if none. The yellow hue check of Eq. 1's T costs only these pixels.
+    """
+    h, w = bgr.shape[0], bgr.shape[1]
+    t8 = np.uint8(t)
+    ones = np.uint64(0x0101010101010101)
+    high = ones * np.uint64(128)
+    n_lim = ones * np.uint64(limit)
+    nw = words.shape[1]
+    total = 0
+    n = 0
+    for i in range(h):
+        if rowmin[i] > t8:
+            continue
+        o = cb[i]
+        wr = words[i]
+        src = bgr[i]
+        for q in range(0, nw, 4):
+            x = np.uint64(0)
+            for k in range(q, min(q + 4, nw)):
+                y = wr[k]
+                x |= ~((y | high) - n_lim) & ~y & high
+            if x == np.uint64(0):
+                continue
+            for j in range(8 * q, min(8 * q + 32, w)):
+                if o[j] == t8:
+                    b = np.int32(src[j, 0])
+                    g = np.int32(src[j, 1])
+                    r = np.int32(src[j, 2])
+                    yy = (np.int32(1868) * b + np.int32(9617) * g + np.int32(4899) * r + np.int32(8192)) >> np.int32(14)
+                    c = ((r - yy) * np.int32(11682) + np.int32(2105344)) >> np.int32(14)
+                    total += min(max(c, 0), 255)
+                    n += 1
+                    if n >= max_n:
+                        return total / n
+    return total / n if n else -1.0
 
 
 @njit(cache=True, inline="always")
@@ -392,8 +443,16 @@ def _lt(x: float) -> int:
     return int(math.ceil(x)) - 1
 
 
-def _ycbcr_rules(hist: np.ndarray, p: ThresholdParams) -> list[tuple[str, int, int, int, int, int, int]]:
-    """Eq. 1-3 as (colour, chan_a, lo_a, hi_a, chan_b, lo_b, hi_b), inclusive integer bounds."""
+def _yellow_hue(t: int, cr_mean: float) -> bool:
+    """The yellow hue check of Eq. 1's T: warm (mean Cr > 128) and nearer yellow than orange."""
+    return cr_mean > 128.0 and (128.0 - t) >= (cr_mean - 128.0)
+
+
+def _ycbcr_rules(hist: np.ndarray, p: ThresholdParams, planes: np.ndarray | None = None
+                 ) -> list[tuple[str, int, int, int, int, int, int]]:
+    """Eq. 1-3 as (colour, chan_a, lo_a, hi_a, chan_b, lo_b, hi_b), inclusive integer bounds.
+
+    ``planes`` (Y, Cr, Cb) are needed for ``yellow_hue_check``."""
     tol, band = p.tolerance, p.neutral_band
     rules = []
     want = set(p.colours)
@@ -416,7 +475,11 @@ def _ycbcr_rules(hist: np.ndarray, p: ThresholdParams) -> list[tuple[str, int, i
         above = np.flatnonzero(hist[_CB] > p.h)  # Eq. 1: T = min{t : H(t) > h}
         if above.size:
             t4 = float(above[0])
-            if band is None or t4 < 128 - band:
+            hue_ok = True
+            if p.yellow_hue_check and planes is not None:
+                at = planes[_CB] == int(t4)
+                hue_ok = bool(at.any()) and _yellow_hue(int(t4), float(planes[_CR][at][:64].mean()))
+            if hue_ok and (band is None or t4 < 128 - band):
                 lo, hi = _gt(t4 - tol * t4), _lt(t4 + tol * t4)
                 rules.append(("yellow", _CB, lo, hi, _CB, lo, hi))
     return rules
@@ -540,7 +603,7 @@ def threshold_image(image: np.ndarray, params: ThresholdParams | None = None, **
     if p.space == "ycbcr":
         want_hist = (False, bool(want & {"red", "blue"}), bool(want & {"blue", "yellow"}))
         planes, hist = colour_planes(bgr, "ycbcr", want_hist)
-        rules = _ycbcr_rules(hist, p)
+        rules = _ycbcr_rules(hist, p, planes)
     else:
         want_hist = (bool(want & {"blue"}), bool(want & {"red"}), bool(want & {"green", "yellow"}))
         planes, hist = colour_planes(bgr, "cmyk", want_hist)
@@ -568,7 +631,12 @@ def _yellow_ycbcr(bgr: np.ndarray, p: ThresholdParams, out: np.ndarray) -> np.nd
     limit = 256 if p.neutral_band is None else 128 - p.neutral_band
     h, w = out.shape
     plane = out if w % 8 == 0 else np.empty((h, w + 8 - w % 8), np.uint8)  # uint64 words need Wp % 8 == 0
-    t = _cb_eq1_below(bgr, plane, plane.view(np.uint64), limit, p.h)
+    words = plane.view(np.uint64)
+    rowmin = np.zeros(h, np.uint8)  # 0 = not recorded (limit > 128): no row is skipped
+    t = _cb_eq1_below(bgr, plane, words, limit, p.h, rowmin)
+    if t >= 0 and p.yellow_hue_check and (
+            t >= 128 or not _yellow_hue(t, _cr_mean_at(bgr, plane, words, min(limit, 128), t, 64, rowmin))):
+        t = -1  # not yellow in hue (a T >= 128 never is: 128 - T < 0 < mean Cr - 128)
     lo, hi = 1, 0
     if t >= 0:  # the yellow rule of _ycbcr_rules: Eq. 2's strict band as inclusive integers
         t4, tol = float(t), p.tolerance

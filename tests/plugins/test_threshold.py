@@ -79,7 +79,11 @@ def ycbcr_ref(img, p: ThresholdParams):
         conds.append((LABEL_VALUES["blue"], (cb > t2 - tol * t2) & (cr < t3 + tol * t3)))
     if "yellow" in p.colours:
         above = [t for t in range(256) if hcb[t] > p.h]
-        if above and (band is None or above[0] < 128 - band):
+        hue_ok = True
+        if above and p.yellow_hue_check:  # the first 64 pixels of bin T (raster order) are yellow in hue
+            crs = ycc[..., 1][ycc[..., 2] == above[0]][:64].astype(float)
+            hue_ok = crs.mean() > 128 and 128 - above[0] >= crs.mean() - 128
+        if above and hue_ok and (band is None or above[0] < 128 - band):
             t4 = above[0]
             # Eq. 2 with OpenCV: strict band as an inclusive inRange on the integers inside it
             lo, hi = int(np.floor(t4 - tol * t4)) + 1, int(np.ceil(t4 + tol * t4)) - 1
@@ -228,7 +232,31 @@ def test_cmyk_yellow_grey_image_empty():
 def test_literal_eq1_labels_grey_background():
     """Without the neutral-band interpretation Eq. 1 picks the grey background (documented)."""
     img = np.full((20, 20, 3), 128, np.uint8)
-    assert threshold_image(img, neutral_band=None).all()
+    assert threshold_image(img, neutral_band=None, yellow_hue_check=False).all()
+
+
+@pytest.mark.parametrize("band", [10, None])
+def test_yellow_hue_check_rejects_a_green_or_red_t(band):
+    """Without yellow in view Eq. 1's T is the darkest-Cb face (a green one, or a red with little
+    blue): the literal rule labels that face yellow, the hue check (mean Cr of bin T) labels
+    nothing. With the yellow patch back, both give the same masks."""
+    img, truth = scene()
+    grey = np.array([128, 128, 128], np.uint8)
+    green_only, red_only = img.copy(), img.copy()
+    green_only[~truth["green"]] = grey
+    red_only[:] = grey
+    red_only[truth["red"]] = (20, 30, 220)  # Cb 91, Cr 224: warm, but red, not yellow
+    yellow = LABEL_VALUES["yellow"]
+    for case, face in ((green_only, truth["green"]), (red_only, truth["red"])):
+        lit = threshold_image(case, neutral_band=band, h=10, yellow_hue_check=False)
+        np.testing.assert_array_equal(lit == yellow, face)  # the whole face called yellow
+        for colours in (("yellow",), ALL):
+            assert not (threshold_image(case, colours=colours, neutral_band=band, h=10) == yellow).any()
+    for colours in (("yellow",), ALL):
+        with_check = threshold_image(img, colours=colours, neutral_band=band, h=10)
+        np.testing.assert_array_equal(with_check == yellow, truth["yellow"])
+        np.testing.assert_array_equal(with_check, threshold_image(img, colours=colours, neutral_band=band, h=10,
+                                                                  yellow_hue_check=False))
 
 
 def test_h_above_every_bin_gives_empty():

@@ -73,8 +73,9 @@ imported: they are reached through the plugin registry only.
    simulator's segmentation render, per geom (faces are geoms ``box:face``). Both the thresholded
    mask (``threshold/mask``, ``raw``) and the Gauss-filtered one (``gauss/filtered``) are scored
    over all frames, and the raw mask over only the frames in which that colour is in view
-   (``in_view``, >= 50 px): Eq. 1's adaptive yellow threshold labels the darkest-Cb thing in view
-   even when no yellow is there.
+   (``in_view``, >= 50 px). Without ``colour.threshold``'s ``yellow_hue_check`` (on by default),
+   Eq. 1's adaptive yellow threshold labels the darkest-Cb thing in view even when no yellow is there
+   (a green or red face: 2.9 % of the background over all frames); with it, 0.00 %.
 
 3. **Navigation** (Figs. 13-22): the four ATRV worlds with vision + sonar, vision only and sonar
    only (``motion.params.use_sonar`` / ``use_vision``), each a full ``run_graph`` with a report dir
