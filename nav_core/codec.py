@@ -52,7 +52,7 @@ import numpy as np
 from pydantic import BaseModel, ValidationError
 
 from schemas.messages import MESSAGE_TYPES, Message
-from schemas.ndarray import ArraySpec
+from schemas.ndarray import TRUSTED_ARRAYS, ArraySpec
 
 MAGIC = b"NVF"
 FORMAT_VERSION = 1
@@ -372,7 +372,7 @@ def _decode_known(mv: memoryview, scalars_json: bytes, data_start: int, known: t
             if not isinstance(d, dict):
                 raise _fail(f"fields of {part!r} holding array {'.'.join(parts)!r} are not an object")
         d[parts[-1]] = _array(data, dtype, shape, off, nbytes)
-    try:
-        return cls.model_validate(fields)
+    try:  # the scalars are validated; the arrays' dtype and shape were when the layout was cached
+        return cls.model_validate(fields, context=TRUSTED_ARRAYS)
     except ValidationError as e:
         raise _fail(f"{cls.__name__} fields do not validate: {e}") from e

@@ -23,6 +23,10 @@ from pydantic_core import core_schema
 
 Shape = tuple[int | None, ...]
 
+#: validation context of ``nav_core.codec``'s decoder for a cached layout: its arrays (dtype and
+#: shape fixed by the layout) passed :meth:`ArraySpec.check` when the layout was first decoded
+TRUSTED_ARRAYS: dict[str, bool] = {"navflow_trusted_arrays": True}
+
 
 @dataclass(frozen=True)
 class ArraySpec:
@@ -37,9 +41,12 @@ class ArraySpec:
 
         return f"{self.dtype} {' or '.join(one(s) for s in self.shapes)}"
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_want", np.dtype(self.dtype))
+
     def check(self, value: Any) -> np.ndarray:
         arr = value if isinstance(value, np.ndarray) else np.asarray(value)
-        want = np.dtype(self.dtype)
+        want = self._want
         if arr.dtype != want:
             if arr.size and not np.can_cast(arr.dtype, want, casting="same_kind"):
                 raise ValueError(f"array dtype {arr.dtype} cannot be stored as {want}")
@@ -49,10 +56,17 @@ class ArraySpec:
                 return arr
         raise ValueError(f"array shape {arr.shape} does not match {self.describe()}")
 
+    def _validate(self, value: Any, info: core_schema.ValidationInfo) -> np.ndarray:
+        """The pydantic validator: :meth:`check`, skipped for arrays of a decoded wire layout that
+        was checked once already (``context`` is :data:`TRUSTED_ARRAYS`, set by the codec only)."""
+        if info.context is TRUSTED_ARRAYS and type(value) is np.ndarray:
+            return value
+        return self.check(value)
+
     # pydantic hooks ---------------------------------------------------------------------------
     def __get_pydantic_core_schema__(self, source: Any, handler: GetCoreSchemaHandler):
-        return core_schema.no_info_plain_validator_function(
-            self.check,
+        return core_schema.with_info_plain_validator_function(
+            self._validate,
             serialization=core_schema.plain_serializer_function_ser_schema(
                 lambda a: a.tolist(), when_used="json"
             ),
