@@ -17,6 +17,7 @@ nodes:
     inputs: {cmd_vel: null}
   mono:                         # the capture's image, for refine=radial (epipolar rays from the focus of expansion)
     inputs: {image: sim/image}
+    params: {track_max_travel_m: 0}   # measurements only: no dead-reckoned range between them
   motion: null
   threshold:                    # Eq. 1's h = 50 px: boxes out to 8 m count (the navigation base uses 200)
     params: {h: 50}

@@ -36,7 +36,7 @@ from nav_core.jit import njit
 from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams
-from plugins.stereo.geometry import centred, combine, pixel_scale, region_maxima, untilt_u
+from plugins.stereo.geometry import centred, combine, mask_bbox, pixel_scale, region_maxima, untilt_u
 from schemas.messages import Header, Image, InterestPoints, Mask, Message, Odometry, RangeEstimate
 
 
@@ -204,6 +204,11 @@ class Monocular(Plugin):
         subpixel: bool = Field(False, description="refine=radial: parabolic sub-pixel peak of the correlation over the scale")
         window: int = Field(9, ge=3, description="refine=radial: correlation window side, px (paper Eq. 6: 9)")
         min_scale: float = Field(0.2, gt=0, lt=1, description="refine=radial: smallest Z2 / Z1 searched (B <= 4 Z2)")
+        track_max_travel_m: float = Field(
+            1.0, ge=0, description="between two measurements (too short a baseline, a turn), report the last "
+            "measured obstacle dead-reckoned by the odometry (method monocular:<method>+tracked) while the object is "
+            "still in the mask and the robot has travelled at most this far since; 0 = off (the paper: no range "
+            "between measurements, so the robot drove blind while it turned)")
 
     mask = Input(Mask, sync="capture", description="thresholded image of the current capture")
     points = Input(InterestPoints, sync="capture", required=False, description="Moravec points of the capture")
@@ -216,6 +221,7 @@ class Monocular(Plugin):
         self._hfov = float(self.ctx.setting(p.hfov_rad, "camera", "hfov_rad"))
         self._prev: dict[str, Any] | None = None
         self._tilt = float(p.tilt_rad if p.tilt_rad is not None else self.ctx.profile("camera", "tilt_rad", 0.0))
+        self._track: dict[str, Any] | None = None  # the last measurement, for dead reckoning
 
     def _capture(self, mask: Mask, points: InterestPoints | None, odom: Odometry,
                  image: Image | None = None) -> dict[str, Any]:
@@ -236,6 +242,9 @@ class Monocular(Plugin):
         cur = self._capture(mask, points, odom, image)
 
         def invalid(reason: str) -> dict[str, Message]:
+            tracked = self._tracked(mask, odom, reason)
+            if tracked is not None:
+                return {"range": RangeEstimate(header=header, method=f"monocular:{p.method}+tracked", **tracked)}
             return {"range": RangeEstimate(header=header, method=f"monocular:{p.method}", valid=False, reason=reason)}
 
         prev = self._prev
@@ -260,7 +269,61 @@ class Monocular(Plugin):
         self._prev = cur
         fields = monocular_range(prev, cur, b, p, self._hfov, dtheta if derot else 0.0, lat if derot else 0.0,
                                  self._tilt)
+        if fields.get("valid"):
+            fields["free_left_m"], fields["free_right_m"] = mono_free_space(
+                mask.data, float(np.min(fields["ranges"])), self._hfov, p.label)
+            self._track = {"odom": odom, "ranges": np.asarray(fields["ranges"], float),
+                           "lateral": np.asarray(fields["lateral"], float), "seq": mask.header.seq}
+        elif self._track is not None:
+            return invalid(fields.get("reason", "no measurement"))
         return {"range": RangeEstimate(header=header, method=f"monocular:{p.method}", **fields)}
+
+    def _tracked(self, mask: Mask, odom: Odometry, why: str) -> dict[str, Any] | None:
+        """The last measurement's obstacle points moved into the current robot frame by the odometry,
+        while the object is in ``mask`` and the travel since is within ``track_max_travel_m``."""
+        tr, p = self._track, self.params
+        if tr is None or p.track_max_travel_m <= 0:
+            return None
+        o1 = tr["odom"]
+        if math.hypot(odom.x - o1.x, odom.y - o1.y) > p.track_max_travel_m or mask_bbox(mask.data, p.label) is None:
+            return None
+        ranges, lateral = dead_reckon(tr["ranges"], tr["lateral"], (o1.x, o1.y, o1.theta), (odom.x, odom.y, odom.theta))
+        ahead = ranges > 0
+        if not ahead.any():
+            return None
+        ranges, lateral = ranges[ahead], lateral[ahead]
+        fl, fr = mono_free_space(mask.data, float(ranges.min()), self._hfov, p.label)
+        return {"ranges": ranges, "lateral": lateral, "bearings": np.arctan2(lateral, ranges), "valid": True,
+                "free_left_m": fl, "free_right_m": fr,
+                "reason": f"dead-reckoned from the measurement of seq {tr['seq']} ({why})"}
+
+
+def dead_reckon(ranges: np.ndarray, lateral: np.ndarray, pose1: tuple[float, float, float],
+                pose2: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """Obstacle points ``(x = ranges, y = lateral)`` of the robot frame at ``pose1`` (odometry
+    ``x, y, theta``; m, rad) expressed in the robot frame at ``pose2`` (REP-103, planar).
+
+    Examples
+    --------
+    >>> dead_reckon(np.array([2.0]), np.array([0.0]), (0, 0, 0), (0.5, 0, 0))
+    (array([1.5]), array([0.]))
+    """
+    x1, y1, t1 = pose1
+    x2, y2, t2 = pose2
+    wx = x1 + np.cos(t1) * ranges - np.sin(t1) * lateral
+    wy = y1 + np.sin(t1) * ranges + np.cos(t1) * lateral
+    dx, dy = wx - x2, wy - y2
+    return np.cos(t2) * dx + np.sin(t2) * dy, -np.sin(t2) * dx + np.cos(t2) * dy
+
+
+def mono_free_space(mask: np.ndarray, z_m: float, hfov_rad: float, label: int = 0) -> tuple[float, float]:
+    """Free lateral space left and right of the object (Eq. 15-17) seen by one camera (m; NaN
+    without the object): ``X_left = k u_first Z``, ``X_right = k (W - 1 - u_last) Z``."""
+    bbox = mask_bbox(mask, label)
+    if bbox is None or not math.isfinite(z_m):
+        return float("nan"), float("nan")
+    k = pixel_scale(hfov_rad, mask.shape[1])
+    return k * bbox[0] * z_m, k * (mask.shape[1] - 1 - bbox[2]) * z_m
 
 
 def cb_plane(image: np.ndarray) -> np.ndarray:

@@ -205,3 +205,41 @@ def test_cb_plane_is_opencv_ycrcb():
     rng = np.random.default_rng(0)
     bgr = rng.integers(0, 256, (8, 8, 3), dtype=np.uint8)
     np.testing.assert_allclose(cb_plane(bgr), cv2.cvtColor(bgr, cv2.COLOR_BGR2YCrCb)[..., 2], atol=1.0)  # OpenCV rounds to uint8
+
+
+def test_dead_reckon_closed_form():
+    from plugins.stereo.monocular import dead_reckon
+
+    # a point 2 m ahead, 0.5 m left of a robot at (1, 1, 90 deg) is at world (0.5, 3)
+    x, y = dead_reckon(np.array([2.0]), np.array([0.5]), (1.0, 1.0, math.pi / 2), (0.5, 3.0 - 1.0, math.pi / 2))
+    np.testing.assert_allclose([x[0], y[0]], [1.0, 0.0], atol=1e-12)
+    # turning in place by +30 deg moves a point straight ahead to the right (y < 0)
+    x, y = dead_reckon(np.array([2.0]), np.array([0.0]), (0, 0, 0), (0, 0, math.radians(30)))
+    np.testing.assert_allclose([x[0], y[0]], [2 * math.cos(math.radians(30)), -2 * math.sin(math.radians(30))])
+
+
+def test_tracking_between_measurements():
+    """After a measurement the stage keeps reporting the obstacle dead-reckoned by the odometry
+    (+tracked) while it is in the mask and the travel is short; never with tracking off."""
+    node = Monocular({"hfov_rad": HFOV, "track_max_travel_m": 1.0, "min_baseline_m": 0.4})
+    node.setup()
+    est = _run(node, 2.5, 0.5)
+    assert est.valid and est.method == "monocular:interest_points" and est.ranges[0] == pytest.approx(2.0, rel=1e-4)
+    assert est.free_left_m > 0 and est.free_right_m > 0  # Eq. 15-17 from the mask
+    m, _, _ = _box_mask(1.8)
+    t = node.process(mask=Mask(data=m), odom=Odometry(x=0.7))["range"]  # 0.2 m on: baseline too short
+    assert t.valid and t.method.endswith("+tracked") and "baseline" in t.reason
+    assert t.ranges[0] == pytest.approx(1.8, rel=1e-4)
+    k = 2 / W * math.tan(HFOV / 2)
+    u0 = int(np.flatnonzero(m.any(axis=0))[0])
+    assert t.free_left_m == pytest.approx(k * u0 * t.ranges.min())
+    t = node.process(mask=Mask(data=m), odom=Odometry(x=0.7, theta=0.4))["range"]  # a turn restarts, still tracked
+    assert t.valid and "turned" in t.reason and t.lateral[0] < est.lateral[0]  # turned left: the point moves right
+    gone = node.process(mask=Mask(data=np.zeros_like(m)), odom=Odometry(x=0.75, theta=0.4))["range"]
+    assert not gone.valid  # out of view: nothing to track
+    far = node.process(mask=Mask(data=m), odom=Odometry(x=2.0, theta=0.4))["range"]
+    assert not far.valid  # 1.5 m since the measurement
+    off = Monocular({"hfov_rad": HFOV, "track_max_travel_m": 0})
+    off.setup()
+    _run(off, 2.5, 0.5)
+    assert not off.process(mask=Mask(data=m), odom=Odometry(x=0.7))["range"].valid
