@@ -287,7 +287,10 @@ class Monocular(Plugin):
         o1 = tr["odom"]
         if math.hypot(odom.x - o1.x, odom.y - o1.y) > p.track_max_travel_m or mask_bbox(mask.data, p.label) is None:
             return None
-        ranges, lateral = dead_reckon(tr["ranges"], tr["lateral"], (o1.x, o1.y, o1.theta), (odom.x, odom.y, odom.theta))
+        cx = float(self.ctx.profile("camera", "x_m", 0.0))  # ranges are from the camera, poses of the robot
+        ranges, lateral = dead_reckon(tr["ranges"] + cx, tr["lateral"], (o1.x, o1.y, o1.theta),
+                                      (odom.x, odom.y, odom.theta))
+        ranges = ranges - cx
         ahead = ranges > 0
         if not ahead.any():
             return None
