@@ -207,7 +207,8 @@ class Monocular(Plugin):
         track_max_travel_m: float = Field(
             1.0, ge=0, description="between two measurements (too short a baseline, a turn), report the last "
             "measured obstacle dead-reckoned by the odometry (method monocular:<method>+tracked) while the object is "
-            "still in the mask and the robot has travelled at most this far since; 0 = off (the paper: no range "
+            "still in the mask, the robot has travelled at most this far (path length) and turned at most 90 deg "
+            "since; 0 = off (the paper: no range "
             "between measurements, so the robot drove blind while it turned)")
 
     mask = Input(Mask, sync="capture", description="thresholded image of the current capture")
@@ -272,7 +273,8 @@ class Monocular(Plugin):
         if fields.get("valid"):
             fields["free_left_m"], fields["free_right_m"] = mono_free_space(
                 mask.data, float(np.min(fields["ranges"])), self._hfov, p.label)
-            self._track = {"odom": odom, "ranges": np.asarray(fields["ranges"], float),
+            self._track = {"odom": odom, "last": odom, "travel": 0.0, "turn": 0.0,
+                           "ranges": np.asarray(fields["ranges"], float),
                            "lateral": np.asarray(fields["lateral"], float), "seq": mask.header.seq}
         elif self._track is not None:
             return invalid(fields.get("reason", "no measurement"))
@@ -284,8 +286,14 @@ class Monocular(Plugin):
         tr, p = self._track, self.params
         if tr is None or p.track_max_travel_m <= 0:
             return None
-        o1 = tr["odom"]
-        if math.hypot(odom.x - o1.x, odom.y - o1.y) > p.track_max_travel_m or mask_bbox(mask.data, p.label) is None:
+        o1, last = tr["odom"], tr["last"]
+        # path length and turn since the measurement (odometry at each capture), not the straight line:
+        # turning in place or driving back and forth must not keep an old track alive for ever
+        tr["travel"] += math.hypot(odom.x - last.x, odom.y - last.y)
+        tr["turn"] += abs(math.atan2(math.sin(odom.theta - last.theta), math.cos(odom.theta - last.theta)))
+        tr["last"] = odom
+        if (tr["travel"] > p.track_max_travel_m or tr["turn"] > 0.5 * math.pi
+                or mask_bbox(mask.data, p.label) is None):
             return None
         cx = float(self.ctx.profile("camera", "x_m", 0.0))  # ranges are from the camera, poses of the robot
         ranges, lateral = dead_reckon(tr["ranges"] + cx, tr["lateral"], (o1.x, o1.y, o1.theta),

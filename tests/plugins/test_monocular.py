@@ -243,3 +243,25 @@ def test_tracking_between_measurements():
     off.setup()
     _run(off, 2.5, 0.5)
     assert not off.process(mask=Mask(data=m), odom=Odometry(x=0.7))["range"].valid
+
+
+def test_tracking_ends_after_the_path_length_or_a_quarter_turn():
+    """Back and forth within 0.3 m of the measurement, or turning in place, ends the track once the
+    path length passes track_max_travel_m or the turn passes 90 deg."""
+    node = Monocular({"hfov_rad": HFOV, "track_max_travel_m": 1.0, "min_baseline_m": 5.0})
+    node.setup()
+    m1, _, _ = _box_mask(2.5)
+    m2, _, _ = _box_mask(2.0)
+    node.process(mask=Mask(data=m1), points=_points(2.5), odom=Odometry(x=0.0))
+    node.params = node.params.model_copy(update={"min_baseline_m": 0.4})
+    assert node.process(mask=Mask(data=m2), points=_points(2.0), odom=Odometry(x=0.5))["range"].valid
+    node.params = node.params.model_copy(update={"min_baseline_m": 5.0})
+    states = []
+    for x in (0.8, 0.5, 0.8, 0.5):  # 0.3 m each way: path 0.3, 0.6, 0.9, 1.2 m; never > 0.3 m away
+        states.append(node.process(mask=Mask(data=m2), odom=Odometry(x=x))["range"].valid)
+    assert states == [True, True, True, False]
+    node2 = Monocular({"hfov_rad": HFOV, "track_max_travel_m": 1.0, "min_baseline_m": 0.4, "max_derotate_rad": 10.0})
+    node2.setup()
+    _run(node2, 2.5, 0.5)
+    turns = [node2.process(mask=Mask(data=m2), odom=Odometry(x=0.5, theta=t))["range"] for t in (0.5, 1.0, 1.4, 1.7)]
+    assert [t.valid for t in turns] == [True, True, True, False]
