@@ -1,6 +1,10 @@
 """Binary wire codec for navflow messages: no pickle, no JSON for pixel data.
 
-Layout of one encoded message (all integers little-endian)::
+Two formats, told apart by the version byte; :func:`decode` reads both. :func:`encode` writes
+**format 2** (binary scalars after a constant JSON header; see the "format 2" section below) for
+every type whose scalars are plain (int, float, bool, str, Literal, Optional and fixed tuples of
+these: all types but ``Mask`` and ``StereoMasks``), and **format 1** (JSON scalars) for the others
+or with ``version=1``. Format 1, layout of one encoded message (all integers little-endian)::
 
     offset  size  field
     0       3     magic b"NVF"
@@ -44,6 +48,8 @@ from __future__ import annotations
 import json
 import math
 import struct
+import types
+import typing
 import zlib
 from functools import cache
 from typing import Any
@@ -55,8 +61,11 @@ from schemas.messages import MESSAGE_TYPES, Message
 from schemas.ndarray import TRUSTED_ARRAYS, ArraySpec
 
 MAGIC = b"NVF"
-FORMAT_VERSION = 1
-_PREFIX = struct.Struct("<3sBII")  # magic, version, header length, header crc32
+#: the format written for types with plain scalars (see "format 2" below); format 1 (JSON scalars)
+#: is written for the others and read always
+FORMAT_VERSION = 2
+FORMAT_VERSIONS = (1, 2)
+_PREFIX = struct.Struct("<3sBII")  # format 1: magic, version, header length, header crc32
 _ALIGN = 8
 _PAD = bytes(_ALIGN)
 MAX_HEADER_BYTES = 1 << 20  # a header is a few hundred bytes; anything near 1 MiB is corrupt
@@ -109,13 +118,17 @@ def _flatten(model: BaseModel, prefix: str, arrays: list) -> dict[str, Any]:
     return scalars
 
 
-def encode(msg: Message) -> bytes:
+def encode(msg: Message, version: int | None = None) -> bytes:
     """Serialise a message to navflow's binary wire format.
 
     Parameters
     ----------
     msg : Message
         Any registered message (a subclass of :class:`schemas.messages.Message`).
+    version : 1, 2 or None
+        None: format 2 (binary scalars) for types that have a format-2 codec, else format 1; a
+        value format 2 cannot carry (an int beyond 64 bits, a str that is not UTF-8) falls back to
+        format 1. 1: always format 1 (JSON scalars).
 
     Returns
     -------
@@ -131,6 +144,15 @@ def encode(msg: Message) -> bytes:
     cls = type(msg)
     if MESSAGE_TYPES.get(cls.__name__) is not cls:
         raise TypeError(f"{cls.__name__} is not a registered navflow message type")
+    if version is None:
+        plan = _plan2(cls)
+        if plan is not None:
+            try:
+                return _encode2(msg, plan)
+            except (struct.error, OverflowError, UnicodeEncodeError):
+                pass  # a value format 2 cannot carry: format 1 below
+    elif version != 1:
+        raise ValueError(f"encode: version must be 1 or None, got {version!r}")
     arrays: list[tuple[str, np.ndarray]] = []
     scalars = _flatten(msg, "", arrays)
     views = [arr if arr.flags.c_contiguous else np.ascontiguousarray(arr) for _, arr in arrays]
@@ -140,7 +162,7 @@ def encode(msg: Message) -> bytes:
         tpl = _encode_template(key)
     pre, post, offsets = tpl
     head = b"".join((pre, _JSON.encode(scalars).encode(), post))
-    parts: list[Any] = [_PREFIX.pack(MAGIC, FORMAT_VERSION, len(head), zlib.crc32(head)), head]
+    parts: list[Any] = [_PREFIX.pack(MAGIC, 1, len(head), zlib.crc32(head)), head]
     if not views:
         return b"".join(parts)
     pos = _PREFIX.size + len(head)
@@ -277,8 +299,10 @@ def _decode(buf: bytes | bytearray | memoryview) -> Message:
     magic, version, hlen, crc = _PREFIX.unpack_from(mv, 0)
     if magic != MAGIC:
         raise _fail(f"bad magic {bytes(magic)!r}, expected {MAGIC!r} (not a navflow message)")
-    if version != FORMAT_VERSION:
-        raise _fail(f"wire format version {version}, this build reads version {FORMAT_VERSION}")
+    if version == 2:
+        return _decode2(mv)
+    if version != 1:
+        raise _fail(f"wire format version {version}, this build reads versions 1 and 2")
     if hlen > MAX_HEADER_BYTES or _PREFIX.size + hlen > n:
         raise _fail(f"header of {hlen} bytes does not fit in a {n}-byte payload (truncated?)")
     head = mv[_PREFIX.size : _PREFIX.size + hlen]
@@ -376,3 +400,296 @@ def _decode_known(mv: memoryview, scalars_json: bytes, data_start: int, known: t
         return cls.model_validate(fields, context=TRUSTED_ARRAYS)
     except ValidationError as e:
         raise _fail(f"{cls.__name__} fields do not validate: {e}") from e
+
+
+# --- format 2: binary scalars ---------------------------------------------------------------------
+# For message types whose scalar fields are all int / float / bool / str / Literal[str], Optional of
+# one of these, or fixed tuples of them (every type but Mask and StereoMasks, whose label map is a
+# dict), the scalars travel as one struct-packed block after a constant JSON header:
+#
+#     0   3  magic b"NVF"      3  1  version 2      4  4  u32 header length H
+#     8   4  u32 block length S                     12 4  u32 CRC-32 of header + block
+#     16  H  header: {"t": name, "v": schema_version, "f": [[path, code], ...], "a": [array layout]}
+#     16+H S block: struct "<codes" (q int64, d float64, ? bool, I byte length of a str; an Optional
+#            is a "?" presence flag before its slot), then the UTF-8 bytes of the str fields in order
+#     ...      zero padding to a multiple of 8, then the arrays exactly as format 1
+#
+# The header is constant for a stream (type, field codes, array dtypes and shapes), so a receiver
+# checks it once and afterwards only looks it up: no JSON parse, no pydantic call per message. The
+# scalars are still checked per message against the fields' constraints (Ge, Gt, Le, Lt, Literal
+# choices), and the message is built directly from the values (they have the field types by
+# construction). Format 1 (JSON scalars) is still read, and written for the other types.
+_PREFIX2 = struct.Struct("<3sBIII")
+_CODES = {int: "q", float: "d", bool: "?", str: "s"}
+_BOUNDS = {"Ge": ">=", "Gt": ">", "Le": "<=", "Lt": "<"}
+
+
+def _leaf_code(ann: Any) -> tuple[str, tuple[str, ...] | None] | None:
+    """(code, Literal choices) of a plain scalar annotation, or None."""
+    if ann in _CODES:
+        return _CODES[ann], None
+    origin, args = typing.get_origin(ann), typing.get_args(ann)
+    if origin is typing.Literal and args and all(isinstance(a, str) for a in args):
+        return "s", tuple(args)
+    if origin in (typing.Union, types.UnionType) and len(args) == 2 and type(None) in args:
+        inner = _leaf_code(args[0] if args[1] is type(None) else args[1])
+        if inner is not None and not inner[0].startswith(("?", "t")):
+            return "?" + inner[0], inner[1]
+    if origin is tuple and args and Ellipsis not in args and all(a in _CODES for a in args):
+        return "t" + "".join(_CODES[a] for a in args), None
+    return None
+
+
+class _Plan2:
+    """Format-2 codec of one message class: generated extract / build functions (see :func:`_plan2`)."""
+
+    __slots__ = ("fields", "fmt", "extract", "build", "array_paths", "specs", "str_slots")
+
+
+@cache
+def _plan2(cls: type[BaseModel]) -> _Plan2 | None:
+    """The format-2 codec of ``cls``, or None if a field needs format 1 (see the section comment).
+
+    Two functions are generated once per class (straight-line code over its fields, from the
+    field names of the pydantic model): ``extract(msg) -> (struct values, str bytes, arrays)`` and
+    ``build(values, strs, arrays) -> msg`` with the constraint checks inlined.
+    """
+    fields: list[list[str]] = []
+    arrays: list[tuple[str, ArraySpec]] = []
+    ex: list[str] = []  # lines of extract
+    bd: list[str] = []  # lines of build
+    fmt = ["<"]
+    env: dict[str, Any] = {"_new": _new, "_fail": _fail}
+    counter = {"v": 0, "s": 0, "o": 0}
+    str_slots: list[int] = []
+
+    def walk(c: type[BaseModel], obj: str, path: str) -> str | None:
+        d = c.__pydantic_decorators__
+        if d.field_validators or d.model_validators or d.validators or d.root_validators or c.__private_attributes__:
+            return None
+        me = f"o{counter['o']}"
+        counter["o"] += 1
+        items = []
+        for name, kind, extra in _plan(c):
+            fpath, src = path + name, f"{obj}.{name}"
+            if kind == _ARRAY:
+                items.append(f"{name!r}: A[{len(arrays)}]")
+                arrays.append((fpath, extra))
+                continue
+            if kind == _MODEL:
+                sub = walk(extra, src, fpath + ".")
+                if sub is None:
+                    return None
+                items.append(f"{name!r}: {sub}")
+                continue
+            field = c.model_fields[name]
+            leaf = _leaf_code(field.annotation)
+            if leaf is None:
+                return None
+            code, choices = leaf
+            checks = []
+            for m in field.metadata:
+                op = _BOUNDS.get(type(m).__name__)
+                if op is None:
+                    return None
+                checks.append((op, getattr(m, type(m).__name__.lower())))
+            fields.append([fpath, code])
+            x = f"x{len(fields)}"
+            ex.append(f"    {x} = {src}")
+            if code.startswith("t"):  # a fixed tuple: one slot per element
+                if checks:
+                    return None
+                n = len(code) - 1
+                vs = []
+                for k in range(n):
+                    ex.append(f"    V.append({x}[{k}])")
+                    vs.append(f"V[{counter['v']}]")
+                    counter["v"] += 1
+                fmt.append(code[1:])
+                val = "(" + ", ".join(vs) + ("," if n == 1 else "") + ")"
+            else:
+                opt = code.startswith("?")
+                base = code[-1]
+                if opt:
+                    ex.append(f"    V.append({x} is not None)")
+                    fmt.append("?")
+                    flag = f"V[{counter['v']}]"
+                    counter["v"] += 1
+                if base == "s":
+                    b = f"b{counter['s']}"
+                    ex.append(f"    {b} = {x}.encode() if {x} is not None else b''")
+                    ex.append(f"    S.append({b}); V.append(len({b}))")
+                    fmt.append("I")
+                    str_slots.append(counter["v"])
+                    val = f"T[{counter['s']}]"
+                    counter["s"] += 1
+                    counter["v"] += 1
+                else:
+                    zero = {"q": "0", "d": "0.0", "?": "False"}[base]
+                    ex.append(f"    V.append({x} if {x} is not None else {zero})" if opt else f"    V.append({x})")
+                    fmt.append(base)
+                    val = f"V[{counter['v']}]"
+                    counter["v"] += 1
+                guard = f" and {flag}" if opt else ""
+                for op, bound in checks:
+                    why = f"{c.__name__}.{name} must be {op} {bound!r}"
+                    bd.append(f"    if not ({val} {op} {bound!r}){guard}: raise _fail({why!r})")
+                if choices is not None:
+                    cname = f"C_{len(env)}"
+                    env[cname] = frozenset(choices)
+                    why = f"{c.__name__}.{name} must be one of {sorted(choices)!r}"
+                    bd.append(f"    if {val} not in {cname}{guard}: raise _fail({why!r})")
+                if opt:
+                    val = f"({val} if {flag} else None)"
+            items.append(f"{name!r}: {val}")
+        env[f"K_{me}"] = c
+        bd.append(f"    {me} = _new(K_{me}, {{{', '.join(items)}}})")
+        return me
+
+    top = walk(cls, "m", "")
+    if top is None:
+        return None
+    src_ex = "def extract(m):\n    V = []\n    S = []\n" + "\n".join(l for l in ex if l) + \
+        "\n    return V, S, (" + "".join(f"m.{p}, " for p, _ in arrays) + ")\n"
+    src_bd = "def build(V, T, A):\n" + "\n".join(bd) + f"\n    return {top}\n"
+    exec(compile(src_ex + src_bd, f"<navflow codec: {cls.__name__}>", "exec"), env)  # noqa: S102 - our own field names
+    plan = _Plan2()
+    plan.fields = fields
+    plan.fmt = struct.Struct("".join(fmt))
+    plan.extract, plan.build = env["extract"], env["build"]
+    plan.array_paths = tuple(p for p, _ in arrays)
+    plan.specs = tuple(s for _, s in arrays)
+    plan.str_slots = tuple(str_slots)
+    return plan
+
+
+def _new(cls: type[BaseModel], fields: dict) -> BaseModel:
+    """An instance of ``cls`` holding ``fields`` as they are (every field present, already typed)."""
+    obj = cls.__new__(cls)
+    _set(obj, "__dict__", fields)
+    _set(obj, "__pydantic_fields_set__", set(fields))
+    _set(obj, "__pydantic_extra__", None)
+    _set(obj, "__pydantic_private__", None)
+    return obj
+
+
+_set = object.__setattr__
+# (class, dtypes and shapes) -> (header bytes, CRC-32 of the header, array offsets)
+_ENCODE2_CACHE: dict[tuple, tuple[bytes, int, tuple[int, ...]]] = {}
+# header bytes -> (plan, array entries, data bytes)
+_DECODE2_CACHE: dict[bytes, tuple[_Plan2, tuple, int]] = {}
+
+
+def _encode2(msg: Message, plan: _Plan2) -> bytes:
+    vals, strs, arrays = plan.extract(msg)
+    views = [a if a.flags.c_contiguous else np.ascontiguousarray(a) for a in arrays]
+    cls = type(msg)
+    key = (cls, tuple((a.dtype.str, a.shape) for a in views))
+    tpl = _ENCODE2_CACHE.get(key)
+    if tpl is None:
+        layout, offsets, off = [], [], 0
+        for path, a in zip(plan.array_paths, views):
+            layout.append([path, a.dtype.str, list(a.shape), off, a.nbytes])
+            offsets.append(off)
+            off = _align(off + a.nbytes)
+        head = _JSON.encode({"t": cls.__name__, "v": cls.schema_version, "f": plan.fields, "a": layout}).encode()
+        if len(_ENCODE2_CACHE) >= _CACHE_MAX:
+            _ENCODE2_CACHE.clear()
+        tpl = _ENCODE2_CACHE[key] = (head, zlib.crc32(head), tuple(offsets))
+    head, hcrc, offsets = tpl
+    block = plan.fmt.pack(*vals)
+    if strs:
+        block = b"".join((block, *strs))
+    parts: list[Any] = [_PREFIX2.pack(MAGIC, 2, len(head), len(block), zlib.crc32(block, hcrc)), head, block]
+    if not views:
+        return b"".join(parts)
+    pos = _PREFIX2.size + len(head) + len(block)
+    data_start = _align(pos)
+    parts.append(_PAD[: data_start - pos])
+    pos = data_start
+    for off, arr in zip(offsets, views):
+        gap = data_start + off - pos
+        if gap:
+            parts.append(_PAD[:gap])
+        if arr.nbytes:
+            parts.append(memoryview(arr).cast("B"))
+        pos = data_start + off + arr.nbytes
+    return b"".join(parts)
+
+
+def _decode2(mv: memoryview) -> Message:
+    n = len(mv)
+    if n < _PREFIX2.size:
+        raise _fail(f"{n} bytes is shorter than the {_PREFIX2.size}-byte prefix (truncated?)")
+    _, _, hlen, blen, crc = _PREFIX2.unpack_from(mv, 0)
+    end = _PREFIX2.size + hlen + blen
+    if hlen > MAX_HEADER_BYTES or blen > MAX_HEADER_BYTES or end > n:
+        raise _fail(f"header of {hlen} + {blen} bytes does not fit in a {n}-byte payload (truncated?)")
+    if zlib.crc32(mv[_PREFIX2.size:end]) != crc:
+        raise _fail("header checksum mismatch (corrupt payload)")
+    head = mv[_PREFIX2.size:_PREFIX2.size + hlen].tobytes()
+    known = _DECODE2_CACHE.get(head)
+    if known is None:
+        known = _learn2(head, n - _align(end))
+    plan, entries, data_len = known
+    data_start = _align(end)
+    if entries and n < data_start + data_len:
+        raise _fail(f"{n}-byte payload is shorter than its {data_start + data_len} bytes of header and arrays (truncated?)")
+    base = _PREFIX2.size + hlen
+    fmt = plan.fmt
+    if blen < fmt.size:
+        raise _fail(f"scalar block of {blen} bytes, {fmt.size} needed")
+    vals = fmt.unpack_from(mv, base)
+    strs = []
+    pos = base + fmt.size
+    if plan.str_slots:
+        for k in plan.str_slots:
+            ln = vals[k]
+            if pos + ln > end:
+                raise _fail("a string field runs past the scalar block (corrupt payload)")
+            try:
+                strs.append(str(mv[pos:pos + ln], "utf-8"))
+            except UnicodeDecodeError as e:
+                raise _fail(f"a string field is not UTF-8: {e}") from e
+            pos += ln
+    if pos != end:
+        raise _fail(f"scalar block has {end - pos} bytes left over (corrupt payload)")
+    data = mv[data_start:]
+    arrays = [_array(data, dt, shape, off, nb) for dt, shape, off, nb in entries]
+    return plan.build(vals, strs, arrays)
+
+
+def _learn2(head: bytes, data_len_avail: int) -> tuple[_Plan2, tuple, int]:
+    """Check a format-2 header seen for the first time and cache what decoding it needs."""
+    try:
+        meta = json.loads(head)
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+        raise _fail(f"header is not valid JSON: {e}") from e
+    if not isinstance(meta, dict) or set(meta) != {"t", "v", "f", "a"}:
+        raise _fail("format-2 header is not an object with keys t, v, f, a")
+    name, version, fields, layout = meta["t"], meta["v"], meta["f"], meta["a"]
+    cls = MESSAGE_TYPES.get(name) if isinstance(name, str) else None
+    if cls is None:
+        raise _fail(f"unknown message type {name!r}")
+    if version != cls.schema_version:
+        raise _fail(f"{name} schema_version {version!r} on the wire, this build has {cls.schema_version}")
+    plan = _plan2(cls)
+    if plan is None or fields != plan.fields:
+        raise _fail(f"{name} scalar fields on the wire {fields!r} do not match this build's")
+    if not isinstance(layout, list) or len(layout) != len(plan.array_paths):
+        raise _fail(f"{name} needs {len(plan.array_paths)} arrays, the header lists {layout!r}")
+    entries = []
+    for entry, path, spec in zip(layout, plan.array_paths, plan.specs):
+        p, dtype, shape, off, nbytes = _check_layout(entry, max(data_len_avail, 0))
+        if p != path:
+            raise _fail(f"array {p!r} where {name} has {path!r}")
+        if dtype != np.dtype(spec.dtype):
+            raise _fail(f"array {path!r} has dtype {dtype}, {name} needs {spec.describe()}")
+        if not any(len(shape) == len(s) and all(d is None or d == k for d, k in zip(s, shape)) for s in spec.shapes):
+            raise _fail(f"array {path!r} has shape {shape}, {name} needs {spec.describe()}")
+        entries.append((dtype, shape, off, nbytes))
+    known = (plan, tuple(entries), max((off + nb for _, _, off, nb in entries), default=0))
+    if len(_DECODE2_CACHE) >= _CACHE_MAX:
+        _DECODE2_CACHE.clear()
+    _DECODE2_CACHE[head] = known
+    return known

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from pydantic import BaseModel
 
-from nav_core.codec import FORMAT_VERSION, MAGIC, DecodeError, decode, encode
+from nav_core.codec import FORMAT_VERSION, FORMAT_VERSIONS, MAGIC, DecodeError, _plan2, decode, encode
 from schemas.messages import MESSAGE_TYPES, Header, Image, Mask, StereoPair, Twist
 from schemas.ndarray import ArraySpec
 
@@ -89,25 +89,33 @@ def test_every_type_round_trips(name):
     @SETTINGS
     @given(model_strategy(cls))
     def check(msg):
-        buf = encode(msg)
-        assert buf[:3] == MAGIC and buf[3] == FORMAT_VERSION
-        out = decode(buf)
-        assert_same(msg, out)
-        for _, value in out:
-            if isinstance(value, np.ndarray):
-                assert not value.flags.writeable
+        for version in (None, 1):  # format 2 where the type has a codec for it (else 1), and format 1
+            buf = encode(msg, version=version)
+            assert buf[:3] == MAGIC and buf[3] in FORMAT_VERSIONS
+            if version == 1 or _plan2(cls) is None:
+                assert buf[3] == 1
+            out = decode(buf)
+            assert_same(msg, out)
+            for _, value in out:
+                if isinstance(value, np.ndarray):
+                    assert not value.flags.writeable
 
     check()
 
 
-def test_arrays_are_zero_copy_views_and_aligned():
+@pytest.mark.parametrize("version", [None, 1])
+def test_arrays_are_zero_copy_views_and_aligned(version):
     img = Image(data=np.arange(240 * 320 * 3, dtype=np.uint8).reshape(240, 320, 3))
-    buf = encode(img)
+    buf = encode(img, version=version)
     out = decode(buf)
     assert out.data.base is not None and not out.data.flags.owndata
-    (hlen,) = struct.unpack_from("<I", buf, 4)
-    start = (12 + hlen + 7) & ~7
-    assert bytes(buf[start : start + 16]) == img.data.tobytes()[:16]
+    if buf[3] == 1:
+        (hlen,) = struct.unpack_from("<I", buf, 4)
+        start = (12 + hlen + 7) & ~7
+    else:
+        hlen, blen = struct.unpack_from("<II", buf, 4)
+        start = (16 + hlen + blen + 7) & ~7
+    assert start % 8 == 0 and bytes(buf[start : start + 16]) == img.data.tobytes()[:16]
 
 
 def test_non_contiguous_and_nested_arrays():
@@ -144,7 +152,7 @@ def _reencode(buf: bytes, mutate) -> bytes:
     data = buf[(12 + hlen + 7) & ~7 :]
     mutate(meta)
     head = json.dumps(meta).encode()
-    pre = struct.pack("<3sBII", MAGIC, FORMAT_VERSION, len(head), zlib.crc32(head)) + head
+    pre = struct.pack("<3sBII", MAGIC, 1, len(head), zlib.crc32(head)) + head
     return pre + bytes(-len(pre) % 8) + data
 
 
@@ -165,14 +173,14 @@ def _reencode(buf: bytes, mutate) -> bytes:
     ],
 )
 def test_semantic_corruption_is_named(mutate, words):
-    buf = encode(Image(data=np.zeros((4, 5, 3), np.uint8)))
+    buf = encode(Image(data=np.zeros((4, 5, 3), np.uint8)), version=1)
     with pytest.raises(DecodeError, match=words):
         decode(_reencode(buf, mutate))
 
 
 def test_wrong_version_and_magic():
     buf = bytearray(encode(Twist(v=1.0)))
-    bad = bytes(buf[:3]) + bytes([FORMAT_VERSION + 1]) + bytes(buf[4:])
+    bad = bytes(buf[:3]) + bytes([max(FORMAT_VERSIONS) + 1]) + bytes(buf[4:])
     with pytest.raises(DecodeError, match="format version"):
         decode(bad)
     with pytest.raises(DecodeError, match="magic"):
@@ -191,27 +199,34 @@ SAMPLES = [
 ]
 
 
+@pytest.mark.parametrize("version", [None, 1])
 @pytest.mark.parametrize("msg", SAMPLES, ids=lambda m: type(m).__name__)
 @SETTINGS
 @given(data=st.data())
-def test_truncation_raises_decode_error_only(msg, data):
-    buf = encode(msg)
+def test_truncation_raises_decode_error_only(msg, version, data):
+    buf = encode(msg, version=version)
     cut = data.draw(st.integers(0, len(buf) - 1))
     with pytest.raises(DecodeError):
         decode(buf[:cut])
 
 
+@pytest.mark.parametrize("version", [None, 1])
 @pytest.mark.parametrize("msg", SAMPLES, ids=lambda m: type(m).__name__)
 @SETTINGS
 @given(data=st.data())
-def test_byte_flips_raise_decode_error_or_decode(msg, data):
-    orig = encode(msg)
+def test_byte_flips_raise_decode_error_or_decode(msg, version, data):
+    orig = encode(msg, version=version)
     buf = bytearray(orig)
     flips = data.draw(st.lists(st.tuples(st.integers(0, len(buf) - 1), st.integers(1, 255)), min_size=1, max_size=4))
     for i, x in flips:
         buf[i] ^= x
-    (hlen,) = struct.unpack_from("<I", orig, 4)
-    touched_header = buf[: 12 + hlen] != orig[: 12 + hlen]
+    if orig[3] == 1:
+        (hlen,) = struct.unpack_from("<I", orig, 4)
+        checked = 12 + hlen
+    else:
+        hlen, blen = struct.unpack_from("<II", orig, 4)
+        checked = 16 + hlen + blen  # prefix, header and scalar block are CRC-checked
+    touched_header = buf[:checked] != orig[:checked]
     try:
         out = decode(bytes(buf))
     except DecodeError:
@@ -231,7 +246,7 @@ def test_cached_header_is_byte_identical_to_one_json_dump():
         right=Image(header=Header(seq=2), data=np.ones((4, 5), np.uint8)),
     )
     for _ in range(2):  # first call builds the template, the second uses it
-        buf = encode(msg)
+        buf = encode(msg, version=1)
         hlen = struct.unpack_from("<I", buf, 4)[0]
         meta = json.loads(buf[12 : 12 + hlen])
         assert buf[12 : 12 + hlen] == json.dumps(meta, separators=(",", ":")).encode()
@@ -244,7 +259,7 @@ def test_known_layout_path_checks_like_the_full_path():
     import nav_core.codec as codec
 
     msg = Image(header=Header(seq=7, stamp_ns=5, frame_id="cam"), data=np.arange(24, dtype=np.uint8).reshape(2, 4, 3))
-    buf = encode(msg)
+    buf = encode(msg, version=1)
     codec._DECODE_CACHE.clear()
     cold = decode(buf)
     assert codec._DECODE_CACHE, "a canonical header is cached after a full decode"
@@ -255,7 +270,7 @@ def test_known_layout_path_checks_like_the_full_path():
         hlen = struct.unpack_from("<I", buf, 4)[0]
         start = (12 + hlen + 7) & ~7
         pad = (-(12 + len(head))) % 8
-        return struct.pack("<3sBII", MAGIC, FORMAT_VERSION, len(head), zlib.crc32(head)) + head + bytes(pad) + buf[start:]
+        return struct.pack("<3sBII", MAGIC, 1, len(head), zlib.crc32(head)) + head + bytes(pad) + buf[start:]
 
     hlen = struct.unpack_from("<I", buf, 4)[0]
     head = buf[12 : 12 + hlen]
@@ -267,3 +282,88 @@ def test_known_layout_path_checks_like_the_full_path():
     assert ok.header.seq == 9 and np.array_equal(ok.data, msg.data)
     with pytest.raises(DecodeError):
         decode(buf[:-1])
+
+
+# --- format 2 (binary scalars) -------------------------------------------------------------------
+def _v2_parts(buf: bytes):
+    hlen, blen = struct.unpack_from("<II", buf, 4)
+    head, block = buf[16 : 16 + hlen], buf[16 + hlen : 16 + hlen + blen]
+    return head, block, buf[(16 + hlen + blen + 7) & ~7 :]
+
+
+def _v2_build(head: bytes, block: bytes, data: bytes) -> bytes:
+    pre = struct.pack("<3sBIII", MAGIC, 2, len(head), len(block), zlib.crc32(head + block)) + head + block
+    return pre + bytes(-len(pre) % 8) + data
+
+
+def test_format2_layout_is_the_documented_one():
+    import json
+
+    msg = Image(header=Header(seq=7, stamp_ns=-5, frame_id="cam"), data=np.zeros((2, 3), np.uint8))
+    buf = encode(msg)
+    assert buf[3] == FORMAT_VERSION == 2
+    head, block, data = _v2_parts(buf)
+    meta = json.loads(head)
+    assert meta == {"t": "Image", "v": 1, "f": [["header.seq", "q"], ["header.stamp_ns", "q"], ["header.frame_id", "s"]],
+                    "a": [["data", "|u1", [2, 3], 0, 6]]}
+    assert head == json.dumps(meta, separators=(",", ":")).encode()
+    assert block == struct.pack("<qqI", 7, -5, 3) + b"cam" and data == bytes(6)
+    assert encode(msg) == buf  # the cached template gives the same bytes
+
+
+@pytest.mark.parametrize(
+    "mutate, words",
+    [
+        (lambda m: m.__setitem__("v", 99), "schema_version"),
+        (lambda m: m.__setitem__("t", "NoSuchType"), "unknown message type"),
+        (lambda m: m["f"][0].__setitem__(1, "d"), "do not match"),
+        (lambda m: m["a"][0].__setitem__(1, "|i1"), "dtype int8"),
+        (lambda m: m["a"][0].__setitem__(2, [5, 5]), "needs"),
+        (lambda m: m["a"][0].__setitem__(3, 8), "beyond"),
+        (lambda m: m["a"].clear(), "arrays"),
+        (lambda m: m.__setitem__("x", 1), "keys"),
+    ],
+)
+def test_format2_header_corruption_is_named(mutate, words):
+    import json
+
+    head, block, data = _v2_parts(encode(Image(data=np.zeros((4, 5, 3), np.uint8))))
+    meta = json.loads(head)
+    mutate(meta)
+    with pytest.raises(DecodeError, match=words):
+        decode(_v2_build(json.dumps(meta).encode(), block, data))
+
+
+def test_format2_scalars_are_checked_every_message():
+    """With the header already cached, a block with a negative seq (Header.seq >= 0), a unit
+    outside the Literal, a str that is not UTF-8 or a wrong length still raises DecodeError."""
+    from schemas.messages import TrackCommand
+
+    img = Image(header=Header(seq=1, frame_id="ab"), data=np.zeros((2, 2), np.uint8))
+    head, block, data = _v2_parts(encode(img))
+    decode(encode(img))  # cache the header
+    seq_neg = struct.pack("<qqI", -1, 0, 2) + b"ab"
+    with pytest.raises(DecodeError, match="seq must be >= 0"):
+        decode(_v2_build(head, seq_neg, data))
+    with pytest.raises(DecodeError, match="UTF-8"):
+        decode(_v2_build(head, struct.pack("<qqI", 1, 0, 2) + b"\xff\xfe", data))
+    with pytest.raises(DecodeError, match="runs past"):
+        decode(_v2_build(head, struct.pack("<qqI", 1, 0, 9) + b"ab", data))
+    with pytest.raises(DecodeError, match="left over"):
+        decode(_v2_build(head, struct.pack("<qqI", 1, 0, 1) + b"ab", data))
+    ok = decode(_v2_build(head, struct.pack("<qqI", 9, 4, 2) + b"xy", data))
+    assert ok.header == Header(seq=9, stamp_ns=4, frame_id="xy")
+    cmd = encode(TrackCommand(left=1.0, right=2.0, unit="volt"))
+    h2, b2, _ = _v2_parts(cmd)
+    bad = b2.replace(b"volt", b"watt")
+    with pytest.raises(DecodeError, match="unit must be one of"):
+        decode(_v2_build(h2, bad, b""))
+
+
+def test_format2_falls_back_to_format1_for_values_it_cannot_carry():
+    big = Image(header=Header(seq=2**70), data=np.zeros((1, 1), np.uint8))
+    buf = encode(big)
+    assert buf[3] == 1 and decode(buf).header.seq == 2**70
+    assert encode(Mask(data=np.zeros((1, 1), np.uint8), labels={1: "x"}))[3] == 1  # dict field: format 1
+    with pytest.raises(ValueError):
+        encode(big, version=3)
