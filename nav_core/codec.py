@@ -465,8 +465,9 @@ def _plan2(cls: type[BaseModel]) -> _Plan2 | None:
 
     def walk(c: type[BaseModel], obj: str, path: str) -> str | None:
         d = c.__pydantic_decorators__
-        if d.field_validators or d.model_validators or d.validators or d.root_validators or c.__private_attributes__:
-            return None
+        if (d.field_validators or d.model_validators or d.validators or d.root_validators or c.__private_attributes__
+                or c.model_post_init is not BaseModel.model_post_init):
+            return None  # building without pydantic would skip these
         me = f"o{counter['o']}"
         counter["o"] += 1
         items = []
