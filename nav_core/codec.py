@@ -509,7 +509,7 @@ def _plan2(cls: type[BaseModel]) -> _Plan2 | None:
                 fmt.append(code[1:])
                 val = "(" + ", ".join(vs) + ("," if n == 1 else "") + ")"
             else:
-                opt = code.startswith("?")
+                opt = len(code) == 2 and code[0] == "?"  # "?" alone is a plain bool, "?q" an Optional int
                 base = code[-1]
                 if opt:
                     ex.append(f"    V.append({x} is not None)")

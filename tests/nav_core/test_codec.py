@@ -367,3 +367,60 @@ def test_format2_falls_back_to_format1_for_values_it_cannot_carry():
     assert encode(Mask(data=np.zeros((1, 1), np.uint8), labels={1: "x"}))[3] == 1  # dict field: format 1
     with pytest.raises(ValueError):
         encode(big, version=3)
+
+
+# --- review of format 2: crafted scalar blocks with a valid CRC ---------------------------------
+FORMAT2_TYPES = [n for n in ALL_TYPES if _plan2(MESSAGE_TYPES[n]) is not None]
+
+
+def _minimal(cls: type[BaseModel]) -> BaseModel:
+    """A message of ``cls`` with default scalars and 1-long arrays (every None dimension 1)."""
+    kw = {}
+    for name, field in cls.model_fields.items():
+        spec = next((m for m in field.metadata if isinstance(m, ArraySpec)), None)
+        if spec is not None:
+            kw[name] = np.zeros(tuple(1 if d is None else d for d in spec.shapes[0]), spec.dtype)
+        elif isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel) and field.is_required():
+            kw[name] = _minimal(field.annotation)
+    return cls(**kw)
+
+
+def _field_dict(m: BaseModel) -> dict:
+    return {k: _field_dict(v) if isinstance(v, BaseModel) else v for k, v in m.__dict__.items()}
+
+
+@pytest.mark.parametrize("name", FORMAT2_TYPES)
+@SETTINGS
+@given(data=st.data())
+def test_format2_crafted_block_decodes_to_a_valid_message_or_raises(name, data):
+    """Any struct values in the scalar block (valid CRC, cached header) give DecodeError or a
+    message whose fields pass strict pydantic validation of its class (no None in a bool field)."""
+    cls = MESSAGE_TYPES[name]
+    plan = _plan2(cls)
+    head, _, arrays = _v2_parts(encode(_minimal(cls)))
+    draw = {
+        "q": st.integers(-(2**63), 2**63 - 1),
+        "d": st.floats(allow_nan=True, allow_infinity=True),
+        "?": st.booleans(),
+        "I": st.integers(0, 3),
+    }
+    vals = [data.draw(draw[c]) for c in plan.fmt.format[1:]]
+    # each str slot holds its byte length; fill it with UTF-8 text or a Literal's choice
+    strs = b"".join(data.draw(st.sampled_from([b"volt", "éé".encode(), b"abc"]))[: vals[k]].ljust(vals[k], b"x")
+                    for k in plan.str_slots)
+    try:
+        out = decode(_v2_build(head, plan.fmt.pack(*vals) + strs, arrays))
+    except DecodeError:
+        return
+    cls.model_validate(_field_dict(out), strict=True)
+
+
+def test_format2_plain_bool_has_no_presence_flag():
+    """A bool field (not Optional) is one '?' slot: a block without a presence flag decodes."""
+    from schemas.messages import Collision
+
+    msg = Collision(header=Header(seq=1, frame_id="b"), colliding=True, other="box", count=3)
+    head, block, _ = _v2_parts(encode(msg))
+    assert block == struct.pack("<qqI?Iq", 1, 0, 1, True, 3, 3) + b"b" + b"box"
+    out = decode(_v2_build(head, struct.pack("<qqI?Iq", 1, 0, 1, False, 3, 3) + b"bbox", b""))
+    assert out.colliding is False and out == Collision.model_validate(_field_dict(out), strict=True)
