@@ -435,7 +435,7 @@ def _leaf_code(ann: Any) -> tuple[str, tuple[str, ...] | None] | None:
         inner = _leaf_code(args[0] if args[1] is type(None) else args[1])
         if inner is not None and not inner[0].startswith(("?", "t")):
             return "?" + inner[0], inner[1]
-    if origin is tuple and args and Ellipsis not in args and all(a in _CODES for a in args):
+    if origin is tuple and args and Ellipsis not in args and all(a in _CODES and a is not str for a in args):
         return "t" + "".join(_CODES[a] for a in args), None
     return None
 
@@ -534,7 +534,9 @@ def _plan2(cls: type[BaseModel]) -> _Plan2 | None:
                 guard = f" and {flag}" if opt else ""
                 for op, bound in checks:
                     why = f"{c.__name__}.{name} must be {op} {bound!r}"
-                    bd.append(f"    if not ({val} {op} {bound!r}){guard}: raise _fail({why!r})")
+                    bname = f"B_{len(env)}"  # a constant of env: repr(inf) is no Python literal
+                    env[bname] = bound
+                    bd.append(f"    if not ({val} {op} {bname}){guard}: raise _fail({why!r})")
                 if choices is not None:
                     cname = f"C_{len(env)}"
                     env[cname] = frozenset(choices)

@@ -424,3 +424,26 @@ def test_format2_plain_bool_has_no_presence_flag():
     assert block == struct.pack("<qqI?Iq", 1, 0, 1, True, 3, 3) + b"b" + b"box"
     out = decode(_v2_build(head, struct.pack("<qqI?Iq", 1, 0, 1, False, 3, 3) + b"bbox", b""))
     assert out.colliding is False and out == Collision.model_validate(_field_dict(out), strict=True)
+
+
+def test_format2_tuple_of_str_keeps_format1():
+    """struct's "s" is one byte of bytes, not a str: a tuple of str fields has no format-2 codec
+    (a crafted format-2 block would otherwise put bytes into a str field)."""
+
+    class Labels(BaseModel):
+        pair: tuple[str, str] = ("a", "b")
+
+    assert _plan2(Labels) is None
+
+
+def test_format2_infinite_bound_is_checked():
+    """A constraint bound without a Python literal (inf) is checked, not a NameError at decode."""
+    from pydantic import Field
+
+    class Bounded(BaseModel):
+        x: float = Field(0.0, lt=float("inf"))
+
+    plan = _plan2(Bounded)
+    assert plan.build((1.5,), [], []).x == 1.5
+    with pytest.raises(DecodeError, match="must be <"):
+        plan.build((float("inf"),), [], [])
