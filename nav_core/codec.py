@@ -163,9 +163,14 @@ def encode(msg: Message, version: int | None = None) -> bytes:
     pre, post, offsets = tpl
     head = b"".join((pre, _JSON.encode(scalars).encode(), post))
     parts: list[Any] = [_PREFIX.pack(MAGIC, 1, len(head), zlib.crc32(head)), head]
+    return _join(parts, _PREFIX.size + len(head), offsets, views)
+
+
+def _join(parts: list, pos: int, offsets: tuple[int, ...], views: list[np.ndarray]) -> bytes:
+    """``parts`` (``pos`` bytes so far), then the data section: padding to a multiple of 8 and each
+    array at its offset (one copy, by the join)."""
     if not views:
         return b"".join(parts)
-    pos = _PREFIX.size + len(head)
     data_start = _align(pos)
     parts.append(_PAD[: data_start - pos])
     pos = data_start
@@ -314,18 +319,8 @@ def _decode(buf: bytes | bytearray | memoryview) -> Message:
     known = _DECODE_CACHE.get((head[:lo], head[hi:])) if 5 <= lo <= hi else None
     if known is not None:
         return _decode_known(mv, head[lo:hi], data_start, known)
-    try:
-        meta = json.loads(head)
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
-        raise _fail(f"header is not valid JSON: {e}") from e
-    if not isinstance(meta, dict) or set(meta) != {"t", "v", "s", "a"}:
-        raise _fail("header is not an object with keys t, v, s, a")
-    name, schema_version, scalars, layout = meta["t"], meta["v"], meta["s"], meta["a"]
-    cls = MESSAGE_TYPES.get(name) if isinstance(name, str) else None
-    if cls is None:
-        raise _fail(f"unknown message type {name!r}")
-    if schema_version != cls.schema_version:
-        raise _fail(f"{name} schema_version {schema_version!r} on the wire, this build has {cls.schema_version}")
+    meta, cls = _header_type(head, ("t", "v", "s", "a"))
+    name, scalars, layout = meta["t"], meta["s"], meta["a"]
     if not isinstance(layout, list):
         raise _fail("array layout is not a list")
     if layout and n < data_start:
@@ -346,6 +341,24 @@ def _decode(buf: bytes | bytearray | memoryview) -> Message:
         raise _fail(f"{name} fields do not validate: {e}") from e
     _remember(head, cls, layout)
     return msg
+
+
+def _header_type(head: bytes, keys: tuple[str, ...]) -> tuple[dict, type]:
+    """Parse a header seen for the first time: a JSON object with exactly ``keys``, naming a
+    registered message type (``t``) of this build's schema version (``v``)."""
+    try:
+        meta = json.loads(head)
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+        raise _fail(f"header is not valid JSON: {e}") from e
+    if not isinstance(meta, dict) or set(meta) != set(keys):
+        raise _fail(f"header is not an object with keys {', '.join(keys)}")
+    name, version = meta["t"], meta["v"]
+    cls = MESSAGE_TYPES.get(name) if isinstance(name, str) else None
+    if cls is None:
+        raise _fail(f"unknown message type {name!r}")
+    if version != cls.schema_version:
+        raise _fail(f"{name} schema_version {version!r} on the wire, this build has {cls.schema_version}")
+    return meta, cls
 
 
 def _array(data: memoryview, dtype: np.dtype, shape: tuple[int, ...], off: int, nbytes: int) -> np.ndarray:
@@ -604,20 +617,7 @@ def _encode2(msg: Message, plan: _Plan2) -> bytes:
     if strs:
         block = b"".join((block, *strs))
     parts: list[Any] = [_PREFIX2.pack(MAGIC, 2, len(head), len(block), zlib.crc32(block, hcrc)), head, block]
-    if not views:
-        return b"".join(parts)
-    pos = _PREFIX2.size + len(head) + len(block)
-    data_start = _align(pos)
-    parts.append(_PAD[: data_start - pos])
-    pos = data_start
-    for off, arr in zip(offsets, views):
-        gap = data_start + off - pos
-        if gap:
-            parts.append(_PAD[:gap])
-        if arr.nbytes:
-            parts.append(memoryview(arr).cast("B"))
-        pos = data_start + off + arr.nbytes
-    return b"".join(parts)
+    return _join(parts, _PREFIX2.size + len(head) + len(block), offsets, views)
 
 
 def _decode2(mv: memoryview) -> Message:
@@ -664,18 +664,8 @@ def _decode2(mv: memoryview) -> Message:
 
 def _learn2(head: bytes, data_len_avail: int) -> tuple[_Plan2, tuple, int]:
     """Check a format-2 header seen for the first time and cache what decoding it needs."""
-    try:
-        meta = json.loads(head)
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
-        raise _fail(f"header is not valid JSON: {e}") from e
-    if not isinstance(meta, dict) or set(meta) != {"t", "v", "f", "a"}:
-        raise _fail("format-2 header is not an object with keys t, v, f, a")
-    name, version, fields, layout = meta["t"], meta["v"], meta["f"], meta["a"]
-    cls = MESSAGE_TYPES.get(name) if isinstance(name, str) else None
-    if cls is None:
-        raise _fail(f"unknown message type {name!r}")
-    if version != cls.schema_version:
-        raise _fail(f"{name} schema_version {version!r} on the wire, this build has {cls.schema_version}")
+    meta, cls = _header_type(head, ("t", "v", "f", "a"))
+    name, fields, layout = meta["t"], meta["f"], meta["a"]
     plan = _plan2(cls)
     if plan is None or fields != plan.fields:
         raise _fail(f"{name} scalar fields on the wire {fields!r} do not match this build's")

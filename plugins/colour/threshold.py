@@ -283,8 +283,8 @@ def _cr_mean_at(bgr, cb, words, limit, t, max_n, rowmin):
         o = cb[i]
         wr = words[i]
         src = bgr[i]
-        for q in range(0, nw, 4):
-            x = np.uint64(0)
+        for q in range(0, nw, 4):  # the SWAR chunk test of _cb_eq1_below, written out: as a shared
+            x = np.uint64(0)           # inline helper it measured 40 % slower there (LLVM lost the row loop)
             for k in range(q, min(q + 4, nw)):
                 y = wr[k]
                 x |= ~((y | high) - n_lim) & ~y & high
