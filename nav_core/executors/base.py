@@ -67,25 +67,41 @@ class InputQueue:
         return self.buf.popleft()
 
 
+#: processing times kept per node for the p99 of ``summary.json`` (mean and max cover every call)
+TIMES_KEPT = 10_000
+
+
 @dataclass
 class NodeStats:
+    """Per-node counters and processing times. Memory stays bounded on a run of any length: the
+    mean and the max are exact over every call, the p99 is over the last :data:`TIMES_KEPT` calls."""
+
     calls: int = 0
     msgs_in: int = 0
     msgs_out: int = 0
     errors: int = 0
-    times: list[float] = field(default_factory=list)
+    times: deque = field(default_factory=lambda: deque(maxlen=TIMES_KEPT))
+    timed: int = 0
+    time_sum: float = 0.0
+    time_max: float = 0.0
+
+    def add_time(self, dt: float) -> None:
+        self.times.append(dt)
+        self.timed += 1
+        self.time_sum += dt
+        if dt > self.time_max:
+            self.time_max = dt
 
     def summary(self, queues: dict[str, InputQueue]) -> dict[str, Any]:
-        t = np.asarray(self.times) if self.times else np.zeros(0)
         return {
             "calls": self.calls,
             "msgs_in": self.msgs_in,
             "msgs_out": self.msgs_out,
             "dropped": sum(q.dropped for q in queues.values()),
             "dropped_per_input": {k: q.dropped for k, q in queues.items()},
-            "proc_ms_mean": float(t.mean() * 1e3) if t.size else 0.0,
-            "proc_ms_p99": float(np.percentile(t, 99) * 1e3) if t.size else 0.0,
-            "proc_ms_max": float(t.max() * 1e3) if t.size else 0.0,
+            "proc_ms_mean": self.time_sum / self.timed * 1e3 if self.timed else 0.0,
+            "proc_ms_p99": float(np.percentile(np.fromiter(self.times, float), 99) * 1e3) if self.times else 0.0,
+            "proc_ms_max": self.time_max * 1e3,
         }
 
 
@@ -183,7 +199,7 @@ class NodeRuntime:
     def call(self, args: dict[str, Message | None]) -> dict[str, Message]:
         t0 = time.perf_counter()
         out = self.plugin.process(**args)
-        self.stats.times.append(time.perf_counter() - t0)
+        self.stats.add_time(time.perf_counter() - t0)
         self.stats.calls += 1
         if not out:
             return {}

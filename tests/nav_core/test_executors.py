@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 import nav_helpers
 from nav_core.executors.base import InputQueue, NodeRuntime
@@ -184,3 +185,21 @@ def test_report_summary_json(write_yaml, tmp_path):
     lines = (tmp_path / "rep" / "log.jsonl").read_text().splitlines()
     assert len(lines) == 12 and json.loads(lines[0])["type"] == "Image"
     assert res.summary == s
+
+
+def test_node_stats_memory_is_bounded_and_mean_max_exact():
+    """A long run keeps at most TIMES_KEPT processing times; mean and max still cover every call."""
+    from nav_core.executors.base import TIMES_KEPT, NodeStats
+
+    st = NodeStats()
+    times = np.linspace(0.001, 0.003, TIMES_KEPT + 5000)
+    times[10] = 0.5  # an early outlier, long gone from the kept window
+    for t in times:
+        st.add_time(float(t))
+        st.calls += 1
+    s = st.summary({})
+    assert len(st.times) == TIMES_KEPT
+    assert s["proc_ms_max"] == pytest.approx(500.0)
+    assert s["proc_ms_mean"] == pytest.approx(times.mean() * 1e3)
+    assert s["proc_ms_p99"] == pytest.approx(np.percentile(times[-TIMES_KEPT:], 99) * 1e3)
+    assert NodeStats().summary({})["proc_ms_mean"] == 0.0
