@@ -65,13 +65,15 @@ def _stats(hops_s: np.ndarray) -> tuple[float, float]:
 # node, ``process``, encode, put). The ping process stands in for ``src`` and ``sink`` with the
 # same transport (encode + put; subscription + decode) and times each round trip on its main
 # thread, like the raw ping below.
-_PORTS = {"twist": ("twist", "core.relay", "twist_in", "twist_out"),
+# Both message types pass through a zero-work node, as the raw pong echoes its bytes untouched: the
+# hop measures the framework, not a node's own work (core.relay would build a new, validated Twist).
+_PORTS = {"twist": ("twist", "bench.pass_twist", "twist_in", "twist_out"),
           "image": ("frame", "bench.pass_image", "frame_in", "frame_out")}
 
 
-def _pass_image_plugin():
+def _pass_plugins() -> dict:
     from nav_core.plugin import Input, Output, Plugin
-    from schemas.messages import Image
+    from schemas.messages import Image, Twist
 
     class PassImage(Plugin):
         """Pass-through of an Image (a zero-work consumer)."""
@@ -82,7 +84,16 @@ def _pass_image_plugin():
         def process(self, frame_in):
             return {"frame_out": frame_in}
 
-    return PassImage
+    class PassTwist(Plugin):
+        """Pass-through of a Twist (a zero-work consumer)."""
+
+        twist_in = Input(Twist, policy="fifo", depth=64)
+        twist_out = Output(Twist)
+
+        def process(self, twist_in):
+            return {"twist_out": twist_in}
+
+    return {"bench.pass_image": PassImage, "bench.pass_twist": PassTwist}
 
 
 def _pingpong_graph(port: int, kind: str):
@@ -106,7 +117,7 @@ def _pingpong_graph(port: int, kind: str):
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "bench_pingpong.yaml"
         p.write_text(yaml_text)
-        return build_graph(load_document(p), Registry(extra={"bench.pass_image": _pass_image_plugin()}))
+        return build_graph(load_document(p), Registry(extra=_pass_plugins()))
 
 
 def _navflow_pong(port: int, kind: str, n: int) -> None:
@@ -248,7 +259,7 @@ def _inprocess(kind: str, n: int, rate_hz: float = 500.0) -> np.ndarray:
     w = 320 if kind == "image" else 0
     src_port, dst = ("frame", "fwd/frame_out") if kind == "image" else ("twist", "fwd/twist_out")
     fwd_plugin, fwd_inputs = (
-        ("bench.pass_image", "{frame_in: src/frame}") if kind == "image" else ("core.relay", "{twist_in: src/twist}")
+        ("bench.pass_image", "{frame_in: src/frame}") if kind == "image" else ("bench.pass_twist", "{twist_in: src/twist}")
     )
     yaml_text = "\n".join([
         "name: bench_inprocess",
@@ -270,7 +281,7 @@ def _inprocess(kind: str, n: int, rate_hz: float = 500.0) -> np.ndarray:
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "bench.yaml"
         p.write_text(yaml_text)
-        graph = build_graph(load_document(p), Registry(extra={"bench.pass_image": _pass_image_plugin()}))
+        graph = build_graph(load_document(p), Registry(extra=_pass_plugins()))
         RealtimeExecutor(graph, on_output=on_output).run(frames=n)
     hops = [stamps[(dst, s)] - stamps[(f"src/{src_port}", s)] for k, s in stamps if k == f"src/{src_port}" and (dst, s) in stamps]
     return np.array(hops[10:])
