@@ -295,8 +295,7 @@ def _cr_mean_at(bgr, cb, words, limit, t, max_n, rowmin):
                     b = np.int32(src[j, 0])
                     g = np.int32(src[j, 1])
                     r = np.int32(src[j, 2])
-                    yy = (np.int32(1868) * b + np.int32(9617) * g + np.int32(4899) * r + np.int32(8192)) >> np.int32(14)
-                    c = ((r - yy) * np.int32(11682) + np.int32(2105344)) >> np.int32(14)
+                    c = ((r - _y601(b, g, r)) * np.int32(11682) + np.int32(2105344)) >> np.int32(14)
                     total += min(max(c, 0), 255)
                     n += 1
                     if n >= max_n:

@@ -37,6 +37,7 @@ from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams
 from plugins.stereo.geometry import centred, combine, mask_bbox, pixel_scale, region_maxima, untilt_u
+from plugins.stereo.range_uncalibrated import free_space
 from schemas.messages import Header, Image, InterestPoints, Mask, Message, Odometry, RangeEstimate
 
 
@@ -329,12 +330,9 @@ def dead_reckon(ranges: np.ndarray, lateral: np.ndarray, pose1: tuple[float, flo
 
 def mono_free_space(mask: np.ndarray, z_m: float, hfov_rad: float, label: int = 0) -> tuple[float, float]:
     """Free lateral space left and right of the object (Eq. 15-17) seen by one camera (m; NaN
-    without the object): ``X_left = k u_first Z``, ``X_right = k (W - 1 - u_last) Z``."""
-    bbox = mask_bbox(mask, label)
-    if bbox is None or not math.isfinite(z_m):
-        return float("nan"), float("nan")
-    k = pixel_scale(hfov_rad, mask.shape[1])
-    return k * bbox[0] * z_m, k * (mask.shape[1] - 1 - bbox[2]) * z_m
+    without the object): the stereo stage's :func:`~plugins.stereo.range_uncalibrated.free_space`
+    with the one mask on both sides."""
+    return free_space(mask, mask, z_m, z_m, rig="parallel", hfov_rad=hfov_rad, label=label)
 
 
 def cb_plane(image: np.ndarray) -> np.ndarray:
