@@ -14,12 +14,21 @@ calls — is replaced in those globals by the real numba dispatcher, so kernels 
 compile exactly as with ``numba.njit`` and ``cache=True`` caching is unchanged (the dispatcher is
 made from the same function object). Later calls through a name bound to the lazy object (e.g.
 ``from mod import _kernel``) forward to the dispatcher.
+
+Start time: numba's first kernel load imports ``numba.np.arraymath``, which checks that a BLAS
+exists by importing ``scipy.linalg`` (0.13-0.2 s here, a sixth of a warm start) although no navflow
+kernel calls BLAS. :func:`_quick_blas_check` makes that one check find scipy's ``cython_blas``
+module without importing it; numba's own ``ensure_blas`` is restored right after, so a kernel that
+does use ``np.dot`` or ``np.linalg`` still imports and checks scipy exactly as numba does.
 """
 
 from __future__ import annotations
 
 import functools
+import importlib.util
+import sys
 import threading
+from pathlib import Path
 from typing import Any, Callable
 
 _LOCK = threading.RLock()  # two threads calling their first kernel at once resolve once
@@ -51,8 +60,44 @@ class LazyKernel:
         return f"<{state} kernel {self.py_func.__module__}.{self.py_func.__qualname__}>"
 
 
+def _scipy_has_cython_blas() -> bool:
+    """Whether ``scipy.linalg.cython_blas`` can be imported, judged from the files (no import)."""
+    spec = importlib.util.find_spec("scipy")
+    for loc in (spec.submodule_search_locations or ()) if spec is not None else ():
+        if any(Path(loc, "linalg").glob("cython_blas.*")):
+            return True
+    return False
+
+
+def _quick_blas_check() -> None:
+    """Import ``numba.np.arraymath`` with its import-time BLAS probe answered from the file system.
+
+    Numba computes ``arraymath._HAVE_BLAS`` once, at import, by calling ``ensure_blas()``; the
+    probe here gives the same answer (scipy's ``cython_blas`` present or not) without importing
+    scipy.linalg. Numba's function is put back in both modules before anything else runs.
+    """
+    if "numba.np.arraymath" in sys.modules:
+        return
+    import numba.np.linalg as nl
+
+    real = nl.ensure_blas
+
+    def probe() -> None:
+        if not _scipy_has_cython_blas():
+            raise ImportError("scipy 0.16+ is required for linear algebra")
+
+    nl.ensure_blas = probe
+    try:
+        import numba.np.arraymath as am
+    finally:
+        nl.ensure_blas = real
+    am.ensure_blas = real
+
+
 def _resolve(kernel: LazyKernel, seen: set[int]) -> None:
     import numba
+
+    _quick_blas_check()
 
     if id(kernel) in seen:
         return

@@ -36,3 +36,26 @@ def test_importing_a_plugin_does_not_import_numba_until_a_kernel_runs():
     r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["False", "True", "numba"]
+
+
+def test_first_kernel_skips_numbas_scipy_import_but_blas_kernels_still_work():
+    # numba's import-time BLAS probe imports scipy.linalg (0.13-0.2 s); nav_core.jit answers it from
+    # the files. The answer must equal numba's own, and a kernel using np.dot must still compile.
+    code = ("import sys; from plugins.stereo.correspond import warmup; warmup();"
+            "lin = 'scipy.linalg' in sys.modules;"
+            "import numba.np.arraymath as am, numba.np.linalg as nl, numpy as np, numba;"
+            "real = am.ensure_blas is nl.ensure_blas and nl.ensure_blas.__module__ == 'numba.np.linalg';"
+            "d = numba.njit(lambda a, b: np.dot(a, b))(np.ones(3), np.arange(3.0));"
+            "nl.ensure_blas(); print(lin, am._HAVE_BLAS, real, d, 'scipy.linalg' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["False", "True", "True", "3.0", "True"]
+
+
+def test_blas_probe_reports_a_missing_scipy(monkeypatch):
+    import importlib.util
+
+    from nav_core import jit
+
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None)
+    assert jit._scipy_has_cython_blas() is False
