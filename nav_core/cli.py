@@ -58,7 +58,7 @@ def _parser() -> argparse.ArgumentParser:
     gr.add_argument("--format", choices=["mermaid", "dot"], default="mermaid")
     gr.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     gr.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE")
-    sub.add_parser("warmup", help="compile (and cache) every numba kernel once")
+    sub.add_parser("warmup", help="compile (and cache) every numba kernel and navflow's byte code once")
     rp = sub.add_parser("reproduce", help="reproduce a paper's experiments (see `navflow reproduce --list`)")
     rp.add_argument("study", nargs="?")
     rp.add_argument("args", nargs=argparse.REMAINDER)
@@ -224,6 +224,25 @@ def render_graph(g, fmt: str = "mermaid") -> str:
     return "\n".join(lines)
 
 
+def compile_bytecode(packages: tuple[str, ...] = ("nav_core", "schemas", "plugins", "drivers")) -> str:
+    """Byte-compile navflow's packages (``compileall``; it writes even under PYTHONDONTWRITEBYTECODE).
+
+    Without it a process started with PYTHONDONTWRITEBYTECODE set, or the first one after an
+    install from source, compiles navflow's sources on every start (~0.1 s of a warm start here).
+    Returns a one-line summary; a read-only install is reported, not an error (starts stay correct).
+    """
+    import compileall
+    import importlib
+    import time
+    from pathlib import Path
+
+    t0 = time.perf_counter()
+    roots = sorted({str(Path(importlib.import_module(p).__file__).parent) for p in packages})
+    if all(compileall.compile_dir(r, quiet=1) for r in roots):
+        return f"byte code of {', '.join(roots)}: {time.perf_counter() - t0:.2f} s"
+    return f"byte code: some files under {', '.join(roots)} could not be written (read-only?)"
+
+
 def cmd_warmup(args) -> int:
     import importlib
     import time
@@ -252,6 +271,7 @@ def cmd_warmup(args) -> int:
             _err(f"warmup of {mod} failed: {type(e).__name__}: {e}")
             continue
         print(f"{mod}: {time.perf_counter() - t0:.2f} s")
+    print(compile_bytecode())
     print(f"warm-up done in {time.perf_counter() - t_all:.1f} s")
     return 1 if failed else 0
 

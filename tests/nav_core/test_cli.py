@@ -82,3 +82,18 @@ def test_every_registered_plugin_loads_and_describes(capsys):
         assert main(["describe", r.name]) == 0
         out = capsys.readouterr().out
         assert out.startswith(r.name) and "inputs:" in out and "params:" in out
+
+
+def test_warmup_byte_compiles_navflow_even_under_dontwritebytecode(monkeypatch):
+    import importlib.util
+    import sys as _sys
+
+    from nav_core.cli import compile_bytecode
+
+    monkeypatch.setattr(_sys, "dont_write_bytecode", True)
+    src = Path(importlib.util.find_spec("schemas.robot").origin)
+    pyc = Path(importlib.util.cache_from_source(str(src)))
+    pyc.unlink(missing_ok=True)
+    line = compile_bytecode(("schemas",))
+    assert line.startswith("byte code of ") and str(src.parent) in line
+    assert pyc.is_file() and pyc.stat().st_mtime >= src.stat().st_mtime
