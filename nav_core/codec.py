@@ -141,6 +141,44 @@ def encode(msg: Message, version: int | None = None) -> bytes:
     TypeError
         ``msg`` is not a registered message, or a scalar field holds a value JSON cannot carry.
     """
+    return b"".join(_encode_parts(msg, version))
+
+
+def encode_into(msg: Message, out: bytearray, version: int | None = None) -> bytearray:
+    """:func:`encode` written into ``out``, which is resized to the encoded length; returns ``out``.
+
+    A sender that keeps one ``out`` per stream reuses the same memory for every message: a
+    230 KB frame then costs no allocation, and no page faults on memory the allocator had given
+    back to the system since the last frame (measured on the zenoh hop: a fresh ``bytes`` per
+    frame faulted in its 56 pages on most frames). The bytes written are exactly
+    ``encode(msg, version)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from schemas.messages import Image
+    >>> msg = Image(data=np.zeros((2, 3, 3), np.uint8))
+    >>> bytes(encode_into(msg, bytearray())) == encode(msg)
+    True
+    """
+    parts = _encode_parts(msg, version)
+    total = sum(map(len, parts))
+    n = len(out)
+    if n > total:
+        del out[total:]
+    elif n < total:
+        out.extend(bytes(total - n))
+    pos = 0
+    with memoryview(out) as mv:  # a memoryview slice assignment is one memcpy (a bytearray slice
+        for part in parts:  # assignment would first copy a non-bytearray value into a new one)
+            k = len(part)
+            mv[pos:pos + k] = part
+            pos += k
+    return out
+
+
+def _encode_parts(msg: Message, version: int | None) -> list:
+    """The pieces of the encoded message, in order (bytes, and byte memoryviews of the arrays)."""
     cls = type(msg)
     if MESSAGE_TYPES.get(cls.__name__) is not cls:
         raise TypeError(f"{cls.__name__} is not a registered navflow message type")
@@ -163,14 +201,14 @@ def encode(msg: Message, version: int | None = None) -> bytes:
     pre, post, offsets = tpl
     head = b"".join((pre, _JSON.encode(scalars).encode(), post))
     parts: list[Any] = [_PREFIX.pack(MAGIC, 1, len(head), zlib.crc32(head)), head]
-    return _join(parts, _PREFIX.size + len(head), offsets, views)
+    return _data_parts(parts, _PREFIX.size + len(head), offsets, views)
 
 
-def _join(parts: list, pos: int, offsets: tuple[int, ...], views: list[np.ndarray]) -> bytes:
-    """``parts`` (``pos`` bytes so far), then the data section: padding to a multiple of 8 and each
-    array at its offset (one copy, by the join)."""
+def _data_parts(parts: list, pos: int, offsets: tuple[int, ...], views: list[np.ndarray]) -> list:
+    """``parts`` (``pos`` bytes so far) followed by the data section: padding to a multiple of 8
+    and each array at its offset (copied once, when the parts are joined or written)."""
     if not views:
-        return b"".join(parts)
+        return parts
     data_start = _align(pos)
     parts.append(_PAD[: data_start - pos])
     pos = data_start
@@ -181,7 +219,7 @@ def _join(parts: list, pos: int, offsets: tuple[int, ...], views: list[np.ndarra
         if arr.nbytes:
             parts.append(memoryview(arr).cast("B"))
         pos = data_start + off + arr.nbytes
-    return b"".join(parts)
+    return parts
 
 
 # The header is ``{"t":<type>,"v":<version>,"s":<scalars>,"a":<layout>}``: everything but the
@@ -596,7 +634,7 @@ _ENCODE2_CACHE: dict[tuple, tuple[bytes, int, tuple[int, ...]]] = {}
 _DECODE2_CACHE: dict[bytes, tuple[_Plan2, tuple, int]] = {}
 
 
-def _encode2(msg: Message, plan: _Plan2) -> bytes:
+def _encode2(msg: Message, plan: _Plan2) -> list:
     vals, strs, arrays = plan.extract(msg)
     views = [a if a.flags.c_contiguous else np.ascontiguousarray(a) for a in arrays]
     cls = type(msg)
@@ -617,7 +655,7 @@ def _encode2(msg: Message, plan: _Plan2) -> bytes:
     if strs:
         block = b"".join((block, *strs))
     parts: list[Any] = [_PREFIX2.pack(MAGIC, 2, len(head), len(block), zlib.crc32(block, hcrc)), head, block]
-    return _join(parts, _PREFIX2.size + len(head) + len(block), offsets, views)
+    return _data_parts(parts, _PREFIX2.size + len(head) + len(block), offsets, views)
 
 
 def _decode2(mv: memoryview) -> Message:

@@ -36,7 +36,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from nav_core.codec import DecodeError, decode, encode
+from nav_core.codec import DecodeError, decode, encode_into
 from nav_core.transport.zenoh_config import build_config
 from schemas.messages import Message
 
@@ -202,17 +202,23 @@ class ZenohTransport:
         self._entities += [pub, listener]
         if pub.matching_status.matching:  # a MatchingStatus object (always truthy), not a bool
             matched.set()
-        state = {"waited": False}
         sent, unmatched, timeout = self.sent, self.unmatched, self.match_timeout_s
+        waited = False
+        # one encode buffer per publisher, reused for every message (zenoh copies it inside put):
+        # no allocation per frame, and no page faults on memory the allocator gave back meanwhile
+        buf = bytearray()
+        buf_lock = threading.Lock()  # two threads sending on one port take turns with the buffer
 
         def send(msg: Message) -> None:
-            if not state["waited"]:
+            nonlocal waited
+            if not waited:
                 matched.wait(timeout)
-                state["waited"] = True
-            buf = encode(msg)
-            if not matched.is_set():
-                unmatched[key] += 1
-            pub.put(buf)
+                waited = True
+            with buf_lock:
+                encode_into(msg, buf)
+                if not matched.is_set():
+                    unmatched[key] += 1
+                pub.put(buf)
             sent[key] += 1
 
         send.key = key  # type: ignore[attr-defined]

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from pydantic import BaseModel
 
-from nav_core.codec import FORMAT_VERSION, FORMAT_VERSIONS, MAGIC, DecodeError, _plan2, decode, encode
+from nav_core.codec import FORMAT_VERSION, FORMAT_VERSIONS, MAGIC, DecodeError, _plan2, decode, encode, encode_into
 from schemas.messages import MESSAGE_TYPES, Header, Image, Mask, StereoPair, Twist
 from schemas.ndarray import ArraySpec
 
@@ -86,11 +86,14 @@ ALL_TYPES = sorted(MESSAGE_TYPES)
 def test_every_type_round_trips(name):
     cls = MESSAGE_TYPES[name]
 
+    reused = bytearray(b"stale bytes of an earlier message")
+
     @SETTINGS
     @given(model_strategy(cls))
     def check(msg):
         for version in (None, 1):  # format 2 where the type has a codec for it (else 1), and format 1
             buf = encode(msg, version=version)
+            assert encode_into(msg, reused, version=version) is reused and reused == buf
             assert buf[:3] == MAGIC and buf[3] in FORMAT_VERSIONS
             if version == 1 or _plan2(cls) is None:
                 assert buf[3] == 1
@@ -187,6 +190,17 @@ def test_wrong_version_and_magic():
         decode(b"XYZ" + bytes(buf[3:]))
     with pytest.raises(DecodeError, match="bytes-like"):
         decode(12)  # type: ignore[arg-type]
+
+
+def test_encode_into_resizes_and_reuses_the_buffer():
+    big = Image(data=np.arange(6 * 8 * 3, dtype=np.uint8).reshape(6, 8, 3))
+    small = Twist(header=Header(seq=1), v=1.0, omega=0.0)
+    out = bytearray()
+    for msg in (big, small, big, big, small):  # grows, shrinks, same size again
+        assert encode_into(msg, out) == encode(msg)
+        assert_same(msg, decode(bytes(out)))
+    with pytest.raises(TypeError):
+        encode_into(object(), out)  # type: ignore[arg-type]
 
 
 SAMPLES = [
