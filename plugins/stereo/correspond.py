@@ -558,8 +558,9 @@ def check_epipolar(
 
     A pair of region maxima that are different physical corners (a side face seen by one camera
     only, a corner cut by the image border) shows points at different depths, and on the ground or
-    the top face a different depth is a different row. If no pair passes, all are returned (the
-    paper's pairing, unchecked).
+    the top face a different depth is a different row. If no pair passes, none is returned: a range
+    from two mismatched corners is wrong by up to the object's size (an object cut by the image
+    border, seen from 1 m, gave 4 %), and no range is a defined output the motion algorithm handles.
 
     Returns the kept ``left, right, score`` (same dtypes).
     """
@@ -569,8 +570,6 @@ def check_epipolar(
         return left, right, score
     dv = np.abs(lp[:, 1].astype(np.float64) - epipolar_row(lp[:, 0], rp, geo))
     keep = dv <= tol_px
-    if not keep.any():
-        return left, right, score
     return left[keep], right[keep], score[keep]
 
 
@@ -692,7 +691,7 @@ class Correspond(Plugin):
         epipolar_check_px: float | None = Field(
             None, gt=0, description="regions: drop pairs whose left point lies more than this many rows from the right "
             "point's epipolar line (epipolar_row): two different physical corners (a side face seen by one camera, "
-            "a corner cut by the image border) are at different depths, hence rows; if no pair passes all are kept. "
+            "a corner cut by the image border) are at different depths, hence rows; if no pair passes there is no range. "
             "Not in the paper; None = off")
         zero_mean: bool = Field(False, description="epipolar refine: zero-mean correlation (TM_CCOEFF_NORMED) instead "
                                 "of Eq. 6's TM_CCORR_NORMED")
@@ -724,6 +723,10 @@ class Correspond(Plugin):
             )
             if p.epipolar_check_px is not None and len(rp):
                 lp, rp, score = check_epipolar(lp, rp, score, self._geometry(w, h), p.epipolar_check_px)
+                if not len(rp):
+                    return {"correspondences": Correspondences(
+                        header=header, left=lp, right=rp, score=score, method="regions:epipolar-check-rejected-all",
+                        image_width=w, image_height=h)}
             if p.refine == "epipolar" and len(rp):
                 if p.image == "grey" and stereo is None:
                     empty = np.zeros((0, 2), np.float32)

@@ -296,4 +296,6 @@ class Range(Plugin):
             left_mask=None if masks is None else masks.left.data,
             right_mask=None if masks is None else masks.right.data, label=self.params.label,
         )
+        if not len(c.left) and c.method:  # say which stage found nothing (e.g. the epipolar check)
+            fields["reason"] += f" from {c.method}"
         return {"range": RangeEstimate(header=header, method=method, **fields)}

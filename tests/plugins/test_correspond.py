@@ -209,8 +209,9 @@ def test_check_epipolar_drops_a_pair_of_two_different_corners(rig, alpha):
     np.testing.assert_array_equal(kr, np.round(rp[:3]).astype(np.float32))
     # the true pairs all pass, even rounded to integer pixels
     assert check_epipolar(np.round(lp), np.round(rp), score, geo, 2.0)[2].tolist() == [0.0, 1.0, 2.0, 3.0]
-    # nothing passes: the pairs are kept unchecked (the paper's pairing) rather than no range at all
-    assert check_epipolar(lp, rp + [0, 9.0], score, geo, 2.0)[2].tolist() == [0.0, 1.0, 2.0, 3.0]
+    # nothing passes: nothing is kept (no range beats a range from mismatched corners)
+    kl, kr, ks = check_epipolar(lp, rp + [0, 9.0], score, geo, 2.0)
+    assert kl.shape == (0, 2) and kr.shape == (0, 2) and ks.shape == (0,)
 
 
 def _aa_texture(shift_px, seed=0, w=120, h=60):
@@ -284,3 +285,23 @@ def test_plugin_refine_max_shift_keeps_the_region_point(bound, expect_u):
     assert c.left[0, 0] == pytest.approx(expect_u)
     if bound is None:
         np.testing.assert_allclose(c.left - c.right, np.tile([12, 0], (4, 1)))
+
+
+def test_plugin_epipolar_check_rejecting_every_pair_gives_no_range_with_the_reason():
+    """Left corners 9 rows below the right ones (parallel rig, rows are epipolar lines): no pair is
+    on its epipolar line, so there are no correspondences, and the range stage says why."""
+    from plugins.stereo.range_uncalibrated import Range
+
+    pts, masks = _stereo_messages()
+    low = StereoInterestPoints(left=InterestPoints(points=pts.left.points + np.float32([0, 9]), scores=pts.left.scores,
+                                                   region=pts.left.region), right=pts.right)
+    geo = {"rig": "parallel", "hfov_rad": 1.0, "toe_in_rad": 0.0, "tilt_rad": 0.0}
+    node = Correspond({"epipolar_check_px": 2.0, **geo})
+    ok = node.process(points=pts, masks=masks)["correspondences"]
+    assert len(ok.left) == 4 and ok.method == "regions"
+    c = node.process(points=low, masks=masks)["correspondences"]
+    assert c.left.shape == (0, 2) and c.method == "regions:epipolar-check-rejected-all"
+    rng = Range({"rig": "parallel", "baseline_m": 0.45, "hfov_rad": 1.0, "width": 100})
+    rng.setup()
+    out = rng.process(correspondences=c)["range"]
+    assert not out.valid and "epipolar-check-rejected-all" in out.reason and out.ranges.size == 0
