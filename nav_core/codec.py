@@ -335,7 +335,8 @@ def _decode(buf: bytes | bytearray | memoryview) -> Message:
         raise _fail(f"expected bytes-like, got {type(buf).__name__}") from e
     if mv.ndim != 1 or mv.itemsize != 1:
         mv = mv.cast("B")
-    mv = mv.toreadonly()
+    if not mv.readonly:  # bytes (what zenoh's to_bytes gives) are read-only already
+        mv = mv.toreadonly()
     n = len(mv)
     if n < _PREFIX.size:
         raise _fail(f"{n} bytes is shorter than the {_PREFIX.size}-byte prefix (truncated?)")
@@ -400,8 +401,8 @@ def _header_type(head: bytes, keys: tuple[str, ...]) -> tuple[dict, type]:
 
 
 def _array(data: memoryview, dtype: np.dtype, shape: tuple[int, ...], off: int, nbytes: int) -> np.ndarray:
-    if nbytes:
-        return np.frombuffer(data, dtype, nbytes // dtype.itemsize, off).reshape(shape)
+    if nbytes:  # one constructor call (frombuffer + reshape is two); read-only like ``data``
+        return np.ndarray(shape, dtype, data, off)
     arr = np.empty(shape, dtype)
     arr.flags.writeable = False
     return arr

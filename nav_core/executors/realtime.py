@@ -9,6 +9,7 @@ elsewhere are subscribed, and the loss of a remote producer stops the run with a
 
 from __future__ import annotations
 
+import functools
 import sys
 import threading
 import time
@@ -280,9 +281,8 @@ class RealtimeExecutor:
                     if e.dst in self.rts and e.src not in self.rts:
                         # queue each message, then run the idle consumer on the transport's receive
                         # thread (one thread wake per hop); zenoh's own threads never run node code
-                        self.transport.subscribe(e.src, e.src_port,
-                                                 lambda m, d=e.dst, p=e.dst_port: self.rts[d].push(p, m),
-                                                 after=lambda d=e.dst: self._kick(d))
+                        self.transport.subscribe(e.src, e.src_port, functools.partial(self.rts[e.dst].push, e.dst_port),
+                                                 after=functools.partial(self._kick, e.dst))
             for nid, rt in self.rts.items():
                 if rt.node.is_source:
                     continue

@@ -253,14 +253,25 @@ class ZenohTransport:
 
         put, closed = zenoh.SampleKind.PUT, zenoh.ZError
         recv, try_recv = handler.recv, handler.try_recv
+        lock, received = self._lock, self.received
         while True:
             try:
                 sample = recv()  # blocks without the GIL; raises once the subscriber is undeclared
             except closed:
                 return
-            while sample is not None:
-                if sample.kind == put:
-                    self._deliver_one(key, sample, deliver)
+            while sample is not None:  # the per-message path, inlined: every line costs ~10x hot
+                if sample.kind == put:  # after a wake-up (cold caches)
+                    try:
+                        msg = decode(sample.payload.to_bytes())
+                    except DecodeError as e:
+                        self._decode_error(key, e)
+                    else:
+                        with lock:
+                            received[key] += 1
+                        try:
+                            deliver(msg)
+                        except Exception as e:  # keep receiving: count and keep for the executor
+                            self._callback_error(f"{key}: deliver raised {type(e).__name__}: {e}")
                 sample = try_recv()
             if after is not None:
                 try:
@@ -268,21 +279,11 @@ class ZenohTransport:
                 except Exception as e:  # keep receiving: count and keep for the executor
                     self._callback_error(f"{key}: after() raised {type(e).__name__}: {e}")
 
-    def _deliver_one(self, key: str, sample, deliver: Callable[[Message], None]) -> None:
-        try:
-            msg = decode(sample.payload.to_bytes())
-        except DecodeError as e:
-            with self._lock:
-                self.decode_errors += 1
-                if len(self.callback_errors) < 100:
-                    self.callback_errors.append(f"{key}: {e}")
-            return
+    def _decode_error(self, key: str, e: DecodeError) -> None:
         with self._lock:
-            self.received[key] += 1
-        try:
-            deliver(msg)
-        except Exception as e:  # keep receiving: count and keep for the executor
-            self._callback_error(f"{key}: deliver raised {type(e).__name__}: {e}")
+            self.decode_errors += 1
+            if len(self.callback_errors) < 100:
+                self.callback_errors.append(f"{key}: {e}")
 
     def _callback_error(self, text: str) -> None:
         with self._lock:
