@@ -401,8 +401,12 @@ def _header_type(head: bytes, keys: tuple[str, ...]) -> tuple[dict, type]:
 
 
 def _array(data: memoryview, dtype: np.dtype, shape: tuple[int, ...], off: int, nbytes: int) -> np.ndarray:
-    if nbytes:  # one constructor call (frombuffer + reshape is two); read-only like ``data``
-        return np.ndarray(shape, dtype, data, off)
+    if nbytes:
+        if type(data.obj) is bytes:  # one constructor call (frombuffer + reshape is two); read-only
+            return np.ndarray(shape, dtype, data, off)
+        # np.ndarray(buffer=memoryview) keeps the memoryview's owner as base and releases the export:
+        # a bytearray owner could then be made writeable through the array, or resized under it
+        return np.frombuffer(data, dtype, nbytes // dtype.itemsize, off).reshape(shape)
     arr = np.empty(shape, dtype)
     arr.flags.writeable = False
     return arr

@@ -146,6 +146,23 @@ def test_accepts_other_buffers(src):
     assert not out.data.flags.writeable
 
 
+@pytest.mark.parametrize("version", [None, 1])
+@pytest.mark.parametrize("src", [bytearray, lambda b: memoryview(bytearray(b)), lambda b: memoryview(bytearray(b)).toreadonly()],
+                         ids=["bytearray", "memoryview", "readonly-memoryview"])
+def test_arrays_of_a_mutable_buffer_stay_read_only_and_keep_it_exported(src, version):
+    # a decoded array must hold the caller's buffer exported: the buffer cannot be resized (which
+    # would leave the array pointing at freed memory) and the array cannot be made writeable
+    img = Image(data=np.full((6, 8, 3), 7, np.uint8))
+    buf = src(encode(img, version=version))
+    out = decode(buf)
+    with pytest.raises(ValueError):
+        out.data.flags.writeable = True
+    owner = buf.obj if isinstance(buf, memoryview) else buf
+    with pytest.raises(BufferError):
+        owner.extend(b"\0" * 4096)
+    assert_same(img, out)
+
+
 def _reencode(buf: bytes, mutate) -> bytes:
     """Rewrite the JSON header of an encoded message (valid CRC), keeping the data section."""
     import json
