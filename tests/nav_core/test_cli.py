@@ -97,3 +97,24 @@ def test_warmup_byte_compiles_navflow_even_under_dontwritebytecode(monkeypatch):
     line = compile_bytecode(("schemas",))
     assert line.startswith("byte code of ") and str(src.parent) in line
     assert pyc.is_file() and pyc.stat().st_mtime >= src.stat().st_mtime
+
+
+def test_byte_compiling_goes_on_after_a_package_that_fails(tmp_path, monkeypatch, capsys):
+    # one package that cannot be compiled (here a syntax error; a read-only directory alike) must not
+    # stop the packages after it from being compiled
+    import importlib.util
+    import sys as _sys
+
+    from nav_core.cli import compile_bytecode
+
+    monkeypatch.setattr(_sys, "dont_write_bytecode", True)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    for pkg in ("aa_broken_pkg", "zz_fine_pkg"):
+        (tmp_path / pkg).mkdir()
+        (tmp_path / pkg / "__init__.py").write_text("")
+    (tmp_path / "aa_broken_pkg" / "bad.py").write_text("def (:\n")
+    good = tmp_path / "zz_fine_pkg" / "mod.py"
+    good.write_text("X = 1\n")
+    line = compile_bytecode(("aa_broken_pkg", "zz_fine_pkg"))
+    assert "could not be written" in line
+    assert Path(importlib.util.cache_from_source(str(good))).is_file()
