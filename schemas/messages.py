@@ -146,6 +146,10 @@ class RangeEstimate(Message):
     lateral: NDArray["float64", (None,)] = Field(default_factory=lambda: np.zeros(0))
     free_left_m: float = Field(float("nan"), description="free lateral space left of the obstacle")
     free_right_m: float = Field(float("nan"), description="free lateral space right of the obstacle")
+    depths: NDArray["float64", (None,)] = Field(
+        default_factory=lambda: np.zeros(0),
+        description="per-measurement depth Z_i (m) that ``ranges`` combine, in the order of the input points "
+        "(NaN where invalid); empty when the stage has no per-point measurements")
     method: str = ""
     valid: bool = True
     reason: str = ""

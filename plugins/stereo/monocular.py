@@ -522,7 +522,7 @@ def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float
         y = -a2[ok] * z[ok]
         ranges, lateral = combine(z[ok], y, u2[ok], p.combine)
         return {"ranges": ranges, "lateral": lateral, "bearings": np.arctan2(lateral, ranges), "valid": True,
-                "reason": f"baseline {baseline_m:.3f} m, {int(ok.sum())} radial matches"}
+                "depths": z, "reason": f"baseline {baseline_m:.3f} m, {int(ok.sum())} radial matches"}
     else:
         r1, r2 = prev.get("regions", {}), cur.get("regions", {})
         common = sorted(set(r1) & set(r2))
@@ -550,8 +550,9 @@ def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float
         ranges, lateral = combine(zs, ys, us, p.combine)
     else:
         ranges, lateral = combine(z[ok], y, u2[ok], p.combine)
+    depths = np.zeros(0) if p.method == "subtraction" else z  # subtraction: medians of many rows per edge
     return {"ranges": ranges, "lateral": lateral, "bearings": np.arctan2(lateral, ranges), "valid": True,
-            "reason": f"baseline {baseline_m:.3f} m"}
+            "depths": depths, "reason": f"baseline {baseline_m:.3f} m"}
 
 
 def warmup() -> None:

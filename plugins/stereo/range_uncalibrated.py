@@ -226,6 +226,7 @@ def estimate_range(
         "ranges": ranges,
         "lateral": lateral,
         "bearings": np.arctan2(lateral, ranges),
+        "depths": np.where(ok, z, np.nan),
         "valid": True,
         "reason": "" if ok.all() else f"{int((~ok).sum())} of {z.size} pairs dropped (invalid depth)",
     }

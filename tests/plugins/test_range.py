@@ -160,3 +160,15 @@ def test_tilted_cameras_give_exact_depth_along_x(rig, alpha):
     np.testing.assert_allclose(y, pts[:, 1], atol=1e-9)
     z0, _ = triangulate(lp, rp, rig=rig, baseline_m=b, hfov_rad=hfov, width=w, toe_in_rad=alpha)
     assert np.max(np.abs(z0 / pts[:, 0] - 1)) > 0.005  # ignoring the tilt is measurably wrong
+
+
+def test_estimate_reports_the_per_pair_depths_it_combined():
+    """``depths`` are the pairs' exact pinhole depths (NaN where a pair is invalid), in input order,
+    and the reported range is the paper's rule applied to them (drop the min and the max)."""
+    z_true = np.array([3.0, 2.5, 4.0, 2.8, 3.3])
+    lp, rp = _project(np.stack([B / 2 + 0.1 * z_true, z_true], 1), "parallel", 0.0)
+    rp[2, 0] = lp[2, 0] + 5.0  # negative disparity: invalid
+    out = estimate_range(lp, rp, rig="parallel", baseline_m=B, hfov_rad=HFOV, width=W)
+    assert out["valid"] and out["depths"].shape == (5,) and math.isnan(out["depths"][2])
+    np.testing.assert_allclose(out["depths"][[0, 1, 3, 4]], z_true[[0, 1, 3, 4]], rtol=1e-9)
+    assert out["ranges"][0] == pytest.approx(np.mean([2.8, 3.0]))  # 2.5 and 3.3 dropped

@@ -43,8 +43,10 @@ def test_sanity(quick):
         r = res["range"]["rigs"][rig]["integer"]
         assert r["n"] == r["n_total"]
         assert r["mean_pct"] < 5.0
+        assert r["strict"]["n"] == r["n"] and r["strict"]["mean_pct"] < 5.0
         for p in r["points"]:
             assert math.isfinite(p["true_m"]) and p["true_m"] > 0.5
+            assert math.isfinite(p["true_strict_m"]) and p["true_strict_m"] > 0.5
     # YCbCr finds the yellow face where it is in view, with little background
     y = res["colour"]["in_view"]["ycbcr"]["yellow"]
     assert y["detected"] > 0.9 and y["fp"] < 0.005
@@ -96,3 +98,19 @@ def test_drive_lands_on_the_distance():
             sim.set_robot_pose(-1.3, 0.0, 0.0)
     finally:
         sim.close()
+
+
+def test_strict_truth_is_the_truth_of_the_pairs_the_rule_kept():
+    import numpy as np
+
+    from schemas.messages import RangeEstimate
+
+    depths = np.array([5.0, 4.0, np.nan, 6.0, 4.5])  # kept: 4.5 and 5.0 (4.0 and 6.0 dropped)
+    truths = np.array([1.0, 100.0, 7.0, 200.0, 3.0])
+    rng = RangeEstimate(ranges=np.array([4.75]), depths=depths)
+    assert atrv.strict_truth(rng, truths) == 2.0  # the truths' own middle would be (3 + 7 + 100) / 3
+    assert math.isnan(atrv.strict_truth(RangeEstimate(ranges=np.array([4.9]), depths=depths), truths))  # other rule
+    assert math.isnan(atrv.strict_truth(rng, truths[:4]))  # a point count that does not match
+    assert math.isnan(atrv.strict_truth(RangeEstimate(valid=False, reason="x"), truths))
+    truths[0] = np.nan
+    assert math.isnan(atrv.strict_truth(rng, truths))  # a kept point without truth

@@ -186,6 +186,29 @@ def combine_single(values: np.ndarray) -> float:
     return float(v.mean() if v.size <= 2 else v[1:-1].mean())
 
 
+def strict_truth(rng: Any, truths: np.ndarray) -> float:
+    """Ground truth of exactly the measurements the single-obstacle rule kept (NaN if unknown).
+
+    ``rng.depths`` are the stage's per-point depths in the order of ``truths``: the rule keeps all
+    but the smallest and the largest valid depth, and this is the mean truth of those same points
+    (the default truth, :func:`combine_single` of the truths, drops the truths' own extremes, which
+    can be other points). NaN when there is no range, no per-point depths, or a kept point has no
+    truth, or when the depths do not reproduce ``ranges[0]`` (another combining rule).
+    """
+    if rng is None or not rng.valid or not len(rng.ranges):
+        return float("nan")
+    z = np.asarray(rng.depths, float)
+    t = np.asarray(truths, float)
+    if z.size == 0 or z.size != t.size:
+        return float("nan")
+    ok = np.flatnonzero(np.isfinite(z))
+    order = ok[np.argsort(z[ok], kind="stable")]
+    kept = order if order.size <= 2 else order[1:-1]
+    if not np.isclose(z[kept].mean(), float(rng.ranges[0]), rtol=1e-9) or not np.isfinite(t[kept]).all():
+        return float("nan")
+    return float(t[kept].mean())
+
+
 class GroundTruth:
     """Distance along the robot x axis from the rig centre of the point a left-camera pixel shows.
 
@@ -316,8 +339,15 @@ def _range_stereo(rig: str, overrides: list[str], poses, seed: int, tick: Callab
             good = [t for t in pts_true if math.isfinite(t)]
             true = combine_single(np.array(good)) if good else float("nan")
             rows.append({"d_m": d, "lateral_m": y, "yaw_rad": yaw, "true_m": true, "measured_m": z,
+                         "true_strict_m": strict_truth(rng, np.array(pts_true, float)),
                          "pairs": len(pts_true), "reason": "" if rng is None else rng.reason})
-    return {"points": rows, **_stats(np.array([r["measured_m"] for r in rows]), np.array([r["true_m"] for r in rows])),
+    return _range_result(rows)
+
+
+def _range_result(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    meas = np.array([r["measured_m"] for r in rows], float)
+    return {"points": rows, **_stats(meas, np.array([r["true_m"] for r in rows], float)),
+            "strict": _stats(meas, np.array([r.get("true_strict_m", math.nan) for r in rows], float)),
             "by_yaw": _by_yaw(rows)}
 
 
@@ -405,18 +435,22 @@ def _range_monocular(overrides: list[str], poses, seed: int, tick: Callable[[], 
                 true = gt.edges_x(depth.data, gmask.data, label)
                 npts = 0
             else:
-                uv = pts.points[np.asarray(pts.region) >= 0] if pts is not None else np.zeros((0, 2))
-                good = [t for t in (gt.x_at(depth.data, gmask.data, label, float(u), float(v)) for u, v in uv)
-                        if math.isfinite(t)]
-                true = combine_single(np.array(good)) if good else float("nan")
+                reg = np.asarray(pts.region) if pts is not None else np.zeros(0, int)
+                sel = np.flatnonzero(reg >= 0)
+                sel = sel[np.argsort(reg[sel], kind="stable")]  # region order: the stage's depths order
+                uv = pts.points[sel] if pts is not None else np.zeros((0, 2))
+                truths = np.array([gt.x_at(depth.data, gmask.data, label, float(u), float(v)) for u, v in uv], float)
+                good = truths[np.isfinite(truths)]
+                true = combine_single(good) if good.size else float("nan")
+                # one point per region (the region maxima the stage used): the strict truth is defined
+                strict = strict_truth(rng, truths) if len(set(reg[sel].tolist())) == len(sel) else float("nan")
                 npts = len(uv)
             b_odom = math.hypot(o2.x - o1.x, o2.y - o1.y) if o1 is not None and o2 is not None else float("nan")
             rows.append({"d_m": d, "lateral_m": y, "yaw_rad": yaw, "true_m": true, "measured_m": z,
+                         "true_strict_m": float("nan") if subtraction else strict,
                          "baseline_m": b_true, "baseline_odom_m": b_odom,
                          "pairs": npts, "reason": "" if rng is None else rng.reason})
-    return {"points": rows, "odometry_noise": bool(odometry_noise),
-            **_stats(np.array([r["measured_m"] for r in rows]), np.array([r["true_m"] for r in rows])),
-            "by_yaw": _by_yaw(rows)}
+    return {"odometry_noise": bool(odometry_noise), **_range_result(rows)}
 
 
 def run_range(out: Path, n: int, seed: int, progress: Progress | None = None) -> dict[str, Any]:
@@ -669,6 +703,13 @@ def range_table(res: dict[str, Any]) -> str:
                          f"{_f(r['nrmse'], '.4f')} | {_f(r['mean_pct'], '.2f')} % | {_f(r['std_pct'], '.2f')} | "
                          f"{p[0]} % / {p[1]} / {p[2]} % / {p[3]} |")
     lines.append("targets (both stereo rigs): integer max <= 3.5 %, mean <= 1.58 %; sub-pixel max <= 2.0 %, mean <= 1.0 %")
+    lines.append("strict ground truth (the mean truth of exactly the pairs the rule kept, not the truths' own middle): "
+                 "max, mean")
+    for rig, by in res["rigs"].items():
+        cells = [f"{method} (n={r['strict']['n']}) {_f(r['strict']['max_pct'], '.2f')} % / "
+                 f"{_f(r['strict']['mean_pct'], '.2f')} %" for method, r in by.items() if r.get("strict", {}).get("n")]
+        if cells:
+            lines.append(f"  {rig}: " + "; ".join(cells))
     lines.append(f"split by target yaw (|yaw| < {YAW_SPLIT_RAD} rad / >= {YAW_SPLIT_RAD} rad): max, mean")
     for rig, by in res["rigs"].items():
         for method, r in by.items():
