@@ -27,6 +27,7 @@ from __future__ import annotations
 import functools
 import importlib.util
 import sys
+from importlib.machinery import EXTENSION_SUFFIXES
 import threading
 from pathlib import Path
 from typing import Any, Callable
@@ -64,7 +65,8 @@ def _scipy_has_cython_blas() -> bool:
     """Whether ``scipy.linalg.cython_blas`` can be imported, judged from the files (no import)."""
     spec = importlib.util.find_spec("scipy")
     for loc in (spec.submodule_search_locations or ()) if spec is not None else ():
-        if any(Path(loc, "linalg").glob("cython_blas.*")):
+        # the compiled module itself (a left-over cython_blas.pxd alone does not import)
+        if any(Path(loc, "linalg", "cython_blas" + suffix).is_file() for suffix in EXTENSION_SUFFIXES):
             return True
     return False
 

@@ -59,3 +59,19 @@ def test_blas_probe_reports_a_missing_scipy(monkeypatch):
 
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None)
     assert jit._scipy_has_cython_blas() is False
+
+
+def test_blas_probe_wants_the_compiled_module_not_a_left_over_pxd(tmp_path, monkeypatch):
+    import importlib.machinery
+    import importlib.util
+
+    from nav_core import jit
+
+    (tmp_path / "linalg").mkdir()
+    (tmp_path / "linalg" / "cython_blas.pxd").write_text("")
+    spec = importlib.machinery.ModuleSpec("scipy", None, is_package=True)
+    spec.submodule_search_locations = [str(tmp_path)]
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: spec)
+    assert jit._scipy_has_cython_blas() is False
+    (tmp_path / "linalg" / ("cython_blas" + importlib.machinery.EXTENSION_SUFFIXES[0])).write_bytes(b"")
+    assert jit._scipy_has_cython_blas() is True

@@ -31,6 +31,11 @@ imported: they are reached through the plugin registry only.
    the measured and the true value refer to the same corners. The region maxima lie on the front
    face (bottom corners) and, because the cameras look down from 0.6 m, on the far edge of the
    top face (top corners): a box-centre distance would be off by up to the box's length.
+   A second, strict truth (``strict``, ``true_strict_m``; :func:`strict_truth`) is the mean truth
+   of exactly the pairs the rule kept, from the stage's per-pair ``RangeEstimate.depths``: the
+   default truth drops the truths' own extremes, which can be other pairs than the ones the
+   measurement dropped (the top corners' truth is the far edge of a 1-2 px top face, 0.4 m behind
+   the front: one row decides it).
 
    Per rig and method the error of one measurement is ``e = (Z - Z_true) / Z_true``; reported are
    ``max |e|`` (%), the normalised rmse ``sqrt(mean(e^2))``, the mean ``|e|`` (%) and the std of
