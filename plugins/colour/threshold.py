@@ -230,36 +230,65 @@ def _cb_eq1_below(bgr, cb, words, limit, h_min, rowmin):
 
 
 @njit(cache=True)
-def _band_label(plane, lo, hi, value, out):
-    """out = value where lo <= plane <= hi, else 0 (inclusive uint8 bounds, lo <= hi).
+def _yellow_mask(bgr, plane, words, out, limit, h_min, hue_check, tol, value):
+    """The whole yellow-only YCbCr path in one call: Cb and Eq. 1's T (:func:`_cb_eq1_below`), the
+    yellow hue check (:func:`_cr_mean_at`, as ``_yellow_hue``), Eq. 2's strict band as inclusive
+    integers (as ``_gt`` / ``_lt``) and the labelling; returns T (-1: nothing labelled).
 
-    ``plane`` may be wider than ``out`` (padding ignored); it must not be ``out`` (use
-    :func:`_band_inplace`: a possible overlap makes LLVM drop to its scalar loop, 10x slower).
+    ``plane`` is ``out`` when W % 8 == 0 (labelled in place), else a wider (H, Wp) buffer. Rows whose
+    recorded minimum Cb is above the band's upper bound hold no label and are only zeroed.
     """
     h, w = out.shape
-    a = np.uint8(lo)
-    b = np.uint8(hi)
-    v = np.uint8(value)
+    rowmin = np.zeros(h, np.uint8)  # 0 = not recorded (limit > 128): every row is labelled
+    t = _cb_eq1_below(bgr, plane, words, limit, h_min, rowmin)
+    if t >= 0 and hue_check:
+        if t >= 128:  # never yellow in hue: 128 - T < 0 < mean Cr - 128
+            t = -1
+        else:
+            cr = _cr_mean_at(bgr, plane, words, min(limit, 128), t, 64, rowmin)
+            if not (cr > 128.0 and (128.0 - t) >= (cr - 128.0)):
+                t = -1
+    lo = 1
+    hi = 0
+    if t >= 0:
+        t4 = float(t)
+        lo = max(math.floor(t4 - tol * t4) + 1, 0)
+        hi = min(math.ceil(t4 + tol * t4) - 1, 255)
+    inplace = plane.shape[1] == w
     for i in range(h):
-        src = plane[i]
         o = out[i]
-        for j in range(w):
-            x = src[j]
-            o[j] = v if (x >= a) & (x <= b) else np.uint8(0)
+        if lo > hi or rowmin[i] > hi:
+            for j in range(w):  # a memset
+                o[j] = np.uint8(0)
+        elif inplace:
+            _band_row_inplace(o, lo, hi, value)
+        else:
+            _band_row(plane[i], o, lo, hi, value)
+    return t
 
 
 @njit(cache=True)
-def _band_inplace(plane, lo, hi, value):
-    """plane = value where lo <= plane <= hi, else 0, in place (inclusive uint8 bounds, lo <= hi)."""
-    h, w = plane.shape
+def _band_row_inplace(o, lo, hi, value):
+    """o = value where lo <= o <= hi, else 0 (one row, in place)."""
     a = np.uint8(lo)
     b = np.uint8(hi)
     v = np.uint8(value)
-    for i in range(h):
-        o = plane[i]
-        for j in range(w):
-            x = o[j]
-            o[j] = v if (x >= a) & (x <= b) else np.uint8(0)
+    for j in range(o.shape[0]):
+        x = o[j]
+        o[j] = v if (x >= a) & (x <= b) else np.uint8(0)
+
+
+@njit(cache=True)
+def _band_row(src, o, lo, hi, value):
+    """o = value where lo <= src <= hi, else 0 (one row; src may be longer than o). ``src`` must not
+    be ``o`` (use :func:`_band_row_inplace`): a possible overlap makes LLVM drop to its scalar loop,
+    10x slower."""
+    a = np.uint8(lo)
+    b = np.uint8(hi)
+    v = np.uint8(value)
+    for j in range(o.shape[0]):
+        x = src[j]
+        o[j] = v if (x >= a) & (x <= b) else np.uint8(0)
 
 
 @njit(cache=True)
@@ -625,27 +654,14 @@ def _yellow_ycbcr(bgr: np.ndarray, p: ThresholdParams, out: np.ndarray) -> np.nd
     With a neutral band, a T at or above ``128 - band`` is rejected anyway, so only the bins
     below it are counted; T and the band are then those :func:`_ycbcr_rules` gives on the full
     histogram (its bins below the limit are exact, and none of them exceeds ``h`` exactly when
-    the full T lies at or above the limit, where the band check rejects it).
+    the full T lies at or above the limit, where the band check rejects it). One kernel call
+    (:func:`_yellow_mask`) does T, the hue check and the band.
     """
     limit = 256 if p.neutral_band is None else 128 - p.neutral_band
     h, w = out.shape
     plane = out if w % 8 == 0 else np.empty((h, w + 8 - w % 8), np.uint8)  # uint64 words need Wp % 8 == 0
-    words = plane.view(np.uint64)
-    rowmin = np.zeros(h, np.uint8)  # 0 = not recorded (limit > 128): no row is skipped
-    t = _cb_eq1_below(bgr, plane, words, limit, p.h, rowmin)
-    if t >= 0 and p.yellow_hue_check and (
-            t >= 128 or not _yellow_hue(t, _cr_mean_at(bgr, plane, words, min(limit, 128), t, 64, rowmin))):
-        t = -1  # not yellow in hue (a T >= 128 never is: 128 - T < 0 < mean Cr - 128)
-    lo, hi = 1, 0
-    if t >= 0:  # the yellow rule of _ycbcr_rules: Eq. 2's strict band as inclusive integers
-        t4, tol = float(t), p.tolerance
-        lo, hi = max(_gt(t4 - tol * t4), 0), min(_lt(t4 + tol * t4), 255)
-    if lo > hi:
-        out[:] = 0
-    elif plane is out:
-        _band_inplace(out, lo, hi, LABEL_VALUES["yellow"])
-    else:
-        _band_label(plane, lo, hi, LABEL_VALUES["yellow"], out)
+    _yellow_mask(bgr, plane, plane.view(np.uint64), out, limit, p.h, p.yellow_hue_check, p.tolerance,
+                 LABEL_VALUES["yellow"])
     return out
 
 

@@ -171,6 +171,28 @@ def test_ycbcr_matches_reference(name, img, colours, band):
     np.testing.assert_array_equal(threshold_image(img, p), ycbcr_ref(img, p))
 
 
+@pytest.mark.parametrize("width", [64, 61])  # W % 8 == 0 labels in place; otherwise a padded plane
+@pytest.mark.parametrize("band", [10, None])
+def test_yellow_band_skips_rows_without_yellow_cb(width, band):
+    """The yellow-only path labels only rows whose minimum Cb can lie in the band and zeroes the
+    others: few yellow rows, rows whose darkest Cb is below the neutral band but above the yellow
+    band (a blue-less green), rows darker than the band's lower bound (pure blue-free red + yellow
+    on one row), against the reference on the full planes."""
+    rng = np.random.default_rng(width)
+    img = np.full((40, width, 3), 128, np.uint8)
+    img[5:8, 10:30] = (40, 200, 220)          # 3 yellow rows (Cb ~ 45)
+    img[12:14, 3:20] = (40, 140, 50)          # green: Cb ~ 90, below the neutral band, above the yellow band
+    img[20, 2:40] = (40, 200, 220)            # one yellow row with a much darker pixel on it
+    img[20, 45] = (0, 255, 255)               # Cb 0 on a yellow row: that row's minimum is below lo
+    img[30:32] = (40, 200, 220)               # two full rows
+    img = np.clip(img.astype(int) + rng.integers(-2, 3, img.shape), 0, 255).astype(np.uint8)
+    for p in (ThresholdParams(neutral_band=band, h=20), ThresholdParams(neutral_band=band, h=20, yellow_hue_check=False),
+              ThresholdParams(neutral_band=band, h=10 ** 6)):
+        got = threshold_image(img, p)
+        np.testing.assert_array_equal(got, ycbcr_ref(img, p))
+    assert (threshold_image(img, ThresholdParams(neutral_band=band, h=20))[[5, 6, 7, 20, 30, 31]] == 100).any(axis=1).all()
+
+
 @pytest.mark.parametrize("name,img", list(images()))
 def test_hsi_matches_reference(name, img):
     p = ThresholdParams(space="hsi", colours=ALL)
