@@ -4,7 +4,11 @@ Run: ``.venv/bin/python benchmarks/atrv.py [--repeats N]``
 
 Prints cold (first call: numba compile or cache load) and warm (median of N) times, and a table
 ``kernel | numba | reference | ratio`` with ratio = numba time / reference time (lower is better;
-target <= 0.5 against OpenCV). Reference kernels:
+target <= 0.5 against OpenCV). The numba kernels run on one thread, so OpenCV does too by default
+(``--cv-threads 1``): with its 2-thread pool, a parallel call (GaussianBlur) leaves the worker
+spinning on the second vCPU after it returns, and the numba call interleaved right after ran at
+~60 % speed (gauss5 17 -> 27 us, ratio 0.45 -> 0.75-0.85: the "bimodal" gauss row, which was the
+unpinned runs; pinned to one CPU or with one OpenCV thread it never showed). Reference kernels:
 
 - threshold: YCbCr conversion + Cb histogram + Eq. 1 band (ours) vs
   ``cvtColor(BGR2YCrCb) + extractChannel + inRange`` (OpenCV, without the histogram we need).
@@ -159,7 +163,10 @@ def _stereo_module():
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=300, help="warm calls per kernel (median)")
+    ap.add_argument("--cv-threads", type=int, default=1,
+                    help="OpenCV threads (default 1: the numba kernels are single-threaded; see the docstring)")
     args = ap.parse_args(argv)
+    cv2.setNumThreads(args.cv_threads)
     print(f"OpenCV {cv2.__version__}, threads {cv2.getNumThreads()}; 320x240; median of {args.repeats}")
     table = rows(args.repeats)
     stereo = _stereo_module()
