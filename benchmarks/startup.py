@@ -6,7 +6,7 @@ Runs three fresh processes on one empty numba cache directory: (1) cold — ever
 (2) warm — the same command again, kernels load from the cache; (3) after ``navflow warmup`` into a
 second empty cache, a first run. Each process builds the graph, opens the simulator (MuJoCo + EGL),
 renders the first stereo pair and runs it through threshold -> Gauss -> Moravec -> correspondence
--> range; the time printed is from interpreter start (``python -X importtime`` not needed: the
+-> range (Python writes its byte code as by default: PYTHONDONTWRITEBYTECODE is dropped); the time printed is from interpreter start (``python -X importtime`` not needed: the
 child measures from its first line) to that first RangeEstimate, and the whole process's wall time.
 Target (issue 4): a fresh process with a warm cache reaches its first frame within 1 s.
 """
@@ -41,6 +41,10 @@ print(json.dumps({"first_range_s": first.get("t"), "reason": res.reason}))
 
 def child(pipeline: str, cache: str) -> dict:
     env = dict(os.environ, NUMBA_CACHE_DIR=cache, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    # a warm start is warm in both caches: numba's and Python's byte code. Some hosts set
+    # PYTHONDONTWRITEBYTECODE, which leaves every start compiling navflow's sources (~0.1-0.2 s)
+    # unless `navflow warmup` wrote them; the children run as a default Python install does.
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", CHILD, pipeline], cwd=REPO, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0
