@@ -21,6 +21,20 @@ EPILOG = """examples:
 """
 
 
+def _positive(kind):
+    """An argparse type: a number > 0 (``--frames -3`` or ``--duration 0`` would end the run at once, exit 0)."""
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a{'n integer' if kind is int else ' number'}") from None
+        if not v > 0:  # also rejects NaN
+            raise argparse.ArgumentTypeError(f"must be > 0 (got {text})")
+        return v
+    parse.__name__ = kind.__name__
+    return parse
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="navflow", description="YAML dataflow pipelines for vision-based robot "
                                 "navigation (simulator by default).", epilog=EPILOG,
@@ -37,8 +51,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--host", help="run only the nodes placed on this host, over zenoh")
     r.add_argument("--executor", choices=["lockstep", "realtime", "zenoh"], help="override the pipeline's executor")
     g = r.add_mutually_exclusive_group()
-    g.add_argument("--frames", type=int, help="stop after N ticks / source frames")
-    g.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (sim time under lockstep)")
+    g.add_argument("--frames", type=_positive(int), help="stop after N ticks / source frames")
+    g.add_argument("--duration", type=_positive(float), metavar="S",
+                   help="stop after S seconds (sim time under lockstep)")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--report", metavar="DIR", help="write summary.json and node reports here")
     r.add_argument("--peer-timeout", type=float, default=30.0, help="seconds to wait for remote producers")

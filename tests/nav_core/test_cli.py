@@ -118,3 +118,13 @@ def test_byte_compiling_goes_on_after_a_package_that_fails(tmp_path, monkeypatch
     line = compile_bytecode(("aa_broken_pkg", "zz_fine_pkg"))
     assert "could not be written" in line
     assert Path(importlib.util.cache_from_source(str(good))).is_file()
+
+
+def test_run_rejects_a_non_positive_frame_count_or_duration():
+    # `--frames -3` / `--duration -1` used to end the run at once with "frames limit reached (0 ticks)", exit 0
+    for flag, value in (("--frames", "-3"), ("--frames", "0"), ("--duration", "-1"), ("--duration", "nan"),
+                        ("--frames", "x")):
+        r = navflow("run", "pipelines/examples/counter.yaml", flag, value)
+        assert r.returncode == 2, (flag, value, r.stdout)
+        assert f"argument {flag}:" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert "must be > 0 (got -3)" in navflow("run", "pipelines/examples/counter.yaml", "--frames", "-3").stderr
