@@ -156,7 +156,11 @@ def cmd_plugins(args) -> int:
 
 
 def _type_str(ann) -> str:
-    s = getattr(ann, "__name__", None) or str(ann)
+    """``int``, ``Literal['ycbcr', 'hsi', 'cmyk']``, ``tuple[float, float] | None``: a generic keeps its arguments
+    (its ``__name__`` alone is the bare ``Literal`` / ``Optional`` / ``tuple``, hiding the allowed values)."""
+    import typing
+
+    s = str(ann) if typing.get_args(ann) else (getattr(ann, "__name__", None) or str(ann))
     return s.replace("typing.", "")
 
 

@@ -128,3 +128,14 @@ def test_run_rejects_a_non_positive_frame_count_or_duration():
         assert r.returncode == 2, (flag, value, r.stdout)
         assert f"argument {flag}:" in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert "must be > 0 (got -3)" in navflow("run", "pipelines/examples/counter.yaml", "--frames", "-3").stderr
+
+
+def test_describe_shows_the_allowed_values_of_a_literal_param(capsys):
+    # it printed `space: Literal = 'ycbcr'` and `rig: Optional = None`: the bare generic's name, not the choices
+    assert main(["describe", "colour.threshold"]) == 0
+    out = capsys.readouterr().out
+    assert "space: Literal['ycbcr', 'hsi', 'cmyk'] = 'ycbcr'" in out
+    assert "colours: tuple[Literal['red', 'green', 'blue', 'yellow'], ...] = ('yellow',)" in out
+    assert "h: int = 50" in out and "neutral_band: int | None = 10" in out
+    assert main(["describe", "stereo.correspond"]) == 0
+    assert "rig: Optional[Literal['parallel', 'toed_in']] = None" in capsys.readouterr().out
