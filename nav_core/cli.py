@@ -222,23 +222,58 @@ def cmd_graph(args) -> int:
     return 0
 
 
+# Words Mermaid's flowchart lexer takes as keywords: a node with one of these ids breaks the whole diagram.
+_MERMAID_KEYWORDS = {"end", "graph", "flowchart", "subgraph", "style", "class", "classdef", "click", "linkstyle",
+                     "call", "href", "interpolate"}
+
+
+def _mermaid_ids(node_ids) -> dict[str, str]:
+    """Node id -> Mermaid id: the id itself when Mermaid parses it as a plain id, else ``n<i>`` (unique).
+
+    Node ids are free YAML keys (``end``, ``my node``, ``a"b`` all validate); the label shows the real id.
+    """
+    import re
+
+    ids = list(node_ids)
+    taken = set(ids)
+    out = {}
+    for i, nid in enumerate(ids):
+        if re.fullmatch(r"[A-Za-z0-9_]+", nid) and nid.lower() not in _MERMAID_KEYWORDS:
+            out[nid] = nid
+            continue
+        mid = f"n{i}"
+        while mid in taken:
+            mid += "_"
+        taken.add(mid)
+        out[nid] = mid
+    return out
+
+
 def render_graph(g, fmt: str = "mermaid") -> str:
     lines = []
     if fmt == "mermaid":
+        def text(s) -> str:  # inside a quoted Mermaid label
+            return str(s).replace('"', "#quot;").replace("<", "#lt;").replace(">", "#gt;")
+        mid = _mermaid_ids(g.nodes)
         lines.append("flowchart LR")
         for nid, n in g.nodes.items():
             shape = ("[/", "/]") if n.is_source else ("[", "]")
-            lines.append(f'  {nid}{shape[0]}"{nid}<br/><small>{n.plugin}</small>"{shape[1]}')
+            lines.append(f'  {mid[nid]}{shape[0]}"{text(nid)}<br/><small>{text(n.plugin)}</small>"{shape[1]}')
         for e in g.edges:
             arrow = "-.->" if e.policy == "latest" else "-->"
-            lines.append(f'  {e.src} {arrow}|"{e.src_port}→{e.dst_port}: {e.type_name}"| {e.dst}')
+            lines.append(f'  {mid[e.src]} {arrow}|"{text(e.src_port)}→{text(e.dst_port)}: {text(e.type_name)}"| '
+                         f'{mid[e.dst]}')
     else:
-        lines.append(f'digraph "{g.name}" {{\n  rankdir=LR;')
+        def q(s) -> str:  # inside a quoted DOT string
+            return str(s).replace("\\", "\\\\").replace('"', '\\"')
+        lines.append(f'digraph "{q(g.name)}" {{\n  rankdir=LR;')
         for nid, n in g.nodes.items():
-            lines.append(f'  "{nid}" [label="{nid}\\n{n.plugin}", shape={"invhouse" if n.is_source else "box"}];')
+            shape = "invhouse" if n.is_source else "box"
+            lines.append(f'  "{q(nid)}" [label="{q(nid)}\\n{q(n.plugin)}", shape={shape}];')
         for e in g.edges:
             style = ", style=dashed" if e.policy == "latest" else ""
-            lines.append(f'  "{e.src}" -> "{e.dst}" [label="{e.src_port}→{e.dst_port}\\n{e.type_name}"{style}];')
+            label = f"{q(e.src_port)}→{q(e.dst_port)}\\n{q(e.type_name)}"
+            lines.append(f'  "{q(e.src)}" -> "{q(e.dst)}" [label="{label}"{style}];')
         lines.append("}")
     return "\n".join(lines)
 

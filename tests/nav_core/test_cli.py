@@ -139,3 +139,23 @@ def test_describe_shows_the_allowed_values_of_a_literal_param(capsys):
     assert "h: int = 50" in out and "neutral_band: int | None = 10" in out
     assert main(["describe", "stereo.correspond"]) == 0
     assert "rig: Optional[Literal['parallel', 'toed_in']] = None" in capsys.readouterr().out
+
+
+def test_graph_stays_valid_for_node_ids_mermaid_or_dot_cannot_take_as_is(tmp_path):
+    # node ids are free YAML keys: `end` (a Mermaid keyword) broke the whole Mermaid diagram, and `my node` /
+    # `a"b` gave a Mermaid id with a space / quote and a DOT string with an unescaped quote
+    p = tmp_path / "p.yaml"
+    p.write_text('name: ids\nnodes:\n  "my node": {plugin: core.counter, params: {count: 3}}\n'
+                 '  end: {plugin: core.relay, inputs: {twist_in: my node/twist}}\n'
+                 '  \'a"b\': {plugin: core.recorder, inputs: {msg: end/twist_out}}\n'
+                 '  n1: {plugin: core.recorder, inputs: {msg: end/twist_out}}\n')
+    g = load_graph(p)
+    mm = render_graph(g, "mermaid").splitlines()
+    assert mm[1:5] == ['  n0[/"my node<br/><small>core.counter</small>"/]',
+                       '  n1_["end<br/><small>core.relay</small>"]',      # n1 is a real node's id
+                       '  n2["a#quot;b<br/><small>core.recorder</small>"]',
+                       '  n1["n1<br/><small>core.recorder</small>"]']
+    assert '  n0 -->|"twist→twist_in: Twist"| n1_' in mm and '  n1_ -->|"twist_out→msg: Twist"| n2' in mm
+    dot = render_graph(g, "dot")
+    assert '"a\\"b" [label="a\\"b\\ncore.recorder", shape=box];' in dot
+    assert '"end" -> "a\\"b" [label="twist_out→msg\\nTwist"];' in dot
