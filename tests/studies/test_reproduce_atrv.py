@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 import pytest
 
@@ -114,3 +115,12 @@ def test_strict_truth_is_the_truth_of_the_pairs_the_rule_kept():
     assert math.isnan(atrv.strict_truth(RangeEstimate(valid=False, reason="x"), truths))
     truths[0] = np.nan
     assert math.isnan(atrv.strict_truth(rng, truths))  # a kept point without truth
+
+
+def test_colour_runs_with_a_relative_out_dir(tmp_path, monkeypatch):
+    # `navflow reproduce atrv --out runs/repro` (and the default --out) failed after the range table: the lit
+    # world went to runs/repro/worlds/ but `sim.params.world` resolved it against pipelines/studies/
+    monkeypatch.chdir(tmp_path)
+    res = atrv.run_colour(Path("runs/repro"), [2.0], ("lab",), 0)
+    assert set(res["raw"]) == set(atrv.SPACES)
+    assert (tmp_path / "runs/repro/worlds/atrv_colours_lab.yaml").is_file()

@@ -564,7 +564,7 @@ def _world_with_light(out: Path, preset: str) -> Path:
     path = out / "worlds" / f"atrv_colours_{preset}.yaml"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
+    return path.resolve()  # absolute: `sim.params.world` resolves a relative path against the pipeline's folder
 
 
 def run_colour(out: Path, distances: list[float], lights: tuple[str, ...], seed: int,
