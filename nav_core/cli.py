@@ -125,7 +125,7 @@ def cmd_run(args) -> int:
     except (ValueError, OSError) as e:
         _err(str(e))
         return 2
-    line = f"{graph.name}: {result.reason} after {result.ticks} ticks ({result.wall_s:.2f} s)"
+    line = f"{graph.name}: {result.reason} after {result.ticks} ticks ({result.wall_s:.2f} s wall clock)"
     keys = [k for k in ("goal_reached", "collisions", "path_length_m", "min_clearance_m", "sim_time_s")
             if k in result.summary]
     if keys:

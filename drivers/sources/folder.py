@@ -84,7 +84,8 @@ class ImageFolder(Plugin):
         p = self.params
         self.left = list_images(p.pattern, self.ctx.base_dir)
         if not self.left:
-            raise FileNotFoundError(f"source.image_folder: no file matches {p.pattern!r} (in {self.ctx.base_dir})")
+            where = "" if Path(p.pattern).is_absolute() else f" (relative to {self.ctx.base_dir})"
+            raise FileNotFoundError(f"source.image_folder: no file matches {p.pattern!r}{where}")
         self.right = list_images(p.right_pattern, self.ctx.base_dir) if p.right_pattern else []
         if p.right_pattern and len(self.right) != len(self.left):
             raise ValueError(f"source.image_folder: {len(self.left)} left files ({p.pattern!r}) but "

@@ -74,7 +74,9 @@ TIMES_KEPT = 10_000
 @dataclass
 class NodeStats:
     """Per-node counters and processing times. Memory stays bounded on a run of any length: the
-    mean and the max are exact over every call, the p99 is over the last :data:`TIMES_KEPT` calls."""
+    mean and the max are exact over every call, the p99 is over the last :data:`TIMES_KEPT` calls.
+    The first call is also reported alone (``proc_ms_first``): it includes one-time work such as
+    loading or compiling numba kernels, which can put the mean above the p99 on a short run."""
 
     calls: int = 0
     msgs_in: int = 0
@@ -84,8 +86,11 @@ class NodeStats:
     timed: int = 0
     time_sum: float = 0.0
     time_max: float = 0.0
+    time_first: float = 0.0
 
     def add_time(self, dt: float) -> None:
+        if not self.timed:
+            self.time_first = dt
         self.times.append(dt)
         self.timed += 1
         self.time_sum += dt
@@ -102,6 +107,7 @@ class NodeStats:
             "proc_ms_mean": self.time_sum / self.timed * 1e3 if self.timed else 0.0,
             "proc_ms_p99": float(np.percentile(np.fromiter(self.times, float), 99) * 1e3) if self.times else 0.0,
             "proc_ms_max": self.time_max * 1e3,
+            "proc_ms_first": self.time_first * 1e3,
         }
 
 

@@ -57,8 +57,10 @@ def test_folder_errors_name_the_file(tmp_path):
     node.setup()
     with pytest.raises(ValueError, match=r"a\.png"):
         node.process()
-    with pytest.raises(FileNotFoundError, match="nothing"):
+    with pytest.raises(FileNotFoundError, match="nothing.*relative to"):
         ImageFolder({"pattern": "nothing*.jpg"}, Context(base_dir=tmp_path)).setup()
+    with pytest.raises(FileNotFoundError, match=r"nothing\*\.jpg'$"):  # absolute: no base folder named
+        ImageFolder({"pattern": str(tmp_path / "nothing*.jpg")}, Context(base_dir=tmp_path)).setup()
     (tmp_path / "l1.png").write_bytes(cv2.imencode(".png", np.zeros((4, 4, 3), np.uint8))[1].tobytes())
     with pytest.raises(ValueError, match="1 left files.*0 right"):
         ImageFolder({"pattern": "l*.png", "right_pattern": "r*.png"}, Context(base_dir=tmp_path)).setup()

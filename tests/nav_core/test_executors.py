@@ -202,4 +202,5 @@ def test_node_stats_memory_is_bounded_and_mean_max_exact():
     assert s["proc_ms_max"] == pytest.approx(500.0)
     assert s["proc_ms_mean"] == pytest.approx(times.mean() * 1e3)
     assert s["proc_ms_p99"] == pytest.approx(np.percentile(times[-TIMES_KEPT:], 99) * 1e3)
-    assert NodeStats().summary({})["proc_ms_mean"] == 0.0
+    assert s["proc_ms_first"] == pytest.approx(1.0)  # the first call alone (kernel loads land there)
+    assert NodeStats().summary({})["proc_ms_mean"] == 0.0 and NodeStats().summary({})["proc_ms_first"] == 0.0
