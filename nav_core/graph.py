@@ -134,8 +134,9 @@ def build_graph(doc: Document, registry: Registry | None = None) -> Graph:
     nodes: dict[str, Node] = {}
     for nid, ns in spec.nodes.items():
         m = doc.mark("nodes", nid)
-        if "/" in nid or not nid:
-            problems.append(Problem(m, "node ids must be non-empty and contain no '/'", nid))
+        if not nid or nid.startswith("@") or any(c in nid for c in "/*$?#"):
+            problems.append(Problem(m, "node ids become zenoh key chunks: non-empty, no '/', '*', '$', '?' or '#', "
+                                       "and not starting with '@'", nid))
         if ns.host is not None and ns.host not in spec.hosts:
             declared = ", ".join(sorted(spec.hosts)) or "none declared"
             problems.append(Problem(doc.mark("nodes", nid, "host"),

@@ -227,3 +227,15 @@ def test_cli_check_does_not_import_heavy_libraries():
 def test_committed_json_schema_is_current():
     from schemas.pipeline import SCHEMA_PATH, json_schema_text
     assert SCHEMA_PATH.read_text() == json_schema_text(), "run `navflow schema --write`"
+
+
+@pytest.mark.parametrize("nid", ["a*", "cam$", "why?", "x#1", "@alive", "a/b"])
+def test_node_ids_that_cannot_be_zenoh_key_chunks(write_yaml, nid):
+    p = write_yaml("ids.yaml", f"""
+        name: x
+        nodes:
+          ok: {{plugin: core.counter}}
+          "{nid}": {{plugin: core.counter}}
+        """)
+    msg = one(p)
+    assert msg.startswith(f"{p}:4:3: node '{nid}' ") and "zenoh key chunks" in msg, msg
