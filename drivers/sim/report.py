@@ -80,7 +80,8 @@ def write_report(sim: Any, report_dir: str | Path, goal: tuple[float, float, flo
     clear = sim.min_clearance
     ax.set_title(f"{world.name} / {sim.robot.name}: path {path_len:.2f} m, collisions {sim.collisions}, "
                  f"min clearance {clear:.2f} m" if math.isfinite(clear) else f"{world.name} / {sim.robot.name}")
-    ax.legend(loc="best", fontsize=8)
+    # outside the arena, so it never covers the goal, a box or the robot
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
     fig.savefig(out / "trajectory.png")
