@@ -232,8 +232,9 @@ def _cb_eq1_below(bgr, cb, words, limit, h_min, rowmin):
 @njit(cache=True)
 def _yellow_mask(bgr, plane, words, out, limit, h_min, hue_check, tol, value):
     """The whole yellow-only YCbCr path in one call: Cb and Eq. 1's T (:func:`_cb_eq1_below`), the
-    yellow hue check (:func:`_cr_mean_at`, as ``_yellow_hue``), Eq. 2's strict band as inclusive
-    integers (as ``_gt`` / ``_lt``) and the labelling; returns T (-1: nothing labelled).
+    yellow hue check (:func:`_cr_mean_at`, :func:`_yellow_hue`), Eq. 2's strict band as inclusive
+    integers (:func:`_gt` / :func:`_lt`, as :func:`_ycbcr_rules`) and the labelling; returns T
+    (-1: nothing labelled).
 
     ``plane`` is ``out`` when W % 8 == 0 (labelled in place), else a wider (H, Wp) buffer. Rows whose
     recorded minimum Cb is above the band's upper bound hold no label and are only zeroed.
@@ -245,15 +246,14 @@ def _yellow_mask(bgr, plane, words, out, limit, h_min, hue_check, tol, value):
         if t >= 128:  # never yellow in hue: 128 - T < 0 < mean Cr - 128
             t = -1
         else:
-            cr = _cr_mean_at(bgr, plane, words, min(limit, 128), t, 64, rowmin)
-            if not (cr > 128.0 and (128.0 - t) >= (cr - 128.0)):
+            if not _yellow_hue(t, _cr_mean_at(bgr, plane, words, min(limit, 128), t, 64, rowmin)):
                 t = -1
     lo = 1
     hi = 0
-    if t >= 0:
+    if t >= 0:  # the yellow rule of _ycbcr_rules: Eq. 2's strict band as inclusive integers
         t4 = float(t)
-        lo = max(math.floor(t4 - tol * t4) + 1, 0)
-        hi = min(math.ceil(t4 + tol * t4) - 1, 255)
+        lo = max(_gt(t4 - tol * t4), 0)
+        hi = min(_lt(t4 + tol * t4), 255)
     inplace = plane.shape[1] == w
     for i in range(h):
         o = out[i]
@@ -461,17 +461,20 @@ def histogram_peaks(hist: np.ndarray, h: int, radius: int) -> np.ndarray:
     return np.flatnonzero((hist > h) & local)
 
 
-def _gt(x: float) -> int:
-    """Smallest integer strictly greater than x."""
-    return int(math.floor(x)) + 1
+@njit(cache=True)
+def _gt(x):
+    """Smallest integer strictly greater than x (also called from Python)."""
+    return math.floor(x) + 1
 
 
-def _lt(x: float) -> int:
-    """Largest integer strictly less than x."""
-    return int(math.ceil(x)) - 1
+@njit(cache=True)
+def _lt(x):
+    """Largest integer strictly less than x (also called from Python)."""
+    return math.ceil(x) - 1
 
 
-def _yellow_hue(t: int, cr_mean: float) -> bool:
+@njit(cache=True)
+def _yellow_hue(t, cr_mean):
     """The yellow hue check of Eq. 1's T: warm (mean Cr > 128) and nearer yellow than orange."""
     return cr_mean > 128.0 and (128.0 - t) >= (cr_mean - 128.0)
 
