@@ -116,6 +116,14 @@ class Context:
     executor: str = "lockstep"
     clock_ns: Callable[[], int] = lambda: 0
     tick_s: float | None = None  # the lockstep clock's period (s); None under the real-time executors
+    #: the node's output ports that something consumes (a wired input, here or on another host);
+    #: None = unknown or all (the executor taps every output, or the plugin runs outside a graph)
+    consumed_outputs: frozenset[str] | None = None
+
+    def consumes(self, port: str) -> bool:
+        """Whether anything reads the output ``port`` (True when unknown): a source may skip
+        producing an output nobody reads, e.g. the simulator's ground-truth renders."""
+        return self.consumed_outputs is None or port in self.consumed_outputs
 
     def profile(self, section: str, key: str, default: Any = None) -> Any:
         """``robot[section][key]`` of the robot profile, or ``default`` when absent (or null)."""

@@ -43,7 +43,10 @@ class MujocoSim(Plugin):
             description="anti-aliasing: multisamples per pixel of the colour images (MuJoCo offsamples; llvmpipe "
                         "caps at 4). 0 = off, exact pixel-centre edges; gt_mask / gt_depth are never anti-aliased")
         stop_on_collision: bool = Field(False, description="end the run at the first collision")
-        ground_truth: bool = Field(True, description="render gt_mask and gt_depth with each camera frame")
+        ground_truth: bool | None = Field(
+            None, description="render gt_mask and gt_depth with each camera frame; None = when something reads "
+            "either (a wired input, or an executor tapping every output: studies, tests): the renders cost more "
+            "than the colour pair")
         command_timeout_s: float = Field(0.5, gt=0, description="no fresh command for this long -> zero velocity")
         sonar_schedule: list[list[int]] | None = Field(
             None, description="firing slots of sonar indices overriding the profile's (None: the profile's)")
@@ -66,6 +69,8 @@ class MujocoSim(Plugin):
         from drivers.sim.core import Simulator
 
         p = self.params
+        self._ground_truth = (p.ground_truth if p.ground_truth is not None
+                              else self.ctx.consumes("gt_mask") or self.ctx.consumes("gt_depth"))
         if p.robot is not None:
             robot: Any = self.ctx.resolve(p.robot)
         elif self.ctx.robot:
@@ -162,7 +167,7 @@ class MujocoSim(Plugin):
                 out["image"] = li
             else:
                 out["image"] = Image(header=self._header("image", t, "left"), data=sim.render_mono())
-            if p.ground_truth:
+            if self._ground_truth:
                 mask, labels = sim.gt_mask()
                 out["gt_mask"] = Mask(header=self._header("gt_mask", t, "left"), data=mask, labels=labels)
                 out["gt_depth"] = DepthImage(header=self._header("gt_depth", t, "left"), data=sim.depth())

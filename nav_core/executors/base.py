@@ -222,20 +222,24 @@ class NodeRuntime:
 
 
 def make_context(graph: Graph, node: Node, seed: int, report_dir: Path | None, executor: str,
-                 clock_ns) -> Context:
+                 clock_ns, tapped: bool = False) -> Context:
+    """The node's :class:`Context`; ``tapped``: the executor hands every output to an observer
+    (``on_output``), so every output counts as consumed."""
     tick = 1.0 / graph.spec.clock.rate_hz if executor == "lockstep" else None
+    consumed = None if tapped else frozenset(e.src_port for e in graph.edges if e.src == node.id)
     return Context(pipeline=graph.name, node_id=node.id, robot=graph.robot, seed=seed, base_dir=graph.base_dir,
-                   report_dir=report_dir, executor=executor, clock_ns=clock_ns, tick_s=tick)
+                   report_dir=report_dir, executor=executor, clock_ns=clock_ns, tick_s=tick,
+                   consumed_outputs=consumed)
 
 
 def instantiate(graph: Graph, ids: list[str], seed: int, report_dir: Path | None, executor: str,
-                clock_ns) -> dict[str, NodeRuntime]:
+                clock_ns, tapped: bool = False) -> dict[str, NodeRuntime]:
     rts = {}
     for nid in ids:
         node = graph.nodes[nid]
         # each node's seed differs but is a pure function of the run seed and the node id
         nseed = (seed * 1_000_003 + sum((i + 1) * ord(c) for i, c in enumerate(nid))) % (2**31)
-        ctx = make_context(graph, node, nseed, report_dir, executor, clock_ns)
+        ctx = make_context(graph, node, nseed, report_dir, executor, clock_ns, tapped)
         rts[nid] = NodeRuntime(node, node.cls(node.params, ctx))
     return rts
 

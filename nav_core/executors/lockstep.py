@@ -36,7 +36,7 @@ class LockstepExecutor:
         self.tick = 0
         self.on_output = on_output
         self.rts: dict[str, NodeRuntime] = instantiate(graph, graph.order, seed, report_dir, self.name,
-                                                        self.now_ns)
+                                                        self.now_ns, tapped=on_output is not None)
         self._consumers = {(e.src, e.src_port): [] for e in graph.edges}
         for e in graph.edges:
             self._consumers[(e.src, e.src_port)].append((e.dst, e.dst_port))

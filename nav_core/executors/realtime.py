@@ -79,7 +79,8 @@ class RealtimeExecutor:
         if host is not None and not local:
             raise ValueError(f"no node of pipeline {graph.name!r} is placed on host {host!r}")
         self._t0 = time.monotonic_ns()
-        self.rts: dict[str, NodeRuntime] = instantiate(graph, local, seed, report_dir, self.name, self.now_ns)
+        self.rts: dict[str, NodeRuntime] = instantiate(graph, local, seed, report_dir, self.name, self.now_ns,
+                                                        tapped=on_output is not None)
         self._wake = {nid: threading.Event() for nid in self.rts}
         self._running = {nid: threading.Lock() for nid in self.rts}
         self._go = threading.Event()  # set once every node is set up: sources start emitting

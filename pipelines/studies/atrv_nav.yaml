@@ -7,4 +7,6 @@ description: ATRV-mini navigation, toed-in stereo + sonar (Fig. 13-22)
 robot: {profile: ../robots/atrv_mini.yaml}
 nodes:
   sim:
-    params: {world: ../worlds/atrv_two_obstacles.yaml}
+    # the study taps every output (for the collision messages), which would also turn on the
+    # ground-truth renders it never reads
+    params: {world: ../worlds/atrv_two_obstacles.yaml, ground_truth: false}

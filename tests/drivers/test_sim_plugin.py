@@ -91,3 +91,38 @@ def test_missing_robot_is_a_clear_error():
     node = MujocoSim({"world": "worlds/atrv_range.yaml"}, Context(base_dir=ROOT / "pipelines"))
     with pytest.raises(ValueError, match="no robot profile"):
         node.setup()
+
+
+def test_ground_truth_is_rendered_only_when_something_reads_it(tmp_path):
+    """Default ``ground_truth: None``: gt_mask / gt_depth come with the camera frames only when the
+    context says something reads one (the renders cost more than the colour pair); an explicit
+    setting wins. The executors fill the context: the wired output ports, or None (all) under a tap."""
+    from nav_core.executors.lockstep import LockstepExecutor
+    from nav_core.graph import load_graph
+
+    def ports(consumed, **params):
+        node = _node(camera_rate_hz=20, **params)
+        node.ctx.consumed_outputs = consumed
+        node.setup()
+        try:
+            return set(node.process()) | set(node.process())
+        finally:
+            node.teardown()
+
+    only_image = ports(frozenset({"image"}))
+    assert {"image", "stereo"} <= only_image and not {"gt_mask", "gt_depth"} & only_image
+    assert {"gt_mask", "gt_depth"} <= ports(frozenset({"gt_depth"}))
+    assert {"gt_mask", "gt_depth"} <= ports(None)
+    assert {"gt_mask", "gt_depth"} <= ports(frozenset(), ground_truth=True)
+    assert not {"gt_mask", "gt_depth"} & ports(None, ground_truth=False)
+
+    p = tmp_path / "gt.yaml"
+    p.write_text(f"name: gt\nrobot: {ROOT}/pipelines/robots/atrv_mini.yaml\nnodes:\n"
+                 f"  sim: {{plugin: sim.mujoco, params: {{world: {ROOT}/pipelines/worlds/atrv_two_obstacles.yaml}}}}\n"
+                 f"  img: {{plugin: core.recorder, inputs: {{msg: sim/image}}}}\n"
+                 f"  gt: {{plugin: core.recorder, inputs: {{msg: sim/gt_depth}}}}\n")
+    g = load_graph(p)
+    assert LockstepExecutor(g).rts["sim"].plugin.ctx.consumed_outputs == frozenset({"image", "gt_depth"})
+    assert LockstepExecutor(g).rts["img"].plugin.ctx.consumed_outputs == frozenset()
+    assert LockstepExecutor(g, on_output=lambda *a: None).rts["sim"].plugin.ctx.consumed_outputs is None
+    assert Context().consumes("anything") and not Context(consumed_outputs=frozenset({"a"})).consumes("b")
