@@ -1,13 +1,17 @@
 """Cold and warm start: time from a fresh process to the first range out of the ATRV vision chain.
 
-    python benchmarks/startup.py [--pipeline pipelines/atrv_rotated.yaml]
+    python benchmarks/startup.py [--pipeline pipelines/atrv_rotated.yaml] [--runs 5]
 
-Runs three fresh processes on one empty numba cache directory: (1) cold — every kernel compiles;
-(2) warm — the same command again, kernels load from the cache; (3) after ``navflow warmup`` into a
-second empty cache, a first run. Each process builds the graph, opens the simulator (MuJoCo + EGL),
-renders the first stereo pair and runs it through threshold -> Gauss -> Moravec -> correspondence
--> range (Python writes its byte code as by default: PYTHONDONTWRITEBYTECODE is dropped); the time printed is from interpreter start (``python -X importtime`` not needed: the
-child measures from its first line) to that first RangeEstimate, and the whole process's wall time.
+Each row is fresh ``navflow run PIPELINE --frames 3 --report DIR`` processes (``python -m
+nav_core.cli``, exactly the user's command): (1) cold — one process on an empty numba cache, every
+kernel compiles; (2) warm — ``--runs`` more on that cache, kernels load from it; (3) ``navflow
+warmup`` into a second empty cache, then ``--runs`` processes on it. Each process builds the graph,
+opens the simulator (MuJoCo + EGL), renders the first stereo pair and runs it through threshold ->
+Gauss -> Moravec -> correspondence -> range. "first range" is the range node's ``first_output_s``
+from the run's summary.json: seconds from the process importing navflow's runtime (its first line)
+to that node's first output; the median and the spread of the runs are printed, with the median
+wall time of the whole process (which also writes the report and its trajectory plot). Python writes
+its byte code as by default (PYTHONDONTWRITEBYTECODE is dropped).
 Target (issue 4): a fresh process with a warm cache reaches its first frame within 1 s.
 """
 
@@ -24,55 +28,58 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 
-CHILD = r"""
-import time, json, sys
-t0 = time.perf_counter()
-from nav_core.graph import load_graph
-from nav_core.executors.lockstep import LockstepExecutor
-first = {}
-def cb(node, port, msg):
-    if port == "range" and "t" not in first:
-        first["t"] = time.perf_counter() - t0
-ex = LockstepExecutor(load_graph(sys.argv[1]), on_output=cb)
-res = ex.run(frames=3)
-print(json.dumps({"first_range_s": first.get("t"), "reason": res.reason}))
-"""
-
-
-def child(pipeline: str, cache: str) -> dict:
+def child(pipeline: str, cache: str, node: str) -> dict:
+    """One fresh ``navflow run PIPELINE --frames 3 --report DIR`` process, exactly as a user starts
+    it; the first range is the range node's ``first_output_s`` in DIR/summary.json (seconds from
+    the process importing navflow's runtime, its first line, to that node's first output)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
     # a warm start is warm in both caches: numba's and Python's byte code. Some hosts set
     # PYTHONDONTWRITEBYTECODE, which leaves every start compiling navflow's sources (~0.1-0.2 s)
     # unless `navflow warmup` wrote them; the children run as a default Python install does.
     env.pop("PYTHONDONTWRITEBYTECODE", None)
-    t0 = time.perf_counter()
-    out = subprocess.run([sys.executable, "-c", CHILD, pipeline], cwd=REPO, env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    if out.returncode != 0:
-        raise SystemExit(f"child failed: {out.stderr.strip().splitlines()[-1:]}")
-    data = json.loads(out.stdout.strip().splitlines()[-1])
-    data["process_s"] = wall
-    return data
+    with tempfile.TemporaryDirectory() as rdir:
+        t0 = time.perf_counter()
+        out = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", pipeline, "--frames", "3",
+                              "--report", rdir], cwd=REPO, env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        if out.returncode != 0:
+            raise SystemExit(f"child failed: {out.stderr.strip().splitlines()[-1:]}")
+        summary = json.loads((Path(rdir) / "summary.json").read_text())
+    first = summary["nodes"][node]["first_output_s"]
+    if first is None:
+        raise SystemExit(f"node {node!r} emitted nothing in 3 ticks: {summary['exit_reason']}")
+    return {"first_range_s": first, "process_s": wall}
+
+
+def _row(label: str, runs: list[dict]) -> str:
+    f = sorted(r["first_range_s"] for r in runs)
+    p = sorted(r["process_s"] for r in runs)
+    med = lambda v: v[len(v) // 2] if len(v) % 2 else (v[len(v) // 2 - 1] + v[len(v) // 2]) / 2
+    spread = f"{f[0]:.2f}-{f[-1]:.2f}" if len(f) > 1 else ""
+    return f"{label:38s} {med(f):16.2f} {spread:>11s} {med(p):12.2f}"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pipeline", default="pipelines/atrv_rotated.yaml")
+    ap.add_argument("--node", default="range", help="the node whose first output ends the start")
+    ap.add_argument("--runs", type=int, default=5, help="warm processes per row (median printed)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as c1, tempfile.TemporaryDirectory() as c2:
-        cold = child(args.pipeline, c1)
-        warm = child(args.pipeline, c1)
+        cold = child(args.pipeline, c1, args.node)
+        warm = [child(args.pipeline, c1, args.node) for _ in range(args.runs)]
         env = dict(os.environ, NUMBA_CACHE_DIR=c2)
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "nav_core.cli", "warmup"], cwd=REPO, env=env, check=True,
                        capture_output=True)
         warmup_s = time.perf_counter() - t0
-        after = child(args.pipeline, c2)
-    print(f"{'run':38s} {'first range (s)':>16s} {'process (s)':>12s}")
-    print(f"{'cold (empty numba cache)':38s} {cold['first_range_s']:16.2f} {cold['process_s']:12.2f}")
-    print(f"{'warm (second run, same cache)':38s} {warm['first_range_s']:16.2f} {warm['process_s']:12.2f}")
-    print(f"{'after navflow warmup (%.1f s)' % warmup_s:38s} {after['first_range_s']:16.2f} {after['process_s']:12.2f}")
-    print(f"warm / cold first-frame ratio: {warm['first_range_s'] / cold['first_range_s']:.3f} (target: warm <= 1 s)")
+        after = [child(args.pipeline, c2, args.node) for _ in range(args.runs)]
+    print(f"{'run':38s} {'first range (s)':>16s} {'range':>11s} {'process (s)':>12s}")
+    print(_row("cold (empty numba cache)", [cold]))
+    print(_row(f"warm (same cache, {args.runs} runs)", warm))
+    print(_row(f"after navflow warmup ({warmup_s:.1f} s, {args.runs} runs)", after))
+    wm = sorted(r["first_range_s"] for r in warm)[len(warm) // 2]
+    print(f"warm / cold first-frame ratio: {wm / cold['first_range_s']:.3f} (target: warm <= 1 s)")
 
 
 if __name__ == "__main__":

@@ -355,6 +355,10 @@ def main(argv: list[str] | None = None) -> int:
     if not args.cmd:
         parser.print_help()
         return 2
+    if args.cmd == "run":
+        from nav_core import gcpolicy
+
+        gcpolicy.defer()  # no cyclic GC passes over start-up's objects (nav_core/gcpolicy.py)
     try:
         return COMMANDS[args.cmd](args)
     except KeyboardInterrupt:

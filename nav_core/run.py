@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+from nav_core import gcpolicy
 from nav_core.executors.base import RunResult
 from nav_core.graph import Graph
 from schemas.messages import Message
@@ -101,6 +102,7 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
     try:
         result = ex.run(frames=frames, duration_s=duration_s, progress=bar)
     finally:
+        gcpolicy.settle()  # a run that ended before every node ran once
         if bar is not None:
             bar.close()
     summary: dict[str, Any] = {

@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+import nav_core
+from nav_core import gcpolicy
 from nav_core.graph import Graph, Node
 from nav_core.plugin import Context, Input, Plugin
 from schemas.messages import Message
@@ -76,7 +78,9 @@ class NodeStats:
     """Per-node counters and processing times. Memory stays bounded on a run of any length: the
     mean and the max are exact over every call, the p99 is over the last :data:`TIMES_KEPT` calls.
     The first call is also reported alone (``proc_ms_first``): it includes one-time work such as
-    loading or compiling numba kernels, which can put the mean above the p99 on a short run."""
+    loading or compiling numba kernels, which can put the mean above the p99 on a short run.
+    ``first_output_s`` is when the node first emitted, in seconds since the process imported
+    navflow's runtime (for ``navflow run``, its start): the start-up latency of each stage."""
 
     calls: int = 0
     msgs_in: int = 0
@@ -87,6 +91,7 @@ class NodeStats:
     time_sum: float = 0.0
     time_max: float = 0.0
     time_first: float = 0.0
+    first_out_at: float | None = None  # perf_counter() when the node first emitted
 
     def add_time(self, dt: float) -> None:
         if not self.timed:
@@ -108,6 +113,7 @@ class NodeStats:
             "proc_ms_p99": float(np.percentile(np.fromiter(self.times, float), 99) * 1e3) if self.times else 0.0,
             "proc_ms_max": self.time_max * 1e3,
             "proc_ms_first": self.time_first * 1e3,
+            "first_output_s": (self.first_out_at - nav_core.STARTED) if self.first_out_at is not None else None,
         }
 
 
@@ -205,10 +211,15 @@ class NodeRuntime:
     def call(self, args: dict[str, Message | None]) -> dict[str, Message]:
         t0 = time.perf_counter()
         out = self.plugin.process(**args)
-        self.stats.add_time(time.perf_counter() - t0)
+        t1 = time.perf_counter()
+        self.stats.add_time(t1 - t0)
         self.stats.calls += 1
+        if gcpolicy.deferred:
+            gcpolicy.called(self.node.id)
         if not out:
             return {}
+        if self.stats.first_out_at is None:
+            self.stats.first_out_at = t1
         outs = self._outputs
         for port, msg in out.items():
             want = outs.get(port)
@@ -234,6 +245,7 @@ def make_context(graph: Graph, node: Node, seed: int, report_dir: Path | None, e
 
 def instantiate(graph: Graph, ids: list[str], seed: int, report_dir: Path | None, executor: str,
                 clock_ns, tapped: bool = False) -> dict[str, NodeRuntime]:
+    gcpolicy.expect(ids)
     rts = {}
     for nid in ids:
         node = graph.nodes[nid]
