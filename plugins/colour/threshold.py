@@ -165,16 +165,22 @@ def _y601(b, g, r):
     return np.int32(s >> np.int32(14))
 
 
+#: candidates of Eq. 1's T counted directly (from the darkest Cb up) before the histogram
+_T_PROBES = 4
+
+
 @njit(cache=True)
 def _cb_eq1_below(bgr, cb, words, limit, h_min, rowmin):
     """BGR -> Cb plane (OpenCV 14-bit fixed point; Y computed, not stored) and Eq. 1's
     ``T = min{t < limit : H_Cb(t) > h_min}`` (-1 if none), for the yellow-only case.
 
     ``cb`` is (H, Wp) uint8 with ``Wp >= W`` a multiple of 8 (pad columns are set to 255) and
-    ``words`` the same memory as (H, Wp / 8) uint64. The histogram is exact for the bins below
-    ``limit``, the only ones T is searched in. With ``limit <= 128`` only the 32-pixel chunks holding a value below ``limit`` are
-    counted (a vectorised row minimum, then a SWAR byte test on four words, decide), so the
-    scalar scatter touches only chunks crossing a dark-Cb object; otherwise every pixel is.
+    ``words`` the same memory as (H, Wp / 8) uint64. With ``limit > 128`` every pixel is
+    histogrammed. With ``limit <= 128``, T is searched from the image's darkest Cb ``m0`` up:
+    the counts of m0 .. m0 + :data:`_T_PROBES` - 1 are taken exactly by vectorised compares over
+    the rows whose minimum can hold them; only if none exceeds ``h_min`` is the rest histogrammed,
+    and then only the 32-pixel chunks holding a value below ``limit`` (a SWAR byte test on four
+    words decides), so the scalar scatter touches only chunks crossing a dark-Cb object.
     ``rowmin`` (H,) uint8 receives each row's minimum Cb when ``limit <= 128`` (for :func:`_cr_mean_at`).
     """
     h, w = bgr.shape[0], bgr.shape[1]
@@ -199,31 +205,59 @@ def _cb_eq1_below(bgr, cb, words, limit, h_min, rowmin):
     if limit > 128:
         for i in range(h):
             _hist_row(cb[i, :w], sub)
-    else:
-        lim8 = np.uint8(limit)
-        ones = np.uint64(0x0101010101010101)
-        high = ones * np.uint64(128)
-        n_lim = ones * np.uint64(limit)
-        nw = words.shape[1]
+        for k in range(min(limit, 256)):
+            if sub[0, k] + sub[1, k] + sub[2, k] + sub[3, k] > h_min:
+                return k
+        return -1
+    lim8 = np.uint8(limit)
+    m0 = np.uint8(255)
+    for i in range(h):
+        o = cb[i]
+        m = np.uint8(255)
+        for j in range(o.shape[0]):  # loop from 0 over the row view: vectorised minimum
+            v = o[j]
+            m = v if v < m else m
+        rowmin[i] = m
+        m0 = m if m < m0 else m0
+    # Eq. 1's T is nearly always the darkest Cb itself (every sim frame with a yellow object but
+    # 2 of ~75 here, and noisy test scenes): count the candidates m0, m0 + 1, ... exactly, one
+    # vectorised compare per pixel of the rows that can hold them (~1 us), before any histogram.
+    t = np.int64(m0)
+    for _ in range(_T_PROBES):
+        if t >= limit:
+            return -1
+        t8 = np.uint8(t)
+        n = 0
         for i in range(h):
-            o = cb[i]
-            m = np.uint8(255)
-            for j in range(o.shape[0]):  # loop from 0 over the row view: vectorised minimum
-                v = o[j]
-                m = v if v < m else m
-            rowmin[i] = m
-            if m >= lim8:
+            if rowmin[i] > t8:
                 continue
-            wr = words[i]
-            for q in range(0, nw, 4):
-                t = np.uint64(0)
-                for k in range(q, min(q + 4, nw)):
-                    x = wr[k]
-                    # byte < limit (<= 128), without borrows: ~((x | 0x80..) - limit..) & ~x & 0x80..
-                    t |= ~((x | high) - n_lim) & ~x & high
-                if t != np.uint64(0):
-                    _hist_row(o[8 * q:min(8 * q + 32, w)], sub)
-    for k in range(min(limit, 256)):
+            o = cb[i]
+            c = 0
+            for j in range(w):
+                c += o[j] == t8
+            n += c
+        if n > h_min:
+            return t
+        t += 1
+    # otherwise the exact histogram of the 32-pixel chunks holding a value below `limit`
+    ones = np.uint64(0x0101010101010101)
+    high = ones * np.uint64(128)
+    n_lim = ones * np.uint64(limit)
+    nw = words.shape[1]
+    for i in range(h):
+        if rowmin[i] >= lim8:
+            continue
+        o = cb[i]
+        wr = words[i]
+        for q in range(0, nw, 4):
+            x = np.uint64(0)
+            for k in range(q, min(q + 4, nw)):
+                y = wr[k]
+                # byte < limit (<= 128), without borrows: ~((y | 0x80..) - limit..) & ~y & 0x80..
+                x |= ~((y | high) - n_lim) & ~y & high
+            if x != np.uint64(0):
+                _hist_row(o[8 * q:min(8 * q + 32, w)], sub)
+    for k in range(t, limit):  # the bins below t were counted exactly above, none > h_min
         if sub[0, k] + sub[1, k] + sub[2, k] + sub[3, k] > h_min:
             return k
     return -1
@@ -246,7 +280,7 @@ def _yellow_mask(bgr, plane, words, out, limit, h_min, hue_check, tol, value):
         if t >= 128:  # never yellow in hue: 128 - T < 0 < mean Cr - 128
             t = -1
         else:
-            if not _yellow_hue(t, _cr_mean_at(bgr, plane, words, min(limit, 128), t, 64, rowmin)):
+            if not _yellow_hue(t, _cr_mean_at(bgr, plane, words, t, 64, rowmin)):
                 t = -1
     lo = 1
     hi = 0
@@ -292,17 +326,17 @@ def _band_row(src, o, lo, hi, value):
 
 
 @njit(cache=True)
-def _cr_mean_at(bgr, cb, words, limit, t, max_n, rowmin):
+def _cr_mean_at(bgr, cb, words, t, max_n, rowmin):
     """Mean Cr (OpenCV's 14-bit fixed point) of up to ``max_n`` pixels whose Cb equals ``t``
-    (``t < limit <= 128``), scanned from the top: rows whose minimum Cb (``rowmin``, from
-    :func:`_cb_eq1_below`, or 0 = unknown) is above ``t`` are skipped, then the SWAR chunk filter of
-    :func:`_cb_eq1_below`; -1.0 if none. The yellow hue check of Eq. 1's T costs only these pixels.
+    (``t < 128``), scanned from the top; -1.0 if none. Rows whose minimum Cb (``rowmin``, from
+    :func:`_cb_eq1_below`, or 0 = unknown) is above ``t`` are skipped; in the others an exact SWAR
+    zero-byte test of ``word ^ t`` picks the 8-pixel words holding ``t``, and only their pixels are
+    looked at. The yellow hue check of Eq. 1's T costs only these pixels.
     """
     h, w = bgr.shape[0], bgr.shape[1]
     t8 = np.uint8(t)
-    ones = np.uint64(0x0101010101010101)
-    high = ones * np.uint64(128)
-    n_lim = ones * np.uint64(limit)
+    low7 = np.uint64(0x7F7F7F7F7F7F7F7F)
+    tt = np.uint64(0x0101010101010101) * np.uint64(t)
     nw = words.shape[1]
     total = 0
     n = 0
@@ -312,14 +346,11 @@ def _cr_mean_at(bgr, cb, words, limit, t, max_n, rowmin):
         o = cb[i]
         wr = words[i]
         src = bgr[i]
-        for q in range(0, nw, 4):  # the SWAR chunk test of _cb_eq1_below, written out: as a shared
-            x = np.uint64(0)           # inline helper it measured 40 % slower there (LLVM lost the row loop)
-            for k in range(q, min(q + 4, nw)):
-                y = wr[k]
-                x |= ~((y | high) - n_lim) & ~y & high
-            if x == np.uint64(0):
+        for q in range(nw):
+            z = wr[q] ^ tt
+            if ~(((z & low7) + low7) | z | low7) == np.uint64(0):  # no byte of z is 0: no t here
                 continue
-            for j in range(8 * q, min(8 * q + 32, w)):
+            for j in range(8 * q, min(8 * q + 8, w)):
                 if o[j] == t8:
                     b = np.int32(src[j, 0])
                     g = np.int32(src[j, 1])

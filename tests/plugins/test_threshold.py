@@ -193,6 +193,51 @@ def test_yellow_band_skips_rows_without_yellow_cb(width, band):
     assert (threshold_image(img, ThresholdParams(neutral_band=band, h=20))[[5, 6, 7, 20, 30, 31]] == 100).any(axis=1).all()
 
 
+def _colours_by_cb(lo: int, hi: int) -> dict[int, tuple[int, int, int]]:
+    """One yellowish BGR colour (Cr > 128) per Cb value in [lo, hi], found with OpenCV."""
+    rng = np.random.default_rng(7)
+    cand = rng.integers(0, 256, (1, 200_000, 3), dtype=np.uint8)
+    ycc = cv2.cvtColor(cand, cv2.COLOR_BGR2YCrCb)[0]
+    out = {}
+    for k in np.flatnonzero((ycc[:, 1] > 140) & (ycc[:, 2] >= lo) & (ycc[:, 2] <= hi)):
+        out.setdefault(int(ycc[k, 2]), tuple(int(c) for c in cand[0, k]))
+    assert len(out) == hi - lo + 1
+    return out
+
+
+@pytest.mark.parametrize("at", [0, 1, 3, 4, 5, 9, None])  # None: no bin above h below the band
+def test_yellow_t_anywhere_above_the_darkest_cb(at):
+    """Eq. 1's T when the darkest Cb values hold h pixels or fewer: T counted directly (the first
+    candidates from the darkest Cb up), or from the histogram after them, or none at all; the
+    counted pixels spread over rows and columns, against the bincount reference."""
+    h = 30
+    base = 60
+    cols = _colours_by_cb(base, base + 12)
+    img = np.full((48, 96, 3), 128, np.uint8)
+    rng = np.random.default_rng(0 if at is None else at)
+    free = list(rng.permutation(48 * 96))
+    free.remove(48 * 96 - 1)
+    for k in range(13):
+        n = h + 1 if k == at else h  # h pixels are not above h: not T; h + 1 are
+        if at is not None and k > at:
+            n = 3 * h
+        if k == at:  # one of T's pixels in the last row and column: every pixel counts
+            img[47, 95] = cols[base + k]
+            n -= 1
+        for _ in range(n):
+            y, x = divmod(int(free.pop()), 96)
+            img[y, x] = cols[base + k]
+    for hue in (True, False):
+        p = ThresholdParams(h=h, yellow_hue_check=hue)
+        np.testing.assert_array_equal(threshold_image(img, p), ycbcr_ref(img, p))
+    got = threshold_image(img, ThresholdParams(h=h, yellow_hue_check=False))
+    if at is None:
+        assert not got.any()
+    else:  # the band around T = base + at labels T's pixels
+        cb = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb)[..., 2]
+        assert (got[cb == base + at] == LABEL_VALUES["yellow"]).all()
+
+
 @pytest.mark.parametrize("name,img", list(images()))
 def test_hsi_matches_reference(name, img):
     p = ThresholdParams(space="hsi", colours=ALL)
