@@ -11,7 +11,10 @@ Gauss -> Moravec -> correspondence -> range. "first range" is the range node's `
 from the run's summary.json: seconds from the process importing navflow's runtime (its first line)
 to that node's first output; the median and the spread of the runs are printed, with the median
 wall time of the whole process (which also writes the report and its trajectory plot). Python writes
-its byte code as by default (PYTHONDONTWRITEBYTECODE is dropped).
+its byte code as by default (PYTHONDONTWRITEBYTECODE is dropped). Before the GC policy
+(nav_core/gcpolicy.py) the children were a script tapping every output, which also made the
+simulator render its ground-truth images (nobody reads them in ``navflow run``): compare numbers
+across that change with care.
 Target (issue 4): a fresh process with a warm cache reaches its first frame within 1 s.
 """
 
@@ -51,10 +54,15 @@ def child(pipeline: str, cache: str, node: str) -> dict:
     return {"first_range_s": first, "process_s": wall}
 
 
+def _median(v: list[float]) -> float:
+    v = sorted(v)
+    return v[len(v) // 2] if len(v) % 2 else (v[len(v) // 2 - 1] + v[len(v) // 2]) / 2
+
+
 def _row(label: str, runs: list[dict]) -> str:
     f = sorted(r["first_range_s"] for r in runs)
     p = sorted(r["process_s"] for r in runs)
-    med = lambda v: v[len(v) // 2] if len(v) % 2 else (v[len(v) // 2 - 1] + v[len(v) // 2]) / 2
+    med = _median
     spread = f"{f[0]:.2f}-{f[-1]:.2f}" if len(f) > 1 else ""
     return f"{label:38s} {med(f):16.2f} {spread:>11s} {med(p):12.2f}"
 
@@ -78,7 +86,7 @@ def main() -> None:
     print(_row("cold (empty numba cache)", [cold]))
     print(_row(f"warm (same cache, {args.runs} runs)", warm))
     print(_row(f"after navflow warmup ({warmup_s:.1f} s, {args.runs} runs)", after))
-    wm = sorted(r["first_range_s"] for r in warm)[len(warm) // 2]
+    wm = _median([r["first_range_s"] for r in warm])
     print(f"warm / cold first-frame ratio: {wm / cold['first_range_s']:.3f} (target: warm <= 1 s)")
 
 

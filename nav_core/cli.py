@@ -121,7 +121,8 @@ def cmd_run(args) -> int:
                  f"(hosts: {', '.join(graph.spec.hosts) or 'none'})")
             return 2
         result = run_graph(graph, executor=args.executor, host=args.host, frames=args.frames,
-                           duration_s=args.duration, seed=args.seed, report_dir=args.report)
+                           duration_s=args.duration, seed=args.seed, report_dir=args.report,
+                           peer_timeout_s=args.peer_timeout)
     except (ValueError, OSError) as e:
         _err(str(e))
         return 2
@@ -355,7 +356,8 @@ def main(argv: list[str] | None = None) -> int:
     if not args.cmd:
         parser.print_help()
         return 2
-    if args.cmd == "run":
+    gc_deferred = args.cmd == "run"
+    if gc_deferred:
         from nav_core import gcpolicy
 
         gcpolicy.defer()  # no cyclic GC passes over start-up's objects (nav_core/gcpolicy.py)
@@ -370,6 +372,9 @@ def main(argv: list[str] | None = None) -> int:
             raise
         _err(f"{type(e).__name__}: {e} (run with --debug for the traceback)")
         return 1
+    finally:
+        if gc_deferred:
+            gcpolicy.resume()  # a run that never started (bad pipeline, unknown host): collection back on
 
 
 if __name__ == "__main__":

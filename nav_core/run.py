@@ -93,16 +93,18 @@ def make_executor(graph: Graph, executor: str | None = None, host: str | None = 
 
 def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = None, frames: int | None = None,
               duration_s: float | None = None, seed: int = 0, report_dir: str | Path | None = None,
-              progress: bool = True, on_output: Callable[[str, str, Message], None] | None = None) -> RunResult:
+              progress: bool = True, on_output: Callable[[str, str, Message], None] | None = None,
+              peer_timeout_s: float = 30.0) -> RunResult:
     rdir = Path(report_dir) if report_dir is not None else None
     if rdir is not None:
         rdir.mkdir(parents=True, exist_ok=True)
-    ex = make_executor(graph, executor, host, seed, rdir, on_output)
-    bar = Progress(f"{graph.name}") if progress else None
+    bar = None
     try:
+        ex = make_executor(graph, executor, host, seed, rdir, on_output, peer_timeout_s=peer_timeout_s)
+        bar = Progress(f"{graph.name}") if progress else None
         result = ex.run(frames=frames, duration_s=duration_s, progress=bar)
     finally:
-        gcpolicy.settle()  # a run that ended before every node ran once
+        gcpolicy.settle()  # a run that ended (or failed to start) before every node ran once
         if bar is not None:
             bar.close()
     summary: dict[str, Any] = {

@@ -80,7 +80,8 @@ class NodeStats:
     The first call is also reported alone (``proc_ms_first``): it includes one-time work such as
     loading or compiling numba kernels, which can put the mean above the p99 on a short run.
     ``first_output_s`` is when the node first emitted, in seconds since the process imported
-    navflow's runtime (for ``navflow run``, its start): the start-up latency of each stage."""
+    navflow's runtime (for ``navflow run``, its first line): the start-up latency of each stage.
+    In a process that runs several graphs (a study, a test session) it counts the earlier ones too."""
 
     calls: int = 0
     msgs_in: int = 0

@@ -3,11 +3,12 @@ everything alive is frozen and collection resumes; a run's end always resumes it
 
 import gc
 import time
+import weakref
 
 import pytest
 
 import nav_core
-from nav_core import gcpolicy
+from nav_core import cli, gcpolicy
 from nav_core.executors.lockstep import LockstepExecutor
 from nav_core.graph import build_graph
 from nav_core.loader import load_document
@@ -53,14 +54,35 @@ def test_a_run_that_ends_before_every_node_ran_resumes_collection(write_yaml):
     assert gc.isenabled() and not gcpolicy.deferred
 
 
-def test_the_deadline_resumes_collection_when_a_node_never_runs():
+def test_the_deadline_resumes_collection_when_no_node_runs_at_all():
     gcpolicy.defer(max_s=0.05)
     gcpolicy.expect(["cam", "never"])
     gcpolicy.called("cam")
     assert not gc.isenabled()  # 'never' has not run and the deadline is ahead
-    time.sleep(0.06)
-    gcpolicy.called("cam")
+    time.sleep(0.3)  # nothing is called meanwhile: the timer ends the deferral
     assert gc.isenabled() and not gcpolicy.deferred
+
+
+def test_garbage_made_while_deferred_is_collected_not_frozen():
+    class Cycle:
+        pass
+
+    gcpolicy.defer()
+    c = Cycle()
+    c.me = c  # only the cyclic collector can free it
+    gone = []
+    ref = weakref.ref(c, lambda _: gone.append(True))
+    del c
+    gcpolicy.expect(["a"])
+    gcpolicy.called("a")
+    assert gone and ref() is None
+    assert gc.isenabled()
+
+
+def test_navflow_run_that_never_starts_turns_collection_back_on(tmp_path, capsys):
+    assert cli.main(["run", str(tmp_path / "missing.yaml")]) == 2
+    assert gc.isenabled() and not gcpolicy.deferred
+    assert gc.get_freeze_count() == 0  # nothing frozen: no run happened
 
 
 def test_without_defer_nothing_changes():
