@@ -10,7 +10,9 @@ process has run once (:func:`called`, from the executor's per-call bookkeeping) 
 has passed (a timer), whichever is first. Then :func:`settle` collects once (the garbage start-up
 made while collection was off: a few thousand objects warm, ~300,000 while numba compiles on a
 cold cache), moves everything still alive into the permanent generation (``gc.freeze()``) and
-turns collection back on, so later collections walk only what the run itself allocates. The run's
+turns collection back on, so later collections walk only what the run itself allocates. That one
+collection is the price: 0.1-0.25 s here, once, right after every node's first call (in a robot's
+run, between its first and second command), instead of the passes spread over start-up. The run's
 end also settles; :func:`resume` turns collection back on without freezing (``navflow run``
 exiting before a run started). Nothing changes for code that never calls :func:`defer` (tests,
 studies, library users): the other functions are then no-ops.
