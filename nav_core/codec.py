@@ -161,6 +161,15 @@ def encode_into(msg: Message, out: bytearray, version: int | None = None) -> byt
     >>> bytes(encode_into(msg, bytearray())) == encode(msg)
     True
     """
+    if version is None:
+        cls = type(msg)
+        plan = _FAST2.get(cls)
+        if plan is not None:
+            try:
+                if _encode2_into(msg, plan, out):
+                    return out
+            except (struct.error, OverflowError, UnicodeEncodeError):
+                pass  # a value format 2 cannot carry: the general path below writes format 1
     parts = _encode_parts(msg, version)
     total = sum(map(len, parts))
     n = len(out)
@@ -321,6 +330,8 @@ def decode(buf: bytes | bytearray | memoryview) -> Message:
         or of another ``schema_version``, or its arrays do not match the fields' specs.
     """
     try:
+        if type(buf) is bytes and buf[3:4] == b"\x02" and len(buf) >= 16 and buf[:3] == MAGIC:
+            return _decode2b(buf)  # format 2 in bytes (every zenoh sample): the short path
         return _decode(buf)
     except DecodeError:
         raise
@@ -499,7 +510,7 @@ def _leaf_code(ann: Any) -> tuple[str, tuple[str, ...] | None] | None:
 class _Plan2:
     """Format-2 codec of one message class: generated extract / build functions (see :func:`_plan2`)."""
 
-    __slots__ = ("fields", "fmt", "extract", "build", "array_paths", "specs", "str_slots")
+    __slots__ = ("fields", "fmt", "extract", "build", "array_paths", "specs", "str_slots", "memo")
 
 
 @cache
@@ -619,6 +630,7 @@ def _plan2(cls: type[BaseModel]) -> _Plan2 | None:
     plan.array_paths = tuple(p for p, _ in arrays)
     plan.specs = tuple(s for _, s in arrays)
     plan.str_slots = tuple(str_slots)
+    plan.memo = None
     return plan
 
 
@@ -656,11 +668,121 @@ def _encode2(msg: Message, plan: _Plan2) -> list:
             _ENCODE2_CACHE.clear()
         tpl = _ENCODE2_CACHE[key] = (head, zlib.crc32(head), tuple(offsets))
     head, hcrc, offsets = tpl
+    if MESSAGE_TYPES.get(cls.__name__) is cls:
+        _remember2(plan, cls, views, head, hcrc, offsets)
     block = plan.fmt.pack(*vals)
     if strs:
         block = b"".join((block, *strs))
     parts: list[Any] = [_PREFIX2.pack(MAGIC, 2, len(head), len(block), zlib.crc32(block, hcrc)), head, block]
     return _data_parts(parts, _PREFIX2.size + len(head) + len(block), offsets, views)
+
+
+# registered class -> its format-2 plan, once :func:`_encode2` encoded one of its messages: the
+# fast path of :func:`encode_into` (the class check of ``_encode_parts`` passed for it then)
+_FAST2: dict[type, _Plan2] = {}
+
+
+def _remember2(plan: _Plan2, cls: type, views: list, head: bytes, hcrc: int, offsets: tuple[int, ...]) -> None:
+    """Keep the layout just encoded as the plan's one-entry memo: ``(dtypes, shapes, strides,
+    header, header CRC, [(array offset, nbytes, zero bytes before it)], data bytes)``. A later
+    message whose arrays have the same dtype objects, shapes and C-contiguous strides has this
+    exact header (:func:`_encode2_into` checks that per message)."""
+    if any(not v.flags.c_contiguous for v in views):
+        return
+    slots, pos = [], 0
+    for off, v in zip(offsets, views):
+        slots.append((off, v.nbytes, off - pos))
+        pos = off + v.nbytes
+    plan.memo = (tuple(v.dtype for v in views), tuple(v.shape for v in views), tuple(v.strides for v in views),
+                 head, hcrc, tuple(slots), pos)
+    _FAST2[cls] = plan
+
+
+def _encode2_into(msg: Message, plan: _Plan2, out: bytearray) -> bool:
+    """Write ``msg`` into ``out`` exactly as ``encode`` would, if its array layout is the plan's
+    memo (False, nothing written, otherwise): straight into the buffer, no list of parts."""
+    vals, strs, arrays = plan.extract(msg)
+    dtypes, shapes, strides, head, hcrc, slots, data_len = plan.memo
+    k = 0
+    for a in arrays:  # same dtype object, shape and strides: the same C-contiguous layout
+        if a.dtype is not dtypes[k] or a.shape != shapes[k] or a.strides != strides[k]:
+            return False
+        k += 1
+    if k != len(dtypes):
+        return False
+    block = plan.fmt.pack(*vals)
+    if strs:
+        block = b"".join((block, *strs))
+    hlen, blen = len(head), len(block)
+    pos = 16 + hlen + blen  # _PREFIX2.size
+    if arrays:
+        ds = (pos + 7) & -8  # _align
+        total = ds + data_len
+    else:
+        total = pos
+    n = len(out)
+    if n > total:
+        del out[total:]
+    elif n < total:
+        out.extend(bytes(total - n))
+    with memoryview(out) as mv:
+        _PREFIX2.pack_into(mv, 0, MAGIC, 2, hlen, blen, zlib.crc32(block, hcrc))
+        mv[16:16 + hlen] = head
+        mv[16 + hlen:pos] = block
+        if arrays:
+            mv[pos:ds] = _PAD[:ds - pos]
+            k = 0
+            for off, nb, gap in slots:
+                at = ds + off
+                if gap:
+                    mv[at - gap:at] = bytes(gap)
+                if nb:
+                    mv[at:at + nb] = memoryview(arrays[k]).cast("B")
+                k += 1
+    return True
+
+
+def _decode2b(b: bytes) -> Message:
+    """:func:`_decode2` of a ``bytes`` payload (what zenoh's ``to_bytes`` gives), same checks,
+    without the memoryview: arrays are read-only views of ``b``."""
+    n = len(b)
+    _, _, hlen, blen, crc = _PREFIX2.unpack_from(b, 0)
+    end = 16 + hlen + blen  # _PREFIX2.size
+    if hlen > MAX_HEADER_BYTES or blen > MAX_HEADER_BYTES or end > n:
+        raise _fail(f"header of {hlen} + {blen} bytes does not fit in a {n}-byte payload (truncated?)")
+    if zlib.crc32(b[16:end]) != crc:
+        raise _fail("header checksum mismatch (corrupt payload)")
+    base = 16 + hlen
+    head = b[16:base]
+    known = _DECODE2_CACHE.get(head)
+    if known is None:
+        known = _learn2(head, n - _align(end))
+    plan, entries, data_len = known
+    data_start = (end + 7) & -8  # _align
+    if entries and n < data_start + data_len:
+        raise _fail(f"{n}-byte payload is shorter than its {data_start + data_len} bytes of header and arrays (truncated?)")
+    fmt = plan.fmt
+    if blen < fmt.size:
+        raise _fail(f"scalar block of {blen} bytes, {fmt.size} needed")
+    vals = fmt.unpack_from(b, base)
+    strs = []
+    pos = base + fmt.size
+    if plan.str_slots:
+        for k in plan.str_slots:
+            ln = vals[k]
+            if pos + ln > end:
+                raise _fail("a string field runs past the scalar block (corrupt payload)")
+            try:
+                strs.append(str(b[pos:pos + ln], "utf-8"))
+            except UnicodeDecodeError as e:
+                raise _fail(f"a string field is not UTF-8: {e}") from e
+            pos += ln
+    if pos != end:
+        raise _fail(f"scalar block has {end - pos} bytes left over (corrupt payload)")
+    arrays = []
+    for dt, shape, off, nb in entries:  # one constructor call per array, read-only (b is bytes)
+        arrays.append(np.ndarray(shape, dt, b, data_start + off) if nb else _array(None, dt, shape, off, nb))
+    return plan.build(vals, strs, arrays)
 
 
 def _decode2(mv: memoryview) -> Message:

@@ -69,6 +69,8 @@ class InputQueue:
         return self.buf.popleft()
 
 
+_perf_counter = time.perf_counter
+
 #: processing times kept per node for the p99 of ``summary.json`` (mean and max cover every call)
 TIMES_KEPT = 10_000
 
@@ -156,6 +158,11 @@ class NodeRuntime:
         self._required_bufs = [q.buf for q in self.queues.values() if q.spec.required]
         self._outputs = {name: port.type for name, port in node.cls.outputs.items()}
         self._arg_names = tuple(node.cls.inputs)
+        # one wired input that is the node's only one, a fifo without a sync group: the per-message
+        # path of take_ready() (most nodes); None for every other node
+        self._single = None
+        if len(self._arg_names) == 1 and len(self.queues) == 1 and not self.sync_groups and self.triggers:
+            self._single = (self.triggers[0], self.queues[self.triggers[0]])
 
     def push(self, port: str, msg: Message) -> None:
         with self.lock:
@@ -199,6 +206,33 @@ class NodeRuntime:
                 return False
             return self._sync_ready() if self.sync_groups else True
 
+    def take_ready(self) -> dict[str, Message | None] | None:
+        """``take_inputs()`` if ``ready()`` (None otherwise) under one acquisition of the lock; not
+        for sources."""
+        single = self._single
+        with self.lock:
+            if single is not None:  # ready() and take_inputs() of a lone fifo input, inlined
+                port, q = single
+                if not q.buf:
+                    return None
+                msg = q.buf.popleft()
+                self.stats.msgs_in += 1
+                return {port: msg}
+            for buf in self._trigger_bufs:
+                if buf:
+                    break
+            else:
+                return None
+            if not all(self._required_bufs) or (self.sync_groups and not self._sync_ready()):
+                return None
+            args: dict[str, Message | None] = dict.fromkeys(self._arg_names)
+            for p, q in self.queues.items():
+                msg = q.take()
+                if msg is not None:
+                    self.stats.msgs_in += 1
+                args[p] = msg
+            return args
+
     def take_inputs(self) -> dict[str, Message | None]:
         with self.lock:
             args: dict[str, Message | None] = dict.fromkeys(self._arg_names)
@@ -210,17 +244,25 @@ class NodeRuntime:
             return args
 
     def call(self, args: dict[str, Message | None]) -> dict[str, Message]:
-        t0 = time.perf_counter()
+        t0 = _perf_counter()
         out = self.plugin.process(**args)
-        t1 = time.perf_counter()
-        self.stats.add_time(t1 - t0)
-        self.stats.calls += 1
+        t1 = _perf_counter()
+        stats = self.stats
+        dt = t1 - t0  # stats.add_time(dt), inlined
+        if not stats.timed:
+            stats.time_first = dt
+        stats.times.append(dt)
+        stats.timed += 1
+        stats.time_sum += dt
+        if dt > stats.time_max:
+            stats.time_max = dt
+        stats.calls += 1
         if gcpolicy.deferred:
             gcpolicy.called(self.node.id)
         if not out:
             return {}
-        if self.stats.first_out_at is None:
-            self.stats.first_out_at = t1
+        if stats.first_out_at is None:
+            stats.first_out_at = t1
         outs = self._outputs
         for port, msg in out.items():
             want = outs.get(port)
@@ -229,7 +271,7 @@ class NodeRuntime:
             if not isinstance(msg, want):
                 raise TypeError(f"node {self.node.id!r} output {port!r} must be {want.__name__}, "
                                 f"got {type(msg).__name__}")
-        self.stats.msgs_out += len(out)
+        stats.msgs_out += len(out)
         return out
 
 

@@ -9,7 +9,6 @@ elsewhere are subscribed, and the loss of a remote producer stops the run with a
 
 from __future__ import annotations
 
-import functools
 import sys
 import threading
 import time
@@ -101,6 +100,17 @@ class RealtimeExecutor:
                 self._local.setdefault((e.src, e.src_port), []).append((e.dst, e.dst_port))
             elif e.dst in self.rts:
                 self.remote_producers.add(e.src)
+        self._routes: dict[str, dict[str, tuple[tuple[tuple[str, str], ...], Callable[[Message], None] | None]]] = {}
+        self._build_routes()
+
+    def _build_routes(self) -> None:
+        """src -> port -> (local consumers, remote publisher or None): one lookup per output."""
+        routes: dict[str, dict] = {nid: {} for nid in self.rts}
+        for (src, port), dsts in self._local.items():
+            routes[src][port] = (tuple(dsts), None)
+        for (src, port), pub in self._remote.items():
+            routes[src][port] = (routes[src].get(port, ((), None))[0], pub)
+        self._routes = routes
 
     def now_ns(self) -> int:
         return time.monotonic_ns() - self._t0
@@ -119,38 +129,65 @@ class RealtimeExecutor:
         self.rts[dst].push(port, msg)
         self._wake[dst].set()
 
-    def _kick(self, dst: str) -> None:
-        """After a transport batch was queued for ``dst``: run it here (on the transport's receive
-        thread, never zenoh's) if it is idle, so a remote message wakes one thread, not two; a busy
-        or non-inline consumer is woken on its own thread instead."""
+    def _inlet(self, dst: str, port: str) -> tuple[Callable[[Message], None], Callable[[], None] | None]:
+        """``(deliver, after)`` of a remote input for the transport: ``deliver`` queues one message
+        on ``dst``'s ``port``; ``after``, once the transport queued a batch, runs ``dst`` here (on
+        the transport's receive thread, never zenoh's) if it is idle, so a remote message wakes one
+        thread, not two; a busy or non-inline consumer is woken on its own thread instead. Both
+        are closures with their lookups done (the per-message path, ~10x slower after a wake-up)."""
         rt = self.rts[dst]
+        q, lock = rt.queues[port], rt.lock
+        push = q.push
+
+        def deliver(msg: Message) -> None:
+            with lock:
+                push(msg)
+
         if rt.is_source:
-            return  # a source reads its (latest) inputs on its own thread, at its own rate
-        if not (self._go.is_set() and self.inline and self._running[dst].acquire(blocking=False)):
-            self._wake[dst].set()  # before the start (setup still running) or busy: its own thread runs it
-            return
-        try:
-            while not self._stop.is_set() and rt.ready():
-                self._run_once(dst, rt)
-        except _Unwind:
-            pass  # a consumer run inline further down failed and already stopped the run
-        except EndOfStream:
-            rt.ended = True
-        except StopPipeline as e:
-            self.stop(f"stopped: {e}" if str(e) else "stopped")
-        except Exception as e:
-            rt.stats.errors += 1
-            self.stop(f"node '{dst}' failed: {type(e).__name__}: {e}", 1, dst)
-        finally:
-            self._running[dst].release()
+            return deliver, None  # a source reads its (latest) inputs on its own thread, at its own rate
+        wake = self._wake[dst]
+        if not self.inline:
+            return deliver, wake.set
+        go_set, stopped = self._go.is_set, self._stop.is_set
+        acquire, release = self._running[dst].acquire, self._running[dst].release
+        take, call, deliver_out, busy = rt.take_ready, rt.call, self._deliver, self._busy
+
+        def after() -> None:
+            if not (go_set() and acquire(False)):
+                wake.set()  # before the start (setup still running) or busy: its own thread runs it
+                return
+            try:
+                while not stopped():
+                    busy[dst] = True
+                    try:
+                        args = take()
+                        if args is None:
+                            break
+                        out = call(args)
+                        if out:
+                            deliver_out(dst, out)
+                    finally:
+                        busy[dst] = False
+            except _Unwind:
+                pass  # a consumer run inline further down failed and already stopped the run
+            except EndOfStream:
+                rt.ended = True
+            except StopPipeline as e:
+                self.stop(f"stopped: {e}" if str(e) else "stopped")
+            except Exception as e:
+                rt.stats.errors += 1
+                self.stop(f"node '{dst}' failed: {type(e).__name__}: {e}", 1, dst)
+            finally:
+                release()
+
+        return deliver, after
 
     def _push_local(self, dst: str, port: str, msg: Message) -> None:
         rt = self.rts[dst]
         rt.push(port, msg)
         if self.inline and not rt.is_source and self._running[dst].acquire(blocking=False):
             try:
-                while not self._stop.is_set() and rt.ready():
-                    self._run_once(dst, rt)
+                self._drain(dst, rt)
             except _Unwind:
                 raise
             except StopPipeline as e:  # a normal end requested by the consumer
@@ -168,14 +205,33 @@ class RealtimeExecutor:
             self._wake[dst].set()
 
     def _deliver(self, src: str, out: dict[str, Message]) -> None:
+        routes, on_output = self._routes[src], self.on_output
         for port, msg in out.items():
-            if self.on_output is not None:
-                self.on_output(src, port, msg)
-            for dst, dport in self._local.get((src, port), ()):
-                self._push_local(dst, dport, msg)
-            pub = self._remote.get((src, port))
-            if pub is not None:
-                pub(msg)
+            if on_output is not None:
+                on_output(src, port, msg)
+            route = routes.get(port)
+            if route is not None:
+                local, pub = route
+                for dst, dport in local:
+                    self._push_local(dst, dport, msg)
+                if pub is not None:
+                    pub(msg)
+
+    def _drain(self, nid: str, rt: NodeRuntime) -> None:
+        """Run a (non-source) node while it is ready: what ``while rt.ready(): _run_once()`` does,
+        with one lock acquisition per run for the check and the take (``take_ready``)."""
+        take, call, busy, stopped = rt.take_ready, rt.call, self._busy, self._stop.is_set
+        while not stopped():
+            busy[nid] = True
+            try:
+                args = take()
+                if args is None:
+                    return
+                out = call(args)
+                if out:
+                    self._deliver(nid, out)
+            finally:
+                busy[nid] = False
 
     def _run_once(self, nid: str, rt: NodeRuntime) -> None:
         self._busy[nid] = True
@@ -233,8 +289,7 @@ class RealtimeExecutor:
             wake.wait(0.2)
             wake.clear()
             with running:
-                while not self._stop.is_set() and rt.ready():
-                    self._run_once(nid, rt)
+                self._drain(nid, rt)
 
     def _guard(self, nid: str, fn: Callable[[], None]) -> None:
         try:
@@ -282,8 +337,9 @@ class RealtimeExecutor:
                     if e.dst in self.rts and e.src not in self.rts:
                         # queue each message, then run the idle consumer on the transport's receive
                         # thread (one thread wake per hop); zenoh's own threads never run node code
-                        self.transport.subscribe(e.src, e.src_port, functools.partial(self.rts[e.dst].push, e.dst_port),
-                                                 after=functools.partial(self._kick, e.dst))
+                        deliver, after = self._inlet(e.dst, e.dst_port)
+                        self.transport.subscribe(e.src, e.src_port, deliver, after=after)
+                self._build_routes()
             for nid, rt in self.rts.items():
                 if rt.node.is_source:
                     continue

@@ -121,7 +121,7 @@ class ZenohTransport:
         self._watchers: dict[str, list[tuple[Callable[[str], None], Callable[[str], None] | None]]] = defaultdict(list)
         self._end_watchers: dict[str, list[Callable[[str, str], None]]] = defaultdict(list)
         self.sent: dict[str, int] = defaultdict(int)
-        self.received: dict[str, int] = defaultdict(int)
+        self._rx_counts: list[tuple[str, list[int]]] = []  # (key, [count]) per subscription
         self.unmatched: dict[str, int] = defaultdict(int)
         self.decode_errors = 0
         self.deliver_errors = 0
@@ -208,6 +208,7 @@ class ZenohTransport:
         # no allocation per frame, and no page faults on memory the allocator gave back meanwhile
         buf = bytearray()
         buf_lock = threading.Lock()  # two threads sending on one port take turns with the buffer
+        is_matched, put = matched.is_set, pub.put
 
         def send(msg: Message) -> None:
             nonlocal waited
@@ -216,10 +217,10 @@ class ZenohTransport:
                 waited = True
             with buf_lock:
                 encode_into(msg, buf)
-                if not matched.is_set():
+                if not is_matched():
                     unmatched[key] += 1
-                pub.put(buf)
-            sent[key] += 1
+                put(buf)
+                sent[key] += 1
 
         send.key = key  # type: ignore[attr-defined]
         return send
@@ -242,18 +243,32 @@ class ZenohTransport:
         key = data_key(self.pipeline, node, port)
         sub = session.declare_subscriber(key, zenoh.handlers.FifoChannel(self.rx_capacity))
         self._entities.append(sub)
+        count = [0]  # written by this subscription's thread only: no lock per message
+        with self._lock:
+            self._rx_counts.append((key, count))
         th = threading.Thread(
-            target=self._receive, args=(key, sub.handler, deliver, after), name=f"navflow-rx:{node}/{port}", daemon=True
+            target=self._receive, args=(key, sub.handler, deliver, after, count),
+            name=f"navflow-rx:{node}/{port}", daemon=True
         )
         self._threads.append(th)
         th.start()
 
-    def _receive(self, key: str, handler, deliver: Callable[[Message], None], after: Callable[[], None] | None) -> None:
+    @property
+    def received(self) -> dict[str, int]:
+        """Messages received and decoded per key (all subscriptions of a key together)."""
+        with self._lock:
+            counts = list(self._rx_counts)
+        out: dict[str, int] = defaultdict(int)
+        for key, count in counts:
+            out[key] += count[0]
+        return out
+
+    def _receive(self, key: str, handler, deliver: Callable[[Message], None], after: Callable[[], None] | None,
+                 count: list[int]) -> None:
         import zenoh
 
         put, closed = zenoh.SampleKind.PUT, zenoh.ZError
         recv, try_recv = handler.recv, handler.try_recv
-        lock, received = self._lock, self.received
         while True:
             try:
                 sample = recv()  # blocks without the GIL; raises once the subscriber is undeclared
@@ -266,8 +281,7 @@ class ZenohTransport:
                     except DecodeError as e:
                         self._decode_error(key, e)
                     else:
-                        with lock:
-                            received[key] += 1
+                        count[0] += 1
                         try:
                             deliver(msg)
                         except Exception as e:  # keep receiving: count and keep for the executor
@@ -407,10 +421,11 @@ class ZenohTransport:
     # metrics -----------------------------------------------------------------------------------
     def stats(self) -> dict[str, Any]:
         """Counters for ``summary.json``: sent/received per key, unmatched first sends, errors."""
+        received = dict(self.received)
         with self._lock:
             return {
                 "transport.sent": dict(self.sent),
-                "transport.received": dict(self.received),
+                "transport.received": received,
                 "transport.unmatched": dict(self.unmatched),
                 "transport.decode_errors": self.decode_errors,
                 "transport.deliver_errors": self.deliver_errors,
