@@ -209,6 +209,32 @@ def test_wrong_version_and_magic():
         decode(12)  # type: ignore[arg-type]
 
 
+@pytest.mark.parametrize("name", ALL_TYPES)
+def test_encode_into_after_another_message_of_the_class(name):
+    """encode_into's layout memo comes from the class's last encoded message: a second message
+    (other strings, scalars, array contents, perhaps the same array layout) is still encoded
+    exactly as encode() encodes it on its own."""
+    cls = MESSAGE_TYPES[name]
+    out = bytearray()
+
+    @SETTINGS
+    @given(model_strategy(cls), model_strategy(cls))
+    def check(first, second):
+        encode(first)  # the memo now holds first's layout
+        got = bytes(encode_into(second, out))
+        assert got == encode(second)
+        assert_same(second, decode(got))
+        # the same arrays (so the same layout) under another header: a longer, non-ASCII frame id
+        h = second.header
+        third = second.model_copy(update={"header": Header(seq=h.seq + 1, stamp_ns=h.stamp_ns + 7,
+                                                            frame_id=h.frame_id + "_lidar_é")})
+        got = bytes(encode_into(third, out))
+        assert got == encode(third)
+        assert_same(third, decode(got))
+
+    check()
+
+
 def test_encode_into_resizes_and_reuses_the_buffer():
     big = Image(data=np.arange(6 * 8 * 3, dtype=np.uint8).reshape(6, 8, 3))
     small = Twist(header=Header(seq=1), v=1.0, omega=0.0)
