@@ -742,6 +742,29 @@ def _encode2_into(msg: Message, plan: _Plan2, out: bytearray) -> bool:
     return True
 
 
+def _scalars2(buf: bytes | memoryview, plan: _Plan2, base: int, blen: int, end: int) -> tuple[tuple, list[str]]:
+    """The scalar block of a format-2 payload (``buf[base:end]``, ``blen`` bytes): the struct-packed
+    values, then the UTF-8 strings whose lengths they hold; every length checked."""
+    fmt = plan.fmt
+    if blen < fmt.size:
+        raise _fail(f"scalar block of {blen} bytes, {fmt.size} needed")
+    vals = fmt.unpack_from(buf, base)
+    strs = []
+    pos = base + fmt.size
+    for k in plan.str_slots:
+        ln = vals[k]
+        if pos + ln > end:
+            raise _fail("a string field runs past the scalar block (corrupt payload)")
+        try:
+            strs.append(str(buf[pos:pos + ln], "utf-8"))
+        except UnicodeDecodeError as e:
+            raise _fail(f"a string field is not UTF-8: {e}") from e
+        pos += ln
+    if pos != end:
+        raise _fail(f"scalar block has {end - pos} bytes left over (corrupt payload)")
+    return vals, strs
+
+
 def _decode2b(b: bytes) -> Message:
     """:func:`_decode2` of a ``bytes`` payload (what zenoh's ``to_bytes`` gives), same checks,
     without the memoryview: arrays are read-only views of ``b``."""
@@ -761,24 +784,7 @@ def _decode2b(b: bytes) -> Message:
     data_start = (end + 7) & -8  # _align
     if entries and n < data_start + data_len:
         raise _fail(f"{n}-byte payload is shorter than its {data_start + data_len} bytes of header and arrays (truncated?)")
-    fmt = plan.fmt
-    if blen < fmt.size:
-        raise _fail(f"scalar block of {blen} bytes, {fmt.size} needed")
-    vals = fmt.unpack_from(b, base)
-    strs = []
-    pos = base + fmt.size
-    if plan.str_slots:
-        for k in plan.str_slots:
-            ln = vals[k]
-            if pos + ln > end:
-                raise _fail("a string field runs past the scalar block (corrupt payload)")
-            try:
-                strs.append(str(b[pos:pos + ln], "utf-8"))
-            except UnicodeDecodeError as e:
-                raise _fail(f"a string field is not UTF-8: {e}") from e
-            pos += ln
-    if pos != end:
-        raise _fail(f"scalar block has {end - pos} bytes left over (corrupt payload)")
+    vals, strs = _scalars2(b, plan, base, blen, end)
     arrays = []
     for dt, shape, off, nb in entries:  # one constructor call per array, read-only (b is bytes)
         arrays.append(np.ndarray(shape, dt, b, data_start + off) if nb else _array(None, dt, shape, off, nb))
@@ -804,24 +810,7 @@ def _decode2(mv: memoryview) -> Message:
     if entries and n < data_start + data_len:
         raise _fail(f"{n}-byte payload is shorter than its {data_start + data_len} bytes of header and arrays (truncated?)")
     base = _PREFIX2.size + hlen
-    fmt = plan.fmt
-    if blen < fmt.size:
-        raise _fail(f"scalar block of {blen} bytes, {fmt.size} needed")
-    vals = fmt.unpack_from(mv, base)
-    strs = []
-    pos = base + fmt.size
-    if plan.str_slots:
-        for k in plan.str_slots:
-            ln = vals[k]
-            if pos + ln > end:
-                raise _fail("a string field runs past the scalar block (corrupt payload)")
-            try:
-                strs.append(str(mv[pos:pos + ln], "utf-8"))
-            except UnicodeDecodeError as e:
-                raise _fail(f"a string field is not UTF-8: {e}") from e
-            pos += ln
-    if pos != end:
-        raise _fail(f"scalar block has {end - pos} bytes left over (corrupt payload)")
+    vals, strs = _scalars2(mv, plan, base, blen, end)
     data = mv[data_start:]
     arrays = [_array(data, dt, shape, off, nb) for dt, shape, off, nb in entries]
     return plan.build(vals, strs, arrays)

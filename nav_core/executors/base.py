@@ -197,14 +197,17 @@ class NodeRuntime:
         with self.lock:
             if self.is_source:
                 return not self.ended and all(self._required_bufs)
-            for buf in self._trigger_bufs:
-                if buf:
-                    break
-            else:
-                return False
-            if not all(self._required_bufs):
-                return False
-            return self._sync_ready() if self.sync_groups else True
+            return self._ready_locked()
+
+    def _ready_locked(self) -> bool:
+        for buf in self._trigger_bufs:
+            if buf:
+                break
+        else:
+            return False
+        if not all(self._required_bufs):
+            return False
+        return self._sync_ready() if self.sync_groups else True
 
     def take_ready(self) -> dict[str, Message | None] | None:
         """``take_inputs()`` if ``ready()`` (None otherwise) under one acquisition of the lock; not
@@ -218,44 +221,27 @@ class NodeRuntime:
                 msg = q.buf.popleft()
                 self.stats.msgs_in += 1
                 return {port: msg}
-            for buf in self._trigger_bufs:
-                if buf:
-                    break
-            else:
-                return None
-            if not all(self._required_bufs) or (self.sync_groups and not self._sync_ready()):
-                return None
-            args: dict[str, Message | None] = dict.fromkeys(self._arg_names)
-            for p, q in self.queues.items():
-                msg = q.take()
-                if msg is not None:
-                    self.stats.msgs_in += 1
-                args[p] = msg
-            return args
+            return self._take_locked() if self._ready_locked() else None
 
     def take_inputs(self) -> dict[str, Message | None]:
         with self.lock:
-            args: dict[str, Message | None] = dict.fromkeys(self._arg_names)
-            for p, q in self.queues.items():
-                msg = q.take()
-                if msg is not None:
-                    self.stats.msgs_in += 1
-                args[p] = msg
-            return args
+            return self._take_locked()
+
+    def _take_locked(self) -> dict[str, Message | None]:
+        args: dict[str, Message | None] = dict.fromkeys(self._arg_names)
+        for p, q in self.queues.items():
+            msg = q.take()
+            if msg is not None:
+                self.stats.msgs_in += 1
+            args[p] = msg
+        return args
 
     def call(self, args: dict[str, Message | None]) -> dict[str, Message]:
         t0 = _perf_counter()
         out = self.plugin.process(**args)
         t1 = _perf_counter()
         stats = self.stats
-        dt = t1 - t0  # stats.add_time(dt), inlined
-        if not stats.timed:
-            stats.time_first = dt
-        stats.times.append(dt)
-        stats.timed += 1
-        stats.time_sum += dt
-        if dt > stats.time_max:
-            stats.time_max = dt
+        stats.add_time(t1 - t0)
         stats.calls += 1
         if gcpolicy.deferred:
             gcpolicy.called(self.node.id)

@@ -148,26 +148,16 @@ class RealtimeExecutor:
         wake = self._wake[dst]
         if not self.inline:
             return deliver, wake.set
-        go_set, stopped = self._go.is_set, self._stop.is_set
+        go_set = self._go.is_set
         acquire, release = self._running[dst].acquire, self._running[dst].release
-        take, call, deliver_out, busy = rt.take_ready, rt.call, self._deliver, self._busy
+        drain = self._drain
 
         def after() -> None:
             if not (go_set() and acquire(False)):
                 wake.set()  # before the start (setup still running) or busy: its own thread runs it
                 return
             try:
-                while not stopped():
-                    busy[dst] = True
-                    try:
-                        args = take()
-                        if args is None:
-                            break
-                        out = call(args)
-                        if out:
-                            deliver_out(dst, out)
-                    finally:
-                        busy[dst] = False
+                drain(dst, rt)
             except _Unwind:
                 pass  # a consumer run inline further down failed and already stopped the run
             except EndOfStream:
