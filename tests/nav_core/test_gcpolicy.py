@@ -55,11 +55,15 @@ def test_a_run_that_ends_before_every_node_ran_resumes_collection(write_yaml):
 
 
 def test_the_deadline_resumes_collection_when_no_node_runs_at_all():
-    gcpolicy.defer(max_s=0.05)
+    gcpolicy.defer(max_s=1.0)
     gcpolicy.expect(["cam", "never"])
     gcpolicy.called("cam")
     assert not gc.isenabled()  # 'never' has not run and the deadline is ahead
-    time.sleep(0.3)  # nothing is called meanwhile: the timer ends the deferral
+    # nothing is called meanwhile: the timer thread ends the deferral. Its collection walks the
+    # whole test session's heap, which can take a while on a loaded host: wait for it, bounded.
+    give_up = time.monotonic() + 60.0
+    while not (gc.isenabled() and not gcpolicy.deferred) and time.monotonic() < give_up:
+        time.sleep(0.02)
     assert gc.isenabled() and not gcpolicy.deferred
 
 
