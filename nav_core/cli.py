@@ -293,7 +293,7 @@ def compile_bytecode(packages: tuple[str, ...] = ("nav_core", "schemas", "plugin
 
     t0 = time.perf_counter()
     roots = sorted({str(Path(importlib.import_module(p).__file__).parent) for p in packages})
-    if all([compileall.compile_dir(r, quiet=1) for r in roots]):  # a list: every root, even after a failure
+    if all([compileall.compile_dir(r, quiet=2) for r in roots]):  # a list: every root, even after a failure
         return f"byte code of {', '.join(roots)}: {time.perf_counter() - t0:.2f} s"
     return f"byte code: some files under {', '.join(roots)} could not be written (read-only?)"
 

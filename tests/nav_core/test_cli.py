@@ -117,6 +117,7 @@ def test_byte_compiling_goes_on_after_a_package_that_fails(tmp_path, monkeypatch
     good.write_text("X = 1\n")
     line = compile_bytecode(("aa_broken_pkg", "zz_fine_pkg"))
     assert "could not be written" in line
+    assert capsys.readouterr() == ("", "")  # the one summary line says it: no compileall lines per file
     assert Path(importlib.util.cache_from_source(str(good))).is_file()
 
 
