@@ -124,6 +124,14 @@ class RealtimeExecutor:
         for ev in self._wake.values():
             ev.set()
 
+    def _teardown_failed(self, nid: str, e: Exception) -> None:
+        """A teardown raised: the run fails (exit 1) even if its outcome was decided already as a
+        normal end (a teardown comes after it); an earlier failure or an interrupt stays."""
+        with self._lock:
+            if self._code == 0:
+                self._reason, self._code, self._err_node = f"node '{nid}' teardown failed: {e}", 1, nid
+        self.stop("")  # the reason is set: this only stops the run if it is still going
+
     # delivery -------------------------------------------------------------------------------
     def _enqueue(self, dst: str, port: str, msg: Message) -> None:
         self.rts[dst].push(port, msg)
@@ -253,8 +261,8 @@ class RealtimeExecutor:
         finally:
             try:
                 rt.plugin.teardown()
-            except Exception as e:  # the run's own outcome stays; a failing teardown is reported
-                self.stop(f"node '{nid}' teardown failed: {e}", 1, nid)
+            except Exception as e:  # an earlier failure stays; after a normal end, this one is reported
+                self._teardown_failed(nid, e)
 
     def _source_loop(self, nid: str, rt: NodeRuntime, max_emits: int | None) -> None:
         period = 1.0 / max(rt.plugin.rate_hz(), 1e-6)
@@ -409,7 +417,7 @@ class RealtimeExecutor:
                 try:
                     rt.plugin.teardown()
                 except Exception as e:  # keep tearing the others down; report the first failure
-                    self.stop(f"node '{rt.node.id}' teardown failed: {e}", 1, rt.node.id)
+                    self._teardown_failed(rt.node.id, e)
                 finally:
                     if held:
                         lock.release()
