@@ -106,13 +106,17 @@ class LockstepExecutor:
             self._started.append(rt)
 
     def close(self) -> str | None:
-        """Tear down every started node in reverse order; returns the first teardown failure."""
+        """Tear down every started node in reverse order; returns the first teardown failure (its
+        node is :attr:`teardown_failed_node`)."""
         failure = None
+        self.teardown_failed_node: str | None = None
         for rt in reversed(getattr(self, "_started", [])):
             try:
                 rt.plugin.teardown()
             except Exception as e:  # keep tearing the others down
-                failure = failure or f"node '{rt.node.id}' teardown failed: {e}"
+                if failure is None:
+                    failure = f"node '{rt.node.id}' teardown failed: {e}"
+                    self.teardown_failed_node = rt.node.id
         self._started = []
         return failure
 
@@ -158,6 +162,6 @@ class LockstepExecutor:
         finally:
             failure = self.close()
             if failure and code == 0:
-                reason, code = failure, 1
+                reason, code, err_node = failure, 1, self.teardown_failed_node
         return RunResult(reason, code, self.tick, time.perf_counter() - t0, metrics_of(self.rts),
                          error_node=err_node)

@@ -2,6 +2,7 @@
 
 import pytest
 
+from nav_core.executors.lockstep import LockstepExecutor
 from nav_core.executors.realtime import RealtimeExecutor
 from nav_core.graph import build_graph
 from nav_core.loader import load_document
@@ -67,3 +68,9 @@ def test_realtime_a_teardown_that_raises_after_a_normal_end_fails_the_run(write_
     else:
         ex = RealtimeExecutor(_teardown_pipeline(write_yaml, bad), inline=inline)
         _assert_teardown_failure(ex, ex.run(duration_s=30), bad)
+
+
+@pytest.mark.parametrize("bad", ["stage", "source"])
+def test_lockstep_a_teardown_failure_names_the_node(write_yaml, bad):
+    ex = LockstepExecutor(_teardown_pipeline(write_yaml, bad))
+    _assert_teardown_failure(ex, ex.run(), bad)
