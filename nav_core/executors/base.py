@@ -69,6 +69,11 @@ class InputQueue:
         return self.buf.popleft()
 
 
+#: what a node's setup/process/teardown can raise that is that node's failure: SystemExit too (a
+#: plugin calling sys.exit() is no Exception: on a realtime node thread it ended the thread silently
+#: and the run waited forever), never KeyboardInterrupt (the user's interrupt, on the main thread)
+NODE_ERRORS = (Exception, SystemExit)
+
 _perf_counter = time.perf_counter
 
 #: processing times kept per node for the p99 of ``summary.json`` (mean and max cover every call)

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 from typing import Callable, Protocol
 
-from nav_core.executors.base import NodeRuntime, RunResult, instantiate, metrics_of
+from nav_core.executors.base import NODE_ERRORS, NodeRuntime, RunResult, instantiate, metrics_of
 from nav_core.graph import Graph
 from nav_core.plugin import EndOfStream, StopPipeline
 from schemas.messages import Message
@@ -49,7 +49,7 @@ def _quiet_teardown(rt: NodeRuntime) -> None:
     """Teardown of a node whose setup failed: the setup's error is the one reported."""
     try:
         rt.plugin.teardown()
-    except Exception:  # noqa: BLE001 - the setup failure already stopped the run and is reported
+    except NODE_ERRORS:  # noqa: BLE001 - the setup failure already stopped the run and is reported
         return
 
 
@@ -124,7 +124,7 @@ class RealtimeExecutor:
         for ev in self._wake.values():
             ev.set()
 
-    def _teardown_failed(self, nid: str, e: Exception) -> None:
+    def _teardown_failed(self, nid: str, e: BaseException) -> None:
         """A teardown raised: the run fails (exit 1) even if its outcome was decided already as a
         normal end (a teardown comes after it); an earlier failure or an interrupt stays."""
         with self._lock:
@@ -172,7 +172,7 @@ class RealtimeExecutor:
                 rt.ended = True
             except StopPipeline as e:
                 self.stop(f"stopped: {e}" if str(e) else "stopped")
-            except Exception as e:
+            except NODE_ERRORS as e:
                 rt.stats.errors += 1
                 self.stop(f"node '{dst}' failed: {type(e).__name__}: {e}", 1, dst)
             finally:
@@ -193,7 +193,7 @@ class RealtimeExecutor:
                 raise _Unwind() from e
             except EndOfStream:
                 rt.ended = True
-            except Exception as e:
+            except NODE_ERRORS as e:
                 rt.stats.errors += 1
                 self.stop(f"node '{dst}' failed: {type(e).__name__}: {e}", 1, dst)
                 raise _Unwind() from e
@@ -248,7 +248,7 @@ class RealtimeExecutor:
         """
         try:
             rt.plugin.setup()
-        except Exception as e:
+        except NODE_ERRORS as e:
             self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid)
             _quiet_teardown(rt)  # release what a half-done setup opened (teardown is idempotent)
             ready.set()
@@ -261,7 +261,7 @@ class RealtimeExecutor:
         finally:
             try:
                 rt.plugin.teardown()
-            except Exception as e:  # an earlier failure stays; after a normal end, this one is reported
+            except NODE_ERRORS as e:  # an earlier failure stays; after a normal end, this one is reported
                 self._teardown_failed(nid, e)
 
     def _source_loop(self, nid: str, rt: NodeRuntime, max_emits: int | None) -> None:
@@ -298,7 +298,7 @@ class RealtimeExecutor:
             pass  # a consumer failed inline on this thread and already stopped the run
         except StopPipeline as e:
             self.stop(f"stopped: {e}" if str(e) else "stopped")
-        except Exception as e:
+        except NODE_ERRORS as e:
             self.rts[nid].stats.errors += 1
             self.stop(f"node '{nid}' failed: {type(e).__name__}: {e}", 1, nid)
 
@@ -343,7 +343,7 @@ class RealtimeExecutor:
                     continue
                 try:
                     rt.plugin.setup()
-                except Exception as e:
+                except NODE_ERRORS as e:
                     self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid)
                     _quiet_teardown(rt)  # release what a half-done setup opened
                     break
@@ -416,7 +416,7 @@ class RealtimeExecutor:
                 held = lock.acquire(timeout=max(0.0, deadline - time.monotonic()))
                 try:
                     rt.plugin.teardown()
-                except Exception as e:  # keep tearing the others down; report the first failure
+                except NODE_ERRORS as e:  # keep tearing the others down; report the first failure
                     self._teardown_failed(rt.node.id, e)
                 finally:
                     if held:

@@ -1,5 +1,10 @@
-"""How runs end when a node goes wrong, found in review: a teardown that raises after a normal end."""
+"""How runs end when a node goes wrong, found in review: a teardown that raises after a normal end,
+a node that calls sys.exit()."""
 
+import sys
+import threading
+
+import nav_helpers
 import pytest
 
 from nav_core.executors.lockstep import LockstepExecutor
@@ -7,6 +12,7 @@ from nav_core.executors.realtime import RealtimeExecutor
 from nav_core.graph import build_graph
 from nav_core.loader import load_document
 from nav_core.registry import Registry
+from nav_helpers import MotionSink
 from plugins.core.basic import Counter, Recorder, Relay
 
 
@@ -74,3 +80,75 @@ def test_realtime_a_teardown_that_raises_after_a_normal_end_fails_the_run(write_
 def test_lockstep_a_teardown_failure_names_the_node(write_yaml, bad):
     ex = LockstepExecutor(_teardown_pipeline(write_yaml, bad))
     _assert_teardown_failure(ex, ex.run(), bad)
+
+
+class ExitingRelay(Relay):
+    """A stage that calls sys.exit() on its third message (third-party code giving up)."""
+
+    def setup(self):
+        self.n = 0
+
+    def process(self, twist_in):
+        self.n += 1
+        if self.n >= 3:
+            sys.exit("lost the motor controller")
+        return super().process(twist_in)
+
+
+class ExitingCounter(Counter):
+    """A source that calls sys.exit() in setup or on its third tick (``params.at_setup``)."""
+
+    class Params(Counter.Params):
+        at_setup: bool = False
+
+    def setup(self):
+        if self.params.at_setup:
+            sys.exit("no camera")
+        super().setup()
+
+    def process(self):
+        if self._seq >= 2:
+            sys.exit("camera gone")
+        return super().process()
+
+
+EXIT_REGISTRY = Registry(extra={"core.counter": Counter, "core.relay": Relay, "t.sink": MotionSink,
+                                "t.exit_relay": ExitingRelay, "t.exit_counter": ExitingCounter},
+                         use_entry_points=False)
+
+
+def _run_bounded(ex, **kw):
+    """ex.run(**kw) on a thread: a run that never ends fails the test instead of hanging the session."""
+    box = {}
+    th = threading.Thread(target=lambda: box.setdefault("res", ex.run(**kw)), daemon=True)
+    th.start()
+    th.join(60)
+    assert not th.is_alive(), "the run never ended"
+    return box["res"]
+
+
+@pytest.mark.parametrize("executor", ["inline", "threads"])
+@pytest.mark.parametrize("where", ["stage", "source", "source-setup"])
+def test_a_node_calling_sys_exit_is_a_node_failure(write_yaml, executor, where):
+    """SystemExit is not an Exception: on a realtime node thread it ended the thread silently and the
+    run waited forever (the motion sink never torn down). It is now the node's failure like any other."""
+    src = "core.counter" if where == "stage" else "t.exit_counter"
+    relay = "t.exit_relay" if where == "stage" else "core.relay"
+    params = "{rate_hz: 200, at_setup: true}" if where == "source-setup" else "{rate_hz: 200}"
+    g = build_graph(load_document(write_yaml("x.yaml", f"""
+        name: x
+        nodes:
+          a: {{plugin: {src}, params: {params}}}
+          r: {{plugin: {relay}, inputs: {{twist_in: a/twist}}}}
+          motor: {{plugin: t.sink, inputs: {{cmd: r/twist_out}}}}
+        """)), EXIT_REGISTRY)
+    ex = LockstepExecutor(g) if executor == "lockstep" else RealtimeExecutor(g, inline=executor == "inline")
+    nav_helpers.TEARDOWNS.clear()
+    res = _run_bounded(ex, frames=1000)
+    node = "r" if where == "stage" else "a"
+    why = {"stage": "lost the motor controller", "source": "camera gone", "source-setup": "no camera"}[where]
+    assert res.exit_code == 1, res.reason
+    assert res.error_node == node
+    assert f"node '{node}' failed" in res.reason and f"SystemExit: {why}" in res.reason
+    if not (where == "source-setup" and executor == "lockstep"):  # lockstep: the motor was never set up
+        assert "sink-stopped" in nav_helpers.TEARDOWNS and ex.rts["motor"].plugin.last == 0.0
