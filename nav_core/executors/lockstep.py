@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from nav_core.executors.base import NodeRuntime, RunResult, instantiate, metrics_of
+from nav_core.executors.base import NODE_ERRORS, NodeRuntime, RunResult, instantiate, metrics_of
 from nav_core.graph import Graph
 from nav_core.plugin import EndOfStream, StopPipeline
 from schemas.messages import Message
@@ -56,7 +56,7 @@ class LockstepExecutor:
             out = rt.call(rt.take_inputs())
         except (EndOfStream, StopPipeline):
             raise
-        except Exception as e:
+        except NODE_ERRORS as e:
             rt.stats.errors += 1
             raise NodeFailed(nid, e) from e
         self._deliver(nid, out)
@@ -99,7 +99,7 @@ class LockstepExecutor:
             rt = self.rts[nid]
             try:
                 rt.plugin.setup()
-            except Exception as e:
+            except NODE_ERRORS as e:
                 self._started.append(rt)  # torn down too: a half-done setup may hold resources
                 self.close()  # the setup failure is the error reported
                 raise NodeFailed(nid, e) from e
@@ -113,7 +113,7 @@ class LockstepExecutor:
         for rt in reversed(getattr(self, "_started", [])):
             try:
                 rt.plugin.teardown()
-            except Exception as e:  # keep tearing the others down
+            except NODE_ERRORS as e:  # keep tearing the others down
                 if failure is None:
                     failure = f"node '{rt.node.id}' teardown failed: {e}"
                     self.teardown_failed_node = rt.node.id

@@ -127,11 +127,12 @@ def _run_bounded(ex, **kw):
     return box["res"]
 
 
-@pytest.mark.parametrize("executor", ["inline", "threads"])
+@pytest.mark.parametrize("executor", ["lockstep", "inline", "threads"])
 @pytest.mark.parametrize("where", ["stage", "source", "source-setup"])
 def test_a_node_calling_sys_exit_is_a_node_failure(write_yaml, executor, where):
     """SystemExit is not an Exception: on a realtime node thread it ended the thread silently and the
-    run waited forever (the motion sink never torn down). It is now the node's failure like any other."""
+    run waited forever (the motion sink never torn down); under lockstep it left navflow without a
+    summary.json. It is now the node's failure like any other."""
     src = "core.counter" if where == "stage" else "t.exit_counter"
     relay = "t.exit_relay" if where == "stage" else "core.relay"
     params = "{rate_hz: 200, at_setup: true}" if where == "source-setup" else "{rate_hz: 200}"
