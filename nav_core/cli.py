@@ -2,12 +2,13 @@
 
 Exit codes: 0 success, 1 the run failed (a node raised, a producer was lost), 2 the pipeline or the
 command line is wrong (every problem printed, one per line, as file:line:col: node 'id' field: msg),
-130 interrupted.
+130 interrupted (Ctrl-C, SIGINT or SIGTERM).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -109,6 +110,45 @@ def cmd_check(args) -> int:
     return 2 if bad else 0
 
 
+@contextlib.contextmanager
+def _interrupt_once():
+    """During a run, SIGINT and SIGTERM raise KeyboardInterrupt once: the executor stops, tears every
+    node down (a motion sink commands zero) and the report is written; exit 130.
+
+    Without it SIGTERM (kill, systemd, docker stop) ended the process at once, with no teardown and
+    no report, and a second Ctrl-C while the nodes were being torn down aborted the teardowns. A
+    signal after the first is ignored (a note on stderr); SIGKILL still ends a stop that hangs. A
+    signal the process inherited as ignored (nohup) stays ignored.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():  # only the main thread sets handlers
+        yield
+        return
+    stopping = False
+
+    def handler(signum, frame):
+        nonlocal stopping
+        if stopping:
+            os.write(2, b"navflow: already stopping (tearing the nodes down)\n")
+            return
+        stopping = True
+        raise KeyboardInterrupt
+
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        prev = signal.getsignal(sig)
+        if prev is not signal.SIG_IGN:
+            old[sig] = signal.SIG_DFL if prev is None else prev  # None: set outside Python
+            signal.signal(sig, handler)
+    try:
+        yield
+    finally:
+        for sig, prev in old.items():
+            signal.signal(sig, prev)
+
+
 def cmd_run(args) -> int:
     from nav_core.run import run_graph
 
@@ -120,9 +160,10 @@ def cmd_run(args) -> int:
             _err(f"host {args.host!r} is not declared in {args.pipeline} "
                  f"(hosts: {', '.join(graph.spec.hosts) or 'none'})")
             return 2
-        result = run_graph(graph, executor=args.executor, host=args.host, frames=args.frames,
-                           duration_s=args.duration, seed=args.seed, report_dir=args.report,
-                           peer_timeout_s=args.peer_timeout)
+        with _interrupt_once():
+            result = run_graph(graph, executor=args.executor, host=args.host, frames=args.frames,
+                               duration_s=args.duration, seed=args.seed, report_dir=args.report,
+                               peer_timeout_s=args.peer_timeout)
     except (ValueError, OSError) as e:
         _err(str(e))
         return 2
