@@ -22,7 +22,9 @@ from schemas.messages import Message
 
 
 class Transport(Protocol):
-    """What the executor needs from an inter-process transport (see nav_core.transport)."""
+    """What the executor needs from an inter-process transport (see nav_core.transport). A transport
+    may also keep ``callback_errors``, a list of ``"<key>: <what>"`` texts (a sample that did not
+    decode, a delivery that raised): the executor polls it, and the first one fails the run."""
 
     def open(self, pipeline: str, host: str) -> None: ...
     def publisher(self, node: str, port: str) -> Callable[[Message], None]: ...
@@ -316,6 +318,14 @@ class RealtimeExecutor:
         for ev in self._wake.values():
             ev.set()
 
+    def _transport_failed(self, errors: list[str]) -> None:
+        """The first error the transport kept fails the run, with the remote producer as the failing
+        node when the key ends in ``<node>/<port>``."""
+        err = errors[0]
+        parts = err.split(": ", 1)[0].split("/")
+        node = parts[-2] if len(parts) >= 2 and parts[-2] in self.remote_producers else None
+        self.stop(f"transport: {err}", 1, node)
+
     def _on_lost(self, node: str) -> None:
         self.stop(f"producer '{node}' (host {host_of(self.graph, node)}) was lost", 1, node)
 
@@ -382,9 +392,12 @@ class RealtimeExecutor:
                     th.start()
                 self._go.set()
             deadline = None if duration_s is None else time.monotonic() + duration_s
+            transport_errors = getattr(self.transport, "callback_errors", None)
             while not self._stop.is_set():
                 self._stop.wait(0.02)
-                if deadline is not None and time.monotonic() >= deadline:
+                if transport_errors:  # a corrupt sample is not dropped silently: the run fails
+                    self._transport_failed(transport_errors)
+                elif deadline is not None and time.monotonic() >= deadline:
                     self.stop(f"duration limit reached ({duration_s:g} s)")
                 elif self._idle():
                     self._stop.wait(0.02)  # let in-flight deliveries land before the final check

@@ -153,3 +153,42 @@ def test_a_node_calling_sys_exit_is_a_node_failure(write_yaml, executor, where):
     assert f"node '{node}' failed" in res.reason and f"SystemExit: {why}" in res.reason
     if not (where == "source-setup" and executor == "lockstep"):  # lockstep: the motor was never set up
         assert "sink-stopped" in nav_helpers.TEARDOWNS and ex.rts["motor"].plugin.last == 0.0
+
+
+def test_a_corrupt_packet_from_another_host_fails_the_run(write_yaml):
+    """A sample that does not decode was counted by the transport and dropped, and nothing read the
+    count: the consumer just waited (here until the duration limit) and the run ended with exit 0."""
+    pytest.importorskip("zenoh")
+    import socket
+
+    from nav_core.transport.zenoh_transport import ZenohTransport, data_key
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    hosts = {"a": {"listen": [f"tcp/127.0.0.1:{port}"]}, "b": {"connect": [f"tcp/127.0.0.1:{port}"]}}
+    g = graph(write_yaml("two.yaml", f"""
+        name: two
+        hosts: {{a: {{listen: ["tcp/127.0.0.1:{port}"]}}, b: {{connect: ["tcp/127.0.0.1:{port}"]}}}}
+        nodes:
+          src: {{plugin: core.counter, host: a}}
+          log: {{plugin: core.recorder, host: b, inputs: {{msg: src/twist}}}}
+        """))
+    remote = ZenohTransport(hosts).open("two", "a")  # host a, by hand: alive, but sends garbage
+    try:
+        remote.announce("src")
+        raw = remote._session.declare_publisher(data_key("two", "src", "twist"))
+        ex = RealtimeExecutor(g, host="b", transport=ZenohTransport(hosts), peer_timeout_s=20)
+        box = {}
+        th = threading.Thread(target=lambda: box.setdefault("res", ex.run(duration_s=15)), daemon=True)
+        th.start()
+        while th.is_alive():  # until the executor has subscribed, and then until it stops
+            raw.put(b"not a navflow message")
+            th.join(0.05)
+        res = box["res"]
+    finally:
+        remote.close()
+    assert res.exit_code == 1, res.reason
+    assert res.reason.startswith("transport: navflow/two/src/twist: "), res.reason
+    assert res.error_node == "src"
+    assert ex.rts["log"].plugin.received == []
