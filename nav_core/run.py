@@ -29,8 +29,8 @@ def _jsonable(x: Any) -> Any:
         return [_jsonable(v) for v in x]
     if isinstance(x, float):
         return x if math.isfinite(x) else None
-    if hasattr(x, "item") and callable(x.item):  # numpy scalars
-        return _jsonable(x.item())
+    if hasattr(x, "tolist") and callable(x.tolist):  # numpy arrays (nested lists) and scalars
+        return _jsonable(x.tolist())
     return x
 
 
@@ -122,6 +122,7 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
         for nid, rt in ex.rts.items():
             try:
                 extra = rt.plugin.report(rdir) or {}
+                json.dumps(_jsonable(extra))  # a value JSON cannot take is this node's report error
             except Exception as e:  # a failing report must not hide the run's outcome
                 extra = {}
                 summary.setdefault("report_errors", {})[nid] = f"{type(e).__name__}: {e}"

@@ -1,10 +1,12 @@
 """How runs end when a node goes wrong, found in review: a teardown that raises after a normal end,
-a node that calls sys.exit()."""
+a node that calls sys.exit(), a corrupt packet from another host, a report value JSON cannot take."""
 
+import json
 import sys
 import threading
 
 import nav_helpers
+import numpy as np
 import pytest
 
 from nav_core.executors.lockstep import LockstepExecutor
@@ -192,3 +194,37 @@ def test_a_corrupt_packet_from_another_host_fails_the_run(write_yaml):
     assert res.reason.startswith("transport: navflow/two/src/twist: "), res.reason
     assert res.error_node == "src"
     assert ex.rts["log"].plugin.received == []
+
+
+class ArrayReport(Recorder):
+    """A sink whose report() returns an array and, with ``params.keep == 1``, an object JSON cannot take."""
+
+    def report(self, report_dir):
+        super().report(report_dir)
+        extra = {f"{self.ctx.node_id}_seen": np.array([m.header.seq for m in self.received])}
+        if self.params.keep == 1:
+            extra[f"{self.ctx.node_id}_dir"] = report_dir
+        return extra
+
+
+def test_a_report_value_json_cannot_take_does_not_lose_summary_json(write_yaml, tmp_path):
+    """run_graph's report step: an array in a node's report() raised ValueError out of run_graph
+    (navflow run: exit 2, 'can only convert an array of size 1 to a Python scalar', as if the
+    pipeline were wrong) and summary.json was not written; a Path raised TypeError, exit 1."""
+    from nav_core.run import run_graph
+
+    reg = Registry(extra={"core.counter": Counter, "t.array_report": ArrayReport}, use_entry_points=False)
+    g = build_graph(load_document(write_yaml("r.yaml", """
+        name: r
+        nodes:
+          a: {plugin: core.counter, params: {count: 3}}
+          ok: {plugin: t.array_report, inputs: {msg: a/twist}}
+          odd: {plugin: t.array_report, params: {keep: 1}, inputs: {msg: a/twist}}
+        """)), reg)
+    rep = tmp_path / "rep"
+    res = run_graph(g, report_dir=rep, progress=False)
+    s = json.loads((rep / "summary.json").read_text())
+    assert res.exit_code == 0 and s["exit_code"] == 0 and s["exit_reason"] == "end of stream"
+    assert s["ok_seen"] == [0, 1, 2]  # an array is a list
+    assert "odd_dir" not in s and "odd_seen" not in s
+    assert s["report_errors"]["odd"].startswith("TypeError: ")
