@@ -127,6 +127,8 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
                 extra = {}
                 summary.setdefault("report_errors", {})[nid] = f"{type(e).__name__}: {e}"
             summary.update(extra)
+    if result.transport is not None:
+        summary["transport"] = result.transport
     summary["nodes"] = result.metrics
     result.summary = summary
     if rdir is not None:

@@ -138,6 +138,7 @@ class RunResult:
     metrics: dict[str, dict[str, Any]]
     summary: dict[str, Any] = field(default_factory=dict)
     error_node: str | None = None
+    transport: dict[str, Any] | None = None  # the inter-process transport's counters, if one ran
 
 
 class NodeRuntime:

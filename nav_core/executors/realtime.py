@@ -22,9 +22,7 @@ from schemas.messages import Message
 
 
 class Transport(Protocol):
-    """What the executor needs from an inter-process transport (see nav_core.transport). A transport
-    may also keep ``callback_errors``, a list of ``"<key>: <what>"`` texts (a sample that did not
-    decode, a delivery that raised): the executor polls it, and the first one fails the run."""
+    """What the executor needs from an inter-process transport (see nav_core.transport)."""
 
     def open(self, pipeline: str, host: str) -> None: ...
     def publisher(self, node: str, port: str) -> Callable[[Message], None]: ...
@@ -318,13 +316,19 @@ class RealtimeExecutor:
         for ev in self._wake.values():
             ev.set()
 
-    def _transport_failed(self, errors: list[str]) -> None:
-        """The first error the transport kept fails the run, with the remote producer as the failing
-        node when the key ends in ``<node>/<port>``."""
-        err = errors[0]
-        parts = err.split(": ", 1)[0].split("/")
-        node = parts[-2] if len(parts) >= 2 and parts[-2] in self.remote_producers else None
-        self.stop(f"transport: {err}", 1, node)
+    @staticmethod
+    def _warn_transport(problems: list[str], start: int, warned: set[str]) -> int:
+        """One stderr line for the first problem the transport kept per key (a sample that did not
+        decode, a delivery that raised): the sample was dropped and counted, the run goes on
+        (issue 2: a corrupt payload never stops a node), and summary.json has the counts."""
+        end = len(problems)
+        for text in problems[start:end]:
+            key = text.split(": ", 1)[0]
+            if key not in warned:
+                warned.add(key)
+                print(f"navflow: warning: {text} (sample dropped; later ones on this key are only counted, "
+                      f"summary.json 'transport')", file=sys.stderr, flush=True)
+        return end
 
     def _on_lost(self, node: str) -> None:
         self.stop(f"producer '{node}' (host {host_of(self.graph, node)}) was lost", 1, node)
@@ -336,6 +340,7 @@ class RealtimeExecutor:
         sys.setswitchinterval(min(switch, 0.0005))  # hand the GIL over sooner to woken node threads
         started: list[NodeRuntime] = []
         threads: list[threading.Thread] = []
+        transport_stats: dict | None = None
         try:
             if self.transport is not None:
                 self.transport.open(self.graph.name, self.host or "")
@@ -392,12 +397,13 @@ class RealtimeExecutor:
                     th.start()
                 self._go.set()
             deadline = None if duration_s is None else time.monotonic() + duration_s
-            transport_errors = getattr(self.transport, "callback_errors", None)
+            problems = getattr(self.transport, "callback_errors", None)
+            reported, warned = 0, set()
             while not self._stop.is_set():
                 self._stop.wait(0.02)
-                if transport_errors:  # a corrupt sample is not dropped silently: the run fails
-                    self._transport_failed(transport_errors)
-                elif deadline is not None and time.monotonic() >= deadline:
+                if problems is not None and len(problems) > reported:  # dropped, counted: say so once per key
+                    reported = self._warn_transport(problems, reported, warned)
+                if deadline is not None and time.monotonic() >= deadline:
                     self.stop(f"duration limit reached ({duration_s:g} s)")
                 elif self._idle():
                     self._stop.wait(0.02)  # let in-flight deliveries land before the final check
@@ -435,6 +441,8 @@ class RealtimeExecutor:
                     if held:
                         lock.release()
             if self.transport is not None:
+                stats = getattr(self.transport, "stats", None)
+                transport_stats = stats() if stats is not None else None
                 if self._code == 0:  # a normal end: peers consuming our outputs finish instead of failing
                     for nid in self.rts:
                         try:
@@ -445,4 +453,4 @@ class RealtimeExecutor:
             sys.setswitchinterval(switch)
         ticks = max(self._emitted.values(), default=0)
         return RunResult(self._reason or "stopped", self._code, ticks, time.perf_counter() - t0,
-                         metrics_of(self.rts), error_node=self._err_node)
+                         metrics_of(self.rts), error_node=self._err_node, transport=transport_stats)

@@ -18,8 +18,8 @@ thread, which calls ``deliver`` per message and ``after`` per batch (it may run 
 threads never do). ``on_lost`` and ``on_alive`` run on a zenoh thread and must only enqueue or set
 a flag. A sample that does not decode is counted in ``decode_errors`` and dropped; an exception
 raised by ``deliver`` or ``after`` is counted in ``deliver_errors`` and kept in
-:attr:`callback_errors` (the real-time executor polls it: the first one fails the run), never
-raised into zenoh.
+:attr:`callback_errors`, never raised into zenoh. The real-time executor polls that list (one stderr
+warning per key; the run goes on) and writes :meth:`ZenohTransport.stats` to ``summary.json``.
 
 Examples
 --------

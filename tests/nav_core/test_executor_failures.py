@@ -157,13 +157,16 @@ def test_a_node_calling_sys_exit_is_a_node_failure(write_yaml, executor, where):
         assert "sink-stopped" in nav_helpers.TEARDOWNS and ex.rts["motor"].plugin.last == 0.0
 
 
-def test_a_corrupt_packet_from_another_host_fails_the_run(write_yaml):
-    """A sample that does not decode was counted by the transport and dropped, and nothing read the
-    count: the consumer just waited (here until the duration limit) and the run ended with exit 0."""
+def test_a_corrupt_packet_from_another_host_is_dropped_counted_and_reported(write_yaml, capsys):
+    """Issue 2: a malformed payload is counted and dropped and never stops a node. It used to be
+    dropped silently: nothing read the transport's count, summary.json did not have it and nothing
+    was printed, so a host sending garbage looked like a silent producer."""
     pytest.importorskip("zenoh")
     import socket
 
+    from nav_core.codec import encode
     from nav_core.transport.zenoh_transport import ZenohTransport, data_key
+    from schemas.messages import Header, Twist
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -176,24 +179,29 @@ def test_a_corrupt_packet_from_another_host_fails_the_run(write_yaml):
           src: {{plugin: core.counter, host: a}}
           log: {{plugin: core.recorder, host: b, inputs: {{msg: src/twist}}}}
         """))
-    remote = ZenohTransport(hosts).open("two", "a")  # host a, by hand: alive, but sends garbage
+    remote = ZenohTransport(hosts).open("two", "a")  # host a, by hand: garbage, then real messages
     try:
         remote.announce("src")
         raw = remote._session.declare_publisher(data_key("two", "src", "twist"))
         ex = RealtimeExecutor(g, host="b", transport=ZenohTransport(hosts), peer_timeout_s=20)
         box = {}
-        th = threading.Thread(target=lambda: box.setdefault("res", ex.run(duration_s=15)), daemon=True)
+        th = threading.Thread(target=lambda: box.setdefault("res", ex.run(duration_s=4)), daemon=True)
         th.start()
-        while th.is_alive():  # until the executor has subscribed, and then until it stops
+        seq = 0
+        while th.is_alive():  # until the executor stops at its duration limit
             raw.put(b"not a navflow message")
+            raw.put(encode(Twist(header=Header(seq=seq), v=0.1)))
+            seq += 1
             th.join(0.05)
         res = box["res"]
     finally:
         remote.close()
-    assert res.exit_code == 1, res.reason
-    assert res.reason.startswith("transport: navflow/two/src/twist: "), res.reason
-    assert res.error_node == "src"
-    assert ex.rts["log"].plugin.received == []
+    assert res.exit_code == 0 and res.reason.startswith("duration limit"), res.reason
+    assert ex.rts["log"].plugin.received  # the real messages after the garbage got through
+    assert res.transport["transport.decode_errors"] >= 1
+    err = capsys.readouterr().err
+    warnings = [line for line in err.splitlines() if "sample dropped" in line]
+    assert len(warnings) == 1 and "navflow/two/src/twist" in warnings[0], err  # once per key, not per sample
 
 
 class ArrayReport(Recorder):

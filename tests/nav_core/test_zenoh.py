@@ -219,6 +219,9 @@ def test_cli_two_hosts_normal_end_is_not_a_loss(tmp_path):
         assert "remote producers ended: ticks: end of stream" in out + err, (out, err)
         summary = json.loads((tmp_path / "summary.json").read_text())
         assert summary["exit_code"] == 0 and summary["nodes"]["limit"]["msgs_in"] > 5
+        tr = summary["transport"]  # the zenoh transport's counters: what arrived, nothing corrupt
+        assert tr["transport.received"]["navflow/two_host/ticks/twist"] >= summary["nodes"]["limit"]["msgs_in"]
+        assert tr["transport.decode_errors"] == 0
     finally:
         for p in (base, robot):
             if p.poll() is None:
