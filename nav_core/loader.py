@@ -207,16 +207,16 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
             problems.append(Problem(where, f"override {item!r}: value is not valid YAML ({e})"))
             continue
         cur: Any = doc.data
-        for p in parts[:-1]:
-            if not isinstance(cur, dict):
-                break
+        blocked = None
+        for j, p in enumerate(parts[:-1]):
             if not isinstance(cur.get(p), dict):
                 if p in cur and cur[p] is not None:
+                    blocked = ".".join(parts[:j + 1])  # a scalar or list on the way: no write one level up
                     break
                 cur[p] = {}
             cur = cur[p]
-        if not isinstance(cur, dict):
-            problems.append(Problem(where, f"override {item!r}: {'.'.join(parts[:-1])} is not a mapping"))
+        if blocked is not None:
+            problems.append(Problem(where, f"override {item!r}: {blocked} is not a mapping"))
             continue
         cur[parts[-1]] = value
         doc.marks[tuple(parts)] = Mark("--set", i + 1, len(key) + 2)

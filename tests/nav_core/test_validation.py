@@ -239,3 +239,17 @@ def test_node_ids_that_cannot_be_zenoh_key_chunks(write_yaml, nid):
         """)
     msg = one(p)
     assert msg.startswith(f"{p}:4:3: node '{nid}' ") and "zenoh key chunks" in msg, msg
+
+
+def test_set_through_a_scalar_is_an_error_not_a_write_one_level_up(write_yaml):
+    # --set a.params.count.count=9 goes through the int `count`: it used to stop at the scalar and write
+    # params.count=9 one level up, exit 0 with a value the user did not set (or 'params.x: unknown field'
+    # pointed at the pipeline file for a.params.count.x=9)
+    p = write_yaml("p.yaml", """
+        name: x
+        nodes:
+          a: {plugin: core.counter, params: {count: 3}}
+        """)
+    for item in ("a.params.count.count=9", "a.params.count.x=9"):
+        msg = one(p, [item])
+        assert msg.startswith("--set:1:1: ") and "nodes.a.params.count is not a mapping" in msg, msg
