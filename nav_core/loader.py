@@ -214,6 +214,7 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
                     blocked = ".".join(parts[:j + 1])  # a scalar or list on the way: no write one level up
                     break
                 cur[p] = {}
+                doc.marks[tuple(parts[:j + 1])] = where  # a key this override made: its errors are the --set's
             cur = cur[p]
         if blocked is not None:
             problems.append(Problem(where, f"override {item!r}: {blocked} is not a mapping"))

@@ -253,3 +253,17 @@ def test_set_through_a_scalar_is_an_error_not_a_write_one_level_up(write_yaml):
     for item in ("a.params.count.count=9", "a.params.count.x=9"):
         msg = one(p, [item])
         assert msg.startswith("--set:1:1: ") and "nodes.a.params.count is not a mapping" in msg, msg
+
+
+def test_set_that_creates_a_node_or_key_points_at_the_set_not_the_file(write_yaml):
+    # --set ghost.params.count=3 (no node 'ghost') was reported at p.yaml:1:1, the file's first line,
+    # and --set nodes.ghost.params.count=3 at the file's `nodes:` line: neither is where the mistake is
+    p = write_yaml("p.yaml", """
+        name: x
+        nodes:
+          a: {plugin: core.counter}
+        """)
+    msg = one(p, ["a.params.count=2", "ghost.params.count=3"])
+    assert msg.startswith("--set:2:") and "ghost: unknown field" in msg, msg
+    msg = one(p, ["nodes.ghost.params.count=3"])
+    assert msg.startswith("--set:1:") and "nodes.ghost.plugin: field required" in msg, msg
