@@ -203,8 +203,11 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
             doc.data["robot"] = {"profile": doc.data["robot"]}  # a profile path gains overrides
         try:
             value = yaml.safe_load(raw) if raw.strip() else ""
-        except yaml.YAMLError as e:
-            problems.append(Problem(where, f"override {item!r}: value is not valid YAML ({e})"))
+        except yaml.YAMLError as e:  # str(e) spans lines (a snippet, a caret, '<unicode string>')
+            m = getattr(e, "problem_mark", None)
+            at = f" at column {m.column + 1} of the value" if m is not None else ""
+            why = getattr(e, "problem", None) or str(e).splitlines()[0]
+            problems.append(Problem(where, f"override {item!r}: value is not valid YAML ({why}{at})"))
             continue
         cur: Any = doc.data
         blocked = None

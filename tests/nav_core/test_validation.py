@@ -267,3 +267,17 @@ def test_set_that_creates_a_node_or_key_points_at_the_set_not_the_file(write_yam
     assert msg.startswith("--set:2:") and "ghost: unknown field" in msg, msg
     msg = one(p, ["nodes.ghost.params.count=3"])
     assert msg.startswith("--set:1:") and "nodes.ghost.plugin: field required" in msg, msg
+
+
+def test_set_with_a_value_that_is_not_yaml_is_one_line(write_yaml):
+    # PyYAML's message for --set a.params.count=[1 spans five lines (the snippet, a caret, "in <unicode
+    # string>"): the error was not one line and named a string the user never saw
+    p = write_yaml("p.yaml", """
+        name: x
+        nodes:
+          a: {plugin: core.counter}
+        """)
+    for item in ("a.params.count=[1", "a.params.count=!!python/name:os.system"):
+        msg = one(p, [item])
+        assert "\n" not in msg and "unicode string" not in msg, msg
+        assert msg.startswith("--set:1:") and f"override {item!r}: value is not valid YAML" in msg, msg
