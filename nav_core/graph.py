@@ -17,7 +17,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from nav_core.errors import PipelineError, Problem
-from nav_core.loader import Document, _merge, load_document, parse_yaml
+from nav_core.loader import Document, _display, _merge, load_document, parse_yaml
 from nav_core.plugin import Input, Plugin, PluginParams
 from nav_core.registry import Registry, default_registry
 from schemas.pipeline import PipelineSpec
@@ -97,17 +97,35 @@ def _resolve_robot(spec_robot: Any, doc: Document, base: Path, problems: list[Pr
     overrides = dict(spec_robot)
     prof = overrides.pop("profile", None)
     data = {}
+    where = doc
     if prof is not None:
+        pmark = doc.mark("robot", "profile") or doc.mark("robot")
+        if not isinstance(prof, str):
+            problems.append(Problem(pmark, f"must be a file path, got {prof!r}", None, "robot.profile"))
+            return {}
         ppath = base / prof
         if not ppath.is_file():
-            problems.append(Problem(doc.mark("robot", "profile") or doc.mark("robot"),
-                                    f"robot profile {prof!r} not found (looked for {ppath})", None, "robot"))
+            problems.append(Problem(pmark, f"robot profile {prof!r} not found (looked for {ppath})", None, "robot"))
+            return {}
+        pdisp = _display(ppath)
+        try:
+            text = ppath.read_text()
+        except (OSError, UnicodeDecodeError) as e:
+            problems.append(Problem(pmark, f"cannot read robot profile {pdisp!r}: {e}", None, "robot"))
             return {}
         try:
-            data, _ = parse_yaml(ppath.read_text(), str(prof))
+            data, pmarks = parse_yaml(text, pdisp)
         except PipelineError as e:
             problems.extend(e.problems)
             return {}
+        if not isinstance(data, dict):
+            problems.append(Problem(pmarks.get(()), "a robot profile must be a mapping (name:, drive:, camera:, ...)",
+                                    None, "robot"))
+            return {}
+        # a profile value's error points into the profile; a value the pipeline (or --set) overrides, at that
+        marks = {("robot",) + k: m for k, m in pmarks.items()}
+        marks.update({k: m for k, m in doc.marks.items() if k[:1] == ("robot",) and len(k) > 1 and k[1] != "profile"})
+        where = Document(doc.data, marks, doc.path)
     data = _merge(data or {}, overrides)
     try:
         from schemas.robot import RobotProfile
@@ -116,7 +134,7 @@ def _resolve_robot(spec_robot: Any, doc: Document, base: Path, problems: list[Pr
     try:
         return RobotProfile.model_validate(data).model_dump()
     except ValidationError as e:
-        problems.extend(_pydantic_problems(e, doc, ("robot",), None, "robot."))
+        problems.extend(_pydantic_problems(e, where, ("robot",), None, "robot."))
         return {}
 
 

@@ -281,3 +281,53 @@ def test_set_with_a_value_that_is_not_yaml_is_one_line(write_yaml):
         msg = one(p, [item])
         assert "\n" not in msg and "unicode string" not in msg, msg
         assert msg.startswith("--set:1:") and f"override {item!r}: value is not valid YAML" in msg, msg
+
+
+def test_robot_profile_errors_name_the_profile_file_and_line(write_yaml):
+    # a bad value in the profile (a unit typo "45 cmm") was reported at the pipeline's `robot:` line, not at
+    # the profile's line; a profile that is not UTF-8 or `profile: 5` crashed (exit 1, UnicodeDecodeError /
+    # TypeError) instead of a validation error
+    from schemas.robot import RobotProfile  # noqa: F401  (the profile model must exist for this test)
+
+    good = (Path(__file__).resolve().parents[2] / "pipelines/robots/atrv_mini.yaml").read_text()
+    assert 'baseline_m: "45 cm"' in good
+    prof = write_yaml("robots/r.yaml", good.replace('baseline_m: "45 cm"', 'baseline_m: "45 cmm"'))
+    line = next(i for i, t in enumerate(prof.read_text().splitlines(), 1) if "45 cmm" in t)
+    for robot in ("robots/r.yaml", "{profile: robots/r.yaml}"):
+        p = write_yaml("p.yaml", f"""
+            name: x
+            robot: {robot}
+            nodes:
+              a: {{plugin: core.counter}}
+            """)
+        msg = one(p)
+        assert msg.startswith(f"{prof}:{line}:") and "robot.camera.baseline_m" in msg and "45 cmm" in msg, msg
+    # an override in the pipeline is reported where it is written
+    p = write_yaml("p.yaml", """
+        name: x
+        robot: {profile: robots/r.yaml, camera: {baseline_m: "45 cm", hfov_rad: "wide"}}
+        nodes:
+          a: {plugin: core.counter}
+        """)
+    msg = one(p)
+    assert msg.startswith(f"{p}:2:") and "robot.camera.hfov_rad" in msg, msg
+    prof.write_bytes(b"name: \xff\xfe\n")
+    msg = one(p)
+    assert "cannot read robot profile" in msg and "r.yaml" in msg and "\n" not in msg, msg
+    p = write_yaml("p.yaml", """
+        name: x
+        robot: {profile: 5}
+        nodes:
+          a: {plugin: core.counter}
+        """)
+    msg = one(p)
+    assert msg.startswith(f"{p}:2:") and "robot.profile" in msg and "file path" in msg, msg
+    write_yaml("robots/l.yaml", "- 1\n")
+    p = write_yaml("p.yaml", """
+        name: x
+        robot: robots/l.yaml
+        nodes:
+          a: {plugin: core.counter}
+        """)
+    msg = one(p)
+    assert "l.yaml:1:1:" in msg and "must be a mapping" in msg, msg
