@@ -46,7 +46,9 @@ class HostSpec(_Strict):
 class ClockSpec(_Strict):
     """The lockstep executor's logical clock."""
 
-    rate_hz: float = Field(10.0, gt=0, description="ticks per second of logical (sim) time")
+    # bounded so that a tick is a whole, finite number of nanoseconds: 1e-6 Hz is a tick every 11.6 days,
+    # 1e9 Hz one every ns (above it the lockstep tick rounds to 0 ns and the clock stops)
+    rate_hz: float = Field(10.0, ge=1e-6, le=1e9, description="ticks per second of logical (sim) time")
 
 
 class PipelineSpec(_Strict):

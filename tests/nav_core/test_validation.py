@@ -331,3 +331,17 @@ def test_robot_profile_errors_name_the_profile_file_and_line(write_yaml):
         """)
     msg = one(p)
     assert "l.yaml:1:1:" in msg and "must be a mapping" in msg, msg
+
+
+def test_clock_rate_that_gives_no_tick_length_is_rejected(write_yaml):
+    # rate_hz: .inf (or 1e12) made the lockstep tick 0 ns, a clock that never advances, exit 0; 1e-300 ended
+    # `navflow run` with 'OverflowError: cannot convert float infinity to integer' (exit 1)
+    for rate in (".inf", "1e12", "1e-300"):
+        p = write_yaml("p.yaml", f"""
+            name: x
+            clock: {{rate_hz: {rate}}}
+            nodes:
+              a: {{plugin: core.counter}}
+            """)
+        msg = one(p)
+        assert msg.startswith(f"{p}:2:") and "clock.rate_hz" in msg, msg
