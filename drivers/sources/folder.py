@@ -29,6 +29,12 @@ def read_image(path: str | Path, grayscale: bool = False) -> np.ndarray:
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"image file not found: {p}")
+    raw = p.read_bytes()
+    # libjpeg decodes a cut-off JPEG (grey from the cut down) and only prints "Premature end of JPEG file":
+    # its last scan (SOS marker FFDA) must be followed by the end-of-image marker FFD9 (bytes after it are fine;
+    # inside a scan an FF byte is always stuffed, so FFD9 there is the real end)
+    if raw[:2] == b"\xff\xd8" and raw.rfind(b"\xff\xd9") < raw.rfind(b"\xff\xda"):
+        raise ValueError(f"image file {p} is truncated (its JPEG data has no end marker)")
     img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE if grayscale else cv2.IMREAD_COLOR)
     if img is None:
         raise ValueError(f"cannot decode image file {p} (corrupt or not an image)")
@@ -93,8 +99,20 @@ class ImageFolder(Plugin):
         self.camera = load_camera_sidecar(self.ctx.resolve(p.camera)) if p.camera else {}
         self.index = 0
         self.seq = 0
+        self.first: tuple[tuple[int, int], Path] | None = None
 
-    def _check_size(self, img: np.ndarray, path: Path) -> None:
+    def _check_size(self, img: np.ndarray, path: Path, like: tuple[np.ndarray, Path] | None = None) -> None:
+        """``img`` against the sidecar's size, against the first frame's (a camera does not change size
+        mid-stream, and stages that compare frames assume it), and against ``like`` (a pair's left image)."""
+        size = (img.shape[1], img.shape[0])
+        if like is not None and (like[0].shape[1], like[0].shape[0]) != size:
+            raise ValueError(f"{path}: right image is {size[0]}x{size[1]} but its left image {like[1]} is "
+                             f"{like[0].shape[1]}x{like[0].shape[0]}")
+        if self.first is None:
+            self.first = (size, path)
+        elif size != self.first[0]:
+            raise ValueError(f"{path}: image is {size[0]}x{size[1]} but the first image {self.first[1]} was "
+                             f"{self.first[0][0]}x{self.first[0][1]}; every image of a source must have one size")
         w, h = self.camera.get("width"), self.camera.get("height")
         if w is not None and h is not None and (img.shape[1], img.shape[0]) != (int(w), int(h)):
             raise ValueError(f"{path}: image is {img.shape[1]}x{img.shape[0]} but the camera sidecar "
@@ -115,7 +133,7 @@ class ImageFolder(Plugin):
         out: dict[str, Any] = {"image": li}
         if self.right:
             right = read_image(self.right[i], p.grayscale)
-            self._check_size(right, self.right[i])
+            self._check_size(right, self.right[i], like=(left, self.left[i]))
             out["stereo"] = StereoPair(header=Header(seq=self.seq, stamp_ns=stamp, frame_id="stereo"), left=li,
                                        right=Image(header=Header(seq=self.seq, stamp_ns=stamp, frame_id="right"),
                                                    data=right))

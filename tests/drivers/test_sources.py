@@ -144,3 +144,35 @@ def test_missing_camera_device_is_a_clear_error():
     node = CameraSource({"device": 63}, Context())
     with pytest.raises(RuntimeError, match="cannot open camera device 63"):
         node.setup()
+
+
+def test_folder_rejects_a_truncated_jpeg_and_images_of_another_size(tmp_path):
+    # libjpeg decodes a cut-off JPEG with a grey bottom and only prints "Premature end of JPEG file": the run
+    # went on with made-up pixels, exit 0. A right image of another size than the left, or a frame of another
+    # size than the first, also went through (ranges from mismatched geometry, exit 0).
+    rng = np.random.default_rng(0)
+    full = cv2.imencode(".jpg", rng.integers(0, 255, (48, 64, 3), np.uint8))[1].tobytes()
+    (tmp_path / "t.jpg").write_bytes(full[: len(full) // 2])
+    node = ImageFolder({"pattern": "t.jpg"}, Context(base_dir=tmp_path))
+    node.setup()
+    with pytest.raises(ValueError, match=r"t\.jpg.*truncated"):
+        node.process()
+    (tmp_path / "t.jpg").write_bytes(full + b"trailer after the end marker")  # data after EOI is fine
+    node = ImageFolder({"pattern": "t.jpg"}, Context(base_dir=tmp_path))
+    node.setup()
+    assert node.process()["image"].data.shape == (48, 64, 3)
+
+    def png(name, h, w):
+        (tmp_path / name).write_bytes(cv2.imencode(".png", np.zeros((h, w, 3), np.uint8))[1].tobytes())
+
+    png("l0.png", 48, 64), png("r0.png", 96, 128)
+    node = ImageFolder({"pattern": "l*.png", "right_pattern": "r*.png"}, Context(base_dir=tmp_path))
+    node.setup()
+    with pytest.raises(ValueError, match=r"r0\.png.*128x96.*l0\.png.*64x48"):
+        node.process()
+    png("r0.png", 48, 64), png("l1.png", 96, 128), png("r1.png", 96, 128)
+    node = ImageFolder({"pattern": "l*.png", "right_pattern": "r*.png"}, Context(base_dir=tmp_path))
+    node.setup()
+    node.process()
+    with pytest.raises(ValueError, match=r"l1\.png.*128x96.*first.*64x48"):
+        node.process()
