@@ -8,6 +8,7 @@ size is checked against the images. Stamps are ``index / rate_hz`` in ns (determ
 from __future__ import annotations
 
 import glob
+import re
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,42 @@ from pydantic import Field
 
 from nav_core.plugin import EndOfStream, Output, Plugin, PluginParams
 from schemas.messages import Header, Image, StereoPair
+
+
+#: inside a JPEG scan an FF data byte is stuffed (FF 00) and restart markers (FF D0-D7) are part of it:
+#: the scan ends at the first FF followed by anything else
+_SCAN_END = re.compile(rb"\xff[^\x00\xd0-\xd7]")
+
+
+def _jpeg_has_end(raw: bytes) -> bool:
+    """Whether the JPEG image that starts ``raw`` (SOI) reaches its end-of-image marker (FF D9).
+
+    Walks the marker segments and, after each start of scan (FF DA), its entropy-coded data, so a
+    trailer after the image (a phone's motion-photo video, a second MPO image) is never read: any
+    bytes there, FF D9 or FF DA included, are fine. A structure that is not a marker segment is left
+    to the decoder (True).
+    """
+    n, pos = len(raw), 2
+    while pos + 1 < n:
+        if raw[pos] != 0xFF:
+            return True  # not the marker layout this walk knows: cv2 decides
+        m = raw[pos + 1]
+        if m == 0xFF:  # fill byte before a marker
+            pos += 1
+        elif m == 0xD9:  # EOI
+            return True
+        elif 0xD0 <= m <= 0xD7 or m == 0x01:  # standalone markers
+            pos += 2
+        else:
+            if pos + 4 > n:
+                return False
+            pos += 2 + int.from_bytes(raw[pos + 2:pos + 4], "big")
+            if m == 0xDA:  # start of scan: skip its entropy-coded data
+                end = _SCAN_END.search(raw, pos)
+                if end is None:
+                    return False
+                pos = end.start()
+    return False
 
 
 def read_image(path: str | Path, grayscale: bool = False) -> np.ndarray:
@@ -30,10 +67,8 @@ def read_image(path: str | Path, grayscale: bool = False) -> np.ndarray:
     if not p.is_file():
         raise FileNotFoundError(f"image file not found: {p}")
     raw = p.read_bytes()
-    # libjpeg decodes a cut-off JPEG (grey from the cut down) and only prints "Premature end of JPEG file":
-    # its last scan (SOS marker FFDA) must be followed by the end-of-image marker FFD9 (bytes after it are fine;
-    # inside a scan an FF byte is always stuffed, so FFD9 there is the real end)
-    if raw[:2] == b"\xff\xd8" and raw.rfind(b"\xff\xd9") < raw.rfind(b"\xff\xda"):
+    # libjpeg decodes a cut-off JPEG (grey from the cut down) and only prints "Premature end of JPEG file"
+    if raw[:2] == b"\xff\xd8" and not _jpeg_has_end(raw):
         raise ValueError(f"image file {p} is truncated (its JPEG data has no end marker)")
     img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE if grayscale else cv2.IMREAD_COLOR)
     if img is None:

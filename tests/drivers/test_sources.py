@@ -157,10 +157,24 @@ def test_folder_rejects_a_truncated_jpeg_and_images_of_another_size(tmp_path):
     node.setup()
     with pytest.raises(ValueError, match=r"t\.jpg.*truncated"):
         node.process()
-    (tmp_path / "t.jpg").write_bytes(full + b"trailer after the end marker")  # data after EOI is fine
-    node = ImageFolder({"pattern": "t.jpg"}, Context(base_dir=tmp_path))
-    node.setup()
-    assert node.process()["image"].data.shape == (48, 64, 3)
+    # data after EOI is fine, even with a start-of-scan marker and no later end marker in it (a phone's
+    # motion-photo video appended to the JPEG holds such bytes by chance about half the time)
+    for trailer in (b"trailer after the end marker", b"mp4 \xff\xda\x00\x08 video data \xff\xd8"):
+        (tmp_path / "t.jpg").write_bytes(full + trailer)
+        node = ImageFolder({"pattern": "t.jpg"}, Context(base_dir=tmp_path))
+        node.setup()
+        assert node.process()["image"].data.shape == (48, 64, 3)
+    progressive = cv2.imencode(".jpg", rng.integers(0, 255, (48, 64, 3), np.uint8),
+                               [cv2.IMWRITE_JPEG_PROGRESSIVE, 1, cv2.IMWRITE_JPEG_RST_INTERVAL, 2])[1].tobytes()
+    for cut, ok in ((len(progressive), True), (len(progressive) - 2, False), (len(progressive) * 2 // 3, False)):
+        (tmp_path / "t.jpg").write_bytes(progressive[:cut])  # several scans, restart markers inside them
+        node = ImageFolder({"pattern": "t.jpg"}, Context(base_dir=tmp_path))
+        node.setup()
+        if ok:
+            assert node.process()["image"].data.shape == (48, 64, 3)
+        else:
+            with pytest.raises(ValueError, match="truncated"):
+                node.process()
 
     def png(name, h, w):
         (tmp_path / name).write_bytes(cv2.imencode(".png", np.zeros((h, w, 3), np.uint8))[1].tobytes())
