@@ -283,30 +283,15 @@ class World(_Model):
         return self
 
 
-def _yaml_mark(root: Any, loc: tuple) -> Any:
-    """The PyYAML mark of the value at ``loc`` (a pydantic error location), or of its nearest ancestor."""
-    import yaml
-
-    node, mark = root, getattr(root, "start_mark", None)
-    for part in loc:
-        if isinstance(node, yaml.MappingNode):
-            hit = next((v for k, v in node.value if isinstance(k, yaml.ScalarNode) and k.value == str(part)), None)
-        elif isinstance(node, yaml.SequenceNode) and isinstance(part, int) and 0 <= part < len(node.value):
-            hit = node.value[part]
-        else:
-            hit = None
-        if hit is None:
-            break
-        node, mark = hit, hit.start_mark
-    return mark
-
-
 def load_model_file(path: str | Path, model: type[BaseModel], what: str) -> Any:
     """Read a YAML file and validate it as ``model``; every error is one line naming the file and the
     line (``what FILE:LINE:COL: field: message``, several joined by ``; ``). ``what`` names the kind of
-    file in messages ("world", "robot profile")."""
-    import yaml
+    file in messages ("world", "robot profile"). The YAML is read as pipelines are
+    (:func:`nav_core.loader.parse_yaml`: marks kept, a duplicate key is an error)."""
     from pydantic import ValidationError
+
+    from nav_core.errors import PipelineError
+    from nav_core.loader import Document, parse_yaml
 
     path = Path(path)
     try:
@@ -316,22 +301,19 @@ def load_model_file(path: str | Path, model: type[BaseModel], what: str) -> Any:
     except UnicodeDecodeError as e:
         raise ValueError(f"{what} {path}: not UTF-8 text (byte {e.start}: {e.reason})") from None
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark is not None else str(path)
-        raise ValueError(f"{what} {where}: YAML syntax error: {getattr(e, 'problem', None) or e}") from None
+        data, marks = parse_yaml(text, str(path))
+    except PipelineError as e:
+        raise ValueError(f"{what} " + "; ".join(str(p) for p in e.problems)) from None
     try:
         return model.model_validate(data)
     except ValidationError as e:  # pydantic's text is a multi-line block with a URL and no line numbers
-        root = yaml.compose(text)
+        doc = Document(data if isinstance(data, dict) else {}, marks, path)
         parts = []
         for err in e.errors():
-            m = _yaml_mark(root, tuple(err["loc"]))
-            where = f"{path}:{m.line + 1}:{m.column + 1}" if m is not None else str(path)
+            m = doc.mark(*(str(x) for x in err["loc"]))
             fld = ".".join(str(x) for x in err["loc"])
             got = f" (got {err['input']!r})" if not isinstance(err.get("input"), (dict, list)) and fld else ""
-            parts.append(f"{where}: {fld + ': ' if fld else ''}{err['msg']}{got}")
+            parts.append(f"{m if m is not None else path}: {fld + ': ' if fld else ''}{err['msg']}{got}")
         raise ValueError(f"{what} " + "; ".join(parts)) from None
 
 

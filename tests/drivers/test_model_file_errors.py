@@ -36,3 +36,16 @@ def test_a_model_file_that_is_not_utf8_names_the_file(tmp_path):
     with pytest.raises(ValueError) as ei:
         load_model_file(p, RobotProfile, "robot profile")
     assert str(ei.value).startswith(f"robot profile {p}: ") and "UTF-8" in str(ei.value), str(ei.value)
+
+
+def test_a_duplicate_key_in_a_world_file_is_an_error_with_its_line(tmp_path):
+    # a world file was read with yaml.safe_load, which keeps the last of two equal keys silently
+    # (a second 'start:' replaced the first); world files are now read as pipelines are
+    p = tmp_path / "w.yaml"
+    good = (REPO / "pipelines/worlds/atrv_two_obstacles.yaml").read_text()
+    assert "\nstart: [0.0, 0.0, 0.0]" in good
+    p.write_text(good.replace("\nstart: [0.0, 0.0, 0.0]", "\nstart: [0.0, 0.0, 0.0]\nstart: [1.0, 0.0, 0.0]", 1))
+    with pytest.raises(ValueError) as ei:
+        load_model_file(p, World, "world")
+    line = [i for i, t in enumerate(p.read_text().splitlines(), 1) if t.startswith("start:")][1]
+    assert str(ei.value) == f"world {p}:{line}:1: duplicate key 'start'", str(ei.value)
