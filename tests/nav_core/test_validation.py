@@ -255,14 +255,18 @@ def test_set_through_a_scalar_is_an_error_not_a_write_one_level_up(write_yaml):
         assert msg.startswith("--set:1:1: ") and "nodes.a.params.count is not a mapping" in msg, msg
 
 
+#: a pipeline of one counter node, the target of the --set tests below
+ONE_COUNTER = """
+    name: x
+    nodes:
+      a: {plugin: core.counter}
+    """
+
+
 def test_set_that_creates_a_node_or_key_points_at_the_set_not_the_file(write_yaml):
     # --set ghost.params.count=3 (no node 'ghost') was reported at p.yaml:1:1, the file's first line,
     # and --set nodes.ghost.params.count=3 at the file's `nodes:` line: neither is where the mistake is
-    p = write_yaml("p.yaml", """
-        name: x
-        nodes:
-          a: {plugin: core.counter}
-        """)
+    p = write_yaml("p.yaml", ONE_COUNTER)
     msg = one(p, ["a.params.count=2", "ghost.params.count=3"])
     assert msg.startswith("--set:2:") and "ghost: unknown field" in msg, msg
     msg = one(p, ["nodes.ghost.params.count=3"])
@@ -272,11 +276,7 @@ def test_set_that_creates_a_node_or_key_points_at_the_set_not_the_file(write_yam
 def test_set_with_a_value_that_is_not_yaml_is_one_line(write_yaml):
     # PyYAML's message for --set a.params.count=[1 spans five lines (the snippet, a caret, "in <unicode
     # string>"): the error was not one line and named a string the user never saw
-    p = write_yaml("p.yaml", """
-        name: x
-        nodes:
-          a: {plugin: core.counter}
-        """)
+    p = write_yaml("p.yaml", ONE_COUNTER)
     for item in ("a.params.count=[1", "a.params.count=!!python/name:os.system"):
         msg = one(p, [item])
         assert "\n" not in msg and "unicode string" not in msg, msg
