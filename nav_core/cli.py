@@ -57,7 +57,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="stop after S seconds (sim time under lockstep)")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--report", metavar="DIR", help="write summary.json and node reports here")
-    r.add_argument("--peer-timeout", type=float, default=30.0, help="seconds to wait for remote producers")
+    r.add_argument("--peer-timeout", type=_positive(float), default=30.0, metavar="S",
+                   help="seconds to wait for remote producers")
 
     c = sub.add_parser("check", help="validate pipelines without running them")
     c.add_argument("pipelines", nargs="+")

@@ -123,8 +123,9 @@ def test_byte_compiling_goes_on_after_a_package_that_fails(tmp_path, monkeypatch
 
 def test_run_rejects_a_non_positive_frame_count_or_duration():
     # `--frames -3` / `--duration -1` used to end the run at once with "frames limit reached (0 ticks)", exit 0
+    # and `--peer-timeout -1` reported "remote producers not found within -1 s" (exit 1) without waiting
     for flag, value in (("--frames", "-3"), ("--frames", "0"), ("--duration", "-1"), ("--duration", "nan"),
-                        ("--frames", "x")):
+                        ("--frames", "x"), ("--peer-timeout", "-1"), ("--peer-timeout", "nan")):
         r = navflow("run", "pipelines/examples/counter.yaml", flag, value)
         assert r.returncode == 2, (flag, value, r.stdout)
         assert f"argument {flag}:" in r.stderr and "Traceback" not in r.stderr, r.stderr
