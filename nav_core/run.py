@@ -97,7 +97,12 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
               peer_timeout_s: float = 30.0) -> RunResult:
     rdir = Path(report_dir) if report_dir is not None else None
     if rdir is not None:
-        rdir.mkdir(parents=True, exist_ok=True)
+        if rdir.exists() and not rdir.is_dir():
+            raise NotADirectoryError(f"report directory {rdir} is a file, not a directory")
+        try:
+            rdir.mkdir(parents=True, exist_ok=True)
+        except OSError as e:  # before any node starts: nothing to tear down, nothing half-written
+            raise OSError(f"report directory {rdir}: {e.strerror or e}") from None
     bar = None
     try:
         ex = make_executor(graph, executor, host, seed, rdir, on_output, peer_timeout_s=peer_timeout_s)

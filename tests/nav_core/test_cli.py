@@ -161,3 +161,12 @@ def test_graph_stays_valid_for_node_ids_mermaid_or_dot_cannot_take_as_is(tmp_pat
     dot = render_graph(g, "dot")
     assert '"a\\"b" [label="a\\"b\\ncore.recorder", shape=box];' in dot
     assert '"end" -> "a\\"b" [label="twist_out→msg\\nTwist"];' in dot
+
+
+def test_run_with_a_report_path_that_is_a_file_says_so(tmp_path):
+    # it printed "navflow: error: [Errno 17] File exists: '...'" (not saying it was the report directory)
+    f = tmp_path / "afile"
+    f.write_text("x")
+    r = navflow("run", "pipelines/examples/counter.yaml", "--frames", "2", "--report", str(f))
+    assert r.returncode == 2 and f.read_text() == "x", r.stderr
+    assert r.stderr.strip().splitlines() == [f"navflow: error: report directory {f} is a file, not a directory"], r.stderr
