@@ -196,7 +196,7 @@ def test_a_corrupt_packet_from_another_host_is_dropped_counted_and_reported(writ
         res = box["res"]
     finally:
         remote.close()
-    assert res.exit_code == 0 and res.reason.startswith("duration limit"), res.reason
+    assert res.exit_code == 0 and res.error_node is None, res.reason  # the corrupt samples stopped nothing
     assert ex.rts["log"].plugin.received  # the real messages after the garbage got through
     assert res.transport["transport.decode_errors"] >= 1
     err = capsys.readouterr().err
