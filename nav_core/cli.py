@@ -2,7 +2,7 @@
 
 Exit codes: 0 success, 1 the run failed (a node raised, a producer was lost), 2 the pipeline or the
 command line is wrong (every problem printed, one per line, as file:line:col: node 'id' field: msg),
-130 interrupted (Ctrl-C, SIGINT or SIGTERM).
+130 interrupted (Ctrl-C, SIGINT), 143 terminated (SIGTERM); either stops the run cleanly (teardown, report).
 """
 
 from __future__ import annotations
@@ -113,13 +113,18 @@ def cmd_check(args) -> int:
 
 @contextlib.contextmanager
 def _interrupt_once():
-    """During a run, SIGINT and SIGTERM raise KeyboardInterrupt once: the executor stops, tears every
-    node down (a motion sink commands zero) and the report is written; exit 130.
+    """During a run, SIGINT and SIGTERM ask the executor to stop, once: it stops after the current
+    tick, tears every node down (a motion sink commands zero) and the report is written; exit 130
+    (SIGINT) or 143 (SIGTERM).
 
-    Without it SIGTERM (kill, systemd, docker stop) ended the process at once, with no teardown and
-    no report, and a second Ctrl-C while the nodes were being torn down aborted the teardowns. A
-    signal after the first is ignored (a note on stderr); SIGKILL still ends a stop that hangs. A
-    signal the process inherited as ignored (nohup) stays ignored.
+    The handler only records the signal (``executors.base.STOP``), which the executors poll between
+    ticks, between set-ups and while they wait: it never raises into the main thread, where an
+    exception could land inside a lock operation of ``threading`` (a stop that hung) or in the
+    middle of a teardown (cut short). Without it SIGTERM (kill, systemd, docker stop) ended the
+    process at once, with no teardown and no report. A second signal only prints a note (the nodes
+    are being torn down); a third gives up waiting and raises KeyboardInterrupt, for a main thread
+    stuck in a node's set-up; SIGKILL still ends anything. A signal the process inherited as
+    ignored (nohup) stays ignored.
     """
     import signal
     import threading
@@ -127,15 +132,19 @@ def _interrupt_once():
     if threading.current_thread() is not threading.main_thread():  # only the main thread sets handlers
         yield
         return
-    stopping = False
+    from nav_core.executors.base import STOP
+
+    extra = 0
 
     def handler(signum, frame):
-        nonlocal stopping
-        if stopping:
-            os.write(2, b"navflow: already stopping (tearing the nodes down)\n")
+        nonlocal extra
+        if STOP.request(signum):
             return
-        stopping = True
-        raise KeyboardInterrupt
+        extra += 1
+        if extra >= 2:
+            os.write(2, b"navflow: third signal: not waiting for the stop any longer\n")
+            raise KeyboardInterrupt
+        os.write(2, b"navflow: already stopping (tearing the nodes down; a third signal stops waiting)\n")
 
     old = {}
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -143,11 +152,13 @@ def _interrupt_once():
         if prev is not signal.SIG_IGN:
             old[sig] = signal.SIG_DFL if prev is None else prev  # None: set outside Python
             signal.signal(sig, handler)
+    STOP.clear()
     try:
         yield
     finally:
         for sig, prev in old.items():
             signal.signal(sig, prev)
+        STOP.clear()
 
 
 def cmd_run(args) -> int:

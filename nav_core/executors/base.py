@@ -74,6 +74,47 @@ class InputQueue:
 #: and the run waited forever), never KeyboardInterrupt (the user's interrupt, on the main thread)
 NODE_ERRORS = (Exception, SystemExit)
 
+
+class StopRequest:
+    """A stop asked for from outside the run: ``navflow run``'s SIGINT / SIGTERM handler.
+
+    The handler only writes :attr:`signum` (a plain attribute write is safe wherever the signal
+    lands; raising KeyboardInterrupt there could land inside a ``threading`` lock operation and
+    hang the stop, or cut a teardown short). The executors poll :meth:`pending` between ticks,
+    between node set-ups and while they wait, and end the run with :attr:`reason` and
+    :attr:`code` (128 + the signal number: 130 for SIGINT, 143 for SIGTERM).
+    """
+
+    NAMES = {2: "SIGINT", 15: "SIGTERM"}
+
+    def __init__(self) -> None:
+        self.signum = 0
+
+    def request(self, signum: int) -> bool:
+        """Record the first request; False if one was recorded already."""
+        if self.signum:
+            return False
+        self.signum = int(signum)
+        return True
+
+    def clear(self) -> None:
+        self.signum = 0
+
+    def pending(self) -> bool:
+        return self.signum != 0
+
+    @property
+    def reason(self) -> str:
+        return f"interrupted ({self.NAMES.get(self.signum, f'signal {self.signum}')})"
+
+    @property
+    def code(self) -> int:
+        return 128 + self.signum
+
+
+#: the process's stop request (set by the CLI's signal handler, polled by the executors)
+STOP = StopRequest()
+
 _perf_counter = time.perf_counter
 
 #: processing times kept per node for the p99 of ``summary.json`` (mean and max cover every call)
@@ -129,7 +170,8 @@ class NodeStats:
 class RunResult:
     """How a run ended. ``exit_code`` 0 = normal end (frames/duration reached, end of stream,
     StopPipeline, remote producers ended), 1 = a node failed (setup, process or teardown) or a
-    producer was lost, 130 = interrupted."""
+    producer was lost, 130 = interrupted (Ctrl-C, SIGINT; an executor used as a library, by a
+    KeyboardInterrupt), 143 = SIGTERM."""
 
     reason: str
     exit_code: int

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from nav_core.executors.base import NODE_ERRORS, NodeRuntime, RunResult, instantiate, metrics_of
+from nav_core.executors.base import NODE_ERRORS, STOP, NodeRuntime, RunResult, instantiate, metrics_of
 from nav_core.graph import Graph
 from nav_core.plugin import EndOfStream, StopPipeline
 from schemas.messages import Message
@@ -96,6 +96,8 @@ class LockstepExecutor:
         """Set every node up, in topological order (a failure tears down what was set up)."""
         self._started: list[NodeRuntime] = []
         for nid in self.graph.order:
+            if STOP.pending():  # a stop asked for while the nodes were being set up
+                return
             rt = self.rts[nid]
             try:
                 rt.plugin.setup()
@@ -142,6 +144,9 @@ class LockstepExecutor:
         try:
             self.start()
             while True:
+                if STOP.pending():
+                    reason, code = STOP.reason, STOP.code
+                    break
                 if limit is not None and self.tick >= limit:
                     reason = f"{'duration' if duration_s is not None else 'frames'} limit reached ({self.tick} ticks)"
                     break

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 from typing import Callable, Protocol
 
-from nav_core.executors.base import NODE_ERRORS, NodeRuntime, RunResult, instantiate, metrics_of
+from nav_core.executors.base import NODE_ERRORS, STOP, NodeRuntime, RunResult, instantiate, metrics_of
 from nav_core.graph import Graph
 from nav_core.plugin import EndOfStream, StopPipeline
 from schemas.messages import Message
@@ -330,6 +330,15 @@ class RealtimeExecutor:
                       f"summary.json 'transport')", file=sys.stderr, flush=True)
         return end
 
+    def _wait_for_peers(self, nodes: list[str]) -> list[str]:
+        """The transport's ``wait_for_peers`` in slices of 0.1 s, so that a stop request (a signal)
+        ends the wait within one slice, not after ``--peer-timeout``."""
+        deadline = time.monotonic() + self.peer_timeout_s
+        while True:
+            missing = self.transport.wait_for_peers(nodes, min(0.1, max(0.0, deadline - time.monotonic())))
+            if not missing or STOP.pending() or time.monotonic() >= deadline:
+                return missing
+
     def _on_lost(self, node: str) -> None:
         self.stop(f"producer '{node}' (host {host_of(self.graph, node)}) was lost", 1, node)
 
@@ -356,6 +365,9 @@ class RealtimeExecutor:
             for nid, rt in self.rts.items():
                 if rt.node.is_source:
                     continue
+                if STOP.pending():  # a stop asked for while the nodes were being set up
+                    self.stop(STOP.reason, STOP.code)
+                    break
                 try:
                     rt.plugin.setup()
                 except NODE_ERRORS as e:
@@ -374,12 +386,17 @@ class RealtimeExecutor:
                         readies.append(ev)
                         th.start()
                 for ev in readies:
-                    ev.wait()
+                    while not ev.wait(0.05) and not STOP.pending():
+                        pass
+                if STOP.pending():
+                    self.stop(STOP.reason, STOP.code)
             if self.transport is not None and not self._stop.is_set():
                 for nid in self.rts:
                     self.transport.announce(nid)
-                missing = self.transport.wait_for_peers(sorted(self.remote_producers), self.peer_timeout_s)
-                if missing:
+                missing = self._wait_for_peers(sorted(self.remote_producers))
+                if STOP.pending():
+                    self.stop(STOP.reason, STOP.code)
+                elif missing:
                     self.stop(f"remote producers not found within {self.peer_timeout_s:g} s: {', '.join(missing)}", 1)
                 for src in sorted(self.remote_producers):
                     self.transport.watch(src, self._on_lost)
@@ -401,6 +418,9 @@ class RealtimeExecutor:
             reported, warned = 0, set()
             while not self._stop.is_set():
                 self._stop.wait(0.02)
+                if STOP.pending():
+                    self.stop(STOP.reason, STOP.code)
+                    break
                 if problems is not None and len(problems) > reported:  # dropped, counted: say so once per key
                     reported = self._warn_transport(problems, reported, warned)
                 if deadline is not None and time.monotonic() >= deadline:

@@ -1,5 +1,7 @@
 """`navflow run` under SIGINT and SIGTERM: the run stops like Ctrl-C (every node torn down, the
-report written, exit 130), also when a second signal arrives while the nodes are being torn down."""
+report written, exit 130 / 143), also when a second signal arrives while the nodes are being torn
+down, when the first one arrives during a normal end's teardown, and while a zenoh host waits for
+its peers."""
 
 import json
 import os
@@ -73,11 +75,75 @@ def test_a_signal_stops_the_run_cleanly_and_a_second_one_does_not_abort_the_tear
     r = subprocess.run([sys.executable, str(script), "run", str(pipeline), "--executor", executor,
                         "--report", str(rep)], cwd=REPO, env=env, capture_output=True, text=True, timeout=120,
                        preexec_fn=_default_sigint)
-    assert r.returncode == 130, (r.returncode, r.stderr)
+    code = {"SIGINT": 130, "SIGTERM": 143}[sig]
+    assert r.returncode == code, (r.returncode, r.stderr)
     assert marker.read_text() == "motor stopped"  # the motor's teardown ran to its end
     s = json.loads((rep / "summary.json").read_text())
-    assert s["exit_code"] == 130 and s["exit_reason"] == "interrupted"
-    assert "p: interrupted after" in r.stderr
+    assert s["exit_code"] == code and s["exit_reason"] == f"interrupted ({sig})"
+    assert f"p: interrupted ({sig}) after" in r.stderr
+    assert "navflow: already stopping" in r.stderr  # the teardown's own signal was the second one
+
+
+@pytest.mark.parametrize("executor", ["lockstep", "realtime"])
+def test_a_signal_during_a_normal_ends_teardown_does_not_cut_it_short(tmp_path, executor):
+    """The run ends by its frame limit; the motor's teardown (the robot's stop command) is where the
+    first SIGTERM lands. It used to raise KeyboardInterrupt inside that teardown."""
+    script = tmp_path / "navflow_with_test_plugins.py"
+    script.write_text(SCRIPT)
+    pipeline = tmp_path / "p.yaml"
+    pipeline.write_text(textwrap.dedent("""
+        name: p
+        nodes:
+          a: {plugin: core.counter, params: {rate_hz: 200, count: 5}}
+          motor: {plugin: t.motor, inputs: {cmd: a/twist}}
+        """))
+    marker, rep = tmp_path / "motor.txt", tmp_path / "rep"
+    env = {**os.environ, "SIG": "SIGTERM", "MARKER": str(marker)}
+    r = subprocess.run([sys.executable, str(script), "run", str(pipeline), "--executor", executor,
+                        "--report", str(rep)], cwd=REPO, env=env, capture_output=True, text=True, timeout=120,
+                       preexec_fn=_default_sigint)
+    assert marker.read_text() == "motor stopped", r.stderr  # the teardown ran to its end
+    s = json.loads((rep / "summary.json").read_text())
+    assert r.returncode == 0 and s["exit_code"] == 0, (r.returncode, r.stderr)  # the run had ended normally
+    assert "Traceback" not in r.stderr
+
+
+def test_sigterm_while_a_zenoh_host_waits_for_its_peers_stops_it(tmp_path):
+    """A host whose peers never come up waits up to --peer-timeout (here 300 s) before it fails;
+    SIGTERM during that wait ends it at once, with the report (its sources torn down)."""
+    import signal
+    import socket
+    import time
+
+    with socket.socket() as sk:
+        sk.bind(("127.0.0.1", 0))
+        port = sk.getsockname()[1]
+    pipeline = tmp_path / "split.yaml"
+    pipeline.write_text(textwrap.dedent(f"""
+        name: split
+        executor: zenoh
+        hosts:
+          a: {{listen: ["tcp/127.0.0.1:{port}"]}}
+          b: {{connect: ["tcp/127.0.0.1:{port}"]}}
+        nodes:
+          src: {{plugin: core.counter, host: b, params: {{rate_hz: 50}}}}
+          sink: {{plugin: core.recorder, host: a, inputs: {{msg: src/twist}}}}
+        """))
+    rep = tmp_path / "rep"
+    p = subprocess.Popen([sys.executable, "-m", "nav_core.cli", "run", str(pipeline), "--host", "a",
+                          "--peer-timeout", "300", "--report", str(rep)], cwd=REPO, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
+    try:
+        time.sleep(3.0)  # up and waiting for 'src' (host b is never started)
+        assert p.poll() is None, p.communicate()
+        p.send_signal(signal.SIGTERM)
+        out, err = p.communicate(timeout=60)  # a hang guard: far below the 300 s it would wait for
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 143, (p.returncode, err)
+    s = json.loads((rep / "summary.json").read_text())
+    assert s["exit_reason"] == "interrupted (SIGTERM)"
 
 
 def _default_sigint():
