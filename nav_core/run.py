@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from nav_core import gcpolicy
-from nav_core.executors.base import RunResult
+from nav_core.executors.base import NodeFailed, RunResult
 from nav_core.graph import Graph
 from schemas.messages import Message
 
@@ -104,17 +104,22 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
         except OSError as e:  # before any node starts: nothing to tear down, nothing half-written
             raise OSError(f"report directory {rdir}: {e.strerror or e}") from None
     bar = None
+    ex = None
     try:
-        ex = make_executor(graph, executor, host, seed, rdir, on_output, peer_timeout_s=peer_timeout_s)
-        bar = Progress(f"{graph.name}") if progress else None
-        result = ex.run(frames=frames, duration_s=duration_s, progress=bar)
+        try:
+            ex = make_executor(graph, executor, host, seed, rdir, on_output, peer_timeout_s=peer_timeout_s)
+        except NodeFailed as e:  # a plugin's constructor raised: no node was set up, nothing to tear down
+            result = RunResult(str(e), 1, 0, 0.0, {}, error_node=e.node)
+        else:
+            bar = Progress(f"{graph.name}") if progress else None
+            result = ex.run(frames=frames, duration_s=duration_s, progress=bar)
     finally:
         gcpolicy.settle()  # a run that ended (or failed to start) before every node ran once
         if bar is not None:
             bar.close()
     summary: dict[str, Any] = {
         "pipeline": graph.name,
-        "executor": ex.name if not host else "zenoh",
+        "executor": "zenoh" if host else ex.name if ex is not None else (executor or graph.spec.executor),
         "host": host,
         "seed": seed,
         "exit_reason": result.reason,
@@ -123,7 +128,7 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
         "ticks": result.ticks,
         "wall_s": result.wall_s,
     }
-    if rdir is not None:
+    if rdir is not None and ex is not None:
         for nid, rt in ex.rts.items():
             try:
                 extra = rt.plugin.report(rdir) or {}

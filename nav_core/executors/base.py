@@ -75,6 +75,14 @@ class InputQueue:
 NODE_ERRORS = (Exception, SystemExit)
 
 
+class NodeFailed(Exception):
+    """A node's code raised: its constructor, ``setup``, ``process`` or ``teardown``."""
+
+    def __init__(self, node: str, exc: BaseException, what: str = "failed"):
+        self.node, self.exc = node, exc
+        super().__init__(f"node '{node}' {what}: {type(exc).__name__}: {exc}")
+
+
 class StopRequest:
     """A stop asked for from outside the run: ``navflow run``'s SIGINT / SIGTERM handler.
 
@@ -329,7 +337,11 @@ def instantiate(graph: Graph, ids: list[str], seed: int, report_dir: Path | None
         # each node's seed differs but is a pure function of the run seed and the node id
         nseed = (seed * 1_000_003 + sum((i + 1) * ord(c) for i, c in enumerate(nid))) % (2**31)
         ctx = make_context(graph, node, nseed, report_dir, executor, clock_ns, tapped)
-        rts[nid] = NodeRuntime(node, node.cls(node.params, ctx))
+        try:
+            plugin = node.cls(node.params, ctx)
+        except NODE_ERRORS as e:  # named like a failed setup, not a bare exception out of the CLI
+            raise NodeFailed(nid, e, f"({node.plugin}) could not be created") from e
+        rts[nid] = NodeRuntime(node, plugin)
     return rts
 
 

@@ -13,16 +13,10 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from nav_core.executors.base import NODE_ERRORS, STOP, NodeRuntime, RunResult, instantiate, metrics_of
+from nav_core.executors.base import NODE_ERRORS, STOP, NodeFailed, NodeRuntime, RunResult, instantiate, metrics_of
 from nav_core.graph import Graph
 from nav_core.plugin import EndOfStream, StopPipeline
 from schemas.messages import Message
-
-
-class NodeFailed(Exception):
-    def __init__(self, node: str, exc: BaseException):
-        self.node, self.exc = node, exc
-        super().__init__(f"node '{node}' failed: {type(exc).__name__}: {exc}")
 
 
 class LockstepExecutor:

@@ -236,3 +236,32 @@ def test_a_report_value_json_cannot_take_does_not_lose_summary_json(write_yaml, 
     assert s["ok_seen"] == [0, 1, 2]  # an array is a list
     assert "odd_dir" not in s and "odd_seen" not in s
     assert s["report_errors"]["odd"].startswith("TypeError: ")
+
+
+class BadInit(Recorder):
+    """A driver whose constructor raises (it opens its port too early)."""
+
+    def __init__(self, params, ctx):
+        raise RuntimeError("serial port /dev/ttyUSB0 busy")
+
+
+@pytest.mark.parametrize("executor", ["lockstep", "realtime"])
+def test_a_plugin_constructor_that_raises_fails_the_run_naming_the_node(write_yaml, tmp_path, executor):
+    """It used to escape run_graph as the bare exception: navflow run printed 'RuntimeError: serial
+    port ... busy' (no node named) and wrote no summary.json."""
+    from nav_core.run import run_graph
+
+    reg = Registry(extra={"core.counter": Counter, "t.bad_init": BadInit}, use_entry_points=False)
+    g = build_graph(load_document(write_yaml("i.yaml", """
+        name: i
+        nodes:
+          a: {plugin: core.counter, params: {count: 3}}
+          port: {plugin: t.bad_init, inputs: {msg: a/twist}}
+        """)), reg)
+    rep = tmp_path / "rep"
+    res = run_graph(g, executor=executor, report_dir=rep, progress=False)
+    s = json.loads((rep / "summary.json").read_text())
+    assert res.exit_code == 1 and res.error_node == "port"
+    assert s["exit_code"] == 1 and s["error_node"] == "port" and s["executor"] == executor
+    assert s["exit_reason"] == ("node 'port' (t.bad_init) could not be created: RuntimeError: serial port "
+                                "/dev/ttyUSB0 busy")
