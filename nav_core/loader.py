@@ -151,8 +151,18 @@ def load_document(path: str | Path, overrides: list[str] | None = None, _stack: 
             problems.append(Problem(imark, "include entries must be file paths"))
             continue
         ipath = (path.parent / inc)
-        if ipath.resolve() in {p.resolve() for p in _stack + (path,)}:
-            problems.append(Problem(imark, f"include cycle: {inc!r} includes itself"))
+        chain = _stack + (path,)
+        resolved = [p.resolve() for p in chain]
+        if ipath.resolve() in resolved:
+            if ipath.resolve() == path.resolve():
+                problems.append(Problem(imark, f"include cycle: {inc!r} includes itself"))
+            else:  # name the whole loop: a.yaml -> b.yaml -> a.yaml
+                loop = chain[resolved.index(ipath.resolve()):] + (ipath,)
+                problems.append(Problem(imark, f"include cycle: {' -> '.join(_display(p) for p in loop)}"))
+            continue
+        if ipath.is_dir():
+            problems.append(Problem(imark, f"included path {inc!r} is a directory, not a YAML file "
+                                           f"({_display(ipath)})"))
             continue
         if not ipath.is_file():
             problems.append(Problem(imark, f"included file {inc!r} not found (looked for {_display(ipath)})"))

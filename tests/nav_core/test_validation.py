@@ -169,6 +169,34 @@ def test_missing_include_and_include_marks_point_into_the_included_file(write_ya
     assert msg.startswith(f"{top}:4:") and "node 'a' params.count" in msg, msg
 
 
+def test_include_cycles_and_directories_are_named(write_yaml, tmp_path):
+    """A two-file cycle used to say "'b.yaml' includes itself" and an included directory "not found"."""
+    self_inc = write_yaml("s.yaml", """
+        name: s
+        include: [s.yaml]
+        nodes: {}
+        """)
+    assert one(self_inc) == f"{self_inc}:2:11: include cycle: 's.yaml' includes itself"
+    a = write_yaml("a.yaml", """
+        name: a
+        include: [b.yaml]
+        nodes: {}
+        """)
+    b = write_yaml("b.yaml", """
+        name: b
+        include: [a.yaml]
+        nodes: {}
+        """)
+    assert one(a) == f"{b}:2:11: include cycle: {a} -> {b} -> {a}"
+    (tmp_path / "robots").mkdir()
+    d = write_yaml("d.yaml", """
+        name: d
+        include: [robots]
+        nodes: {}
+        """)
+    assert one(d) == f"{d}:2:11: included path 'robots' is a directory, not a YAML file ({tmp_path / 'robots'})"
+
+
 def test_include_merge_and_set_override(write_yaml):
     write_yaml("base.yaml", """
         name: base
