@@ -138,6 +138,34 @@ def _resolve_robot(spec_robot: Any, doc: Document, base: Path, problems: list[Pr
         return {}
 
 
+def _check_hosts(spec: PipelineSpec, doc: Document, base: Path, problems: list[Problem]) -> None:
+    """Each host's endpoints and its ``zenoh_config`` file, checked as ``navflow run --host`` would
+    (no zenoh import): so ``navflow check`` finds a missing or wrong config file, not the run."""
+    from nav_core.transport.zenoh_config import ZenohConfigError, _endpoints, host_entry, read_zenoh_config
+
+    for name, hs in spec.hosts.items():
+        entry = host_entry(hs)
+        for key in ("listen", "connect"):
+            try:
+                _endpoints(entry, key, name)
+            except ZenohConfigError as e:
+                problems.append(Problem(doc.mark("hosts", name, key) or doc.mark("hosts", name), str(e)))
+        cfg = entry.get("zenoh_config")
+        if cfg is None:
+            continue
+        m = doc.mark("hosts", name, "zenoh_config") or doc.mark("hosts", name)
+        path = Path(cfg).expanduser()
+        path = path if path.is_absolute() else base / path
+        if not path.is_file():
+            problems.append(Problem(m, f"zenoh config file {cfg!r} not found (looked for {path})", None,
+                                    f"hosts.{name}.zenoh_config"))
+            continue
+        try:
+            read_zenoh_config(path)
+        except ZenohConfigError as e:  # each line is already 'config-file:line: ...'
+            problems.extend(Problem(None, f"{line} (hosts.{name}.zenoh_config)") for line in str(e).splitlines())
+
+
 def build_graph(doc: Document, registry: Registry | None = None) -> Graph:
     """Validate a loaded document and wire it into a Graph (raises PipelineError)."""
     registry = registry or default_registry()
@@ -148,6 +176,7 @@ def build_graph(doc: Document, registry: Registry | None = None) -> Graph:
         raise PipelineError(_pydantic_problems(e, doc, (), None)) from None
     base = doc.path.parent if doc.path else Path.cwd()
     robot = _resolve_robot(spec.robot, doc, base, problems)
+    _check_hosts(spec, doc, base, problems)
 
     nodes: dict[str, Node] = {}
     for nid, ns in spec.nodes.items():

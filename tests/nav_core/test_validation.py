@@ -373,3 +373,26 @@ def test_clock_rate_that_gives_no_tick_length_is_rejected(write_yaml):
             """)
         msg = one(p)
         assert msg.startswith(f"{p}:2:") and "clock.rate_hz" in msg, msg
+
+
+def test_check_finds_a_hosts_bad_endpoint_and_zenoh_config_file(write_yaml, tmp_path):
+    """These were found by `navflow run --host` only, after the other hosts had started."""
+    (tmp_path / "bad.json5").write_text("{\n  scouting: {multicas: {enabled: false}},\n}\n")
+    p = write_yaml("split.yaml", """
+        name: split
+        hosts:
+          a: {listen: ["tcp/127.0.0.1:7711"], zenoh_config: bad.json5}
+          b:
+            connect: ["tcp127.0.0.1:7711"]
+            zenoh_config: missing.json5
+        nodes:
+          src: {plugin: core.counter, host: b}
+          sink: {plugin: core.recorder, host: a, inputs: {msg: src/twist}}
+        """)
+    msgs = problems(p)
+    assert len(msgs) == 3, msgs
+    assert msgs[0] == (f"{tmp_path / 'bad.json5'}:2: unknown zenoh config key 'scouting/multicas' (known under "
+                       "scouting: delay, gossip, multicast, timeout); did you mean 'multicast'? (hosts.a.zenoh_config)")
+    assert msgs[1].startswith(f"{p}:5:5: hosts.b.connect: ['tcp127.0.0.1:7711'] are not zenoh endpoints"), msgs[1]
+    assert msgs[2] == (f"{p}:6:19: hosts.b.zenoh_config: zenoh config file 'missing.json5' not found "
+                       f"(looked for {tmp_path / 'missing.json5'})")
