@@ -237,6 +237,16 @@ def estimate_range(
     return out
 
 
+def _empty_masks(masks: StereoMasks, label: int) -> str:
+    """``": no object pixels in the left mask"`` (right, either), or ``""`` when both hold some."""
+    empty = [side for side, m in (("left", masks.left.data), ("right", masks.right.data))
+             if not (np.any(m == label) if label else np.any(m))]
+    if not empty:
+        return ""
+    what = "either mask" if len(empty) == 2 else f"the {empty[0]} mask"
+    return f": no object pixels{f' (label {label})' if label else ''} in {what}"
+
+
 class Range(Plugin):
     """Range, bearing and free space from correspondences of uncalibrated cameras (Eq. 7-12, 15-17).
 
@@ -299,4 +309,6 @@ class Range(Plugin):
         )
         if not len(c.left) and c.method:  # say which stage found nothing (e.g. the epipolar check)
             fields["reason"] += f" from {c.method}"
+            if masks is not None:  # the first cause, if the threshold found no object at all
+                fields["reason"] += _empty_masks(masks, self.params.label)
         return {"range": RangeEstimate(header=header, method=method, **fields)}

@@ -43,6 +43,10 @@ def test_no_obstacle_and_one_camera_only_give_no_range_with_a_reason(tmp_path):
     for rec in recs:
         assert rec["valid"] is False and rec["reason"], rec
         assert rec["ranges"] == []
+    # the first cause is named: the threshold found no object in a mask
+    assert recs[0]["reason"].endswith(": no object pixels in either mask"), recs[0]["reason"]
+    assert recs[2]["reason"].endswith(": no object pixels in the right mask"), recs[2]["reason"]
+    assert recs[3]["reason"].endswith(": no object pixels in the left mask"), recs[3]["reason"]
 
 
 def _motion():
