@@ -59,6 +59,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--report", metavar="DIR", help="write summary.json and node reports here")
     r.add_argument("--peer-timeout", type=_positive(float), default=30.0, metavar="S",
                    help="seconds to wait for remote producers")
+    r.add_argument("--stall-timeout", type=_positive(float), default=None, metavar="S",
+                   help="fail the run (exit 1, every other node torn down) when one process() call of a node "
+                        "runs longer than S seconds (realtime and zenoh executors; without it: a warning after 2 s)")
 
     c = sub.add_parser("check", help="validate pipelines without running them")
     c.add_argument("pipelines", nargs="+")
@@ -172,10 +175,15 @@ def cmd_run(args) -> int:
             _err(f"host {args.host!r} is not declared in {args.pipeline} "
                  f"(hosts: {', '.join(graph.spec.hosts) or 'none'})")
             return 2
+        kind = args.executor or ("zenoh" if args.host else graph.spec.executor)
+        if args.stall_timeout is not None and kind == "lockstep":
+            _err("--stall-timeout needs --executor realtime or zenoh: under lockstep every node runs on the "
+                 "main thread, one tick at a time, and nothing can watch it")
+            return 2
         with _interrupt_once():
             result = run_graph(graph, executor=args.executor, host=args.host, frames=args.frames,
                                duration_s=args.duration, seed=args.seed, report_dir=args.report,
-                               peer_timeout_s=args.peer_timeout)
+                               peer_timeout_s=args.peer_timeout, stall_timeout_s=args.stall_timeout)
     except (ValueError, OSError) as e:
         _err(str(e))
         return 2

@@ -71,14 +71,15 @@ class Progress:
 
 def make_executor(graph: Graph, executor: str | None = None, host: str | None = None, seed: int = 0,
                   report_dir: Path | None = None, on_output: Callable[[str, str, Message], None] | None = None,
-                  peer_timeout_s: float = 30.0):
+                  peer_timeout_s: float = 30.0, stall_timeout_s: float | None = None):
     kind = executor or ("zenoh" if host else graph.spec.executor)
     if kind == "lockstep":
         from nav_core.executors.lockstep import LockstepExecutor
         return LockstepExecutor(graph, seed=seed, report_dir=report_dir, on_output=on_output)
     from nav_core.executors.realtime import RealtimeExecutor
     if kind == "realtime":
-        return RealtimeExecutor(graph, seed=seed, report_dir=report_dir, on_output=on_output)
+        return RealtimeExecutor(graph, seed=seed, report_dir=report_dir, on_output=on_output,
+                                stall_timeout_s=stall_timeout_s)
     if kind == "zenoh":
         if not host:
             raise ValueError("the zenoh executor needs --host NAME (one of the pipeline's hosts:)")
@@ -87,14 +88,14 @@ def make_executor(graph: Graph, executor: str | None = None, host: str | None = 
         from nav_core.transport.zenoh_transport import ZenohTransport
         transport = ZenohTransport.for_host(graph.spec.hosts, host, base_dir=graph.base_dir)
         return RealtimeExecutor(graph, seed=seed, report_dir=report_dir, host=host, transport=transport,
-                                on_output=on_output, peer_timeout_s=peer_timeout_s)
+                                on_output=on_output, peer_timeout_s=peer_timeout_s, stall_timeout_s=stall_timeout_s)
     raise ValueError(f"unknown executor {kind!r} (lockstep, realtime, zenoh)")
 
 
 def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = None, frames: int | None = None,
               duration_s: float | None = None, seed: int = 0, report_dir: str | Path | None = None,
               progress: bool = True, on_output: Callable[[str, str, Message], None] | None = None,
-              peer_timeout_s: float = 30.0) -> RunResult:
+              peer_timeout_s: float = 30.0, stall_timeout_s: float | None = None) -> RunResult:
     rdir = Path(report_dir) if report_dir is not None else None
     if rdir is not None:
         if rdir.exists() and not rdir.is_dir():
@@ -107,7 +108,8 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
     ex = None
     try:
         try:
-            ex = make_executor(graph, executor, host, seed, rdir, on_output, peer_timeout_s=peer_timeout_s)
+            ex = make_executor(graph, executor, host, seed, rdir, on_output, peer_timeout_s=peer_timeout_s,
+                               stall_timeout_s=stall_timeout_s)
         except NodeFailed as e:  # a plugin's constructor raised: no node was set up, nothing to tear down
             result = RunResult(str(e), 1, 0, 0.0, {}, error_node=e.node)
         else:

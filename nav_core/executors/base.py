@@ -200,6 +200,7 @@ class NodeRuntime:
         self.queues: dict[str, InputQueue] = {p: InputQueue(node.cls.inputs[p]) for p in node.inputs}
         self.stats = NodeStats()
         self.ended = False
+        self.busy_since: float | None = None  # perf_counter() at the start of a process() in progress
         self.lock = threading.Lock()
         groups: dict[str, list[str]] = {}
         for p in node.inputs:
@@ -293,8 +294,11 @@ class NodeRuntime:
         return args
 
     def call(self, args: dict[str, Message | None]) -> dict[str, Message]:
-        t0 = _perf_counter()
-        out = self.plugin.process(**args)
+        t0 = self.busy_since = _perf_counter()  # read by the real-time executor's stall watchdog
+        try:
+            out = self.plugin.process(**args)
+        finally:
+            self.busy_since = None
         t1 = _perf_counter()
         stats = self.stats
         stats.add_time(t1 - t0)

@@ -57,6 +57,11 @@ class _Unwind(Exception):
     """A consumer run inline on this thread failed; the run is already stopping."""
 
 
+#: a node in one process() call this long (not its first call, which may compile kernels) gets a
+#: warning line on stderr; ``stall_timeout_s`` (``navflow run --stall-timeout``) fails the run
+STALL_WARN_S = 2.0
+
+
 class RealtimeExecutor:
     """Threads per node; with ``inline=True`` (the default) a producer runs an idle consumer's work
     on its own thread (run-to-completion, no thread wake-up on the hop); a busy consumer gets the
@@ -67,8 +72,13 @@ class RealtimeExecutor:
 
     def __init__(self, graph: Graph, seed: int = 0, report_dir: Path | None = None,
                  host: str | None = None, transport: Transport | None = None, peer_timeout_s: float = 30.0,
-                 on_output: Callable[[str, str, Message], None] | None = None, inline: bool | None = None):
+                 on_output: Callable[[str, str, Message], None] | None = None, inline: bool | None = None,
+                 stall_timeout_s: float | None = None, stall_warn_s: float | None = STALL_WARN_S):
         self.graph = graph
+        self.stall_timeout_s = stall_timeout_s
+        self.stall_warn_s = stall_warn_s
+        self._stall_warned: dict[str, float] = {}  # node -> busy_since of the call warned about
+        self._stalled: str | None = None  # the node whose stuck call stopped the run
         self.inline = graph.spec.dispatch == "inline" if inline is None else inline
         self.host = host
         self.transport = transport
@@ -330,6 +340,31 @@ class RealtimeExecutor:
                       f"summary.json 'transport')", file=sys.stderr, flush=True)
         return end
 
+    def _check_stalls(self) -> bool:
+        """The watchdog, on the main loop's 20 ms beat: a node stuck in one ``process()`` call.
+
+        Past ``stall_warn_s`` (a call after the node's first) one warning line per stuck call; past
+        ``stall_timeout_s`` the run fails naming the node (exit 1): every other node is torn down,
+        so a motion sink commands zero, while the stuck thread cannot be stopped from outside.
+        Returns True when it stopped the run."""
+        now = time.perf_counter()
+        for nid, rt in self.rts.items():
+            since = rt.busy_since
+            if since is None:
+                continue
+            stuck = now - since
+            if self.stall_timeout_s is not None and stuck > self.stall_timeout_s:
+                self._stalled = nid
+                self.stop(f"node '{nid}' stalled: one process() call has run {stuck:.1f} s "
+                          f"(stall timeout {self.stall_timeout_s:g} s)", 1, nid)
+                return True
+            if (self.stall_warn_s is not None and stuck > self.stall_warn_s and rt.stats.calls > 0
+                    and self._stall_warned.get(nid) != since):
+                self._stall_warned[nid] = since
+                print(f"navflow: warning: node '{nid}' has been in one process() call for {stuck:.1f} s "
+                      f"(stalled? --stall-timeout S fails the run)", file=sys.stderr, flush=True)
+        return False
+
     def _wait_for_peers(self, nodes: list[str]) -> list[str]:
         """The transport's ``wait_for_peers`` in slices of 0.1 s, so that a stop request (a signal)
         ends the wait within one slice, not after ``--peer-timeout``."""
@@ -421,6 +456,8 @@ class RealtimeExecutor:
                 if STOP.pending():
                     self.stop(STOP.reason, STOP.code)
                     break
+                if self._check_stalls():
+                    break
                 if problems is not None and len(problems) > reported:  # dropped, counted: say so once per key
                     reported = self._warn_transport(problems, reported, warned)
                 if deadline is not None and time.monotonic() >= deadline:
@@ -445,7 +482,9 @@ class RealtimeExecutor:
             self._go.set()  # release source threads still waiting, so they tear down
             for ev in self._wake.values():
                 ev.set()
-            deadline = time.monotonic() + 5.0  # one budget for every thread, not 5 s each
+            # one budget for every thread, not 5 s each; after a stall the stuck thread will not
+            # finish, so waiting for it would only hold the motion sink's stop back
+            deadline = time.monotonic() + (0.5 if self._stalled else 5.0)
             for th in threads:
                 th.join(timeout=max(0.0, deadline - time.monotonic()))
             for rt in reversed(started):

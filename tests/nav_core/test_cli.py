@@ -125,11 +125,20 @@ def test_run_rejects_a_non_positive_frame_count_or_duration():
     # `--frames -3` / `--duration -1` used to end the run at once with "frames limit reached (0 ticks)", exit 0
     # and `--peer-timeout -1` reported "remote producers not found within -1 s" (exit 1) without waiting
     for flag, value in (("--frames", "-3"), ("--frames", "0"), ("--duration", "-1"), ("--duration", "nan"),
-                        ("--frames", "x"), ("--peer-timeout", "-1"), ("--peer-timeout", "nan")):
+                        ("--frames", "x"), ("--peer-timeout", "-1"), ("--peer-timeout", "nan"),
+                        ("--stall-timeout", "0")):
         r = navflow("run", "pipelines/examples/counter.yaml", flag, value)
         assert r.returncode == 2, (flag, value, r.stdout)
         assert f"argument {flag}:" in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert "must be > 0 (got -3)" in navflow("run", "pipelines/examples/counter.yaml", "--frames", "-3").stderr
+
+
+def test_stall_timeout_is_refused_under_lockstep_and_taken_under_realtime(capsys):
+    # under lockstep a node runs on the main thread: nothing could watch it, so the flag is an error
+    assert main(["run", "pipelines/examples/counter.yaml", "--stall-timeout", "5", "--executor", "lockstep"]) == 2
+    assert "--stall-timeout needs --executor realtime or zenoh" in capsys.readouterr().err
+    assert main(["run", "pipelines/examples/counter.yaml", "--stall-timeout", "5", "--executor", "realtime",
+                 "--frames", "3"]) == 0
 
 
 def test_describe_shows_the_allowed_values_of_a_literal_param(capsys):

@@ -4,6 +4,7 @@ a node that calls sys.exit(), a corrupt packet from another host, a report value
 import json
 import sys
 import threading
+import time
 
 import nav_helpers
 import numpy as np
@@ -265,3 +266,80 @@ def test_a_plugin_constructor_that_raises_fails_the_run_naming_the_node(write_ya
     assert s["exit_code"] == 1 and s["error_node"] == "port" and s["executor"] == executor
     assert s["exit_reason"] == ("node 'port' (t.bad_init) could not be created: RuntimeError: serial port "
                                 "/dev/ttyUSB0 busy")
+
+
+class StuckRelay(Relay):
+    """A stage whose third call blocks (a driver read without a timeout) until it is torn down."""
+
+    def setup(self):
+        self.n = 0
+        self.release = threading.Event()
+
+    def process(self, twist_in):
+        self.n += 1
+        if self.n == 3:
+            self.release.wait(60)
+        return super().process(twist_in)
+
+    def teardown(self):
+        self.release.set()
+
+
+STUCK_REGISTRY = Registry(extra={"core.counter": Counter, "t.stuck": StuckRelay, "t.sink": MotionSink},
+                          use_entry_points=False)
+
+
+def _stuck_graph(write_yaml):
+    return build_graph(load_document(write_yaml("s.yaml", """
+        name: s
+        nodes:
+          a: {plugin: core.counter, params: {rate_hz: 100}}
+          r: {plugin: t.stuck, inputs: {twist_in: a/twist}}
+          motor: {plugin: t.sink, inputs: {cmd: r/twist_out}}
+        """)), STUCK_REGISTRY)
+
+
+@pytest.mark.parametrize("inline", [True, False])
+def test_a_stall_timeout_fails_the_run_naming_the_stuck_node_and_stops_the_motors(write_yaml, inline):
+    """Without a watchdog a node blocked in process() was never noticed: the run went on (or waited
+    for it forever with no duration) and nothing said which node it was."""
+    ex = RealtimeExecutor(_stuck_graph(write_yaml), inline=inline, stall_timeout_s=0.3)
+    nav_helpers.TEARDOWNS.clear()
+    res = _run_bounded(ex)
+    assert res.exit_code == 1 and res.error_node == "r", res.reason
+    assert res.reason.startswith("node 'r' stalled: one process() call has run ") and "stall timeout 0.3 s" in res.reason
+    assert "sink-stopped" in nav_helpers.TEARDOWNS and ex.rts["motor"].plugin.last == 0.0
+
+
+class _Watch:
+    """A stderr that sets ``seen`` once a line containing ``text`` is written (from any thread)."""
+
+    def __init__(self, text):
+        self.text, self.seen, self.lines = text, threading.Event(), []
+
+    def write(self, s):
+        self.lines.append(s)
+        if self.text in s:
+            self.seen.set()
+
+    def flush(self):
+        pass
+
+
+def test_a_stalled_call_is_warned_about_once_and_the_run_goes_on(write_yaml, monkeypatch):
+    g = _stuck_graph(write_yaml)
+    ex = RealtimeExecutor(g, inline=False, stall_warn_s=0.2)
+    watch = _Watch("warning: node 'r' has been in one process() call for ")
+    monkeypatch.setattr(sys, "stderr", watch)
+
+    def release_after_the_warning():  # the stuck call returns once the watchdog has spoken
+        watch.seen.wait(60)
+        time.sleep(0.1)  # more watchdog beats on the same stuck call: still one warning
+        ex.rts["r"].plugin.release.set()
+
+    threading.Thread(target=release_after_the_warning, daemon=True).start()
+    res = _run_bounded(ex, frames=20)
+    assert res.exit_code == 0, res.reason  # a warning, not a failure
+    assert watch.seen.is_set()
+    assert sum("warning: node 'r'" in ln for ln in watch.lines) == 1, watch.lines
+    assert ex.rts["r"].stats.calls >= 3
