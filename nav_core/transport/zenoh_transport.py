@@ -138,8 +138,10 @@ class ZenohTransport:
         if host not in hosts:
             raise ZenohConfigError(f"host {host!r} is not in the pipeline's hosts: map (known: {', '.join(sorted(hosts))})")
         cfg = host_entry(hosts[host]).get("zenoh_config")
-        if cfg is not None and base_dir is not None and not Path(cfg).expanduser().is_absolute():
-            cfg = Path(base_dir) / cfg
+        if cfg is not None:  # '~' expanded, a relative path taken from the pipeline's directory (as navflow check does)
+            cfg = Path(cfg).expanduser()
+            if base_dir is not None and not cfg.is_absolute():
+                cfg = Path(base_dir) / cfg
         return cls(hosts, cfg, **kw)
 
     # lifecycle ---------------------------------------------------------------------------------

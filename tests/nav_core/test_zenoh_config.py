@@ -217,3 +217,17 @@ def test_for_host_accepts_hostspec_and_relative_config(tmp_path):
     assert navflow_settings(hosts, "robot")["listen/endpoints"] == ["tcp/127.0.0.1:7450"]
     with pytest.raises(ZenohConfigError, match="'moon'"):
         ZenohTransport.for_host(hosts, "moon")
+
+
+def test_for_host_expands_a_home_relative_config(tmp_path, monkeypatch):
+    """`navflow check` expands `~` in zenoh_config (the file is found, the check passes) but the
+    run kept the string '~/z.json5' and failed: 'cannot read zenoh config file: No such file'."""
+    from schemas.pipeline import HostSpec
+
+    monkeypatch.setenv("HOME", str(tmp_path))
+    (tmp_path / "z.json5").write_text("{ transport: { link: { tx: { lease: 2000 } } } }")
+    hosts = {"robot": HostSpec(listen=["tcp/127.0.0.1:7450"], zenoh_config="~/z.json5")}
+    t = ZenohTransport.for_host(hosts, "robot", base_dir=tmp_path / "pipelines")
+    assert t.config_file == tmp_path / "z.json5"
+    build_config(hosts, "robot", t.config_file)  # readable, as the check found it
+
