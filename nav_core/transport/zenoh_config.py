@@ -264,7 +264,10 @@ class _Json5:
                 e = self.s[self.i : self.i + 1]
                 self.i += 1
                 if e == "u":
-                    out.append(chr(int(self.s[self.i : self.i + 4], 16)))
+                    hexd = self.s[self.i : self.i + 4]
+                    if not re.fullmatch(r"[0-9a-fA-F]{4}", hexd):
+                        raise self.error(f"\\u must be followed by 4 hex digits, got {hexd!r}")
+                    out.append(chr(int(hexd, 16)))
                     self.i += 4
                 elif e == "\n":
                     continue
@@ -368,6 +371,8 @@ def read_zenoh_config(path: str | Path) -> dict[str, Any]:
         text = p.read_text()
     except OSError as e:
         raise ZenohConfigError(f"{p}: cannot read zenoh config file: {e.strerror}") from e
+    except UnicodeDecodeError as e:
+        raise ZenohConfigError(f"{p}: zenoh config file is not UTF-8 text ({e.reason} at byte {e.start})") from e
     data, lines = load_json5(text, str(p))
     errors = check_zenoh_config(data, str(p), lines)
     if errors:

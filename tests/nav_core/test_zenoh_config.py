@@ -231,3 +231,14 @@ def test_for_host_expands_a_home_relative_config(tmp_path, monkeypatch):
     assert t.config_file == tmp_path / "z.json5"
     build_config(hosts, "robot", t.config_file)  # readable, as the check found it
 
+
+@pytest.mark.parametrize("raw", [b"\xff\xfe{ mode: 'peer' }", b"{ id: '\\u12' }", b"{ id: '\\u"],
+                         ids=["not-utf8", "short-u-escape", "u-escape-at-eof"])
+def test_an_undecodable_config_file_is_a_config_error(tmp_path, raw):
+    """These escaped read_zenoh_config as UnicodeDecodeError / ValueError: `navflow check` (which
+    reads every host's file since it checks hosts) ended with exit 1 'UnicodeDecodeError: ...' and
+    no file:line, instead of a problem naming the file (exit 2)."""
+    f = tmp_path / "z.json5"
+    f.write_bytes(raw)
+    with pytest.raises(ZenohConfigError, match=rf"^{f}(:\d+)?: "):
+        read_zenoh_config(f)
