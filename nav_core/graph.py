@@ -156,6 +156,10 @@ def _check_hosts(spec: PipelineSpec, doc: Document, base: Path, problems: list[P
         m = doc.mark("hosts", name, "zenoh_config") or doc.mark("hosts", name)
         path = Path(cfg).expanduser()
         path = path if path.is_absolute() else base / path
+        if path.is_dir():
+            problems.append(Problem(m, f"zenoh config path {cfg!r} is a directory, not a JSON5 file ({path})",
+                                    None, f"hosts.{name}.zenoh_config"))
+            continue
         if not path.is_file():
             problems.append(Problem(m, f"zenoh config file {cfg!r} not found (looked for {path})", None,
                                     f"hosts.{name}.zenoh_config"))

@@ -396,3 +396,18 @@ def test_check_finds_a_hosts_bad_endpoint_and_zenoh_config_file(write_yaml, tmp_
     assert msgs[1].startswith(f"{p}:5:5: hosts.b.connect: ['tcp127.0.0.1:7711'] are not zenoh endpoints"), msgs[1]
     assert msgs[2] == (f"{p}:6:19: hosts.b.zenoh_config: zenoh config file 'missing.json5' not found "
                        f"(looked for {tmp_path / 'missing.json5'})")
+
+
+def test_check_says_a_zenoh_config_that_is_a_directory_is_one(write_yaml, tmp_path):
+    # it said "zenoh config file 'conf' not found (looked for .../conf)" about a directory that is there
+    (tmp_path / "conf").mkdir()
+    p = write_yaml("split.yaml", """
+        name: split
+        hosts:
+          a: {listen: ["tcp/127.0.0.1:7711"], zenoh_config: conf}
+        nodes:
+          src: {plugin: core.counter, host: a}
+        """)
+    msg = one(p)
+    assert msg == (f"{p}:3:53: hosts.a.zenoh_config: zenoh config path 'conf' is a directory, not a JSON5 "
+                   f"file ({tmp_path / 'conf'})"), msg
