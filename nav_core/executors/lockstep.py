@@ -99,6 +99,9 @@ class LockstepExecutor:
                 self._started.append(rt)  # torn down too: a half-done setup may hold resources
                 self.close()  # the setup failure is the error reported
                 raise NodeFailed(nid, e) from e
+            except KeyboardInterrupt:  # a setup given up on (a third signal): torn down like a failed one
+                self._started.append(rt)
+                raise
             self._started.append(rt)
 
     def close(self) -> str | None:
@@ -156,8 +159,8 @@ class LockstepExecutor:
             reason = f"stopped: {e}" if str(e) else "stopped"
         except NodeFailed as e:
             reason, code, err_node = str(e), 1, e.node
-        except KeyboardInterrupt:
-            reason, code = "interrupted", 130
+        except KeyboardInterrupt:  # navflow run's third signal (its first one decides the code), or a library's Ctrl-C
+            reason, code = (STOP.reason, STOP.code) if STOP.pending() else ("interrupted", 130)
         finally:
             failure = self.close()
             if failure and code == 0:

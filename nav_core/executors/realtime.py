@@ -409,6 +409,9 @@ class RealtimeExecutor:
                     self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid)
                     _quiet_teardown(rt)  # release what a half-done setup opened
                     break
+                except KeyboardInterrupt:  # a setup given up on (a third signal): torn down like a failed one
+                    started.append(rt)
+                    raise
                 started.append(rt)
             if not self._stop.is_set():
                 readies = []
@@ -475,8 +478,11 @@ class RealtimeExecutor:
                             self.stop("end of stream")
                 if progress is not None and frames:
                     progress(min(self._emitted.values(), default=0), frames)
-        except KeyboardInterrupt:
-            self.stop("interrupted", 130)
+        except KeyboardInterrupt:  # navflow run's third signal (its first one decides the code), or a library's Ctrl-C
+            if STOP.pending():
+                self.stop(STOP.reason, STOP.code)
+            else:
+                self.stop("interrupted", 130)
         finally:
             self._stop.set()
             self._go.set()  # release source threads still waiting, so they tear down

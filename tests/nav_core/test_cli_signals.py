@@ -151,3 +151,101 @@ def _default_sigint():
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+# a stage and a source whose setup hangs (a driver handshake that never answers) until RELEASE
+# exists, each recording its teardown; and a motor that records its teardown (its stop command)
+HANG_SCRIPT = textwrap.dedent('''
+    import os, sys, time
+    import nav_core.graph
+    from nav_core.cli import main
+    from nav_core.plugin import Input, Plugin
+    from nav_core.registry import Registry
+    from plugins.core.basic import Counter, Relay
+    from schemas.messages import Twist
+
+    def note(text):
+        with open(os.environ["LOG"], "a") as f:
+            f.write(text + "\\n")
+
+    def hang(node):
+        note(f"{node} setup")
+        t0 = time.monotonic()
+        while not os.path.exists(os.environ["RELEASE"]) and time.monotonic() - t0 < 60:
+            time.sleep(0.01)
+
+    class HangingStage(Relay):
+        def setup(self):
+            hang(self.ctx.node_id)
+
+        def teardown(self):
+            note(f"{self.ctx.node_id} teardown")
+
+    class HangingSource(Counter):
+        def setup(self):
+            hang(self.ctx.node_id)
+
+    class Motor(Plugin):
+        cmd = Input(Twist)
+
+        def process(self, cmd):
+            return None
+
+        def teardown(self):
+            note("motor teardown")
+
+    nav_core.graph.default_registry = lambda: Registry(
+        extra={"core.counter": Counter, "t.hang_stage": HangingStage, "t.hang_source": HangingSource,
+               "t.motor": Motor}, use_entry_points=False)
+    sys.exit(main(sys.argv[1:]))
+''')
+
+
+def _three_sigterms_while_hanging(tmp_path, pipeline_text, executor):
+    """Start the run, wait for the hanging setup, send SIGTERM three times; returns (process, stderr, log)."""
+    import signal
+    import time
+
+    script = tmp_path / "navflow_with_test_plugins.py"
+    script.write_text(HANG_SCRIPT)
+    pipeline = tmp_path / "p.yaml"
+    pipeline.write_text(textwrap.dedent(pipeline_text))
+    log, release = tmp_path / "log.txt", tmp_path / "release"
+    env = {**os.environ, "LOG": str(log), "RELEASE": str(release)}
+    p = subprocess.Popen([sys.executable, str(script), "run", str(pipeline), "--executor", executor,
+                          "--report", str(tmp_path / "rep")], cwd=REPO, env=env, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
+    try:
+        for _ in range(600):  # up to the hanging setup
+            if log.exists() and "setup" in log.read_text():
+                break
+            time.sleep(0.1)
+        for _ in range(3):
+            p.send_signal(signal.SIGTERM)
+            time.sleep(0.5)  # one signal handled at a time (two pending at once would count as one)
+        _, err = p.communicate(timeout=50)  # a hang guard: below the 60 s the setup would hang
+    finally:
+        release.touch()
+        if p.poll() is None:
+            p.kill()
+    return p, err, log.read_text()
+
+
+@pytest.mark.parametrize("executor", ["lockstep", "realtime"])
+def test_a_third_sigterm_in_a_hanging_setup_keeps_the_sigterm_exit_and_tears_that_node_down(tmp_path, executor):
+    """The third signal raises KeyboardInterrupt into the hanging setup (on the main thread). The run
+    then ended 'interrupted', exit 130, for a SIGTERM (143), and the node whose setup was given up
+    on was never torn down (a setup that raises is)."""
+    p, err, log = _three_sigterms_while_hanging(tmp_path, """
+        name: p
+        nodes:
+          a: {plugin: core.counter, params: {rate_hz: 100}}
+          s: {plugin: t.hang_stage, inputs: {twist_in: a/twist}}
+          motor: {plugin: t.motor, inputs: {cmd: s/twist_out}}
+        """, executor)
+    assert "third signal" in err, err
+    assert p.returncode == 143, (p.returncode, err)
+    s = json.loads((tmp_path / "rep" / "summary.json").read_text())
+    assert s["exit_code"] == 143 and s["exit_reason"] == "interrupted (SIGTERM)", s
+    assert "s teardown" in log, log
+
