@@ -491,13 +491,19 @@ class RealtimeExecutor:
             # one budget for every thread, not 5 s each; after a stall the stuck thread will not
             # finish, so waiting for it would only hold the motion sink's stop back
             deadline = time.monotonic() + (0.5 if self._stalled else 5.0)
-            for th in threads:
-                th.join(timeout=max(0.0, deadline - time.monotonic()))
+            try:
+                for th in threads:
+                    th.join(timeout=max(0.0, deadline - time.monotonic()))
+            except KeyboardInterrupt:  # navflow run's third signal: stop waiting, still tear the nodes down
+                deadline = time.monotonic()
             for rt in reversed(started):
                 # wait (within the budget) for a run still in progress on another thread, so a node
                 # is never torn down while its process() runs; a motion sink stops either way
                 lock = self._running[rt.node.id]
-                held = lock.acquire(timeout=max(0.0, deadline - time.monotonic()))
+                try:
+                    held = lock.acquire(timeout=max(0.0, deadline - time.monotonic()))
+                except KeyboardInterrupt:  # the third signal, as above
+                    held, deadline = False, time.monotonic()
                 try:
                     rt.plugin.teardown()
                 except NODE_ERRORS as e:  # keep tearing the others down; report the first failure

@@ -249,3 +249,20 @@ def test_a_third_sigterm_in_a_hanging_setup_keeps_the_sigterm_exit_and_tears_tha
     assert s["exit_code"] == 143 and s["exit_reason"] == "interrupted (SIGTERM)", s
     assert "s teardown" in log, log
 
+
+def test_a_third_signal_while_the_stop_waits_for_a_hanging_source_still_stops_the_motor(tmp_path):
+    """A source sets up on its own thread; on a signal the main thread stops and waits (up to 5 s)
+    for the source threads. A third signal there raised KeyboardInterrupt out of that wait: the
+    motor was never torn down (its stop command never sent) and no summary.json was written."""
+    p, err, log = _three_sigterms_while_hanging(tmp_path, """
+        name: p
+        nodes:
+          cam: {plugin: t.hang_source, params: {rate_hz: 100}}
+          motor: {plugin: t.motor, inputs: {cmd: cam/twist}}
+        """, "realtime")
+    assert "third signal" in err, err
+    assert "motor teardown" in log, (log, err)
+    assert p.returncode == 143, (p.returncode, err)
+    s = json.loads((tmp_path / "rep" / "summary.json").read_text())
+    assert s["exit_reason"] == "interrupted (SIGTERM)", s
+
