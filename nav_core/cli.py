@@ -149,13 +149,13 @@ def _interrupt_once():
             raise KeyboardInterrupt
         os.write(2, b"navflow: already stopping (tearing the nodes down; a third signal stops waiting)\n")
 
+    STOP.clear()  # before the handlers are in place: a signal right after installing them is kept
     old = {}
     for sig in (signal.SIGINT, signal.SIGTERM):
         prev = signal.getsignal(sig)
         if prev is not signal.SIG_IGN:
             old[sig] = signal.SIG_DFL if prev is None else prev  # None: set outside Python
             signal.signal(sig, handler)
-    STOP.clear()
     try:
         yield
     finally:

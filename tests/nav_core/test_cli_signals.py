@@ -266,3 +266,24 @@ def test_a_third_signal_while_the_stop_waits_for_a_hanging_source_still_stops_th
     s = json.loads((tmp_path / "rep" / "summary.json").read_text())
     assert s["exit_reason"] == "interrupted (SIGTERM)", s
 
+
+def test_a_signal_right_after_the_handler_is_installed_is_not_lost(monkeypatch):
+    """_interrupt_once installed its handlers, then cleared STOP: a SIGTERM in between was recorded,
+    then erased, and the run went on as if it had never come (systemd's stop ignored)."""
+    import signal
+
+    from nav_core import cli
+    from nav_core.executors.base import STOP
+
+    real = signal.signal
+
+    def install_then_signal(sig, handler):
+        prev = real(sig, handler)
+        if sig == signal.SIGTERM and callable(handler):  # the handler is in place: the signal comes now
+            signal.raise_signal(signal.SIGTERM)
+        return prev
+
+    monkeypatch.setattr(signal, "signal", install_then_signal)
+    with cli._interrupt_once():
+        assert STOP.pending() and STOP.code == 143
+    assert not STOP.pending()
