@@ -489,13 +489,16 @@ class RealtimeExecutor:
             for ev in self._wake.values():
                 ev.set()
             # one budget for every thread, not 5 s each; after a stall the stuck thread will not
-            # finish, so waiting for it would only hold the motion sink's stop back
-            deadline = time.monotonic() + (0.5 if self._stalled else 5.0)
+            # finish, so waiting for it would only hold the motion sink's stop back: 0.5 s before
+            # the teardowns, the rest of the 5 s after them (a healthy source closing its camera)
+            budget_end = time.monotonic() + 5.0
+            deadline = budget_end - 4.5 if self._stalled else budget_end
+            gave_up = False
             try:
                 for th in threads:
                     th.join(timeout=max(0.0, deadline - time.monotonic()))
             except KeyboardInterrupt:  # navflow run's third signal: stop waiting, still tear the nodes down
-                deadline = time.monotonic()
+                deadline, gave_up = time.monotonic(), True
             for rt in reversed(started):
                 # wait (within the budget) for a run still in progress on another thread, so a node
                 # is never torn down while its process() runs; a motion sink stops either way
@@ -503,7 +506,7 @@ class RealtimeExecutor:
                 try:
                     held = lock.acquire(timeout=max(0.0, deadline - time.monotonic()))
                 except KeyboardInterrupt:  # the third signal, as above
-                    held, deadline = False, time.monotonic()
+                    held, deadline, gave_up = False, time.monotonic(), True
                 try:
                     rt.plugin.teardown()
                 except NODE_ERRORS as e:  # keep tearing the others down; report the first failure
@@ -511,6 +514,12 @@ class RealtimeExecutor:
                 finally:
                     if held:
                         lock.release()
+            if self._stalled and not gave_up:  # the motion sink is stopped; the other threads end now
+                try:
+                    for th in threads:
+                        th.join(timeout=max(0.0, budget_end - time.monotonic()))
+                except KeyboardInterrupt:  # the third signal: stop waiting
+                    pass
             if self.transport is not None:
                 stats = getattr(self.transport, "stats", None)
                 transport_stats = stats() if stats is not None else None

@@ -343,3 +343,36 @@ def test_a_stalled_call_is_warned_about_once_and_the_run_goes_on(write_yaml, mon
     assert watch.seen.is_set()
     assert sum("warning: node 'r'" in ln for ln in watch.lines) == 1, watch.lines
     assert ex.rts["r"].stats.calls >= 3
+
+
+class SlowClosingCounter(Counter):
+    """A source whose teardown takes a while (a camera or a simulator closing), then records it."""
+
+    def setup(self):
+        super().setup()
+        self.closed = False
+
+    def teardown(self):
+        time.sleep(1.0)
+        self.closed = True
+
+
+@pytest.mark.parametrize("inline", [True, False])
+def test_after_a_stall_a_healthy_sources_teardown_still_finishes(write_yaml, inline):
+    """After a stall the stop waited only 0.5 s in all for the node threads (not the usual 5 s), so
+    that the motion sink is stopped at once: the run returned, and navflow exited, while a healthy
+    source was still in its teardown (cut off: a camera or a simulator never closed)."""
+    reg = Registry(extra={"t.slow_closing": SlowClosingCounter, "t.stuck": StuckRelay, "t.sink": MotionSink},
+                   use_entry_points=False)
+    g = build_graph(load_document(write_yaml("s.yaml", """
+        name: s
+        nodes:
+          a: {plugin: t.slow_closing, params: {rate_hz: 100}}
+          r: {plugin: t.stuck, inputs: {twist_in: a/twist}}
+          motor: {plugin: t.sink, inputs: {cmd: r/twist_out}}
+        """)), reg)
+    ex = RealtimeExecutor(g, inline=inline, stall_timeout_s=0.3)
+    res = _run_bounded(ex)
+    assert res.exit_code == 1 and res.error_node == "r", res.reason
+    assert ex.rts["motor"].plugin.last == 0.0  # the motion sink was stopped
+    assert ex.rts["a"].plugin.closed  # and the source's teardown ran to its end before the run returned
