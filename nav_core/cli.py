@@ -61,7 +61,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="seconds to wait for remote producers")
     r.add_argument("--stall-timeout", type=_positive(float), default=None, metavar="S",
                    help="fail the run (exit 1, every other node torn down) when one process() call of a node "
-                        "runs longer than S seconds (realtime and zenoh executors; without it: a warning after 2 s)")
+                        "runs longer than S seconds (a first call, which may compile kernels: 60 s at least; realtime and zenoh "
+                        "executors; without it: a warning after 2 s)")
 
     c = sub.add_parser("check", help="validate pipelines without running them")
     c.add_argument("pipelines", nargs="+")

@@ -60,6 +60,10 @@ class _Unwind(Exception):
 #: a node in one process() call this long (not its first call, which may compile kernels) gets a
 #: warning line on stderr; ``stall_timeout_s`` (``navflow run --stall-timeout``) fails the run
 STALL_WARN_S = 2.0
+#: a node's first process() call may compile its numba kernels (seconds on an empty cache): it is
+#: held to ``max(stall_timeout_s, FIRST_CALL_STALL_S)``, so a short timeout does not fail a healthy
+#: cold start, while a first call that hangs is still caught
+FIRST_CALL_STALL_S = 60.0
 
 
 class RealtimeExecutor:
@@ -136,11 +140,14 @@ class RealtimeExecutor:
 
     def _teardown_failed(self, nid: str, e: BaseException) -> None:
         """A teardown raised: the run fails (exit 1) even if its outcome was decided already as a
-        normal end (a teardown comes after it); an earlier failure or an interrupt stays."""
+        normal end (a teardown comes after it); an earlier failure or an interrupt stays.
+
+        It does not stop a run still going: only a source that ended (end of stream, its frame
+        count) is torn down before the end, and stopping then cut off the consumers still working
+        through its last messages (a full test run once failed that way)."""
         with self._lock:
             if self._code == 0:
                 self._reason, self._code, self._err_node = f"node '{nid}' teardown failed: {e}", 1, nid
-        self.stop("")  # the reason is set: this only stops the run if it is still going
 
     # delivery -------------------------------------------------------------------------------
     def _enqueue(self, dst: str, port: str, msg: Message) -> None:
@@ -344,7 +351,8 @@ class RealtimeExecutor:
         """The watchdog, on the main loop's 20 ms beat: a node stuck in one ``process()`` call.
 
         Past ``stall_warn_s`` (a call after the node's first) one warning line per stuck call; past
-        ``stall_timeout_s`` the run fails naming the node (exit 1): every other node is torn down,
+        ``stall_timeout_s`` (a first call: :data:`FIRST_CALL_STALL_S` at least) the run fails naming
+        the node (exit 1): every other node is torn down,
         so a motion sink commands zero, while the stuck thread cannot be stopped from outside.
         Returns True when it stopped the run."""
         now = time.perf_counter()
@@ -353,12 +361,16 @@ class RealtimeExecutor:
             if since is None:
                 continue
             stuck = now - since
-            if self.stall_timeout_s is not None and stuck > self.stall_timeout_s:
+            first = rt.stats.calls == 0
+            limit = self.stall_timeout_s
+            if limit is not None and first:
+                limit = max(limit, FIRST_CALL_STALL_S)
+            if limit is not None and stuck > limit:
                 self._stalled = nid
-                self.stop(f"node '{nid}' stalled: one process() call has run {stuck:.1f} s "
-                          f"(stall timeout {self.stall_timeout_s:g} s)", 1, nid)
+                self.stop(f"node '{nid}' stalled: {'its first' if first else 'one'} process() call has run "
+                          f"{stuck:.1f} s (stall timeout {limit:g} s)", 1, nid)
                 return True
-            if (self.stall_warn_s is not None and stuck > self.stall_warn_s and rt.stats.calls > 0
+            if (self.stall_warn_s is not None and stuck > self.stall_warn_s and not first
                     and self._stall_warned.get(nid) != since):
                 self._stall_warned[nid] = since
                 print(f"navflow: warning: node '{nid}' has been in one process() call for {stuck:.1f} s "

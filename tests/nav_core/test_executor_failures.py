@@ -376,3 +376,77 @@ def test_after_a_stall_a_healthy_sources_teardown_still_finishes(write_yaml, inl
     assert res.exit_code == 1 and res.error_node == "r", res.reason
     assert ex.rts["motor"].plugin.last == 0.0  # the motion sink was stopped
     assert ex.rts["a"].plugin.closed  # and the source's teardown ran to its end before the run returned
+
+
+class SlowFirstRelay(Relay):
+    """A stage whose first call takes 1 s (its kernels compile on an empty cache), or hangs until
+    its teardown with ``params.hang``."""
+
+    class Params(Relay.Params):
+        hang: bool = False
+
+    def setup(self):
+        self.first, self.release = True, threading.Event()
+
+    def process(self, twist_in):
+        if self.first:
+            self.first = False
+            self.release.wait(60 if self.params.hang else 1.0)
+        return super().process(twist_in)
+
+    def teardown(self):
+        self.release.set()
+
+
+@pytest.mark.parametrize("hang", [False, True])
+def test_a_first_call_is_held_to_the_longer_first_call_limit(write_yaml, monkeypatch, hang):
+    """A short --stall-timeout must not fail a healthy cold start (kernels compiling in the first
+    call); a first call that hangs is still caught, at FIRST_CALL_STALL_S."""
+    import nav_core.executors.realtime as rt_mod
+
+    monkeypatch.setattr(rt_mod, "FIRST_CALL_STALL_S", 3.0)
+    reg = Registry(extra={"core.counter": Counter, "t.slow_first": SlowFirstRelay, "t.sink": MotionSink},
+                   use_entry_points=False)
+    g = build_graph(load_document(write_yaml("f.yaml", f"""
+        name: f
+        nodes:
+          a: {{plugin: core.counter, params: {{rate_hz: 100}}}}
+          r: {{plugin: t.slow_first, params: {{hang: {str(hang).lower()}}}, inputs: {{twist_in: a/twist}}}}
+          motor: {{plugin: t.sink, inputs: {{cmd: r/twist_out}}}}
+        """)), reg)
+    ex = RealtimeExecutor(g, inline=False, stall_timeout_s=0.2)
+    res = _run_bounded(ex, frames=150)
+    if hang:
+        assert res.exit_code == 1 and res.error_node == "r", res.reason
+        assert res.reason.startswith("node 'r' stalled: its first process() call has run "), res.reason
+        assert "stall timeout 3 s" in res.reason
+    else:
+        assert res.exit_code == 0, res.reason
+        assert ex.rts["r"].stats.calls > 1
+
+
+class SlowRelay(Relay):
+    """A consumer that takes 10 ms per message (still working through the source's last ones)."""
+
+    def process(self, twist_in):
+        time.sleep(0.01)
+        return super().process(twist_in)
+
+
+@pytest.mark.parametrize("inline", [True, False], ids=["inline", "threads"])
+def test_a_sources_failing_teardown_does_not_cut_off_its_last_messages(write_yaml, inline):
+    """A source that ended (its count) is torn down at once; its teardown raising used to stop the
+    whole run there, so a slower consumer lost the messages still queued (2 of 5 logged)."""
+    reg = Registry(extra={"t.bad_teardown_counter": BadTeardownCounter, "t.slow": SlowRelay,
+                          "core.recorder": Recorder}, use_entry_points=False)
+    g = build_graph(load_document(write_yaml("t.yaml", """
+        name: t
+        nodes:
+          a: {plugin: t.bad_teardown_counter, params: {count: 5, rate_hz: 1000}}
+          r: {plugin: t.slow, inputs: {twist_in: a/twist}}
+          log: {plugin: core.recorder, inputs: {msg: r/twist_out}}
+        """)), reg)
+    ex = RealtimeExecutor(g, inline=inline)
+    res = _run_bounded(ex, duration_s=30)
+    assert res.exit_code == 1 and res.reason == "node 'a' teardown failed: camera did not close"
+    assert len(ex.rts["log"].plugin.received) == 5
