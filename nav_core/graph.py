@@ -44,6 +44,8 @@ class Node:
     params: PluginParams
     host: str | None
     inputs: dict[str, tuple[str, str]]  # port -> (src node, src port)
+    #: top-level param -> folder of the file that set it (an included file): its relative paths
+    param_dirs: dict[str, Path] = field(default_factory=dict)
 
     @property
     def is_source(self) -> bool:
@@ -59,6 +61,8 @@ class Graph:
     robot: dict[str, Any] = field(default_factory=dict)
     base_dir: Path = field(default_factory=Path.cwd)
     document: Document | None = None
+    #: host -> folder its ``zenoh_config`` path is relative to (the file that set it)
+    host_dirs: dict[str, Path] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -103,7 +107,7 @@ def _resolve_robot(spec_robot: Any, doc: Document, base: Path, problems: list[Pr
         if not isinstance(prof, str):
             problems.append(Problem(pmark, f"must be a file path, got {prof!r}", None, "robot.profile"))
             return {}
-        ppath = base / prof
+        ppath = (doc.dir_of("robot", "profile") or doc.dir_of("robot") or base) / prof
         if not ppath.is_file():
             problems.append(Problem(pmark, f"robot profile {prof!r} not found (looked for {ppath})", None, "robot"))
             return {}
@@ -155,7 +159,7 @@ def _check_hosts(spec: PipelineSpec, doc: Document, base: Path, problems: list[P
             continue
         m = doc.mark("hosts", name, "zenoh_config") or doc.mark("hosts", name)
         path = Path(cfg).expanduser()
-        path = path if path.is_absolute() else base / path
+        path = path if path.is_absolute() else (doc.dir_of("hosts", name, "zenoh_config") or base) / path
         if path.is_dir():
             problems.append(Problem(m, f"zenoh config path {cfg!r} is a directory, not a JSON5 file ({path})",
                                     None, f"hosts.{name}.zenoh_config"))
@@ -209,7 +213,9 @@ def build_graph(doc: Document, registry: Registry | None = None) -> Graph:
         except ValidationError as e:
             problems.extend(_pydantic_problems(e, doc, ("nodes", nid, "params"), nid, "params."))
             params = None
-        nodes[nid] = Node(nid, ns.plugin, cls, params, ns.host, {})  # type: ignore[arg-type]
+        pdirs = {k: d for k, v in ns.params.items() if isinstance(v, str)
+                 and (d := doc.dir_of("nodes", nid, "params", k)) is not None}
+        nodes[nid] = Node(nid, ns.plugin, cls, params, ns.host, {}, pdirs)  # type: ignore[arg-type]
 
     edges: list[Edge] = []
     for nid, node in nodes.items():
@@ -256,7 +262,8 @@ def build_graph(doc: Document, registry: Registry | None = None) -> Graph:
                                 cycle[0]))
     if problems:
         raise PipelineError(problems)
-    return Graph(spec, nodes, edges, order, robot, base, doc)
+    host_dirs = {h: d for h in spec.hosts if (d := doc.dir_of("hosts", h, "zenoh_config")) is not None}
+    return Graph(spec, nodes, edges, order, robot, base, doc, host_dirs)
 
 
 def _toposort(ids: list[str], edges: list[Edge]) -> tuple[list[str], list[str] | None]:

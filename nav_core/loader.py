@@ -33,6 +33,16 @@ class Document:
     path: Path | None = None
     files: list[Path] = field(default_factory=list)
 
+    def dir_of(self, *path: str) -> Path | None:
+        """The folder of the file that set the value at ``path`` (an included file, an overlay), so a
+        relative path in it means what it meant where it was written; None for a ``--set`` value
+        or a value without a mark (those are relative to the top-level pipeline's folder)."""
+        m = self.marks.get(tuple(path))
+        if m is None:
+            return None
+        f = Path(m.file)
+        return f.resolve().parent if f.is_file() else None
+
     def mark(self, *path: str) -> Mark | None:
         """The mark of ``path``, or of its nearest ancestor that has one."""
         p = tuple(path)

@@ -119,6 +119,8 @@ class Context:
     #: the node's output ports that something consumes (a wired input, here or on another host);
     #: None = unknown or all (the executor taps every output, or the plugin runs outside a graph)
     consumed_outputs: frozenset[str] | None = None
+    #: a str param's value -> the folder of the file that set it (see :meth:`base_for`)
+    param_dirs: dict[str, Path] = field(default_factory=dict)
 
     def consumes(self, port: str) -> bool:
         """Whether anything reads the output ``port`` (True when unknown): a source may skip
@@ -146,10 +148,15 @@ class Context:
             )
         return found
 
+    def base_for(self, value: str | Path) -> Path:
+        """The folder a relative path ``value`` of this node's params is relative to: that of the
+        file that set the param (an included file, an overlay), else the pipeline file's."""
+        return self.param_dirs.get(str(value), self.base_dir)
+
     def resolve(self, path: str | Path) -> Path:
-        """A path relative to the pipeline file's folder."""
+        """A param's path, relative to the folder of the file that set it (:meth:`base_for`)."""
         p = Path(path).expanduser()
-        return p if p.is_absolute() else (self.base_dir / p)
+        return p if p.is_absolute() else (self.base_for(path) / p)
 
 
 class Plugin:

@@ -86,7 +86,7 @@ def make_executor(graph: Graph, executor: str | None = None, host: str | None = 
         if host not in graph.spec.hosts:
             raise ValueError(f"host {host!r} is not declared in the pipeline (hosts: {', '.join(graph.spec.hosts)})")
         from nav_core.transport.zenoh_transport import ZenohTransport
-        transport = ZenohTransport.for_host(graph.spec.hosts, host, base_dir=graph.base_dir)
+        transport = ZenohTransport.for_host(graph.spec.hosts, host, base_dir=graph.host_dirs.get(host, graph.base_dir))
         return RealtimeExecutor(graph, seed=seed, report_dir=report_dir, host=host, transport=transport,
                                 on_output=on_output, peer_timeout_s=peer_timeout_s, stall_timeout_s=stall_timeout_s)
     raise ValueError(f"unknown executor {kind!r} (lockstep, realtime, zenoh)")

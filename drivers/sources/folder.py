@@ -123,11 +123,11 @@ class ImageFolder(Plugin):
 
     def setup(self) -> None:
         p = self.params
-        self.left = list_images(p.pattern, self.ctx.base_dir)
+        self.left = list_images(p.pattern, self.ctx.base_for(p.pattern))
         if not self.left:
-            where = "" if Path(p.pattern).is_absolute() else f" (relative to {self.ctx.base_dir})"
+            where = "" if Path(p.pattern).is_absolute() else f" (relative to {self.ctx.base_for(p.pattern)})"
             raise FileNotFoundError(f"source.image_folder: no file matches {p.pattern!r}{where}")
-        self.right = list_images(p.right_pattern, self.ctx.base_dir) if p.right_pattern else []
+        self.right = list_images(p.right_pattern, self.ctx.base_for(p.right_pattern)) if p.right_pattern else []
         if p.right_pattern and len(self.right) != len(self.left):
             raise ValueError(f"source.image_folder: {len(self.left)} left files ({p.pattern!r}) but "
                              f"{len(self.right)} right files ({p.right_pattern!r})")

@@ -411,3 +411,31 @@ def test_check_says_a_zenoh_config_that_is_a_directory_is_one(write_yaml, tmp_pa
     msg = one(p)
     assert msg == (f"{p}:3:53: hosts.a.zenoh_config: zenoh config path 'conf' is a directory, not a JSON5 "
                    f"file ({tmp_path / 'conf'})"), msg
+
+
+def test_relative_paths_are_relative_to_the_file_that_wrote_them(tmp_path):
+    """A pipeline of one's own, elsewhere, including a shipped one: its robot profile, its world and
+    a host's zenoh_config were looked for next to the including file ('robot profile
+    robots/atrv_mini.yaml not found (looked for <tmp>/robots/atrv_mini.yaml)'). A --set value stays
+    relative to the top-level pipeline's folder."""
+    from nav_core.executors.base import make_context
+    from nav_core.graph import build_graph as build
+
+    repo = Path(__file__).resolve().parents[2]
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    (shared / "z.json5").write_text("{}\n")
+    (shared / "hosts.yaml").write_text('hosts:\n  robot: {listen: ["tcp/127.0.0.1:7719"], zenoh_config: z.json5}\n')
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    top = mine / "my_robot.yaml"
+    top.write_text(f"include: [{repo / 'pipelines' / 'atrv_rotated.yaml'}, ../shared/hosts.yaml]\nname: my_robot\n")
+    g = build(load_document(top))
+    assert g.robot["camera"]["width"] == 320  # the shipped profile, found next to the shipped pipeline
+    sim = g.nodes["sim"]
+    ctx = make_context(g, sim, 0, None, "lockstep", lambda: 0)
+    assert ctx.resolve(sim.params.world) == repo / "pipelines" / "worlds" / "atrv_two_obstacles.yaml"
+    assert g.host_dirs["robot"] == shared
+    g2 = build(load_document(top, ["sim.params.world=w.yaml"]))
+    ctx2 = make_context(g2, g2.nodes["sim"], 0, None, "lockstep", lambda: 0)
+    assert ctx2.resolve(g2.nodes["sim"].params.world) == mine / "w.yaml"
