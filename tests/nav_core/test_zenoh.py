@@ -111,8 +111,11 @@ class Lines:
         threading.Thread(target=self._pump, daemon=True).start()
 
     def _pump(self) -> None:
-        for line in self.proc.stdout:
-            self._box.put(line.strip())
+        try:
+            for line in self.proc.stdout:
+                self._box.put(line.strip())
+        except (ValueError, OSError):  # the test ended and closed the pipe while this thread read it
+            pass
         self._box.put(None)
 
     def until(self, word: str, timeout_s: float) -> list[str]:
