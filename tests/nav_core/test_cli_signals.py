@@ -57,24 +57,30 @@ SCRIPT = textwrap.dedent('''
 ''')
 
 
-@pytest.mark.parametrize("executor", ["lockstep", "realtime"])
-@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
-def test_a_signal_stops_the_run_cleanly_and_a_second_one_does_not_abort_the_teardown(tmp_path, executor, sig):
+def _run_with_test_plugins(tmp_path, pipeline_text, executor, sig):
+    """``navflow run`` of ``pipeline_text`` with SCRIPT's plugins; returns (result, marker, report dir)."""
     script = tmp_path / "navflow_with_test_plugins.py"
     script.write_text(SCRIPT)
     pipeline = tmp_path / "p.yaml"
-    pipeline.write_text(textwrap.dedent("""
-        name: p
-        nodes:
-          a: {plugin: core.counter, params: {rate_hz: 200}}
-          s: {plugin: t.signaller, inputs: {twist_in: a/twist}}
-          motor: {plugin: t.motor, inputs: {cmd: s/twist_out}}
-        """))
+    pipeline.write_text(textwrap.dedent(pipeline_text))
     marker, rep = tmp_path / "motor.txt", tmp_path / "rep"
     env = {**os.environ, "SIG": sig, "MARKER": str(marker)}
     r = subprocess.run([sys.executable, str(script), "run", str(pipeline), "--executor", executor,
                         "--report", str(rep)], cwd=REPO, env=env, capture_output=True, text=True, timeout=120,
                        preexec_fn=_default_sigint)
+    return r, marker, rep
+
+
+@pytest.mark.parametrize("executor", ["lockstep", "realtime"])
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_stops_the_run_cleanly_and_a_second_one_does_not_abort_the_teardown(tmp_path, executor, sig):
+    r, marker, rep = _run_with_test_plugins(tmp_path, """
+        name: p
+        nodes:
+          a: {plugin: core.counter, params: {rate_hz: 200}}
+          s: {plugin: t.signaller, inputs: {twist_in: a/twist}}
+          motor: {plugin: t.motor, inputs: {cmd: s/twist_out}}
+        """, executor, sig)
     code = {"SIGINT": 130, "SIGTERM": 143}[sig]
     assert r.returncode == code, (r.returncode, r.stderr)
     assert marker.read_text() == "motor stopped"  # the motor's teardown ran to its end
@@ -88,20 +94,12 @@ def test_a_signal_stops_the_run_cleanly_and_a_second_one_does_not_abort_the_tear
 def test_a_signal_during_a_normal_ends_teardown_does_not_cut_it_short(tmp_path, executor):
     """The run ends by its frame limit; the motor's teardown (the robot's stop command) is where the
     first SIGTERM lands. It used to raise KeyboardInterrupt inside that teardown."""
-    script = tmp_path / "navflow_with_test_plugins.py"
-    script.write_text(SCRIPT)
-    pipeline = tmp_path / "p.yaml"
-    pipeline.write_text(textwrap.dedent("""
+    r, marker, rep = _run_with_test_plugins(tmp_path, """
         name: p
         nodes:
           a: {plugin: core.counter, params: {rate_hz: 200, count: 5}}
           motor: {plugin: t.motor, inputs: {cmd: a/twist}}
-        """))
-    marker, rep = tmp_path / "motor.txt", tmp_path / "rep"
-    env = {**os.environ, "SIG": "SIGTERM", "MARKER": str(marker)}
-    r = subprocess.run([sys.executable, str(script), "run", str(pipeline), "--executor", executor,
-                        "--report", str(rep)], cwd=REPO, env=env, capture_output=True, text=True, timeout=120,
-                       preexec_fn=_default_sigint)
+        """, executor, "SIGTERM")
     assert marker.read_text() == "motor stopped", r.stderr  # the teardown ran to its end
     s = json.loads((rep / "summary.json").read_text())
     assert r.returncode == 0 and s["exit_code"] == 0, (r.returncode, r.stderr)  # the run had ended normally
