@@ -377,6 +377,13 @@ class RealtimeExecutor:
                       f"(stalled? --stall-timeout S fails the run)", file=sys.stderr, flush=True)
         return False
 
+    def _stop_requested(self) -> bool:
+        """Stop the run if a stop was asked for from outside (``navflow run``'s signal handler)."""
+        if STOP.pending():
+            self.stop(STOP.reason, STOP.code)
+            return True
+        return False
+
     def _wait_for_peers(self, nodes: list[str]) -> list[str]:
         """The transport's ``wait_for_peers`` in slices of 0.1 s, so that a stop request (a signal)
         ends the wait within one slice, not after ``--peer-timeout``."""
@@ -412,8 +419,7 @@ class RealtimeExecutor:
             for nid, rt in self.rts.items():
                 if rt.node.is_source:
                     continue
-                if STOP.pending():  # a stop asked for while the nodes were being set up
-                    self.stop(STOP.reason, STOP.code)
+                if self._stop_requested():  # a stop asked for while the nodes were being set up
                     break
                 try:
                     rt.plugin.setup()
@@ -438,15 +444,12 @@ class RealtimeExecutor:
                 for ev in readies:
                     while not ev.wait(0.05) and not STOP.pending():
                         pass
-                if STOP.pending():
-                    self.stop(STOP.reason, STOP.code)
+                self._stop_requested()
             if self.transport is not None and not self._stop.is_set():
                 for nid in self.rts:
                     self.transport.announce(nid)
                 missing = self._wait_for_peers(sorted(self.remote_producers))
-                if STOP.pending():
-                    self.stop(STOP.reason, STOP.code)
-                elif missing:
+                if not self._stop_requested() and missing:
                     self.stop(f"remote producers not found within {self.peer_timeout_s:g} s: {', '.join(missing)}", 1)
                 for src in sorted(self.remote_producers):
                     self.transport.watch(src, self._on_lost)
@@ -468,10 +471,7 @@ class RealtimeExecutor:
             reported, warned = 0, set()
             while not self._stop.is_set():
                 self._stop.wait(0.02)
-                if STOP.pending():
-                    self.stop(STOP.reason, STOP.code)
-                    break
-                if self._check_stalls():
+                if self._stop_requested() or self._check_stalls():
                     break
                 if problems is not None and len(problems) > reported:  # dropped, counted: say so once per key
                     reported = self._warn_transport(problems, reported, warned)
