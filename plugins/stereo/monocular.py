@@ -22,6 +22,11 @@ Correspondence between the captures:
 - ``subtraction`` (Fig. 24): the two thresholded images are XOR-ed; each row of the difference is
   line-scanned for runs, and a run bounded on one side by the old object and on the other by the
   new one gives one edge's old and new position (pixel boundaries, ``u -/+ 0.5``).
+  With ``pairing: vertical_edges`` the rows are not paired: once the robot has moved, the same
+  row is not the same point (with B = Z2 / 2 the front face of one capture shares no row with the
+  other's), so each capture's own vertical silhouette edges are taken by line scan
+  (:func:`vertical_edges`: a vertical edge keeps one levelled abscissa on every row it spans) and
+  Eq. 8 is applied to the left pair and the right pair. Not in the paper.
 
 Combining: as the stereo stage (:func:`plugins.stereo.range_uncalibrated.combine`).
 """
@@ -124,6 +129,71 @@ def edge_pairs(mask1: np.ndarray, mask2: np.ndarray, label: int = 0, row_step: i
     return out[:n].copy()
 
 
+def _longest_flat_run(a: np.ndarray, v: np.ndarray, tol: float) -> tuple[int, int]:
+    """``(i, j)``: the longest slice of consecutive rows ``v[i:j]`` over which ``a`` spans at most
+    ``tol`` (two pointers with running max/min deques, O(n))."""
+    from collections import deque
+
+    best = (0, 0)
+    i = 0
+    hi: deque = deque()
+    lo: deque = deque()
+    for j in range(len(a)):
+        if j and v[j] != v[j - 1] + 1:  # a gap in the rows: a new run
+            i = j
+            hi.clear()
+            lo.clear()
+        while hi and a[hi[-1]] <= a[j]:
+            hi.pop()
+        hi.append(j)
+        while lo and a[lo[-1]] >= a[j]:
+            lo.pop()
+        lo.append(j)
+        while a[hi[0]] - a[lo[0]] > tol:
+            i += 1
+            while hi[0] < i:
+                hi.popleft()
+            while lo[0] < i:
+                lo.popleft()
+        if j + 1 - i > best[1] - best[0]:
+            best = (i, j + 1)
+    return best
+
+
+def vertical_edges(mask: np.ndarray, label: int, width: int, height: int, k: float, tilt_rad: float = 0.0,
+                   tol_px: float = 1.0, min_rows: int = 3) -> np.ndarray:
+    """The left and right vertical silhouette edge of one thresholded capture, by line scan.
+
+    A vertical edge of the object has one levelled abscissa (:func:`untilt_u`) on every row it
+    spans, while the top face's receding edges drift: per side, the edge is the longest run of
+    consecutive rows whose first (last) object pixel boundary stays within ``tol_px`` levelled,
+    rows touching the image border left out.
+
+    Returns
+    -------
+    (2, 3) float64
+        Per side (left, right): ``(levelled u, image u, middle row v)`` of that run (pixel
+        boundaries, ``u -/+ 0.5``); NaN where no run has ``min_rows`` rows.
+    """
+    m = np.asarray(mask)
+    obj = (m == label) if label else (m != 0)
+    out = np.full((2, 3), np.nan)
+    rows = np.flatnonzero(obj.any(axis=1))
+    if rows.size == 0:
+        return out
+    sub = obj[rows]
+    first = sub.argmax(axis=1)
+    last = m.shape[1] - 1 - sub[:, ::-1].argmax(axis=1)
+    for side, (col, border, half) in enumerate(((first, first == 0, -0.5), (last, last == m.shape[1] - 1, 0.5))):
+        v = rows[~border]
+        raw = col[~border] + half
+        a = untilt_u(raw, v.astype(np.float64), width, height, k, tilt_rad)
+        i, j = _longest_flat_run(a, v, tol_px)
+        if j - i >= min_rows:
+            out[side] = (float(np.median(a[i:j])), float(np.median(raw[i:j])), float(v[(i + j - 1) // 2]))
+    return out
+
+
 def depth_from_motion(
     u1: np.ndarray, u2: np.ndarray, baseline_m: float, width: int, min_shift_px: float = 0.5,
     lateral_m: float = 0.0, f_px: float | None = None,
@@ -196,6 +266,11 @@ class Monocular(Plugin):
         combine: Literal["single", "edges"] = Field("single", description="combining rule (§3.8)")
         label: int = Field(0, ge=0, le=255, description="object label; 0 = any non-zero")
         row_step: int = Field(1, ge=1, description="subtraction: scan every n-th row")
+        pairing: Literal["rows", "vertical_edges"] = Field(
+            "rows", description="subtraction: rows = Eq. 8 on the two captures' edges of the same row (Fig. 24); "
+            "vertical_edges = Eq. 8 on each capture's vertical silhouette edges (vertical_edges: the same row is not "
+            "the same point once the robot has moved, so row pairs mix the front face of one capture with the top "
+            "face of the other)")
         tilt_rad: float | None = Field(None, gt=-0.5 * math.pi, lt=0.5 * math.pi,
                                        description="downward camera pitch, rad; None = profile camera.tilt_rad (0 if absent); paper: 0")
         refine: Literal["none", "radial"] = Field(
@@ -498,7 +573,12 @@ def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float
     w = int(p.width or cur["mask"].shape[1])
     hgt = int(cur["mask"].shape[0])
     kk = pixel_scale(hfov_rad, w)
-    if p.method == "subtraction":
+    if p.method == "subtraction" and p.pairing == "vertical_edges":
+        e1 = vertical_edges(prev["mask"], p.label, w, hgt, kk, tilt_rad)
+        e2 = vertical_edges(cur["mask"], p.label, w, hgt, kk, tilt_rad)
+        both = np.isfinite(e1[:, 0]) & np.isfinite(e2[:, 0])
+        u1, u2 = e1[both, 0], e2[both, 0]
+    elif p.method == "subtraction":
         pairs = edge_pairs(prev["mask"], cur["mask"], p.label, p.row_step)
         u1 = untilt_u(pairs[:, 0], pairs[:, 2], w, hgt, kk, tilt_rad)
         u2 = untilt_u(pairs[:, 1], pairs[:, 2], w, hgt, kk, tilt_rad)

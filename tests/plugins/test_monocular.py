@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from nav_core.plugin import Context, check_plugin_class
-from plugins.stereo.monocular import Monocular, depth_from_motion, derotate_u, edge_pairs
+from plugins.stereo.monocular import Monocular, depth_from_motion, derotate_u, edge_pairs, vertical_edges
 from schemas.messages import InterestPoints, Mask, Odometry
 
 HFOV, W, H = math.radians(48.8), 320, 240
@@ -265,3 +265,46 @@ def test_tracking_ends_after_the_path_length_or_a_quarter_turn():
     _run(node2, 2.5, 0.5)
     turns = [node2.process(mask=Mask(data=m2), odom=Odometry(x=0.5, theta=t))["range"] for t in (0.5, 1.0, 1.4, 1.7)]
     assert [t.valid for t in turns] == [True, True, True, False]
+
+
+def _pitched_box_mask(z, tilt, x0=-0.3, x1=0.25, cam_h=0.6, top=0.2, length=0.4):
+    """Mask of a box (front face at depth z, top face back to z + length) seen by a camera cam_h
+    above the floor pitched down by tilt: both faces projected exactly, filled with sub-pixel
+    vertices (cv2.fillPoly, shift=8)."""
+    import cv2
+
+    def px(x, y_down, zz):
+        zc = zz * math.cos(tilt) + y_down * math.sin(tilt)
+        yc = y_down * math.cos(tilt) - zz * math.sin(tilt)
+        return ((W - 1) / 2 + F * x / zc, (H - 1) / 2 + F * yc / zc)
+
+    yt, yb = cam_h - top, cam_h
+    front = [px(x0, yt, z), px(x1, yt, z), px(x1, yb, z), px(x0, yb, z)]
+    roof = [px(x0, yt, z), px(x1, yt, z), px(x1, yt, z + length), px(x0, yt, z + length)]
+    m = np.zeros((H, W), np.uint8)
+    for quad in (front, roof):
+        cv2.fillPoly(m, [np.round(np.array(quad) * 256).astype(np.int32)], 100, lineType=cv2.LINE_8, shift=8)
+    return m
+
+
+def test_vertical_edges_find_the_front_face_edges_not_the_top_faces():
+    tilt, z = math.radians(10), 2.5
+    m = _pitched_box_mask(z, tilt)
+    k = 1.0 / F
+    e = vertical_edges(m, 0, W, H, k, tilt)
+    # the levelled abscissa of a vertical edge is the level camera's (W-1)/2 + F X / Z, a pixel boundary
+    assert e[0, 0] == pytest.approx(_u(-0.3, z), abs=0.75)
+    assert e[1, 0] == pytest.approx(_u(0.25, z), abs=0.75)
+    assert np.all(np.isnan(vertical_edges(np.zeros((H, W), np.uint8), 0, W, H, k, tilt)))
+
+
+def test_subtraction_with_vertical_edges_on_a_pitched_camera():
+    """Capture 1 at 3 m, capture 2 at 2 m: the front face's rows of the two captures do not overlap
+    (it spans F 0.4 / Z .. F 0.6 / Z below the horizon), so only each capture's own vertical edges
+    correspond; Eq. 8 on them gives the depth of the second capture."""
+    tilt = math.radians(10)
+    node = Monocular({"hfov_rad": HFOV, "method": "subtraction", "pairing": "vertical_edges", "tilt_rad": tilt})
+    node.setup()
+    assert not node.process(mask=Mask(data=_pitched_box_mask(3.0, tilt)), odom=Odometry(x=0.0))["range"].valid
+    est = node.process(mask=Mask(data=_pitched_box_mask(2.0, tilt)), odom=Odometry(x=1.0))["range"]
+    assert est.valid and est.ranges[0] == pytest.approx(2.0, rel=0.04), est.reason

@@ -59,6 +59,10 @@ imported: they are reached through the plugin registry only.
    over the rows of the true distance of the silhouette's left and right edge pixels, averaged;
    the same row of the two captures is not the same point on the top face's receding edges, and
    once the edge moves by more than the face is wide no run is bounded by the old object).
+   ``subtraction_vertical`` = the same masks with ``pairing: vertical_edges`` (each capture's vertical
+   silhouette edges, Eq. 8 on the left and the right pair; not in the paper); its ground truth,
+   from the geometry alone (:func:`silhouette_edges_x`): the mean robot-x distance from the camera
+   of the box's two silhouette vertical edges (the leftmost and rightmost of its four in bearing).
    Ground truth of the others: as the stereo rigs, at the second capture's region maxima (the
    depth is reported at the second capture, ``Z - B``). The rig takes its first capture at
    ``d + B`` with ``B`` = :func:`mono_baseline` (``max(0.4 m, d / 2)``: the paper does not state B;
@@ -128,7 +132,8 @@ RANGE_METHODS = {
     # with the profile's encoder noise.
     "monocular": {"integer": ["mono.params.refine=radial"],
                   "subpixel": ["mono.params.refine=radial", "mono.params.subpixel=true"],
-                  "region_pairs": [], "subtraction": ["mono.params.method=subtraction"]},
+                  "region_pairs": [], "subtraction": ["mono.params.method=subtraction"],
+                  "subtraction_vertical": ["mono.params.method=subtraction", "mono.params.pairing=vertical_edges"]},
 }
 #: monocular rows also run with the simulated encoder noise (reported as "<method>+odometry")
 MONO_ODOMETRY_ROWS = ("integer", "subpixel")
@@ -312,6 +317,23 @@ def _place_target(sim: Any, robot: dict[str, Any], d: float, y: float, yaw: floa
     sim.set_object_pose("target", x0 + c * bx - s * y, y0 + s * bx + c * y, th + yaw)
 
 
+def silhouette_edges_x(sim: Any, gt: "GroundTruth", name: str = "target") -> float:
+    """Ground truth of ``subtraction_vertical``, from the geometry alone: the mean robot-x distance
+    from the camera of the box's two silhouette vertical edges (of its four, the leftmost and the
+    rightmost in bearing seen from the camera: with a yaw one of them is a side face's far edge)."""
+    x0, y0, th = sim.pose()
+    bx, by, byaw = sim.box_pose[name]
+    c, s_ = math.cos(th), math.sin(th)
+    rel = np.array([bx - x0, by - y0])
+    centre = np.array([c * rel[0] + s_ * rel[1], -s_ * rel[0] + c * rel[1]]) - gt.pos[:2]  # base frame, from the camera
+    a = byaw - th
+    ca, sa = math.cos(a), math.sin(a)
+    hx, hy = TARGET_SIZE[0] / 2, TARGET_SIZE[1] / 2
+    corners = np.array([centre + (ca * dx - sa * dy, sa * dx + ca * dy) for dx in (-hx, hx) for dy in (-hy, hy)])
+    bearing = np.arctan2(corners[:, 1], corners[:, 0])
+    return float(0.5 * (corners[np.argmax(bearing), 0] + corners[np.argmin(bearing), 0]))
+
+
 def _stats(meas: np.ndarray, true: np.ndarray) -> dict[str, Any]:
     ok = np.isfinite(meas) & np.isfinite(true)
     e = np.abs(meas[ok] - true[ok]) / true[ok]
@@ -409,6 +431,7 @@ def _range_monocular(overrides: list[str], poses, seed: int, tick: Callable[[], 
     robot = graph.robot
     pre = float(graph.nodes["mono"].params.min_baseline_m) + 0.02
     subtraction = graph.nodes["mono"].params.method == "subtraction"
+    vertical = subtraction and graph.nodes["mono"].params.pairing == "vertical_edges"
     rows = []
     with LockstepExecutor(graph, seed=seed, on_output=tap) as ex:
         sim = ex.plugin("sim").sim
@@ -436,7 +459,10 @@ def _range_monocular(overrides: list[str], poses, seed: int, tick: Callable[[], 
             depth, gmask = tap.get("sim", "gt_depth"), tap.get("sim", "gt_mask")
             label = _label_of(gmask.labels, "target")
             z = float(rng.ranges[0]) if rng is not None and rng.valid and len(rng.ranges) else float("nan")
-            if subtraction:
+            if vertical:
+                true = silhouette_edges_x(sim, gt)
+                npts = 0
+            elif subtraction:
                 true = gt.edges_x(depth.data, gmask.data, label)
                 npts = 0
             else:
