@@ -272,7 +272,8 @@ class ZenohTransport:
 
         put, closed = zenoh.SampleKind.PUT, zenoh.ZError
         recv, try_recv = handler.recv, handler.try_recv
-        while True:
+        done = False
+        while not done:
             try:
                 sample = recv()  # blocks without the GIL; raises once the subscriber is undeclared
             except closed:
@@ -289,7 +290,10 @@ class ZenohTransport:
                             deliver(msg)
                         except Exception as e:  # keep receiving: count and keep for the executor
                             self._callback_error(f"{key}: deliver raised {type(e).__name__}: {e}")
-                sample = try_recv()
+                try:
+                    sample = try_recv()
+                except closed:  # undeclared while this batch ran (the transport closing): finish it
+                    sample, done = None, True
             if after is not None:
                 try:
                     after()

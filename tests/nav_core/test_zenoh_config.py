@@ -242,3 +242,39 @@ def test_an_undecodable_config_file_is_a_config_error(tmp_path, raw):
     f.write_bytes(raw)
     with pytest.raises(ZenohConfigError, match=rf"^{f}(:\d+)?: "):
         read_zenoh_config(f)
+
+
+def test_a_subscription_closed_mid_batch_ends_its_thread_quietly():
+    """The receive thread's try_recv() raised zenoh.ZError ('channel is empty and closed') when the
+    transport closed while a batch was being delivered: an unhandled exception in thread
+    navflow-rx:<node>/<port> on stderr at shutdown (seen in a CI-like clean-clone run). The batch
+    is finished (after() runs) and the thread ends."""
+    import zenoh
+
+    from nav_core.codec import encode
+    from schemas.messages import Header, Twist
+
+    class Sample:
+        kind = zenoh.SampleKind.PUT
+
+        def __init__(self, payload):
+            self.payload = zenoh.ZBytes(payload)
+
+    class ClosingChannel:
+        def __init__(self):
+            self.given = 0
+
+        def recv(self):
+            if self.given:
+                raise zenoh.ZError("channel is empty and closed")
+            self.given += 1
+            return Sample(encode(Twist(header=Header(seq=1), v=0.5)))
+
+        def try_recv(self):
+            raise zenoh.ZError("channel is empty and closed")
+
+    got, after = [], []
+    t = ZenohTransport()
+    t._receive("navflow/p/src/twist", ClosingChannel(), got.append, lambda: after.append(1), [0])  # returns
+    assert [m.v for m in got] == [0.5] and after == [1]
+    assert t.callback_errors == [] and t.decode_errors == 0
