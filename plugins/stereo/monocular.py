@@ -268,9 +268,9 @@ class Monocular(Plugin):
         row_step: int = Field(1, ge=1, description="subtraction: scan every n-th row")
         pairing: Literal["rows", "vertical_edges"] = Field(
             "rows", description="subtraction: rows = Eq. 8 on the two captures' edges of the same row (Fig. 24); "
-            "vertical_edges = Eq. 8 on each capture's vertical silhouette edges (vertical_edges: the same row is not "
-            "the same point once the robot has moved, so row pairs mix the front face of one capture with the top "
-            "face of the other)")
+            "vertical_edges = Eq. 8 on each capture's own vertical silhouette edges (not in the paper: once the robot "
+            "has moved the same row is not the same point, and row pairs mix the front face of one capture with the "
+            "top face of the other)")
         tilt_rad: float | None = Field(None, gt=-0.5 * math.pi, lt=0.5 * math.pi,
                                        description="downward camera pitch, rad; None = profile camera.tilt_rad (0 if absent); paper: 0")
         refine: Literal["none", "radial"] = Field(
