@@ -127,7 +127,8 @@ def _interrupt_once():
     middle of a teardown (cut short). Without it SIGTERM (kill, systemd, docker stop) ended the
     process at once, with no teardown and no report. A second signal only prints a note (the nodes
     are being torn down); a third gives up waiting and raises KeyboardInterrupt, for a main thread
-    stuck in a node's set-up; SIGKILL still ends anything. A signal the process inherited as
+    stuck in a node's set-up or the stop's wait for the threads, but never while the teardowns run
+    (``STOP.tearing_down``: a motion sink's stop command is not cut short); SIGKILL still ends anything. A signal the process inherited as
     ignored (nohup) stays ignored.
     """
     import signal
@@ -145,6 +146,9 @@ def _interrupt_once():
         if STOP.request(signum):
             return
         extra += 1
+        if STOP.tearing_down:  # never cut a teardown short: it sends the motion stop command
+            os.write(2, b"navflow: already stopping (tearing the nodes down; SIGKILL forces an exit)\n")
+            return
         if extra >= 2:
             os.write(2, b"navflow: third signal: not waiting for the stop any longer\n")
             raise KeyboardInterrupt

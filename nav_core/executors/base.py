@@ -97,6 +97,9 @@ class StopRequest:
 
     def __init__(self) -> None:
         self.signum = 0
+        #: True while the executor runs the nodes' teardowns: a further signal then never raises
+        #: (a motion sink's stop command must not be cut short); SIGKILL still ends the process
+        self.tearing_down = False
 
     def request(self, signum: int) -> bool:
         """Record the first request; False if one was recorded already."""
@@ -107,6 +110,7 @@ class StopRequest:
 
     def clear(self) -> None:
         self.signum = 0
+        self.tearing_down = False
 
     def pending(self) -> bool:
         return self.signum != 0

@@ -109,6 +109,7 @@ class LockstepExecutor:
         node is :attr:`teardown_failed_node`)."""
         failure = None
         self.teardown_failed_node: str | None = None
+        STOP.tearing_down = True  # navflow run's further signals no longer raise (base.StopRequest)
         for rt in reversed(getattr(self, "_started", [])):
             try:
                 rt.plugin.teardown()

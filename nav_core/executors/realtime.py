@@ -511,6 +511,7 @@ class RealtimeExecutor:
                     th.join(timeout=max(0.0, deadline - time.monotonic()))
             except KeyboardInterrupt:  # navflow run's third signal: stop waiting, still tear the nodes down
                 deadline, gave_up = time.monotonic(), True
+            STOP.tearing_down = True  # navflow run's further signals no longer raise (base.StopRequest)
             for rt in reversed(started):
                 # wait (within the budget) for a run still in progress on another thread, so a node
                 # is never torn down while its process() runs; a motion sink stops either way

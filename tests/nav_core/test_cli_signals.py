@@ -45,30 +45,60 @@ SCRIPT = textwrap.dedent('''
             return None
 
         def teardown(self):
-            os.kill(os.getpid(), SIG)  # the user presses Ctrl-C again, or a service manager insists
-            for _ in range(1000):  # the signal is handled on the main thread, maybe this one
-                pass
+            for _ in range(int(os.environ.get("KILLS", "1"))):
+                os.kill(os.getpid(), SIG)  # the user presses Ctrl-C again, or a service manager insists
+                for _ in range(1000):  # the signal is handled on the main thread, maybe this one
+                    pass
             with open(os.environ["MARKER"], "w") as f:
                 f.write("motor stopped")
 
+    class Brake(Relay):
+        """Upstream of the motor, so torn down after it: records that its teardown ran too."""
+
+        def teardown(self):
+            with open(os.environ["MARKER"] + ".brake", "w") as f:
+                f.write("brake set")
+
     nav_core.graph.default_registry = lambda: Registry(
-        extra={"core.counter": Counter, "t.signaller": Signaller, "t.motor": Motor}, use_entry_points=False)
+        extra={"core.counter": Counter, "t.signaller": Signaller, "t.motor": Motor, "t.brake": Brake},
+        use_entry_points=False)
     sys.exit(main(sys.argv[1:]))
 ''')
 
 
-def _run_with_test_plugins(tmp_path, pipeline_text, executor, sig):
-    """``navflow run`` of ``pipeline_text`` with SCRIPT's plugins; returns (result, marker, report dir)."""
+def _run_with_test_plugins(tmp_path, pipeline_text, executor, sig, kills=1):
+    """``navflow run`` of ``pipeline_text`` with SCRIPT's plugins (the motor's teardown sends
+    ``kills`` more signals); returns (result, marker, report dir)."""
     script = tmp_path / "navflow_with_test_plugins.py"
     script.write_text(SCRIPT)
     pipeline = tmp_path / "p.yaml"
     pipeline.write_text(textwrap.dedent(pipeline_text))
     marker, rep = tmp_path / "motor.txt", tmp_path / "rep"
-    env = {**os.environ, "SIG": sig, "MARKER": str(marker)}
+    env = {**os.environ, "SIG": sig, "MARKER": str(marker), "KILLS": str(kills)}
     r = subprocess.run([sys.executable, str(script), "run", str(pipeline), "--executor", executor,
                         "--report", str(rep)], cwd=REPO, env=env, capture_output=True, text=True, timeout=120,
                        preexec_fn=_default_sigint)
     return r, marker, rep
+
+
+@pytest.mark.parametrize("executor", ["lockstep", "realtime"])
+def test_signals_hammered_during_the_teardowns_never_cut_them_short(tmp_path, executor):
+    """Ctrl-C pressed again and again while the robot stops: the third signal raised
+    KeyboardInterrupt inside the motor's teardown, so its stop command and every later teardown
+    (the brake) were skipped, and no summary.json was written."""
+    r, marker, rep = _run_with_test_plugins(tmp_path, """
+        name: p
+        nodes:
+          a: {plugin: core.counter, params: {rate_hz: 200}}
+          brake: {plugin: t.brake, inputs: {twist_in: a/twist}}
+          s: {plugin: t.signaller, inputs: {twist_in: brake/twist_out}}
+          motor: {plugin: t.motor, inputs: {cmd: s/twist_out}}
+        """, executor, "SIGINT", kills=4)
+    assert marker.read_text() == "motor stopped", r.stderr
+    assert Path(str(marker) + ".brake").read_text() == "brake set", r.stderr
+    assert r.returncode == 130, (r.returncode, r.stderr)
+    assert json.loads((rep / "summary.json").read_text())["exit_reason"] == "interrupted (SIGINT)"
+    assert "SIGKILL forces an exit" in r.stderr
 
 
 @pytest.mark.parametrize("executor", ["lockstep", "realtime"])
