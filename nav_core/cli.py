@@ -170,7 +170,7 @@ def _interrupt_once():
 
 
 def cmd_run(args) -> int:
-    from nav_core.run import run_graph
+    from nav_core.run import executor_kind, run_graph
 
     graph = _load(args.pipeline, args)
     if graph is None:
@@ -180,8 +180,7 @@ def cmd_run(args) -> int:
             _err(f"host {args.host!r} is not declared in {args.pipeline} "
                  f"(hosts: {', '.join(graph.spec.hosts) or 'none'})")
             return 2
-        kind = args.executor or ("zenoh" if args.host else graph.spec.executor)
-        if args.stall_timeout is not None and kind == "lockstep":
+        if args.stall_timeout is not None and executor_kind(graph, args.executor, args.host) == "lockstep":
             _err("--stall-timeout needs --executor realtime or zenoh: under lockstep every node runs on the "
                  "main thread, one tick at a time, and nothing can watch it")
             return 2

@@ -145,7 +145,8 @@ def _resolve_robot(spec_robot: Any, doc: Document, base: Path, problems: list[Pr
 def _check_hosts(spec: PipelineSpec, doc: Document, base: Path, problems: list[Problem]) -> None:
     """Each host's endpoints and its ``zenoh_config`` file, checked as ``navflow run --host`` would
     (no zenoh import): so ``navflow check`` finds a missing or wrong config file, not the run."""
-    from nav_core.transport.zenoh_config import ZenohConfigError, _endpoints, host_entry, read_zenoh_config
+    from nav_core.transport.zenoh_config import (ZenohConfigError, _endpoints, config_path, host_entry,
+                                                 read_zenoh_config)
 
     for name, hs in spec.hosts.items():
         entry = host_entry(hs)
@@ -158,8 +159,7 @@ def _check_hosts(spec: PipelineSpec, doc: Document, base: Path, problems: list[P
         if cfg is None:
             continue
         m = doc.mark("hosts", name, "zenoh_config") or doc.mark("hosts", name)
-        path = Path(cfg).expanduser()
-        path = path if path.is_absolute() else (doc.dir_of("hosts", name, "zenoh_config") or base) / path
+        path = config_path(cfg, doc.dir_of("hosts", name, "zenoh_config") or base)
         if path.is_dir():
             problems.append(Problem(m, f"zenoh config path {cfg!r} is a directory, not a JSON5 file ({path})",
                                     None, f"hosts.{name}.zenoh_config"))

@@ -69,10 +69,15 @@ class Progress:
             self.stream.flush()
 
 
+def executor_kind(graph: Graph, executor: str | None = None, host: str | None = None) -> str:
+    """The executor a run uses: ``executor`` if given, zenoh with a ``host``, else the pipeline's."""
+    return executor or ("zenoh" if host else graph.spec.executor)
+
+
 def make_executor(graph: Graph, executor: str | None = None, host: str | None = None, seed: int = 0,
                   report_dir: Path | None = None, on_output: Callable[[str, str, Message], None] | None = None,
                   peer_timeout_s: float = 30.0, stall_timeout_s: float | None = None):
-    kind = executor or ("zenoh" if host else graph.spec.executor)
+    kind = executor_kind(graph, executor, host)
     if kind == "lockstep":
         from nav_core.executors.lockstep import LockstepExecutor
         return LockstepExecutor(graph, seed=seed, report_dir=report_dir, on_output=on_output)

@@ -115,6 +115,11 @@ class StopRequest:
     def pending(self) -> bool:
         return self.signum != 0
 
+    def interrupted(self) -> tuple[str, int]:
+        """How a run that a KeyboardInterrupt ended reports it: the recorded signal's reason and
+        code (navflow run's third signal), else a library caller's Ctrl-C, 130."""
+        return (self.reason, self.code) if self.pending() else ("interrupted", 130)
+
     @property
     def reason(self) -> str:
         return f"interrupted ({self.NAMES.get(self.signum, f'signal {self.signum}')})"

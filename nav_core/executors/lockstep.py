@@ -161,7 +161,7 @@ class LockstepExecutor:
         except NodeFailed as e:
             reason, code, err_node = str(e), 1, e.node
         except KeyboardInterrupt:  # navflow run's third signal (its first one decides the code), or a library's Ctrl-C
-            reason, code = (STOP.reason, STOP.code) if STOP.pending() else ("interrupted", 130)
+            reason, code = STOP.interrupted()
         finally:
             failure = self.close()
             if failure and code == 0:

@@ -491,10 +491,7 @@ class RealtimeExecutor:
                 if progress is not None and frames:
                     progress(min(self._emitted.values(), default=0), frames)
         except KeyboardInterrupt:  # navflow run's third signal (its first one decides the code), or a library's Ctrl-C
-            if STOP.pending():
-                self.stop(STOP.reason, STOP.code)
-            else:
-                self.stop("interrupted", 130)
+            self.stop(*STOP.interrupted())
         finally:
             self._stop.set()
             self._go.set()  # release source threads still waiting, so they tear down

@@ -364,6 +364,13 @@ def check_zenoh_config(data: Any, source: str = "<config>", lines: dict[str, int
     return errors
 
 
+def config_path(cfg: str | Path, base_dir: str | Path | None) -> Path:
+    """A host's ``zenoh_config`` as a path: ``~`` expanded, a relative one taken from ``base_dir``
+    (the folder of the pipeline file that set it); what ``navflow check`` and the run both read."""
+    p = Path(cfg).expanduser()
+    return p if p.is_absolute() or base_dir is None else Path(base_dir) / p
+
+
 def read_zenoh_config(path: str | Path) -> dict[str, Any]:
     """Read and check a user's zenoh config file (JSON5); raises ZenohConfigError listing every problem."""
     p = Path(path)

@@ -133,16 +133,12 @@ class ZenohTransport:
         cls, hosts: Mapping[str, Any], host: str, base_dir: str | Path | None = None, **kw: Any
     ) -> "ZenohTransport":
         """The transport of ``host``, with that host's ``zenoh_config`` file (relative to ``base_dir``)."""
-        from nav_core.transport.zenoh_config import ZenohConfigError, host_entry
+        from nav_core.transport.zenoh_config import ZenohConfigError, config_path, host_entry
 
         if host not in hosts:
             raise ZenohConfigError(f"host {host!r} is not in the pipeline's hosts: map (known: {', '.join(sorted(hosts))})")
         cfg = host_entry(hosts[host]).get("zenoh_config")
-        if cfg is not None:  # '~' expanded, a relative path taken from the pipeline's directory (as navflow check does)
-            cfg = Path(cfg).expanduser()
-            if base_dir is not None and not cfg.is_absolute():
-                cfg = Path(base_dir) / cfg
-        return cls(hosts, cfg, **kw)
+        return cls(hosts, None if cfg is None else config_path(cfg, base_dir), **kw)
 
     # lifecycle ---------------------------------------------------------------------------------
     def open(self, pipeline: str, host: str | None = None) -> "ZenohTransport":
