@@ -232,6 +232,7 @@ def _type_str(ann) -> str:
 
 def cmd_describe(args) -> int:
     from nav_core.registry import default_registry
+    from nav_core.plugin import PATH_KIND
 
     reg = default_registry()
     if args.plugin not in reg:
@@ -262,7 +263,9 @@ def cmd_describe(args) -> int:
     fields = cls.Params.model_fields
     for n, f in fields.items():
         default = "required" if f.is_required() else repr(f.get_default(call_default_factory=True))
-        print(f"  {n}: {_type_str(f.annotation)} = {default}  {f.description or ''}")
+        extra = f.json_schema_extra if isinstance(f.json_schema_extra, dict) else {}
+        kind = f" [{extra[PATH_KIND]}, checked]" if PATH_KIND in extra else ""
+        print(f"  {n}: {_type_str(f.annotation)} = {default}  {f.description or ''}{kind}")
     if not fields:
         print("  (none)")
     return 0

@@ -4,7 +4,8 @@
 every problem at once, each as ``file:line:col: node 'id' field: message``:
 unknown plugin, unknown port, output type not accepted by the input, required input unconnected,
 a cycle without a ``latest`` edge to break it, params that fail their model, an undeclared host,
-a malformed or missing robot profile.
+a malformed or missing robot profile, a file a node's params name that is missing or malformed
+(:meth:`nav_core.plugin.Plugin.check_params`).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from pydantic import ValidationError
 
 from nav_core.errors import PipelineError, Problem
 from nav_core.loader import Document, _display, _merge, load_document, parse_yaml
-from nav_core.plugin import Input, Plugin, PluginParams
+from nav_core.plugin import Context, Input, Plugin, PluginParams
 from nav_core.registry import Registry, default_registry
 from schemas.pipeline import PipelineSpec
 
@@ -50,6 +51,16 @@ class Node:
     @property
     def is_source(self) -> bool:
         return bool(self.cls.source)
+
+    def value_dirs(self) -> dict[str, Path]:
+        """Param value -> folder of the file that set it, as plugins look it up
+        (:attr:`nav_core.plugin.Context.param_dirs`: they pass the value to ``ctx.resolve``)."""
+        dirs = {}
+        for name, d in self.param_dirs.items():
+            v = getattr(self.params, name, None)
+            if isinstance(v, (str, Path)):
+                dirs[str(v)] = d
+        return dirs
 
 
 @dataclass
@@ -216,6 +227,8 @@ def build_graph(doc: Document, registry: Registry | None = None) -> Graph:
         pdirs = {k: d for k, v in ns.params.items() if isinstance(v, str)
                  and (d := doc.dir_of("nodes", nid, "params", k)) is not None}
         nodes[nid] = Node(nid, ns.plugin, cls, params, ns.host, {}, pdirs)  # type: ignore[arg-type]
+        if params is not None:
+            _check_params(nodes[nid], spec, robot, base, doc, problems)
 
     edges: list[Edge] = []
     for nid, node in nodes.items():
@@ -264,6 +277,19 @@ def build_graph(doc: Document, registry: Registry | None = None) -> Graph:
         raise PipelineError(problems)
     host_dirs = {h: d for h in spec.hosts if (d := doc.dir_of("hosts", h, "zenoh_config")) is not None}
     return Graph(spec, nodes, edges, order, robot, base, doc, host_dirs)
+
+
+def _check_params(node: Node, spec: PipelineSpec, robot: dict, base: Path, doc: Document,
+                  problems: list[Problem]) -> None:
+    """The plugin's own pre-run checks (:meth:`Plugin.check_params`: files its params name)."""
+    ctx = Context(pipeline=spec.name, node_id=node.id, robot=robot, base_dir=base, param_dirs=node.value_dirs())
+    try:
+        found = node.cls.check_params(node.params, ctx)
+    except Exception as e:  # a plugin's check is third-party code: its bug is a problem, not a crash
+        found = [("", f"plugin {node.plugin!r} check_params failed: {type(e).__name__}: {e}")]
+    for name, msg in found:
+        m = doc.mark("nodes", node.id, "params", name) if name else None
+        problems.append(Problem(m or doc.mark("nodes", node.id), msg, node.id, f"params.{name}" if name else None))
 
 
 def _toposort(ids: list[str], edges: list[Edge]) -> tuple[list[str], list[str] | None]:

@@ -39,9 +39,37 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 
 from schemas.messages import Message
+
+#: ``json_schema_extra`` key marking a params field as a path (see :func:`path_param`)
+PATH_KIND = "navflow_path"
+
+
+def path_param(default: Any = ..., *, description: str, kind: Literal["file", "glob"] = "file") -> Any:
+    """A params field holding a path, relative to the file that sets it (:meth:`Context.resolve`).
+
+    ``navflow check`` (and every run, before any node starts) reports one that names no file
+    (``kind="file"``) or a glob that matches none (``kind="glob"``) at its YAML line.
+    """
+    return Field(default, description=description, json_schema_extra={PATH_KIND: kind})
+
+
+def missing_path(value: str, kind: str, base: Path) -> str | None:
+    """Why a path param's ``value`` (relative to ``base``) is unusable, or None when it is fine."""
+    import glob
+
+    p = Path(value).expanduser()
+    full = p if p.is_absolute() else base / p
+    if kind == "glob":
+        if glob.glob(str(full)):
+            return None
+        return f"no file matches {value!r}" + ("" if p.is_absolute() else f" (relative to {base})")
+    if full.is_file():
+        return None
+    what = "is a directory, not a file" if full.is_dir() else "not found"
+    return f"file {value!r} {what}" + ("" if p.is_absolute() and p == full else f" (looked for {full})")
 
 
 class PluginParams(BaseModel):
@@ -204,6 +232,21 @@ class Plugin:
     def report(self, report_dir: Path) -> dict[str, Any]:
         """Write this node's report files into ``report_dir``; return keys for summary.json."""
         return {}
+
+    @classmethod
+    def check_params(cls, params: PluginParams, ctx: Context) -> list[tuple[str, str]]:
+        """Problems a run would meet, found before anything runs (``navflow check``), as
+        ``(param, message)`` pairs. The default checks every :func:`path_param` field; a plugin may
+        extend it (the simulator validates its world file). Must be cheap and touch no hardware."""
+        found = []
+        for name, f in type(params).model_fields.items():
+            extra = f.json_schema_extra if isinstance(f.json_schema_extra, dict) else {}
+            value = getattr(params, name)
+            if PATH_KIND in extra and isinstance(value, str):
+                why = missing_path(value, str(extra[PATH_KIND]), ctx.base_for(value))
+                if why:
+                    found.append((name, why))
+        return found
 
 
 def check_plugin_class(cls: Any) -> list[str]:

@@ -17,7 +17,7 @@ from typing import Any
 
 from pydantic import Field
 
-from nav_core.plugin import Input, Output, Plugin, PluginParams, StopPipeline
+from nav_core.plugin import Context, Input, Output, Plugin, PluginParams, StopPipeline, path_param
 from schemas.messages import (Collision, DepthImage, Goal, Header, Image, Mask, Odometry, Pose2D,
                               PotentiometerReading, SonarScan, StereoPair, TrackCommand, Twist)
 
@@ -28,8 +28,8 @@ class MujocoSim(Plugin):
     source = True
 
     class Params(PluginParams):
-        robot: str | None = Field(None, description="robot profile YAML (None: the pipeline's robot profile)")
-        world: str = Field(description="world YAML, relative to the pipeline file")
+        robot: str | None = path_param(None, description="robot profile YAML (None: the pipeline's robot profile)")
+        world: str = path_param(description="world YAML, relative to the YAML file that sets it")
         dt: float = Field(0.05, gt=0, le=1.0, description="control period: sim time advanced per tick (s)")
         camera_rate_hz: float | None = Field(None, gt=0, description="camera rate (Hz); None = the profile's fps")
         sonar_rate_hz: float = Field(10.0, gt=0, description="sonar scan rate (Hz)")
@@ -64,6 +64,24 @@ class MujocoSim(Plugin):
     gt_mask = Output(Mask, description="per-object segmentation of the left camera")
     gt_depth = Output(DepthImage, description="depth along the left camera's optical axis (m)")
     collision = Output(Collision, description="contact between the robot and the world")
+
+    @classmethod
+    def check_params(cls, params: PluginParams, ctx: Context) -> list[tuple[str, str]]:
+        """Besides the files existing: the world file and a node-level robot profile validate
+        (as the run would load them, so `navflow check` finds a broken world at its line)."""
+        found = super().check_params(params, ctx)
+        from schemas.robot import World, load_model_file, load_robot_profile
+
+        missing = {name for name, _ in found}
+        for name, load in (("world", lambda f: load_model_file(f, World, "world")), ("robot", load_robot_profile)):
+            value = getattr(params, name)
+            if value is None or name in missing:
+                continue
+            try:
+                load(ctx.resolve(value))
+            except (OSError, ValueError) as e:
+                found.append((name, str(e)))
+        return found
 
     def setup(self) -> None:
         from drivers.sim.core import Simulator

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
-from nav_core.plugin import EndOfStream, Output, Plugin, PluginParams
+from nav_core.plugin import EndOfStream, Output, Plugin, PluginParams, path_param
 from schemas.messages import Header, Image, StereoPair
 
 
@@ -111,9 +111,9 @@ class ImageFolder(Plugin):
     source = True
 
     class Params(PluginParams):
-        pattern: str = Field(description="glob of the images (the left images for pairs), relative to the pipeline")
-        right_pattern: str | None = Field(None, description="glob of the right images; set for stereo pairs")
-        camera: str | None = Field(None, description="sidecar YAML of camera parameters")
+        pattern: str = path_param(kind="glob", description="glob of the images (the left images for pairs), relative to the YAML file that sets it")
+        right_pattern: str | None = path_param(None, kind="glob", description="glob of the right images; set for stereo pairs")
+        camera: str | None = path_param(None, description="sidecar YAML of camera parameters")
         loop: bool = Field(False, description="start again after the last file instead of ending")
         rate_hz: float = Field(10.0, gt=0, description="frame rate for stamps and the real-time executor")
         grayscale: bool = Field(False, description="read as mono8")

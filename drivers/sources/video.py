@@ -10,7 +10,7 @@ from pathlib import Path
 
 from pydantic import Field
 
-from nav_core.plugin import EndOfStream, Output, Plugin, PluginParams
+from nav_core.plugin import EndOfStream, Output, Plugin, PluginParams, path_param
 from schemas.messages import Header, Image
 
 
@@ -32,7 +32,7 @@ class VideoSource(CaptureSource):
     source = True
 
     class Params(PluginParams):
-        path: str = Field(description="video file, relative to the pipeline")
+        path: str = path_param(description="video file, relative to the YAML file that sets it")
         loop: bool = Field(False, description="rewind at the end instead of ending")
         rate_hz: float | None = Field(None, gt=0, description="frame rate (None: the file's fps)")
         grayscale: bool = Field(False, description="emit mono8")

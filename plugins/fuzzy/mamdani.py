@@ -160,11 +160,11 @@ class FuzzySystem(_Model):
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "FuzzySystem":
-        """Load a system from a YAML file (layout in the module docstring)."""
-        import yaml
+        """Load a system from a YAML file (layout in the module docstring); an error is one line
+        naming the file and the line (``fuzzy rule table FILE:LINE:COL: field: message``)."""
+        from schemas.robot import load_model_file
 
-        with open(path) as f:
-            return cls.model_validate(yaml.safe_load(f))
+        return load_model_file(path, cls, "fuzzy rule table")
 
     def compile(self) -> "CompiledSystem":
         """Precompute the kernel's arrays (term tables, rule indices, output MF grids)."""

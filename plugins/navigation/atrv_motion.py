@@ -49,7 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import Field
 
-from nav_core.plugin import Input, Output, Plugin, PluginParams
+from nav_core.plugin import Context, Input, Output, Plugin, PluginParams, path_param
 from plugins.navigation.goal_controller import GoalController
 from schemas.messages import BehaviorState, Goal, Header, Message, Odometry, RangeEstimate, SonarScan, Twist
 
@@ -254,7 +254,7 @@ class AtrvMotion(Plugin):
         range_timeout_s: float = Field(1.0, gt=0, description="a RangeEstimate older than this is ignored (s); the paper needs 0.43 s per measurement (Sec. 3.9)")
         odom_timeout_s: float = Field(0.5, gt=0, description="odometry older than this (against the run clock) stops the robot (s)")
         stop_when_blind: bool = Field(True, description="stop while every enabled sensor is missing or stale")
-        goal_controller: str | None = Field(None, description="fuzzy goal-controller YAML (relative to the pipeline file); None: the default table")
+        goal_controller: str | None = path_param(None, description="fuzzy goal-controller YAML (relative to the YAML file that sets it); None: the default table")
         arrive_fraction: float = Field(0.5, gt=0, le=1, description="stop when the odometry puts the goal within this fraction of its tolerance, leaving the rest for odometry drift")
 
     odom = Input(Odometry, policy="fifo", depth=4, description="robot pose; triggers a step")
@@ -263,6 +263,10 @@ class AtrvMotion(Plugin):
     range = Input(RangeEstimate, policy="latest", required=False, description="vision ranges and free space (Eq. 15-17)")
     cmd_vel = Output(Twist, description="velocity command")
     state = Output(BehaviorState, description="the phase in control and why")
+
+    @classmethod
+    def check_params(cls, params: PluginParams, ctx: Context) -> list[tuple[str, str]]:
+        return super().check_params(params, ctx) + GoalController.check_param(params, ctx)
 
     def setup(self) -> None:
         p = self.params

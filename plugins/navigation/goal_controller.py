@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import Field
 
-from nav_core.plugin import Input, Output, Plugin, PluginParams
+from nav_core.plugin import Context, Input, Output, Plugin, PluginParams, path_param
 from plugins.fuzzy.mamdani import CompiledSystem, FuzzySystem, evaluate
 from schemas.messages import BehaviorState, Goal, Header, Message, Odometry, Twist
 
@@ -82,6 +82,18 @@ class GoalController:
     def load(cls, path: str | Path | None) -> "GoalController":
         """Load a rule table from YAML (``None``: the default table :data:`DEFAULT_RULES`)."""
         return cls(FuzzySystem.from_yaml(DEFAULT_RULES if path is None else path))
+
+    @staticmethod
+    def check_param(params: PluginParams, ctx: Context) -> list[tuple[str, str]]:
+        """``params.goal_controller``'s rule table validated before the run (for ``check_params``)."""
+        path = getattr(params, "goal_controller", None)
+        if path is None or not ctx.resolve(path).is_file():
+            return []  # the default table, or a missing file the generic path check reports
+        try:
+            FuzzySystem.from_yaml(ctx.resolve(path))
+        except (OSError, ValueError) as e:
+            return [("goal_controller", str(e))]
+        return []
 
     def fractions(self, heading_error: float, distance: float) -> tuple[float, float]:
         """``(v / max_v, omega / max_omega)`` for a heading error (rad) and goal distance (m)."""
@@ -121,12 +133,16 @@ class FuzzyGoal(Plugin):
     class Params(PluginParams):
         max_v: float | None = Field(None, gt=0, description="forward speed limit (m/s); None: profile drive.max_v (ATRV-mini 0.6 m/s, Tsalatsanis 2007 Sec. 3.9)")
         max_omega: float | None = Field(None, gt=0, description="turn rate limit (rad/s); None: profile drive.max_omega")
-        goal_controller: str | None = Field(None, description="rule-table YAML (relative to the pipeline file); None: the default table in goal_controller.yaml")
+        goal_controller: str | None = path_param(None, description="rule-table YAML (relative to the YAML file that sets it); None: the default table in goal_controller.yaml")
 
     odom = Input(Odometry, policy="fifo", depth=4, description="robot pose (trigger)")
     goal = Input(Goal, policy="latest", description="goal point and tolerance")
     cmd_vel = Output(Twist, description="velocity command")
     state = Output(BehaviorState, description="'go_to_goal' or 'goal_reached'")
+
+    @classmethod
+    def check_params(cls, params: PluginParams, ctx: Context) -> list[tuple[str, str]]:
+        return super().check_params(params, ctx) + GoalController.check_param(params, ctx)
 
     def setup(self) -> None:
         p = self.params

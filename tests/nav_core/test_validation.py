@@ -13,9 +13,9 @@ from nav_core.loader import load_document
 from nav_helpers import registry
 
 
-def problems(path, overrides=None):
+def problems(path, overrides=None, reg=None):
     with pytest.raises(PipelineError) as ei:
-        build_graph(load_document(path, overrides), registry())
+        build_graph(load_document(path, overrides), reg or registry())
     return [str(p) for p in ei.value.problems]
 
 
@@ -436,6 +436,84 @@ def test_relative_paths_are_relative_to_the_file_that_wrote_them(tmp_path):
     ctx = make_context(g, sim, 0, None, "lockstep", lambda: 0)
     assert ctx.resolve(sim.params.world) == repo / "pipelines" / "worlds" / "atrv_two_obstacles.yaml"
     assert g.host_dirs["robot"] == shared
+    (mine / "w.yaml").write_text((repo / "pipelines" / "worlds" / "atrv_two_obstacles.yaml").read_text())
     g2 = build(load_document(top, ["sim.params.world=w.yaml"]))
     ctx2 = make_context(g2, g2.nodes["sim"], 0, None, "lockstep", lambda: 0)
     assert ctx2.resolve(g2.nodes["sim"].params.world) == mine / "w.yaml"
+
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_check_finds_files_a_node_names_that_are_missing_or_broken(write_yaml, tmp_path):
+    """A node's file params (the simulator's world, the goal controller's rule table) used to be
+    opened only by `navflow run`, after the other nodes had started; `check` said ok."""
+    (tmp_path / "rules.yaml").write_text("inputs:\n  heading: {universe: [0, 1], terms: 5}\n")
+    (tmp_path / "w.yaml").write_text("boxes:\n  - {name: a, size: [1, 2], pose: [1, 0, 0]}\n")
+    (tmp_path / "adir").mkdir()
+    p = write_yaml("mine.yaml", f"""
+        include: {REPO / 'pipelines' / 'atrv_rotated.yaml'}
+        nodes:
+          sim:
+            params:
+              world: worlds/nope.yaml
+          motion:
+            params: {{goal_controller: rules.yaml}}
+        """)
+    from nav_core.registry import default_registry
+
+    ps = problems(p, reg=default_registry())
+    assert ps[0] == (f"{p}:5:14: node 'sim' params.world: file 'worlds/nope.yaml' not found "
+                     f"(looked for {tmp_path / 'worlds' / 'nope.yaml'})"), ps
+    assert ps[1].startswith(f"{p}:7:31: node 'motion' params.goal_controller: fuzzy rule table "
+                            f"{tmp_path / 'rules.yaml'}:2:38: inputs.heading.terms: Input should be a valid "
+                            "dictionary"), ps
+    assert len(ps) == 2 and all("\n" not in m for m in ps)
+    ps = problems(p, ["sim.params.world=w.yaml"], default_registry())  # exists but is not a world: its own file:line
+    assert ps[0].startswith(f"--set:1:18: node 'sim' params.world: world {tmp_path / 'w.yaml'}:2:15: "
+                            "boxes.0.size.2: Field required"), ps
+    ps = problems(p, ["sim.params.world=adir"], default_registry())
+    assert ps[0] == (f"--set:1:18: node 'sim' params.world: file 'adir' is a directory, not a file "
+                     f"(looked for {tmp_path / 'adir'})"), ps
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "check", str(p)], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.splitlines()[0].startswith(f"{p}:5:14: node 'sim' params.world"), r.stderr
+
+
+def test_check_a_plugin_whose_own_check_raises_is_a_problem_not_a_crash(write_yaml):
+    from nav_core.plugin import Plugin, PluginParams, path_param
+    from nav_core.registry import Registry
+    from schemas.messages import Twist
+
+    class Cfg(Plugin):
+        class Params(PluginParams):
+            table: str | None = path_param(None, description="a table")
+
+        @classmethod
+        def check_params(cls, params, ctx):
+            raise RuntimeError("oops")
+
+        def process(self, twist):
+            return None
+
+        from nav_core.plugin import Input as _In
+        twist = _In(Twist)
+
+    class Src(Plugin):
+        source = True
+        from nav_core.plugin import Output as _Out
+        twist = _Out(Twist)
+
+        def process(self):
+            return None
+
+    reg = Registry(extra={"t.cfg": Cfg, "t.src": Src}, use_entry_points=False)
+    p = write_yaml("p.yaml", """
+        name: x
+        nodes:
+          s: {plugin: t.src}
+          c: {plugin: t.cfg, inputs: {twist: s/twist}}
+        """)
+    with pytest.raises(PipelineError) as ei:
+        build_graph(load_document(p), reg)
+    assert [str(x) for x in ei.value.problems] == [
+        f"{p}:4:3: node 'c' plugin 't.cfg' check_params failed: RuntimeError: oops"]

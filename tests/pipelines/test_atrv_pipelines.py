@@ -65,8 +65,13 @@ def test_photo_folder_overlay_missing_files_is_a_clear_error(tmp_path):
                         "--overlay", "pipelines/overlays/image_folder.yaml",
                         "--set", f"camera.params.pattern={tmp_path}/nothing*.png"],
                        cwd=REPO, capture_output=True, text=True)
-    assert r.returncode == 1
-    assert "camera" in r.stderr and "nothing*.png" in r.stderr
+    # found before anything runs (exit 2), each at the line that set it: the --set, and the
+    # overlay's own right_pattern default, which matches nothing next to the overlay either
+    assert r.returncode == 2, r.stderr
+    assert (f"--set:1:23: node 'camera' params.pattern: no file matches '{tmp_path}/nothing*.png'\n"
+            in r.stderr), r.stderr
+    assert ("image_folder.yaml:14:51: node 'camera' params.right_pattern: no file matches 'right*.png' "
+            "(relative to ") in r.stderr, r.stderr
 
 
 @pytest.mark.slow
