@@ -91,13 +91,13 @@ def _err(msg: str) -> None:
     print(f"navflow: error: {msg}", file=sys.stderr)
 
 
-def _load(path: str, args):
+def _load(path: str, args, host: str | None = None):
     """The validated graph, or None after printing every problem (one per line) to stderr."""
     from nav_core.errors import PipelineError
     from nav_core.graph import load_graph
 
     try:
-        return load_graph(path, args.overrides, overlays=args.overlays)
+        return load_graph(path, args.overrides, overlays=args.overlays, host=host)
     except PipelineError as e:
         for prob in e.problems:
             print(prob, file=sys.stderr)
@@ -172,7 +172,7 @@ def _interrupt_once():
 def cmd_run(args) -> int:
     from nav_core.run import executor_kind, run_graph
 
-    graph = _load(args.pipeline, args)
+    graph = _load(args.pipeline, args, args.host)
     if graph is None:
         return 2
     try:

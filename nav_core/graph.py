@@ -185,8 +185,17 @@ def _check_hosts(spec: PipelineSpec, doc: Document, base: Path, problems: list[P
             problems.extend(Problem(None, f"{line} (hosts.{name}.zenoh_config)") for line in str(e).splitlines())
 
 
-def build_graph(doc: Document, registry: Registry | None = None) -> Graph:
-    """Validate a loaded document and wire it into a Graph (raises PipelineError)."""
+def placed_on(spec: PipelineSpec, node_host: str | None) -> str | None:
+    """Where a node runs: its ``host``, else the first declared host (None if none are declared)."""
+    return node_host if node_host is not None or not spec.hosts else next(iter(spec.hosts))
+
+
+def build_graph(doc: Document, registry: Registry | None = None, host: str | None = None) -> Graph:
+    """Validate a loaded document and wire it into a Graph (raises PipelineError).
+
+    ``host``: the process runs only that host's nodes (``navflow run --host``), so only their
+    :meth:`~nav_core.plugin.Plugin.check_params` run (another machine's files need not exist here).
+    """
     registry = registry or default_registry()
     problems: list[Problem] = []
     try:
@@ -227,7 +236,7 @@ def build_graph(doc: Document, registry: Registry | None = None) -> Graph:
         pdirs = {k: d for k, v in ns.params.items() if isinstance(v, str)
                  and (d := doc.dir_of("nodes", nid, "params", k)) is not None}
         nodes[nid] = Node(nid, ns.plugin, cls, params, ns.host, {}, pdirs)  # type: ignore[arg-type]
-        if params is not None:
+        if params is not None and (host is None or placed_on(spec, ns.host) == host):
             _check_params(nodes[nid], spec, robot, base, doc, problems)
 
     edges: list[Edge] = []
@@ -333,6 +342,7 @@ def _toposort(ids: list[str], edges: list[Edge]) -> tuple[list[str], list[str] |
 
 
 def load_graph(path: str | Path, overrides: list[str] | None = None, registry: Registry | None = None,
-               overlays: list[str | Path] | None = None) -> Graph:
-    """Load, merge (includes, then overlays), override and validate a pipeline file."""
-    return build_graph(load_document(path, overrides, overlays=overlays), registry)
+               overlays: list[str | Path] | None = None, host: str | None = None) -> Graph:
+    """Load, merge (includes, then overlays), override and validate a pipeline file (``host``: see
+    :func:`build_graph`)."""
+    return build_graph(load_document(path, overrides, overlays=overlays), registry, host)

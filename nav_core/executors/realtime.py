@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Callable, Protocol
 
 from nav_core.executors.base import NODE_ERRORS, STOP, NodeRuntime, RunResult, instantiate, metrics_of
-from nav_core.graph import Graph
+from nav_core.graph import Graph, placed_on
 from nav_core.plugin import EndOfStream, StopPipeline
 from schemas.messages import Message
 
@@ -39,10 +39,7 @@ class Transport(Protocol):
 
 def host_of(graph: Graph, node_id: str) -> str | None:
     """Where a node runs: its ``host``, else the first declared host (None if none are declared)."""
-    h = graph.nodes[node_id].host
-    if h is None and graph.spec.hosts:
-        h = next(iter(graph.spec.hosts))
-    return h
+    return placed_on(graph.spec, graph.nodes[node_id].host)
 
 
 def _quiet_teardown(rt: NodeRuntime) -> None:

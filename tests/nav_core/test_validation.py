@@ -517,3 +517,19 @@ def test_check_a_plugin_whose_own_check_raises_is_a_problem_not_a_crash(write_ya
         build_graph(load_document(p), reg)
     assert [str(x) for x in ei.value.problems] == [
         f"{p}:4:3: node 'c' plugin 't.cfg' check_params failed: RuntimeError: oops"]
+
+
+def test_run_on_one_host_checks_only_that_hosts_files(tmp_path):
+    """`navflow run --host laptop` runs the vision chain only: the robot's world file need not exist
+    on the laptop, so it is not checked there (it is by `check` and by `run --host robot`)."""
+    from nav_core.graph import load_graph
+
+    split, bad = REPO / "pipelines" / "atrv_rotated_split.yaml", [f"sim.params.world={tmp_path}/robot_only.yaml"]
+    assert set(load_graph(split, bad, host="laptop").nodes) >= {"sim", "threshold"}
+    for host in ("robot", None):
+        with pytest.raises(PipelineError) as ei:
+            load_graph(split, bad, host=host)
+        assert [p.field for p in ei.value.problems] == ["params.world"], host
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", str(split), "--host", "robot", "--set", bad[0]],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.startswith("--set:1:18: node 'sim' params.world: file "), r.stderr
