@@ -55,6 +55,37 @@ def _jpeg_has_end(raw: bytes) -> bool:
     return False
 
 
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _png_problem(raw: bytes) -> str | None:
+    """Why the PNG file ``raw`` cannot be whole (cut off, a chunk failing its CRC-32), or None.
+
+    Walks the chunks up to IEND checking each CRC, as libpng will; bytes after IEND are ignored.
+    libpng would print its own ``libpng error: ...`` line on stderr above ours; with this walk
+    first it is not called on such a file.
+    """
+    import zlib
+
+    n, pos = len(raw), len(_PNG_SIGNATURE)
+    while True:
+        if pos + 8 > n:
+            return f"is truncated (its PNG data ends at byte {n} without an IEND chunk)"
+        length = int.from_bytes(raw[pos:pos + 4], "big")
+        kind = raw[pos + 4:pos + 8]
+        end = pos + 12 + length
+        name = kind.decode("latin-1") if kind.isalpha() else repr(kind)
+        if length > 0x7FFFFFFF or not kind.isalpha():
+            return f"is corrupt (no PNG chunk at byte {pos})"
+        if end > n:
+            return f"is truncated (its PNG chunk {name} at byte {pos} is cut off at byte {n})"
+        if zlib.crc32(raw[pos + 4:end - 4]) != int.from_bytes(raw[end - 4:end], "big"):
+            return f"is corrupt (its PNG chunk {name} at byte {pos} fails its CRC)"
+        if kind == b"IEND":
+            return None
+        pos = end
+
+
 def read_image(path: str | Path, grayscale: bool = False) -> np.ndarray:
     """Read one image file as (H, W, 3) uint8 BGR, or (H, W) with ``grayscale``.
 
@@ -70,6 +101,8 @@ def read_image(path: str | Path, grayscale: bool = False) -> np.ndarray:
     # libjpeg decodes a cut-off JPEG (grey from the cut down) and only prints "Premature end of JPEG file"
     if raw[:2] == b"\xff\xd8" and not _jpeg_has_end(raw):
         raise ValueError(f"image file {p} is truncated (its JPEG data has no end marker)")
+    if raw[:8] == _PNG_SIGNATURE and (why := _png_problem(raw)):
+        raise ValueError(f"image file {p} {why}")
     img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE if grayscale else cv2.IMREAD_COLOR)
     if img is None:
         raise ValueError(f"cannot decode image file {p} (corrupt or not an image)")

@@ -190,3 +190,41 @@ def test_folder_rejects_a_truncated_jpeg_and_images_of_another_size(tmp_path):
     node.process()
     with pytest.raises(ValueError, match=r"l1\.png.*128x96.*first.*64x48"):
         node.process()
+
+
+def test_folder_names_a_cut_or_corrupt_png_in_one_line_without_libpng_s_own(tmp_path):
+    """A cut-off PNG, or one with a flipped byte, failed with "cannot decode ... (corrupt or not an
+    image)" under libpng's own "libpng error: Read Error" / "IDAT: CRC error" line on stderr."""
+    import subprocess
+    import sys
+
+    rng = np.random.default_rng(1)
+    full = cv2.imencode(".png", rng.integers(0, 255, (48, 64, 3), np.uint8))[1].tobytes()
+    idat = full.index(b"IDAT") - 4
+    flipped = bytearray(full)
+    flipped[idat + 20] ^= 0x01
+    cases = {"cut.png": (full[: len(full) // 2], f"truncated (its PNG chunk IDAT at byte {idat} is cut off at byte "
+                                                 f"{len(full) // 2})"),
+             "flip.png": (bytes(flipped), f"corrupt (its PNG chunk IDAT at byte {idat} fails its CRC)"),
+             "noend.png": (full[:-12], f"truncated (its PNG data ends at byte {len(full) - 12} without an IEND chunk)")}
+    for name, (raw, why) in cases.items():
+        (tmp_path / name).write_bytes(raw)
+        code = ("from drivers.sources.folder import read_image\n"
+                f"try:\n    read_image({str(tmp_path / name)!r})\nexcept ValueError as e:\n    print(e)\n")
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           cwd=Path(__file__).resolve().parents[2])
+        assert r.stdout == f"image file {tmp_path / name} is {why}\n", r.stdout
+        assert r.stderr == "", r.stderr  # no libpng line: it never saw the file
+    (tmp_path / "whole.png").write_bytes(full + b"bytes after IEND")
+    node = ImageFolder({"pattern": "whole.png"}, Context(base_dir=tmp_path))
+    node.setup()
+    assert node.process()["image"].data.shape == (48, 64, 3)
+
+
+@needs_data
+def test_every_opencv_doc_png_passes_the_png_walk():
+    from drivers.sources.folder import _png_problem
+
+    pngs = sorted(DATA.rglob("*.png"))
+    assert len(pngs) >= 10
+    assert [p.name for p in pngs if _png_problem(p.read_bytes())] == []
