@@ -13,7 +13,7 @@ nodes:
       distortion: false         # uncalibrated rig: the paper's equations assume a pinhole
       msaa_samples: 4           # anti-aliased colour images (edge pixels blend, as on a real sensor); gt stays exact
     inputs: {cmd_vel: null}
-  correspond:                   # the grey pair, for the sub-pixel variant (refine: epipolar, image: grey)
+  correspond:                   # the colour pair, for the sub-pixel variant (refine: face_edge, image: grey)
     inputs: {stereo: sim/stereo}
     # drop region pairs whose left point is > 2 rows off the right point's epipolar line: two different
     # physical corners (a side face seen by one camera only, a corner cut by the image border)

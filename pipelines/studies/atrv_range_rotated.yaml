@@ -2,8 +2,10 @@
 # Range study (atrv.md "Reported range results"), rotated (toed-in) rig: the shipped pipeline without
 # the motion node; `navflow reproduce atrv` moves the yellow Type II box `target` between ticks and
 # reads range/range, correspond/correspondences and the sim's gt_depth / gt_mask.
-# Sub-pixel variant: --set correspond.params.refine=epipolar --set correspond.params.image=grey
-#   --set correspond.params.subpixel=true --set correspond.params.zero_mean=true
+# Sub-pixel variant (the study's RANGE_METHODS["stereo"]["subpixel"]): --set correspond.params.refine=face_edge
+#   --set correspond.params.image=grey --set correspond.params.subpixel=true --set correspond.params.zero_mean=true
+#   --set correspond.params.refine_radius=2 --set correspond.params.refine_max_shift_px=1.0
+#   --set correspond.params.refine_rows_below_top=1
 include: [../atrv_rotated.yaml]
 name: study_atrv_range_rotated
 description: ATRV-mini range experiment, toed-in rig (Eq. 10-12), no motion
@@ -17,7 +19,7 @@ nodes:
       distortion: false         # uncalibrated rig: the paper's equations assume a pinhole
       msaa_samples: 4           # anti-aliased colour images (edge pixels blend, as on a real sensor); gt stays exact
     inputs: {cmd_vel: null}
-  correspond:                   # the grey pair, for the sub-pixel variant (refine: epipolar, image: grey)
+  correspond:                   # the colour pair, for the sub-pixel variant (refine: face_edge, image: grey)
     inputs: {stereo: sim/stereo}
     # drop region pairs whose left point is > 2 rows off the right point's epipolar line: two different
     # physical corners (a side face seen by one camera only, a corner cut by the image border)

@@ -21,14 +21,23 @@ Two methods:
 Kernels: :func:`correlation_map` (full-image map, the same array as ``cv2.matchTemplate``) and
 :func:`match_points` (all interest points of a frame in one call).
 
-Option ``refine: epipolar`` (not in the paper; used by the range study's sub-pixel variant): after
-the region method, each right region point is re-found in the left image by Eq. 6 along its
-*epipolar line* within ``refine_radius`` columns of the region's left point
-(:func:`match_epipolar`), on the grey images (``image: grey``) with the parabolic sub-pixel peak.
-The region maxima of the two images are not always the same physical point: Moravec responds all
-along the staircase of a slanted mask edge, and a side face seen by one camera only changes the
-silhouette's corners. The line follows from the paper's known quantities (W, HFOV, toe-in) plus
-the cameras' pitch, as in ``stereo.range``: :func:`epipolar_geometry`.
+Option ``refine: epipolar`` (not in the paper): after the region method, each right region point
+is re-found in the left image by Eq. 6 along its *epipolar line* within ``refine_radius`` columns
+of the region's left point (:func:`match_epipolar`), on the grey images (``image: grey``) with the
+parabolic sub-pixel peak. The region maxima of the two images are not always the same physical
+point: Moravec responds all along the staircase of a slanted mask edge, and a side face seen by one
+camera only changes the silhouette's corners. The line follows from the paper's known quantities
+(W, HFOV, toe-in) plus the cameras' pitch, as in ``stereo.range``: :func:`epipolar_geometry`.
+
+Option ``refine: face_edge`` (not in the paper; the range study's sub-pixel variant): each region
+pair is re-measured on the face's own vertical edge (quadrants 0/2: left edge, 1/3: right edge),
+row by row, in the anti-aliased colour pair (:func:`face_edges`). A 9x9 window at a silhouette
+corner measures the mix of what it holds: below a top corner the top face's receding edge and the
+front face, at other depths than the corner; beyond a vertical edge a side face that the
+thresholded mask leaves out (it is darker: another Cb) but that is the silhouette in the grey
+image, and, when the edge lies between the two cameras, in one image only. The face's edge, found
+per row by unmixing face, side face and background, is the same physical line in both images.
+Pairs whose edge lacks its other corner (cut by the image border) get ``refine: epipolar``.
 """
 
 from __future__ import annotations
@@ -41,7 +50,7 @@ from nav_core.jit import njit
 from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams
-from plugins.stereo.geometry import _as_u8, region_maxima
+from plugins.stereo.geometry import _as_u8, mask_bbox, region_maxima
 from schemas.messages import Correspondences, Header, Message, StereoInterestPoints, StereoMasks, StereoPair
 
 
@@ -234,18 +243,22 @@ def _match_points(left, right, pts, half, dmin, dmax, dy_range, subpixel, out_uv
 
 
 @njit(cache=True)
-def _bilinear_window(f, uc, vc, half, out):
-    """``out[j, i] = f`` bilinearly sampled at ``(uc - half + i, vc - half + j)``; False if outside."""
+def _bilinear_window(f, uc, vc, half, up, out):
+    """``out[j, i] = f`` bilinearly sampled at ``(uc - half + i, vc - up + j)``; False if outside.
+
+    ``out`` has ``up + down + 1`` rows (``down`` = its row count - 1 - ``up``) and ``2 half + 1`` columns.
+    """
     h, w = f.shape
     v0 = np.int64(np.floor(vc))
     u0 = np.int64(np.floor(uc))
-    if u0 - half < 0 or v0 - half < 0 or u0 + half + 1 >= w or v0 + half + 1 >= h:
+    down = out.shape[0] - 1 - up
+    if u0 - half < 0 or v0 - up < 0 or u0 + half + 1 >= w or v0 + down + 1 >= h:
         return False
     a = vc - v0
     b = uc - u0
-    for j in range(2 * half + 1):
-        r0 = f[v0 - half + j]
-        r1 = f[v0 - half + j + 1]
+    for j in range(out.shape[0]):
+        r0 = f[v0 - up + j]
+        r1 = f[v0 - up + j + 1]
         for i in range(2 * half + 1):
             x = u0 - half + i
             out[j, i] = ((1.0 - a) * ((1.0 - b) * r0[x] + b * r0[x + 1])
@@ -281,21 +294,26 @@ def _ncc(win, g, zero_mean):
 
 
 @njit(cache=True)
-def _epipolar_match(left, right, guess, rpts, half, radius, geo, zero_mean, subpixel, out_uv, out_score):
+def _epipolar_match(left, right, guess, rpts, half, up, down, radius, geo, zero_mean, subpixel, out_uv, out_score):
     """Re-find each right point ``rpts[p]`` in the left image along its epipolar line.
 
-    ``geo`` (16,) float64: ``f, cx, cy, sin_tilt`` then the left camera's forward, right, up axes
-    (base frame) in ``geo[4:13]`` and the right camera's forward x, z, right x, up x, up z... see
-    :func:`epipolar_geometry`. The right pixel's ray fixes ``q = d_z / d_x`` (the tangent of its
+    ``geo`` (13,) float64: ``f, cx, cy, sin_tilt`` then the left camera's forward x, right x, up x,
+    up z and the right camera's forward x, forward z, right x, up x, up z (base frame; see
+    :func:`epipolar_geometry`). The right pixel's ray fixes ``q = d_z / d_x`` (the tangent of its
     elevation about the baseline, which both cameras share); candidate left columns are
     ``round(guess u) +- radius`` with the row on the line ``q``, windows sampled bilinearly; the
     best Eq. 6 score wins and ``subpixel`` refines u by a parabola through it and its neighbours
-    (v follows the line). Unmatched points get NaN.
+    (v follows the line). The window of point ``p`` spans ``2 half + 1`` columns and the rows
+    ``v - up[p] .. v + down[p]`` (``up = down = half``: the paper's square window). Unmatched points
+    get NaN.
     """
     h, w = right.shape
-    th = 2 * half + 1
-    g = np.empty((th, th), np.float64)
-    win = np.empty((th, th), np.float64)
+    tw = 2 * half + 1
+    nrmax = 1
+    for p in range(rpts.shape[0]):
+        nrmax = max(nrmax, up[p] + down[p] + 1)
+    gbuf = np.empty((nrmax, tw), np.float64)
+    wbuf = np.empty((nrmax, tw), np.float64)
     f, cx, cy, st = geo[0], geo[1], geo[2], geo[3]
     lfx, lrx, lux, luz = geo[4], geo[5], geo[6], geo[7]
     rfx, rfz, rrx, rux, ruz = geo[8], geo[9], geo[10], geo[11], geo[12]
@@ -308,11 +326,14 @@ def _epipolar_match(left, right, guess, rpts, half, radius, geo, zero_mean, subp
         out_score[p] = np.nan
         u = np.int64(rpts[p, 0])
         v = np.int64(rpts[p, 1])
-        if u - half < 0 or v - half < 0 or u + half >= w or v + half >= h:
+        pu, pd = up[p], down[p]
+        if pu < 0 or pd < 0 or u - half < 0 or v - pu < 0 or u + half >= w or v + pd >= h:
             continue
-        for j in range(th):
-            for i in range(th):
-                g[j, i] = right[v - half + j, u - half + i]
+        g = gbuf[: pu + pd + 1]
+        win = wbuf[: pu + pd + 1]
+        for j in range(pu + pd + 1):
+            for i in range(tw):
+                g[j, i] = right[v - pu + j, u - half + i]
         xn = (u - cx) / f
         yn = (v - cy) / f
         dx = rfx + xn * rrx - yn * rux
@@ -332,7 +353,7 @@ def _epipolar_match(left, right, guess, rpts, half, radius, geo, zero_mean, subp
             vc = yl * f + cy
             vs[k] = vc
             sc[k] = -2.0
-            if _bilinear_window(left, np.float64(uc), vc, half, win):
+            if _bilinear_window(left, np.float64(uc), vc, half, pu, win):
                 sc[k] = _ncc(win, g, zero_mean)
                 if sc[k] > best:
                     best = sc[k]
@@ -351,6 +372,103 @@ def _epipolar_match(left, right, guess, rpts, half, radius, geo, zero_mean, subp
         out_uv[p, 0] = c0 - radius + bk + sub
         out_uv[p, 1] = vs[bk] + abs(sub) * (vs[nb] - vs[bk]) if 0 <= nb < nc else vs[bk]
         out_score[p] = best
+
+
+@njit(cache=True)
+def _face_edge_x(P, Q, q_face, rows, u0, side, span, pure, clear, omin, no_side):
+    """Sub-pixel column of a face's vertical edge, the median over ``rows`` (NaN if no row has one).
+
+    ``P`` (H, W) float64: face-equivalent coverage (1 on the face, 0 on any background, linear in
+    the mix; a side face of the same material, ``k`` times as bright, gives ``k``). ``Q`` (H, W)
+    float64: the channel in which the object is darkest against the background, ``q_face`` its
+    value on the face (``k q_face`` on the side face). Per row the segment ``u0 +- span`` is read
+    from the outside (``side`` 0: a left edge, the object to the right; 1: a right edge) to the
+    first two pixels with ``P >= pure`` (the face's interior start ``i0``); the last pixel before it
+    with ``P < clear`` is the local background ``q_bg``. A pixel mixing face ``a``, side face ``b`` and
+    background has ``P = a + k b`` and ``q_bg - Q = a (q_bg - q_face) + b (q_bg - k q_face)``; its
+    apparent ``k_i = P q_bg / (q_bg - Q + P q_face)`` is 1 without side face and ``k`` on a pixel of
+    side face and background alone. ``k`` is the median over the rows of the smallest ``k_i`` among
+    pixels with object coverage ``(q_bg - Q) / (q_bg - q_face) >= omin``; if ``k >= no_side`` there is
+    no side face and ``a = P``, else ``b = (q_bg - Q - P (q_bg - q_face)) / (q_bg (1 - k))`` and
+    ``a = P - k b`` (three-colour unmixing). The edge lies ``sum(a)`` pixels outside the interior
+    start's pixel boundary.
+    """
+    h, w = P.shape
+    nr = rows.shape[0]
+    n = 2 * span + 1
+    start = np.full(nr, -1, np.int64)
+    los = np.zeros(nr, np.int64)
+    his = np.zeros(nr, np.int64)
+    qbg = np.zeros(nr, np.float64)
+    pp = np.zeros((nr, n), np.float64)
+    qq = np.zeros((nr, n), np.float64)
+    kmins = np.empty(max(nr, 1), np.float64)
+    nk = 0
+    sp = np.empty(n, np.float64)
+    sq = np.empty(n, np.float64)
+    for r in range(nr):
+        v = rows[r]
+        if v < 0 or v >= h:
+            continue
+        lo = max(0, u0 - span)
+        hi = min(w, u0 + span + 1)
+        m = hi - lo
+        if m < 4:
+            continue
+        for i in range(m):
+            u = lo + i if side == 0 else hi - 1 - i
+            sp[i] = P[v, u]
+            sq[i] = Q[v, u]
+        i0 = -1
+        for i in range(1, m - 1):
+            if sp[i] >= pure and sp[i + 1] >= pure:
+                i0 = i
+                break
+        if i0 < 2:
+            continue
+        jb = -1
+        for i in range(i0):
+            if sp[i] < clear:
+                jb = i
+        if jb < 0:
+            continue
+        qb = sq[jb]
+        den = qb - q_face
+        if den == 0.0 or qb <= 0.0:
+            continue
+        kmin = np.inf
+        for i in range(i0):
+            a = max(sp[i], 0.0)
+            pp[r, i] = a
+            qq[r, i] = sq[i]
+            d = qb - sq[i] + a * q_face
+            if (qb - sq[i]) / den >= omin and d > 0.0:
+                kmin = min(kmin, a * qb / d)
+        start[r] = i0
+        los[r] = lo
+        his[r] = hi
+        qbg[r] = qb
+        if kmin < np.inf:
+            kmins[nk] = kmin
+            nk += 1
+    k = np.median(kmins[:nk]) if nk > 0 else 1.0
+    xs = np.empty(max(nr, 1), np.float64)
+    nx = 0
+    for r in range(nr):
+        i0 = start[r]
+        if i0 < 0:
+            continue
+        acc = 0.0
+        for i in range(i0):
+            if k >= no_side:
+                acc += min(pp[r, i], 1.0)
+            else:
+                b = max((qbg[r] - qq[r, i] - pp[r, i] * (qbg[r] - q_face)) / (qbg[r] * (1.0 - k)), 0.0)
+                acc += min(max(pp[r, i] - k * b, 0.0), 1.0)
+        x = i0 - 0.5 - acc
+        xs[nx] = los[r] + x if side == 0 else his[r] - 1 - x
+        nx += 1
+    return np.median(xs[:nx]) if nx > 0 else np.nan
 
 
 # --- public functions ---------------------------------------------------------------------------
@@ -562,15 +680,19 @@ def check_epipolar(
     from two mismatched corners is wrong by up to the object's size (an object cut by the image
     border, seen from 1 m, gave 4 %), and no range is a defined output the motion algorithm handles.
 
-    Returns the kept ``left, right, score`` (same dtypes).
+    Returns the kept ``left, right, score`` (same dtypes); :func:`epipolar_keep` is the mask.
     """
+    if np.asarray(left).reshape(-1, 2).shape[0] == 0:
+        return left, right, score
+    keep = epipolar_keep(left, right, geo, tol_px)
+    return left[keep], right[keep], score[keep]
+
+
+def epipolar_keep(left: np.ndarray, right: np.ndarray, geo: np.ndarray, tol_px: float) -> np.ndarray:
+    """(N,) bool: the left point lies within ``tol_px`` rows of the right point's epipolar line."""
     lp = np.asarray(left).reshape(-1, 2)
     rp = np.asarray(right).reshape(-1, 2)
-    if lp.shape[0] == 0:
-        return left, right, score
-    dv = np.abs(lp[:, 1].astype(np.float64) - epipolar_row(lp[:, 0], rp, geo))
-    keep = dv <= tol_px
-    return left[keep], right[keep], score[keep]
+    return np.abs(lp[:, 1].astype(np.float64) - epipolar_row(lp[:, 0], rp, geo)) <= tol_px
 
 
 def match_epipolar(
@@ -584,6 +706,7 @@ def match_epipolar(
     window: int = 9,
     subpixel: bool = True,
     zero_mean: bool = False,
+    rows_below: np.ndarray | int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Re-find right-image points in the left image along their epipolar lines (Eq. 6 + geometry).
 
@@ -607,6 +730,10 @@ def match_epipolar(
         Right-image points to find, pixels.
     geo : (13,) float64
         :func:`epipolar_geometry` of the rig.
+    rows_below : (N,) int, int or None
+        Rows of each window below its point (``window // 2`` rows above it always); None = ``window // 2``,
+        the paper's square window. Fewer rows below a silhouette's top corner keep the window off the
+        receding top-face edge and the front face below it, which lie at other depths than the corner.
 
     Returns
     -------
@@ -637,9 +764,161 @@ def match_epipolar(
     il[ok] = np.rint(lg[ok]).astype(np.int64)
     uv = np.full((n, 2), np.nan)
     score = np.full(n, np.nan)
-    _epipolar_match(f, g, il, ir, window // 2, int(radius), np.asarray(geo, np.float64), bool(zero_mean),
-                    bool(subpixel), uv, score)
+    half = window // 2
+    below = np.full(n, half, np.int64) if rows_below is None else np.broadcast_to(
+        np.asarray(rows_below, np.int64), (n,)).copy()
+    if (below < 0).any():
+        raise ValueError(f"rows_below must be >= 0, got {below.min()}")
+    _epipolar_match(f, g, il, ir, half, np.full(n, half, np.int64), below, int(radius), np.asarray(geo, np.float64),
+                    bool(zero_mean), bool(subpixel), uv, score)
     return uv, score
+
+
+def face_planes(image: np.ndarray, mask: np.ndarray, label: int = 0) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """The two planes :func:`face_edges` reads an image through (None without object or background).
+
+    The face colour ``F`` is the median BGR of the object's mask pixels, the background chroma
+    ``b`` the median BGR around the object's bounding box (6 rows, 8 columns out, mask excluded).
+    ``P = (I . w) / (F . w)`` with ``w`` the part of ``F`` orthogonal to ``b``: 0 on a background of
+    that chroma at any brightness, 1 on the face, linear in a pixel's mix of the two. ``Q`` is the
+    channel ``c`` with the smallest ``F_c / b_c`` (blue for a yellow object), where a darker side face
+    of the same material differs least from the face; ``q_face = F_c``.
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8, BGR
+    mask : (H, W) uint8
+        Thresholded image; object = ``mask == label`` (any non-zero for 0).
+    """
+    img = np.asarray(image)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"image must be (H, W, 3) BGR, got shape {img.shape}")
+    m = (np.asarray(mask) == label) if label else (np.asarray(mask) != 0)
+    bbox = mask_bbox(np.ascontiguousarray(m.astype(np.uint8)))
+    if bbox is None:
+        return None
+    u0, v0, u1, v1 = bbox
+    h, w = m.shape
+    ring = np.zeros_like(m)
+    ring[max(0, v0 - 6): min(h, v1 + 7), max(0, u0 - 8): min(w, u1 + 9)] = True
+    ring &= ~m
+    if not ring.any():
+        return None
+    f = img.astype(np.float64)
+    face = np.median(f[m], axis=0)
+    bg = np.median(f[ring], axis=0)
+    nb = float(np.linalg.norm(bg))
+    if nb == 0.0:
+        return None
+    bh = bg / nb
+    wv = face - float(face @ bh) * bh
+    fw = float(face @ wv)
+    if fw <= 0.0:
+        return None
+    c = int(np.argmin(face / np.maximum(bg, 1e-9)))
+    return np.ascontiguousarray(f @ wv / fw), np.ascontiguousarray(f[..., c]), float(face[c])
+
+
+def face_edges(
+    left_image: np.ndarray,
+    right_image: np.ndarray,
+    left_mask: np.ndarray,
+    right_mask: np.ndarray,
+    left: np.ndarray,
+    right: np.ndarray,
+    region: np.ndarray,
+    right_corners: np.ndarray,
+    geo: np.ndarray,
+    *,
+    label: int = 0,
+    skip_top: float = 0.3,
+    skip_bottom_px: int = 1,
+    span: int = 6,
+    pure: float = 0.97,
+    clear: float = 0.03,
+    min_coverage: float = 0.6,
+    no_side: float = 0.95,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Re-measure region pairs on the face's own vertical edges, row by row (not in the paper).
+
+    A region pair's right point and the other corner of its vertical edge (quadrants 0/2 left edge,
+    1/3 right edge, in ``right_corners``) bound the edge's rows in the right image; ``skip_top`` of
+    them below the top corner (the top face, whose receding edges lie at other depths) and
+    ``skip_bottom_px`` above the bottom corner are left out, the top pair takes the upper half of the
+    rest and the bottom pair the lower half. In those rows, and in as many left rows centred on the
+    epipolar line, :func:`_face_edge_x` locates the face's edge to a fraction of a pixel, on anti-
+    aliased colour images (:func:`face_planes`), separating a side face seen beyond the edge by its
+    brightness: the thresholded mask holds the face, not the darker side face, and a side face seen
+    by one camera only (an edge between the two cameras) is the silhouette's edge in that image
+    alone. The pair becomes the two edges' points half a pixel inside the face, on the middle row
+    (right) and its epipolar line (left): the physical points measured.
+
+    Parameters
+    ----------
+    left_image, right_image : (H, W, 3) uint8, BGR
+    left_mask, right_mask : (H, W) uint8
+        Thresholded images (the object's face).
+    left, right : (N, 2) float
+        Region pairs (pixels), e.g. from :func:`correspond_regions`.
+    region : (N,) int
+        Their region indices (``4 * object + quadrant``).
+    right_corners : (R, 2) float
+        The right image's region maximum of every region index (NaN where none).
+    geo : (13,) float64
+        :func:`epipolar_geometry` of the rig.
+
+    Returns
+    -------
+    left_uv, right_uv : (N, 2) float64
+        The re-measured pairs; NaN rows where a pair's edge has no other corner or no row shows the
+        face's edge (keep the pair, or refine it otherwise).
+
+    References
+    ----------
+    Tsalatsanis 2007, §3.7 (four regions); spec atrv.md §Correspondence.
+    """
+    lp = np.asarray(left, np.float64).reshape(-1, 2)
+    rp = np.asarray(right, np.float64).reshape(-1, 2)
+    reg = np.asarray(region, np.int64).reshape(-1)
+    corners = np.asarray(right_corners, np.float64).reshape(-1, 2)
+    n = lp.shape[0]
+    out_l = np.full((n, 2), np.nan)
+    out_r = np.full((n, 2), np.nan)
+    if n == 0:
+        return out_l, out_r
+    planes_l = face_planes(left_image, left_mask, label)
+    planes_r = face_planes(right_image, right_mask, label)
+    if planes_l is None or planes_r is None:
+        return out_l, out_r
+    args = (int(span), float(pure), float(clear), float(min_coverage), float(no_side))
+    for p in range(n):
+        quad, side = int(reg[p] % 4), int(reg[p] % 2)
+        top, bot = int(reg[p] - quad + side), int(reg[p] - quad + side + 2)
+        if not np.isfinite(lp[p]).all() or not np.isfinite(rp[p]).all() or bot >= corners.shape[0]:
+            continue
+        vt, vb = corners[top, 1], corners[bot, 1]
+        if not (np.isfinite(vt) and np.isfinite(vb)):
+            continue
+        r0 = int(round(vt + skip_top * (vb - vt)))
+        r1 = int(round(vb - skip_bottom_px))
+        if r1 - r0 + 1 >= 2:
+            mid = (r0 + r1) // 2
+            r0, r1 = (r0, mid) if quad < 2 else (mid + 1, r1)
+        if r1 < r0:
+            continue
+        xr = _face_edge_x(*planes_r, np.arange(r0, r1 + 1, dtype=np.int64), int(round(rp[p, 0])), side, *args)
+        if not np.isfinite(xr):
+            continue
+        vr = 0.5 * (r0 + r1)
+        vl = float(epipolar_row(lp[p:p + 1, 0], np.array([[xr, vr]]), geo)[0])
+        rows_l = np.arange(int(round(vl - (vr - r0))), int(round(vl + (r1 - vr))) + 1, dtype=np.int64)
+        xl = _face_edge_x(*planes_l, rows_l, int(round(lp[p, 0])), side, *args)
+        if not np.isfinite(xl):
+            continue
+        inward = 0.5 if side == 0 else -0.5
+        out_r[p] = (xr + inward, vr)
+        out_l[p] = (xl + inward, float(epipolar_row(np.array([xl + inward]), out_r[p:p + 1], geo)[0]))
+    return out_l, out_r
 
 
 def to_grey(image: np.ndarray) -> np.ndarray:
@@ -677,13 +956,24 @@ class Correspond(Plugin):
             "mask", description="correlate the thresholded masks (paper) or the grey images of `stereo`"
         )
         min_score: float = Field(0.0, ge=0.0, le=1.0, description="drop correlation matches with r below this")
-        refine: Literal["none", "epipolar"] = Field(
+        refine: Literal["none", "epipolar", "face_edge"] = Field(
             "none", description="regions only. epipolar: re-find each right region point in the left image by Eq. 6 "
             "along its epipolar line near the region's left point (match_epipolar; on `image`, with `subpixel` the "
-            "parabola in u). Not in the paper: the region maxima of slanted or one-camera-only silhouette edges are "
-            "different physical points in the two images")
+            "parabola in u). face_edge: re-measure each pair on the face's own vertical edge, row by row, in the colour "
+            "pair (face_edges: sub-pixel, a side face beyond the edge told apart by its brightness); pairs it cannot "
+            "measure (their edge's other corner missing, e.g. cut by the image border) get the epipolar refinement. "
+            "Not in the paper: the region maxima of slanted or one-camera-only silhouette edges are different "
+            "physical points in the two images")
         refine_radius: int = Field(8, ge=1, le=64, description="epipolar refine: columns searched either side of the "
                                    "region's left point, px")
+        refine_rows_below_top: int | None = Field(
+            None, ge=0, le=15, description="epipolar refine: rows of the window below a top-region point (quadrants 0-1; "
+            "window // 2 above); None = window // 2 (square). Below a silhouette's top corner lie the receding top-face "
+            "edge and the front face, at other depths than the corner")
+        edge_skip_top: float = Field(0.3, ge=0.0, lt=1.0, description="face_edge: fraction of an edge's rows below its "
+                                     "top corner left out (the top face, whose receding edges lie at other depths)")
+        edge_skip_bottom_px: int = Field(1, ge=0, le=10, description="face_edge: rows above an edge's bottom corner "
+                                         "left out")
         refine_max_shift_px: float | None = Field(
             None, gt=0, description="epipolar refine: a refined left point more than this many columns from the region "
             "point keeps the region point (the match left the corner: a silhouette corner's window holds different "
@@ -717,30 +1007,24 @@ class Correspond(Plugin):
         h, w = rm.shape
         header = Header(seq=masks.header.seq, stamp_ns=masks.header.stamp_ns, frame_id=masks.header.frame_id)
         if p.method == "regions":
-            lp, rp, score, _ = correspond_regions(
+            lp, rp, score, reg = correspond_regions(
                 points.left.points, points.left.scores, points.right.points, points.right.scores, lm, rm,
                 left_region=points.left.region, right_region=points.right.region, label=p.label,
             )
             if p.epipolar_check_px is not None and len(rp):
-                lp, rp, score = check_epipolar(lp, rp, score, self._geometry(w, h), p.epipolar_check_px)
+                keep = epipolar_keep(lp, rp, self._geometry(w, h), p.epipolar_check_px)
+                lp, rp, score, reg = lp[keep], rp[keep], score[keep], reg[keep]
                 if not len(rp):
                     return {"correspondences": Correspondences(
                         header=header, left=lp, right=rp, score=score, method="regions:epipolar-check-rejected-all",
                         image_width=w, image_height=h)}
-            if p.refine == "epipolar" and len(rp):
-                if p.image == "grey" and stereo is None:
+            if p.refine != "none" and len(rp):
+                if stereo is None and (p.image == "grey" or p.refine == "face_edge"):
                     empty = np.zeros((0, 2), np.float32)
                     return {"correspondences": Correspondences(
                         header=header, left=empty, right=empty, score=np.zeros(0, np.float32),
-                        method="regions+epipolar:no-stereo", image_width=w, image_height=h)}
-                fl, fr = (to_grey(stereo.left.data), to_grey(stereo.right.data)) if p.image == "grey" else (lm, rm)
-                uv, sc = match_epipolar(fl, fr, lp, rp, self._geometry(w, h), radius=p.refine_radius,
-                                        window=p.window, subpixel=p.subpixel, zero_mean=p.zero_mean)
-                if p.refine_max_shift_px is not None:
-                    far = ~(np.abs(uv[:, 0] - lp[:, 0]) <= p.refine_max_shift_px)
-                    uv[far], sc[far] = lp[far], score[far]
-                keep = np.isfinite(sc) & (sc >= p.min_score)
-                lp, rp, score = uv[keep].astype(np.float32), rp[keep], sc[keep].astype(np.float32)
+                        method=f"regions+{p.refine}:no-stereo", image_width=w, image_height=h)}
+                lp, rp, score = self._refine(points, lm, rm, stereo, lp, rp, score, reg, w, h)
         else:
             if p.image == "grey":
                 if stereo is None:
@@ -758,9 +1042,42 @@ class Correspond(Plugin):
             )
             keep = np.isfinite(score) & (score >= p.min_score)
             lp, rp, score = uv[keep], rp[keep], score[keep]
-        method = "regions+epipolar" if p.method == "regions" and p.refine == "epipolar" else p.method
+        method = f"regions+{p.refine}" if p.method == "regions" and p.refine != "none" else p.method
         return {"correspondences": Correspondences(
             header=header, left=lp, right=rp, score=score, method=method, image_width=w, image_height=h)}
+
+    def _refine(self, points, lm, rm, stereo, lp, rp, score, reg, w, h):
+        """``refine: epipolar`` / ``face_edge`` of the region pairs; returns the kept ``left, right, score``."""
+        p = self.params
+        geo = self._geometry(w, h)
+        lp, rp = lp.astype(np.float64), rp.astype(np.float64)
+        out_l, out_r = np.full_like(lp, np.nan), rp.copy()
+        sc = score.astype(np.float64)
+        if p.refine == "face_edge" and np.ndim(stereo.left.data) == 3:
+            best = region_maxima(points.right.points, points.right.scores, rm, points.right.region, p.label)
+            corners = np.full((best.shape[0], 2), np.nan)
+            corners[best >= 0] = np.asarray(points.right.points, np.float64).reshape(-1, 2)[best[best >= 0]]
+            fl, fr = face_edges(stereo.left.data, stereo.right.data, lm, rm, lp, rp, reg, corners, geo, label=p.label,
+                                skip_top=p.edge_skip_top, skip_bottom_px=p.edge_skip_bottom_px)
+            done = np.isfinite(fl).all(axis=1) & np.isfinite(fr).all(axis=1)
+            out_l[done], out_r[done] = fl[done], fr[done]
+        rest = ~np.isfinite(out_l).all(axis=1)
+        if rest.any():
+            fl, fr = (to_grey(stereo.left.data), to_grey(stereo.right.data)) if p.image == "grey" else (lm, rm)
+            below = None
+            if p.refine_rows_below_top is not None:
+                below = np.where(reg[rest] % 4 < 2, p.refine_rows_below_top, p.window // 2)
+            uv, s2 = match_epipolar(fl, fr, lp[rest], rp[rest], geo, radius=p.refine_radius, window=p.window,
+                                    subpixel=p.subpixel, zero_mean=p.zero_mean, rows_below=below)
+            if p.refine_max_shift_px is not None:
+                far = ~(np.abs(uv[:, 0] - lp[rest, 0]) <= p.refine_max_shift_px)
+                uv[far], s2[far] = lp[rest][far], sc[rest][far]
+            out_l[rest], sc[rest] = uv, s2
+            keep = np.isfinite(out_l).all(axis=1) & np.isfinite(sc)
+            keep[rest] &= sc[rest] >= p.min_score
+        else:
+            keep = np.ones(len(lp), bool)
+        return out_l[keep].astype(np.float32), out_r[keep].astype(np.float32), sc[keep].astype(np.float32)
 
     def _geometry(self, w: int, h: int) -> np.ndarray:
         """:func:`epipolar_geometry` from the params, else the robot profile's camera (cached per size)."""
@@ -787,4 +1104,6 @@ def warmup() -> None:
     sc = np.ones(4, np.float32)
     correspond_regions(pts, sc, pts, sc, img, img)
     geo = epipolar_geometry(rig="toed_in", hfov_rad=0.85, width=32, height=24, toe_in_rad=0.2, tilt_rad=0.1)
-    match_epipolar(img, img, pts, pts, geo, radius=2)
+    match_epipolar(img, img, pts, pts, geo, radius=2, rows_below=1)
+    colour = np.stack([np.where(img > 0, 11, 90), np.where(img > 0, 184, 96), np.where(img > 0, 205, 96)], -1)
+    face_edges(colour.astype(np.uint8), colour.astype(np.uint8), img, img, pts, pts, np.arange(4), pts, geo)

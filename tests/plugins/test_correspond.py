@@ -305,3 +305,129 @@ def test_plugin_epipolar_check_rejecting_every_pair_gives_no_range_with_the_reas
     rng.setup()
     out = rng.process(correspondences=c)["range"]
     assert not out.valid and "epipolar-check-rejected-all" in out.reason and out.ranges.size == 0
+
+
+# --- refine: face_edge ------------------------------------------------------------------------------
+_FACE = np.array([11.0, 184.0, 205.0])  # BGR of a yellow face
+_K_SIDE = 0.83                          # a side face of the same material, 0.83 times as bright
+
+
+def _overlap(u, a, b):
+    """Length of [u - 0.5, u + 0.5] inside [a, b] (pixel coverage of an interval)."""
+    return np.clip(np.minimum(u + 0.5, b) - np.maximum(u - 0.5, a), 0.0, 1.0)
+
+
+def _box_image(x0, x1, strip_left=0.0, strip_right=0.0, h=40, w=80, v0=8, v1=31):
+    """A face spanning columns [x0, x1] (exact area coverage) on rows v0..v1, a side face of width
+    ``strip_*`` beyond either edge, in front of a grey background whose brightness changes by row;
+    returns the BGR image and the thresholded mask (the face alone, as Eq. 2's band keeps it)."""
+    u = np.arange(w, dtype=np.float64)
+    img = np.zeros((h, w, 3))
+    mask = np.zeros((h, w), np.uint8)
+    for v in range(h):
+        bg = (85.0 + 8.0 * np.sin(0.7 * v)) * np.array([0.93, 1.0, 1.0])
+        a = _overlap(u, x0, x1) if v0 <= v <= v1 else np.zeros(w)
+        b = (_overlap(u, x0 - strip_left, x0) + _overlap(u, x1, x1 + strip_right)) if v0 <= v <= v1 else np.zeros(w)
+        img[v] = a[:, None] * _FACE + b[:, None] * _K_SIDE * _FACE + (1 - a - b)[:, None] * bg
+        mask[v] = np.where(a >= 0.5, 255, 0)
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8), mask
+
+
+def _corners(x0, x1, v0=8, v1=31):
+    return np.array([[np.ceil(x0), v0], [np.floor(x1), v0], [np.ceil(x0), v1], [np.floor(x1), v1]], np.float64)
+
+
+def test_face_edges_finds_the_face_edge_behind_a_side_face_one_camera_sees():
+    """Closed form: the right camera sees a 1.3 px strip of the side face beyond the face's right
+    edge, the left one does not (an edge between the cameras). The face's edges are found to
+    0.08 px in both images (disparity 5.75 px on all four pairs; 8-bit colours), where Eq. 6 on the
+    grey pair follows the silhouette and is off by > 0.4 px on the right edge."""
+    from plugins.stereo.correspond import epipolar_geometry, face_edges, match_epipolar, to_grey
+
+    xl0, xl1, d = 20.3, 45.6, 5.75
+    left, lmask = _box_image(xl0, xl1)
+    right, rmask = _box_image(xl0 - d, xl1 - d, strip_right=1.3)
+    lp, rp = _corners(xl0, xl1), _corners(xl0 - d, xl1 - d)
+    geo = epipolar_geometry(rig="parallel", hfov_rad=1.0, width=80, height=40)  # rows are epipolar lines
+    reg = np.arange(4)
+    fl, fr = face_edges(left, right, lmask, rmask, lp, rp, reg, rp, geo)
+    np.testing.assert_allclose(fl[:, 0] - fr[:, 0], d, atol=0.08)
+    # the points: half a pixel inside the face, on the rows measured (upper / lower half of the edge)
+    np.testing.assert_allclose(fr[:, 0], [xl0 - d + 0.5, xl1 - d - 0.5] * 2, atol=0.08)
+    assert fr[0, 1] < fr[2, 1] and fr[0, 1] == fr[1, 1] and 8 < fr[0, 1] < 31
+    np.testing.assert_allclose(fl[:, 1], fr[:, 1])
+    uv, _ = match_epipolar(to_grey(left), to_grey(right), lp, rp, geo, radius=2, zero_mean=True)
+    assert np.abs(uv[[1, 3], 0] - rp[[1, 3], 0] - d).min() > 0.4
+    # no side face in either image: the same disparity
+    right2, rmask2 = _box_image(xl0 - d, xl1 - d)
+    fl2, fr2 = face_edges(left, right2, lmask, rmask2, lp, rp, reg, rp, geo)
+    np.testing.assert_allclose(fl2[:, 0] - fr2[:, 0], d, atol=0.03)
+
+
+def test_face_edges_without_the_other_corner_or_the_object_measures_nothing():
+    from plugins.stereo.correspond import epipolar_geometry, face_edges
+
+    left, lmask = _box_image(20.3, 45.6)
+    right, rmask = _box_image(14.55, 39.85)
+    lp, rp = _corners(20.3, 45.6), _corners(14.55, 39.85)
+    geo = epipolar_geometry(rig="parallel", hfov_rad=1.0, width=80, height=40)
+    corners = rp.copy()
+    corners[3] = np.nan  # the bottom-right corner cut off: the right edge has no row range
+    fl, fr = face_edges(left, right, lmask, rmask, lp, rp, np.arange(4), corners, geo)
+    assert np.isfinite(fl[[0, 2]]).all() and np.isnan(fl[[1, 3]]).all() and np.isnan(fr[[1, 3]]).all()
+    fl, fr = face_edges(left, right, lmask, np.zeros_like(rmask), lp, rp, np.arange(4), rp, geo)
+    assert np.isnan(fl).all() and np.isnan(fr).all()
+
+
+def test_match_epipolar_rows_below_is_a_short_window():
+    """rows_below = 1: the template is rows v-4..v+1, the argmax and peak of cv2.matchTemplate
+    over the searched columns with that template (zero tilt and toe-in: the line is the row)."""
+    from plugins.stereo.correspond import epipolar_geometry, match_epipolar
+
+    rng = np.random.default_rng(6)
+    left = rng.integers(0, 256, (40, 80), dtype=np.uint8)
+    right = np.roll(left, -6, axis=1)
+    right[21:, :] = rng.integers(0, 256, (19, 80), dtype=np.uint8)  # rows below v+1 differ: a square window is misled
+    geo = epipolar_geometry(rig="parallel", hfov_rad=1.0, width=80, height=40)
+    rp = np.array([[30.0, 19.0]])
+    uv, score = match_epipolar(left, right, rp + [4, 0], rp, geo, radius=5, subpixel=False, zero_mean=True,
+                               rows_below=1)
+    u, v = 30, 19
+    r = cv2.matchTemplate(left[v - 4: v + 2, u + 4 - 5 - 4: u + 4 + 5 + 5], right[v - 4: v + 2, u - 4: u + 5],
+                          cv2.TM_CCOEFF_NORMED)[0]
+    assert uv[0, 0] == u + 4 - 5 + int(np.argmax(r)) == u + 6 and uv[0, 1] == v
+    assert score[0] == pytest.approx(float(r.max()), abs=1e-5)
+    with pytest.raises(ValueError):
+        match_epipolar(left, right, rp, rp, geo, rows_below=-1)
+
+
+def test_plugin_face_edge_and_its_epipolar_fallback():
+    """The plugin on the closed-form pair: four face-edge pairs at disparity 5.75; with the
+    bottom-right region point missing from the right image, the top-right pair has no edge to
+    measure and gets the epipolar refinement instead (on the masks here: integer columns); without
+    the colour pair there are no correspondences."""
+    from schemas.messages import Image, StereoPair
+
+    xl0, xl1, d = 20.3, 45.6, 5.75
+    left, lmask = _box_image(xl0, xl1)
+    right, rmask = _box_image(xl0 - d, xl1 - d, strip_right=1.3)
+    lp, rp = _corners(xl0, xl1).astype(np.float32), _corners(xl0 - d, xl1 - d).astype(np.float32)
+    reg = np.arange(4, dtype=np.int32)
+    pts = StereoInterestPoints(left=InterestPoints(points=lp, scores=np.full(4, 5, np.float32), region=reg),
+                               right=InterestPoints(points=rp, scores=np.full(4, 5, np.float32), region=reg))
+    masks = StereoMasks(left=Mask(data=lmask), right=Mask(data=rmask))
+    stereo = StereoPair(left=Image(data=left), right=Image(data=right))
+    node = Correspond({"refine": "face_edge", "rig": "parallel", "hfov_rad": 1.0, "toe_in_rad": 0.0, "tilt_rad": 0.0,
+                       "refine_radius": 3})
+    c = node.process(points=pts, masks=masks, stereo=stereo)["correspondences"]
+    assert c.method == "regions+face_edge" and len(c.left) == 4
+    np.testing.assert_allclose(c.left[:, 0] - c.right[:, 0], d, atol=0.08)
+    cut = StereoInterestPoints(left=pts.left, right=InterestPoints(points=rp[:3], scores=np.full(3, 5, np.float32),
+                                                                   region=reg[:3]))
+    c = node.process(points=cut, masks=masks, stereo=stereo)["correspondences"]
+    assert len(c.left) == 3
+    np.testing.assert_allclose(c.left[[0, 2], 0] - c.right[[0, 2], 0], d, atol=0.03)
+    np.testing.assert_array_equal(c.right[1], rp[1])  # the region point, re-found by Eq. 6
+    assert c.left[1, 0] == np.rint(c.left[1, 0])
+    none = node.process(points=pts, masks=masks)["correspondences"]
+    assert none.left.shape == (0, 2) and none.method == "regions+face_edge:no-stereo"

@@ -124,3 +124,27 @@ def test_colour_runs_with_a_relative_out_dir(tmp_path, monkeypatch):
     res = atrv.run_colour(Path("runs/repro"), [2.0], ("lab",), 0)
     assert set(res["raw"]) == set(atrv.SPACES)
     assert (tmp_path / "runs/repro/worlds/atrv_colours_lab.yaml").is_file()
+
+
+EPIPOLAR_REFINE = ["correspond.params.refine=epipolar", "correspond.params.image=grey",
+                   "correspond.params.subpixel=true", "correspond.params.zero_mean=true",
+                   "correspond.params.refine_radius=2", "correspond.params.refine_max_shift_px=1.0"]
+
+
+@pytest.mark.parametrize("rig,poses", [
+    # rotated: seed 3's 3.34 m pose (the top corners' windows span the top face), seed 0's 5.90 m pose
+    # (a side face seen by both cameras, the mask holding the front face only)
+    ("rotated", [(3.3419354838709676, -0.17170704173245105, -0.05194490750878171),
+                 (5.903870967741935, -0.16556934600614692, 0.10898515885713533)]),
+    # parallel: seed 2's 6.60 m pose (the right edge between the cameras: one camera sees the side face)
+    ("parallel", [(6.60258064516129, 0.3457386757948344, -0.01216686589866418)]),
+])
+def test_subpixel_face_edge_on_the_poses_the_epipolar_refine_missed(rig, poses):
+    """Simulator frames: the study's sub-pixel method (refine: face_edge) measures these poses to
+    < 1 %, where the epipolar Eq. 6 refinement it replaced was off by 1.9-2.6 %."""
+    def errors(overrides):
+        res = atrv._range_stereo(rig, overrides, poses, 0, lambda: None)
+        return [100 * abs(p["measured_m"] - p["true_m"]) / p["true_m"] for p in res["points"]]
+
+    assert max(errors(atrv.RANGE_METHODS["stereo"]["subpixel"])) < 1.0
+    assert min(errors(EPIPOLAR_REFINE)) > 1.8

@@ -41,10 +41,19 @@ imported: they are reached through the plugin registry only.
    ``max |e|`` (%), the normalised rmse ``sqrt(mean(e^2))``, the mean ``|e|`` (%) and the std of
    ``|e|`` (%), as the paper's table. Methods: ``integer`` = ``stereo.correspond`` ``regions``
    (integer-pixel region maxima, the paper's method on the robot); ``subpixel`` = the region pairs
-   with ``refine: epipolar`` (each right region point re-found in the left grey image along its
-   epipolar line within 2 columns, zero-mean Eq. 6, parabolic sub-pixel peak in u; a refined point
-   more than 1 column from the region point keeps the region point: at a silhouette corner the
-   window holds different background in the two views). The stereo studies render with
+   with ``refine: face_edge``: each pair re-measured on its vertical edge of the box's face, row by
+   row in the anti-aliased colour pair (a side face beyond the edge, which the mask leaves out and
+   which one camera alone sees when the edge lies between the cameras, told apart by its
+   brightness); the top pair on the upper half of the edge's rows below the top face (the top 30 %
+   left out), the bottom pair on the lower half; the matched points are the edge's points half a
+   pixel inside the face, so the truth is read where the measurement was made. A 9x9 window at a
+   silhouette corner measured the mix of what it held (the top face's receding edge, the side
+   face). Pairs whose edge lacks its other corner in the right image (cut by the image border) get
+   ``refine: epipolar`` (each right region point re-found in the left grey image along its epipolar
+   line within 2 columns, zero-mean Eq. 6, parabolic sub-pixel peak in u, a top corner's window 4
+   rows above and 1 below it; a refined point more than 1 column from the region point keeps the
+   region point: at a silhouette corner the window holds different background in the two views).
+   The stereo studies render with
    ``msaa_samples: 4`` (anti-aliased edges, as a real sensor integrates light over a pixel; without
    it a binary edge carries no sub-pixel information) while ``gt_mask`` / ``gt_depth`` stay exact.
    Each stereo result also has ``by_yaw`` (``small``: ``|yaw| < YAW_SPLIT_RAD``, ``large``), since
@@ -117,14 +126,17 @@ PAPER_RANGE = {"rotated": (3.5, 0.023, 1.58, 1.0), "parallel": (4.21, 0.025, 2.2
 #: targets for both stereo rigs (task): integer max/mean, sub-pixel max/mean (%)
 RANGE_TARGETS = {"integer": (3.5, 1.58), "subpixel": (2.0, 1.0)}
 RANGE_METHODS = {
-    # sub-pixel: the region pairs, each right point re-found along its epipolar line in the
-    # anti-aliased grey image (zero-mean Eq. 6, parabola in u): stereo.correspond refine=epipolar
-    "stereo": {"integer": [], "subpixel": ["correspond.params.refine=epipolar",
+    # sub-pixel: the region pairs re-measured on the face's vertical edges, row by row, in the
+    # anti-aliased colour pair (stereo.correspond refine=face_edge); a pair whose edge lacks its other
+    # corner is re-found along its epipolar line in the grey pair (zero-mean Eq. 6, parabola in u;
+    # a top corner's window 4 rows above it and 1 below)
+    "stereo": {"integer": [], "subpixel": ["correspond.params.refine=face_edge",
                                            "correspond.params.image=grey",
                                            "correspond.params.subpixel=true",
                                            "correspond.params.zero_mean=true",
                                            "correspond.params.refine_radius=2",
-                                           "correspond.params.refine_max_shift_px=1.0"]},
+                                           "correspond.params.refine_max_shift_px=1.0",
+                                           "correspond.params.refine_rows_below_top=1"]},
     # monocular: each second-capture region maximum re-found in the first capture along its radial
     # epipolar line (zero-mean Eq. 6 on the anti-aliased Cb plane; 1-px steps, or the parabolic
     # sub-pixel peak); the paper's region-index pairing and the Fig. 24 subtraction are kept as
