@@ -526,14 +526,14 @@ def _plan2(cls: type[BaseModel]) -> _Plan2 | None:
     ex: list[str] = []  # lines of extract
     bd: list[str] = []  # lines of build
     fmt = ["<"]
-    env: dict[str, Any] = {"_new": _new, "_fail": _fail}
+    env: dict[str, Any] = {"_onew": object.__new__, "_set": object.__setattr__, "_fail": _fail}
     counter = {"v": 0, "s": 0, "o": 0}
     str_slots: list[int] = []
 
     def walk(c: type[BaseModel], obj: str, path: str) -> str | None:
         d = c.__pydantic_decorators__
         if (d.field_validators or d.model_validators or d.validators or d.root_validators or c.__private_attributes__
-                or c.model_post_init is not BaseModel.model_post_init):
+                or c.model_post_init is not BaseModel.model_post_init or c.__new__ is not object.__new__):
             return None  # building without pydantic would skip these
         me = f"o{counter['o']}"
         counter["o"] += 1
@@ -613,7 +613,12 @@ def _plan2(cls: type[BaseModel]) -> _Plan2 | None:
                     val = f"({val} if {flag} else None)"
             items.append(f"{name!r}: {val}")
         env[f"K_{me}"] = c
-        bd.append(f"    {me} = _new(K_{me}, {{{', '.join(items)}}})")
+        # _new inlined (one call less per model): the instance, then its four pydantic slots; the
+        # fields-set is a set display of the constant names (no set() over the dict)
+        names = ", ".join(repr(name) for name, _, _ in _plan(c)) or "*()"  # {*()}: an empty set
+        bd.append(f"    {me} = _onew(K_{me}); _set({me}, '__dict__', {{{', '.join(items)}}}); "
+                  f"_set({me}, '__pydantic_fields_set__', {{{names}}}); "
+                  f"_set({me}, '__pydantic_extra__', None); _set({me}, '__pydantic_private__', None)")
         return me
 
     top = walk(cls, "m", "")
@@ -649,6 +654,9 @@ _set = object.__setattr__
 _ENCODE2_CACHE: dict[tuple, tuple[bytes, int, tuple[int, ...]]] = {}
 # header bytes -> (plan, array entries, data bytes)
 _DECODE2_CACHE: dict[bytes, tuple[_Plan2, tuple, int]] = {}
+# header length -> (the last header of that length decoded, its CRC-32, plan, array entries, data
+# bytes): the per-message path of :func:`_decode2b` (a stream repeats its header)
+_HEAD2_BY_LEN: dict[int, tuple[bytes, int, _Plan2, tuple, int]] = {}
 
 
 def _encode2(msg: Message, plan: _Plan2) -> list:
@@ -767,27 +775,71 @@ def _scalars2(buf: bytes | memoryview, plan: _Plan2, base: int, blen: int, end: 
 
 def _decode2b(b: bytes) -> Message:
     """:func:`_decode2` of a ``bytes`` payload (what zenoh's ``to_bytes`` gives), same checks,
-    without the memoryview: arrays are read-only views of ``b``."""
+    without the memoryview: arrays are read-only views of ``b``.
+
+    A stream's header repeats on every message, so the last header seen with each length is kept
+    with its CRC-32 (:data:`_HEAD2_BY_LEN`): ``b.startswith(head, 16)`` recognises it without a
+    copy of the header or a dict lookup, and the checksum then only runs over the scalar block
+    (``crc32(block, crc32(head))`` is ``crc32(head + block)``). Everything else is the checked
+    path of a first header. Per message this runs right after a thread wake-up, when every step
+    costs ~10x what it costs in a loop: the function is written for few steps (no helpers called
+    for the usual one-string Header, an empty string without a slice)."""
     n = len(b)
     _, _, hlen, blen, crc = _PREFIX2.unpack_from(b, 0)
-    end = 16 + hlen + blen  # _PREFIX2.size
+    base = 16 + hlen  # _PREFIX2.size
+    end = base + blen
     if hlen > MAX_HEADER_BYTES or blen > MAX_HEADER_BYTES or end > n:
         raise _fail(f"header of {hlen} + {blen} bytes does not fit in a {n}-byte payload (truncated?)")
-    if zlib.crc32(b[16:end]) != crc:
-        raise _fail("header checksum mismatch (corrupt payload)")
-    base = 16 + hlen
-    head = b[16:base]
-    known = _DECODE2_CACHE.get(head)
-    if known is None:
-        known = _learn2(head, n - _align(end))
-    plan, entries, data_len = known
+    last = _HEAD2_BY_LEN.get(hlen)
+    if last is not None and b.startswith(last[0], 16):
+        _, hcrc, plan, entries, data_len = last
+        if zlib.crc32(b[base:end], hcrc) != crc:
+            raise _fail("header checksum mismatch (corrupt payload)")
+    else:
+        if zlib.crc32(b[16:end]) != crc:
+            raise _fail("header checksum mismatch (corrupt payload)")
+        head = b[16:base]
+        known = _DECODE2_CACHE.get(head)
+        if known is None:
+            known = _learn2(head, n - _align(end))
+        plan, entries, data_len = known
+        if len(_HEAD2_BY_LEN) >= _CACHE_MAX:
+            _HEAD2_BY_LEN.clear()
+        _HEAD2_BY_LEN[hlen] = (head, zlib.crc32(head), plan, entries, data_len)
     data_start = (end + 7) & -8  # _align
     if entries and n < data_start + data_len:
         raise _fail(f"{n}-byte payload is shorter than its {data_start + data_len} bytes of header and arrays (truncated?)")
-    vals, strs = _scalars2(b, plan, base, blen, end)
-    arrays = []
-    for dt, shape, off, nb in entries:  # one constructor call per array, read-only (b is bytes)
-        arrays.append(np.ndarray(shape, dt, b, data_start + off) if nb else _array(None, dt, shape, off, nb))
+    fmt = plan.fmt
+    size = fmt.size
+    if blen < size:
+        raise _fail(f"scalar block of {blen} bytes, {size} needed")
+    vals = fmt.unpack_from(b, base)
+    pos = base + size
+    slots = plan.str_slots
+    if len(slots) == 1 and vals[slots[0]] == 0:  # one empty string (a Header's usual frame_id)
+        strs: list[str] | tuple[str, ...] = ("",)
+    elif slots:
+        strs = []
+        for k in slots:
+            ln = vals[k]
+            if pos + ln > end:
+                raise _fail("a string field runs past the scalar block (corrupt payload)")
+            try:
+                strs.append(str(b[pos:pos + ln], "utf-8"))
+            except UnicodeDecodeError as e:
+                raise _fail(f"a string field is not UTF-8: {e}") from e
+            pos += ln
+    else:
+        strs = ()
+    if pos != end:
+        raise _fail(f"scalar block has {end - pos} bytes left over (corrupt payload)")
+    if len(entries) == 1:  # one array (an Image): one constructor call, read-only (b is bytes)
+        dt, shape, off, nb = entries[0]
+        arrays = [np.ndarray(shape, dt, b, data_start + off) if nb else _array(None, dt, shape, off, nb)]
+    else:
+        arrays = []
+        for dt, shape, off, nb in entries:
+            arrays.append(np.ndarray(shape, dt, b, data_start + off) if nb else _array(None, dt, shape, off, nb))
     return plan.build(vals, strs, arrays)
 
 

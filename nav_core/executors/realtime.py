@@ -95,6 +95,10 @@ class RealtimeExecutor:
         self._running = {nid: threading.Lock() for nid in self.rts}
         self._go = threading.Event()  # set once every node is set up: sources start emitting
         self._stop = threading.Event()
+        # plain-attribute mirrors of _go and _stop for the per-message path (Event.is_set is a
+        # Python call, ~10x dearer after a wake-up); written just before the events are set
+        self._started = False
+        self._halted = False
         self._lock = threading.Lock()
         self._reason: str | None = None
         self._code = 0
@@ -131,6 +135,7 @@ class RealtimeExecutor:
         with self._lock:
             if self._reason is None:
                 self._reason, self._code, self._err_node = reason, code, node
+        self._halted = True
         self._stop.set()
         for ev in self._wake.values():
             ev.set()
@@ -170,12 +175,12 @@ class RealtimeExecutor:
         wake = self._wake[dst]
         if not self.inline:
             return deliver, wake.set
-        go_set = self._go.is_set
         acquire, release = self._running[dst].acquire, self._running[dst].release
-        drain = self._drain
+        drain = self._drain if rt._single is None else self._drain_single
+        ex = self
 
         def after() -> None:
-            if not (go_set() and acquire(False)):
+            if not (ex._started and acquire(False)):
                 wake.set()  # before the start (setup still running) or busy: its own thread runs it
                 return
             try:
@@ -240,6 +245,25 @@ class RealtimeExecutor:
                 if args is None:
                     return
                 out = call(args)
+                if out:
+                    self._deliver(nid, out)
+            finally:
+                busy[nid] = False
+
+    def _drain_single(self, nid: str, rt: NodeRuntime) -> None:
+        """:meth:`_drain` of a node whose only input is one fifo without a sync group (most nodes;
+        ``rt._single``), with ``take_ready`` inlined: the per-message path of a remote input."""
+        port, q = rt._single
+        buf, lock, stats, call, busy = q.buf, rt.lock, rt.stats, rt.call, self._busy
+        while not self._halted:
+            busy[nid] = True  # before the take: _idle() never sees the message in neither place
+            try:
+                with lock:
+                    if not buf:
+                        return
+                    msg = buf.popleft()
+                    stats.msgs_in += 1
+                out = call({port: msg})
                 if out:
                     self._deliver(nid, out)
             finally:
@@ -462,6 +486,7 @@ class RealtimeExecutor:
                                           name=f"navflow:{nid}", daemon=True)
                     threads.append(th)
                     th.start()
+                self._started = True
                 self._go.set()
             deadline = None if duration_s is None else time.monotonic() + duration_s
             problems = getattr(self.transport, "callback_errors", None)
@@ -490,7 +515,9 @@ class RealtimeExecutor:
         except KeyboardInterrupt:  # navflow run's third signal (its first one decides the code), or a library's Ctrl-C
             self.stop(*STOP.interrupted())
         finally:
+            self._halted = True
             self._stop.set()
+            self._started = True
             self._go.set()  # release source threads still waiting, so they tear down
             for ev in self._wake.values():
                 ev.set()

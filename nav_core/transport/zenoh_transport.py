@@ -197,26 +197,36 @@ class ZenohTransport:
         cc = zenoh.CongestionControl.BLOCK if self.congestion == "block" else zenoh.CongestionControl.DROP
         pub = session.declare_publisher(key, congestion_control=cc)
         matched = threading.Event()
-        listener = pub.declare_matching_listener(lambda status: matched.set() if status.matching else matched.clear())
+        # [matching now, first send done]: plain values for the per-message path (an Event's
+        # is_set is a Python call, ~10x dearer after a wake-up); the Event is for the first wait
+        state = [False, False]
+
+        def on_matching(status) -> None:
+            state[0] = status.matching
+            if status.matching:
+                matched.set()
+            else:
+                matched.clear()
+
+        listener = pub.declare_matching_listener(on_matching)
         self._entities += [pub, listener]
         if pub.matching_status.matching:  # a MatchingStatus object (always truthy), not a bool
+            state[0] = True
             matched.set()
         sent, unmatched, timeout = self.sent, self.unmatched, self.match_timeout_s
-        waited = False
         # one encode buffer per publisher, reused for every message (zenoh copies it inside put):
         # no allocation per frame, and no page faults on memory the allocator gave back meanwhile
         buf = bytearray()
         buf_lock = threading.Lock()  # two threads sending on one port take turns with the buffer
-        is_matched, put = matched.is_set, pub.put
+        put = pub.put
 
         def send(msg: Message) -> None:
-            nonlocal waited
-            if not waited:
+            if not state[1]:
                 matched.wait(timeout)
-                waited = True
+                state[1] = True
             with buf_lock:
                 encode_into(msg, buf)
-                if not is_matched():
+                if not state[0]:
                     unmatched[key] += 1
                 put(buf)
                 sent[key] += 1
@@ -275,17 +285,19 @@ class ZenohTransport:
             except closed:
                 return
             while sample is not None:  # the per-message path, inlined: every line costs ~10x hot
-                if sample.kind == put:  # after a wake-up (cold caches)
-                    try:
-                        msg = decode(sample.payload.to_bytes())
-                    except DecodeError as e:
+                try:  # after a wake-up (cold caches)
+                    msg = decode(sample.payload.to_bytes())
+                except DecodeError as e:
+                    # a DELETE sample (no payload) is no data: only looked at when a sample does
+                    # not decode, so a PUT costs no kind check
+                    if sample.kind == put:
                         self._decode_error(key, e)
-                    else:
-                        count[0] += 1
-                        try:
-                            deliver(msg)
-                        except Exception as e:  # keep receiving: count and keep for the executor
-                            self._callback_error(f"{key}: deliver raised {type(e).__name__}: {e}")
+                else:
+                    count[0] += 1
+                    try:
+                        deliver(msg)
+                    except Exception as e:  # keep receiving: count and keep for the executor
+                        self._callback_error(f"{key}: deliver raised {type(e).__name__}: {e}")
                 try:
                     sample = try_recv()
                 except closed:  # undeclared while this batch ran (the transport closing): finish it

@@ -417,6 +417,52 @@ def test_format2_scalars_are_checked_every_message():
         decode(_v2_build(h2, bad, b""))
 
 
+def test_format2_streams_whose_headers_have_one_length_alternate():
+    """The decoder keeps the last header of each length (the per-message path): two streams whose
+    headers differ in one byte but not in length, decoded in turn, each get their own shape and
+    values; under a kept header, a corrupt block, a corrupt header byte and a header with a valid
+    CRC but a shape its field does not allow still raise DecodeError."""
+    import json
+
+    a = Image(header=Header(seq=1), data=np.arange(18, dtype=np.uint8).reshape(2, 3, 3))
+    b = Image(header=Header(seq=2, frame_id="cam"), data=np.arange(24, dtype=np.uint8).reshape(2, 4, 3))
+    ea, eb = encode(a), encode(b)
+    assert struct.unpack_from("<I", ea, 4) == struct.unpack_from("<I", eb, 4)  # same header length
+    assert _v2_parts(ea)[0] != _v2_parts(eb)[0]
+    for _ in range(3):
+        da, db = decode(ea), decode(eb)
+        assert da.header == a.header and np.array_equal(da.data, a.data)
+        assert db.header == b.header and np.array_equal(db.data, b.data)
+        twice = decode(eb)  # the same header again, right after itself
+        assert twice.header == b.header and twice.data.shape == (2, 4, 3)
+    bad_block = bytearray(eb)
+    bad_block[16 + len(_v2_parts(eb)[0])] ^= 1  # a bit of seq flipped, CRC left alone
+    with pytest.raises(DecodeError, match="checksum"):
+        decode(bytes(bad_block))
+    bad_head = bytearray(eb)
+    bad_head[20] ^= 1  # a header byte, same length
+    with pytest.raises(DecodeError):
+        decode(bytes(bad_head))
+    head, block, data = _v2_parts(eb)
+    meta = json.loads(head)
+    meta["a"][0][2] = [2, 4, 4]  # a valid JSON header of the same length: 4 channels, not 3
+    meta["a"][0][4] = 32
+    forged = json.dumps(meta, separators=(",", ":")).encode()
+    assert len(forged) == len(head)
+    with pytest.raises(DecodeError, match="shape"):
+        decode(_v2_build(forged, block, data + bytes(8)))
+    assert decode(eb).data.shape == (2, 4, 3)  # and the real stream still decodes
+
+
+def test_format2_strings_empty_and_not_decode_in_turn():
+    """One empty str (a Header's usual frame_id) takes a short path; it and a non-empty one of the
+    same type decode in turn to their own values."""
+    for frame_id in ("", "camera", "", "é", ""):
+        msg = Twist(header=Header(seq=3, stamp_ns=-4, frame_id=frame_id), v=0.5, omega=-1.5)
+        got = decode(encode(msg))
+        assert got == msg and got.header.frame_id == frame_id
+
+
 def test_format2_falls_back_to_format1_for_values_it_cannot_carry():
     big = Image(header=Header(seq=2**70), data=np.zeros((1, 1), np.uint8))
     buf = encode(big)

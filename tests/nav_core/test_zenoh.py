@@ -232,6 +232,33 @@ def test_cli_two_hosts_normal_end_is_not_a_loss(tmp_path):
                 p.wait()
 
 
+def test_a_delete_sample_is_ignored_and_a_corrupt_one_counted():
+    """The receive loop decodes first and looks at a sample's kind only when it does not decode:
+    a DELETE on a data key (no payload) is still no data and no decode error, a corrupt PUT is one
+    decode error, and the messages around them arrive in order."""
+    from nav_core.codec import encode
+    from nav_core.transport.zenoh_transport import ZenohTransport, data_key
+    from schemas.messages import Header, Twist
+
+    port = free_port()
+    got: queue.Queue = queue.Queue()
+    with ZenohTransport(hosts_for(port), match_timeout_s=10.0) as prod, ZenohTransport(hosts_for(port)) as cons:
+        prod.open("test", "robot")
+        cons.open("test", "base")
+        cons.subscribe("cam", "twist", got.put)
+        send = prod.publisher("cam", "twist")
+        raw = prod._session.declare_publisher(data_key("test", "cam", "twist"))
+        send(Twist(header=Header(seq=0), v=1.0))
+        assert got.get(timeout=20).header.seq == 0
+        raw.delete()
+        raw.put(b"NVF\x02 not a navflow message")
+        raw.put(encode(Twist(header=Header(seq=1), v=2.0)))
+        one = got.get(timeout=20)
+        assert (one.header.seq, one.v) == (1, 2.0)
+        assert cons.decode_errors == 1, cons.callback_errors  # the corrupt PUT, not the DELETE
+        assert cons.received[data_key("test", "cam", "twist")] == 2 and got.empty()
+
+
 if __name__ == "__main__":
     role, port, count, *rest = sys.argv[1:]
     if role == "producer":
