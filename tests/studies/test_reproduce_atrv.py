@@ -4,6 +4,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from drivers.sim.studies import atrv
@@ -31,6 +32,11 @@ def test_layout_and_figures(quick):
         assert set(res["colour"][stage]) == set(atrv.SPACES)
         for space in atrv.SPACES:
             assert set(res["colour"][stage][space]) == set(atrv.COLOURS)
+    for colour, by in res["colour"]["channels"].items():  # what the fixed bounds see, per light
+        assert colour in atrv.COLOURS and set(by) == set(res["colour"]["lights"])
+        for st in by.values():
+            assert st["n"] > 0 and all(len(st[k]) == 3 and st[k][0] <= st[k][1] <= st[k][2]
+                                       for k in ("Cr", "Cb", "H_deg", "S", "C", "M", "Y"))
     nav = res["nav"]["atrv_two_obstacles"]
     assert (out / "nav" / "atrv_two_obstacles" / "vision_sonar" / "trajectory.png").is_file()
     assert set(nav) == {"vision+sonar", "sonar"}
@@ -55,6 +61,25 @@ def test_sanity(quick):
     nav = res["nav"]["atrv_two_obstacles"]
     assert nav["vision+sonar"]["goal_reached"] and nav["vision+sonar"]["collisions"] == 0
     assert nav["sonar"]["collisions"] >= 1 and any("type_ii" in c for c in nav["sonar"]["collided_with"])
+
+
+def test_channel_stats_of_known_colours():
+    """Closed-form values: BT.601 full range (Cb = 128 + 0.564 (B - Y), Cr = 128 + 0.713 (R - Y)),
+    Gonzalez & Woods HSI, CMY = 255 - RGB; a red spread across 0 deg reads -2.5..2.5, not 2.5..357.5."""
+    def bgr(*px):
+        return np.array(px, np.uint8)
+
+    y = atrv.channel_stats(bgr((0, 255, 255)))  # pure yellow: Y = 225.9
+    assert y["n"] == 1 and y["H_deg"] == pytest.approx([60.0] * 3) and y["S"] == pytest.approx([1.0] * 3)
+    assert y["Cb"][1] == pytest.approx(128 + 0.564 * (0 - 225.9), abs=1) and y["Cr"][1] == pytest.approx(
+        128 + 0.713 * (255 - 225.9), abs=1)
+    assert (y["C"][1], y["M"][1], y["Y"][1]) == (0.0, 0.0, 255.0)
+    grey = atrv.channel_stats(bgr((90, 90, 90)))
+    assert grey["S"] == [0.0] * 3 and grey["Cb"] == [128.0] * 3 and grey["Cr"] == [128.0] * 3
+    # red with a little blue and a little green: hue acos(0.99902) = 2.543 deg either side of 0
+    red = atrv.channel_stats(bgr(*([(10, 0, 200)] * 10 + [(0, 10, 200)] * 10)))
+    assert red["H_deg"][0] == pytest.approx(-2.543, abs=1e-3) and red["H_deg"][2] == pytest.approx(2.543, abs=1e-3)
+    assert atrv.channel_stats(np.zeros((0, 3), np.uint8))["S"] == []
 
 
 def test_bad_only_is_a_usage_error(tmp_path, capsys):

@@ -593,6 +593,39 @@ def colour_truth(sim: Any) -> dict[str, np.ndarray]:
     return {c: cls == i for i, c in enumerate(names)}
 
 
+def channel_stats(bgr: np.ndarray) -> dict[str, list[float] | int]:
+    """5th, 50th and 95th percentiles of the channels each space thresholds, over (N, 3) BGR pixels.
+
+    Computed here, independently of ``colour.threshold``: YCbCr ``Cr``, ``Cb`` by
+    ``cv2.COLOR_BGR2YCrCb``; HSI ``H_deg``, ``S`` (Gonzalez & Woods, as Eq. 19-20); CMY ``C, M, Y`` =
+    255 - (R, G, B) (Eq. 21-22). It tells why a space's fixed bounds miss a colour (they were tuned
+    to the paper's cameras and lights). A hue spread across 0 deg (red) is given in -180..180 deg.
+    Empty lists without pixels.
+    """
+    import cv2
+
+    px = np.asarray(bgr, np.uint8).reshape(-1, 3)
+    out: dict[str, list[float] | int] = {"n": int(px.shape[0])}
+    if px.shape[0] == 0:
+        return {**out, **{k: [] for k in ("Cr", "Cb", "H_deg", "S", "C", "M", "Y")}}
+    ycc = cv2.cvtColor(px[None], cv2.COLOR_BGR2YCrCb)[0].astype(np.float64)
+    b, g, r = (px[:, i].astype(np.float64) / 255.0 for i in range(3))
+    num = 0.5 * ((r - g) + (r - b))
+    den = np.sqrt((r - g) ** 2 + (r - b) * (g - b))
+    theta = np.degrees(np.arccos(np.clip(num / np.where(den > 0, den, 1.0), -1.0, 1.0)))
+    hue = np.where(den > 0, np.where(b > g, 360.0 - theta, theta), 0.0)
+    total = r + g + b
+    sat = np.where(total > 0, 1.0 - 3.0 * np.minimum(np.minimum(r, g), b) / np.where(total > 0, total, 1.0), 0.0)
+    wrapped = np.where(hue > 180.0, hue - 360.0, hue)  # red straddles 0 deg: 358..2 reads -2..2, not 2..358
+    if np.ptp(np.percentile(wrapped, (5, 95))) < np.ptp(np.percentile(hue, (5, 95))):
+        hue = wrapped
+    planes = {"Cr": ycc[:, 1], "Cb": ycc[:, 2], "H_deg": hue, "S": sat,
+              "C": 255.0 - px[:, 2], "M": 255.0 - px[:, 1], "Y": 255.0 - px[:, 0]}
+    for k, v in planes.items():
+        out[k] = [float(x) for x in np.percentile(v, (5, 50, 95))]
+    return out
+
+
 def _world_with_light(out: Path, preset: str) -> Path:
     import yaml
 
@@ -612,6 +645,7 @@ def run_colour(out: Path, distances: list[float], lights: tuple[str, ...], seed:
     counts = {stage: {s: {c: np.zeros(4, np.int64) for c in COLOURS} for s in SPACES} for stage in stages}
     by_light = {s: {light: {c: np.zeros(4, np.int64) for c in COLOURS} for light in lights} for s in SPACES}
     grid: dict[str, dict[str, np.ndarray]] = {}
+    seen: dict[str, dict[str, list[np.ndarray]]] = {c: {light: [] for light in lights} for c in COLOURS}
     show = distances[len(distances) // 2]
     total, done = len(SPACES) * len(lights) * len(distances) * len(COLOUR_YAWS), 0
     for light in lights:
@@ -628,6 +662,10 @@ def run_colour(out: Path, distances: list[float], lights: tuple[str, ...], seed:
                     tap.msgs.clear()
                     ex.step()
                     truth = colour_truth(sim)
+                    if space == SPACES[0]:  # the same frames for every space: the face pixels once
+                        img = tap.get("sim", "image").data
+                        for c in COLOURS:
+                            seen[c][light].append(img[truth[c]])
                     for stage, key in (("raw", ("threshold", "mask")), ("filtered", ("gauss", "filtered"))):
                         mask = tap.get(*key).data
                         for c, lab in COLOURS.items():
@@ -656,6 +694,8 @@ def run_colour(out: Path, distances: list[float], lights: tuple[str, ...], seed:
         res[stage] = {s: {c: frac(counts[stage][s][c]) for c in COLOURS} for s in SPACES}
     res["by_light"] = {s: {light: {c: frac(by_light[s][light][c]) for c in COLOURS} for light in lights}
                        for s in SPACES}
+    res["channels"] = {c: {light: channel_stats(np.concatenate(px) if px else np.zeros((0, 3), np.uint8))
+                           for light, px in by.items()} for c, by in seen.items()}
     _plot_colour_grid(out / "colour_grid.png", grid, show)
     return res
 
@@ -790,6 +830,50 @@ def colour_light_table(res: dict[str, Any], colour: str = "yellow") -> str:
     return "\n".join(lines)
 
 
+def _bounds_of_paper() -> dict[str, dict[str, str]]:
+    """The fixed bounds of Eq. 3 / 19-20 / 21-22 as ``colour.threshold`` applies them by default."""
+    from nav_core.registry import default_registry
+
+    p = default_registry().record("colour.threshold").cls.Params()
+    return {
+        "red": {"ycbcr": f"Cr > T1, Cb {p.ycbcr_red_cb_min}-{p.ycbcr_red_cb_max}",
+                "hsi": f"H >= {p.hsi_red_h_min_deg:g} or <= {p.hsi_red_h_max_deg:g}, S {p.hsi_red_s_min:g}-{p.hsi_red_s_max:g}",
+                "cmyk": f"M > T3, C {p.cmyk_red_c_min}-{p.cmyk_red_c_max}"},
+        "green": {"ycbcr": f"Cb {p.ycbcr_green_cb_min}-{p.ycbcr_green_cb_max}, Cr {p.ycbcr_green_cr_min}-{p.ycbcr_green_cr_max}",
+                  "hsi": f"H {p.hsi_green_h_min_deg:g}-{p.hsi_green_h_max_deg:g}, S {p.hsi_green_s_min:g}-{p.hsi_green_s_max:g}",
+                  "cmyk": f"Y >= T1, M {p.cmyk_green_m_min}-{p.cmyk_green_m_max}"},
+        "blue": {"ycbcr": "Cb > T2, Cr < T3",
+                 "hsi": f"H {p.hsi_blue_h_min_deg:g}-{p.hsi_blue_h_max_deg:g}, S {p.hsi_blue_s_min:g}-{p.hsi_blue_s_max:g}",
+                 "cmyk": f"C >= T2, M {p.cmyk_blue_m_min}-{p.cmyk_blue_m_max}"},
+        "yellow": {"ycbcr": "Cb within T4 +- 10 % (T4: darkest Cb)",
+                   "hsi": f"H {p.hsi_yellow_h_min_deg:g}-{p.hsi_yellow_h_max_deg:g}, S {p.hsi_yellow_s_min:g}-{p.hsi_yellow_s_max:g}",
+                   "cmyk": f"Y > T1, C < {p.cmyk_yellow_c_max}"},
+    }
+
+
+def colour_channel_table(res: dict[str, Any]) -> str:
+    """Per colour, the faces' rendered channel values (5-95 % over every light and frame) beside the
+    paper's fixed bounds: why a space finds a colour or not."""
+    def span(key: str, fmt: str = ".0f") -> Callable[[dict], str]:
+        def cell(by: dict) -> str:
+            lo = [v[key][0] for v in by.values() if v[key]]
+            hi = [v[key][2] for v in by.values() if v[key]]
+            return f"{min(lo):{fmt}}-{max(hi):{fmt}}" if lo else "—"
+        return cell
+
+    bounds = _bounds_of_paper()
+    lines = ["What the fixed bounds see: each colour's face pixels, 5-95 % range over all lights (lowest 5th to "
+             "highest 95th percentile), beside the paper's bounds",
+             "| colour | YCbCr Cr / Cb | Eq. 3 | HSI H (deg) / S | Eq. 19-20 | CMY C / M / Y | Eq. 21-22 |",
+             "|---|---|---|---|---|---|---|"]
+    for c, by in res["channels"].items():
+        b = bounds[c]
+        lines.append(f"| {c} | {span('Cr')(by)} / {span('Cb')(by)} | {b['ycbcr']} | {span('H_deg')(by)} / "
+                     f"{span('S', '.2f')(by)} | {b['hsi']} | {span('C')(by)} / {span('M')(by)} / {span('Y')(by)} | "
+                     f"{b['cmyk']} |")
+    return "\n".join(lines)
+
+
 def nav_table(res: dict[str, Any]) -> str:
     lines = ["Navigation (paper Figs. 13-22: goal reached without collision with vision, sonar and both; "
              "sonar alone cannot avoid Type II)",
@@ -844,6 +928,7 @@ def main(argv: list[str] | None = None) -> int:
         print(colour_table(results["colour"], "filtered"), end="\n\n")
         print(colour_table(results["colour"], "in_view"), end="\n\n")
         print(colour_light_table(results["colour"]), end="\n\n")
+        print(colour_channel_table(results["colour"]), end="\n\n")
     if "nav" in only:
         bar = Progress("nav")
         worlds = ("atrv_two_obstacles",) if args.quick else NAV_WORLDS
