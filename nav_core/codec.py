@@ -754,20 +754,25 @@ def _scalars2(buf: bytes | memoryview, plan: _Plan2, base: int, blen: int, end: 
     """The scalar block of a format-2 payload (``buf[base:end]``, ``blen`` bytes): the struct-packed
     values, then the UTF-8 strings whose lengths they hold; every length checked."""
     fmt = plan.fmt
-    if blen < fmt.size:
-        raise _fail(f"scalar block of {blen} bytes, {fmt.size} needed")
+    size = fmt.size
+    if blen < size:
+        raise _fail(f"scalar block of {blen} bytes, {size} needed")
     vals = fmt.unpack_from(buf, base)
-    strs = []
-    pos = base + fmt.size
-    for k in plan.str_slots:
-        ln = vals[k]
-        if pos + ln > end:
-            raise _fail("a string field runs past the scalar block (corrupt payload)")
-        try:
-            strs.append(str(buf[pos:pos + ln], "utf-8"))
-        except UnicodeDecodeError as e:
-            raise _fail(f"a string field is not UTF-8: {e}") from e
-        pos += ln
+    pos = base + size
+    slots = plan.str_slots
+    if len(slots) == 1 and vals[slots[0]] == 0:  # one empty string (a Header's usual frame_id): no slice
+        strs: list[str] | tuple[str, ...] = ("",)
+    else:
+        strs = []
+        for k in slots:
+            ln = vals[k]
+            if pos + ln > end:
+                raise _fail("a string field runs past the scalar block (corrupt payload)")
+            try:
+                strs.append(str(buf[pos:pos + ln], "utf-8"))
+            except UnicodeDecodeError as e:
+                raise _fail(f"a string field is not UTF-8: {e}") from e
+            pos += ln
     if pos != end:
         raise _fail(f"scalar block has {end - pos} bytes left over (corrupt payload)")
     return vals, strs
@@ -782,8 +787,8 @@ def _decode2b(b: bytes) -> Message:
     copy of the header or a dict lookup, and the checksum then only runs over the scalar block
     (``crc32(block, crc32(head))`` is ``crc32(head + block)``). Everything else is the checked
     path of a first header. Per message this runs right after a thread wake-up, when every step
-    costs ~10x what it costs in a loop: the function is written for few steps (no helpers called
-    for the usual one-string Header, an empty string without a slice)."""
+    costs ~10x what it costs in a loop: it is written for few steps (one array, the usual Image,
+    is one constructor call)."""
     n = len(b)
     _, _, hlen, blen, crc = _PREFIX2.unpack_from(b, 0)
     base = 16 + hlen  # _PREFIX2.size
@@ -809,30 +814,7 @@ def _decode2b(b: bytes) -> Message:
     data_start = (end + 7) & -8  # _align
     if entries and n < data_start + data_len:
         raise _fail(f"{n}-byte payload is shorter than its {data_start + data_len} bytes of header and arrays (truncated?)")
-    fmt = plan.fmt
-    size = fmt.size
-    if blen < size:
-        raise _fail(f"scalar block of {blen} bytes, {size} needed")
-    vals = fmt.unpack_from(b, base)
-    pos = base + size
-    slots = plan.str_slots
-    if len(slots) == 1 and vals[slots[0]] == 0:  # one empty string (a Header's usual frame_id)
-        strs: list[str] | tuple[str, ...] = ("",)
-    elif slots:
-        strs = []
-        for k in slots:
-            ln = vals[k]
-            if pos + ln > end:
-                raise _fail("a string field runs past the scalar block (corrupt payload)")
-            try:
-                strs.append(str(b[pos:pos + ln], "utf-8"))
-            except UnicodeDecodeError as e:
-                raise _fail(f"a string field is not UTF-8: {e}") from e
-            pos += ln
-    else:
-        strs = ()
-    if pos != end:
-        raise _fail(f"scalar block has {end - pos} bytes left over (corrupt payload)")
+    vals, strs = _scalars2(b, plan, base, blen, end)
     if len(entries) == 1:  # one array (an Image): one constructor call, read-only (b is bytes)
         dt, shape, off, nb = entries[0]
         arrays = [np.ndarray(shape, dt, b, data_start + off) if nb else _array(None, dt, shape, off, nb)]

@@ -310,14 +310,7 @@ class NodeRuntime:
             self.busy_since = None
         t1 = _perf_counter()
         stats = self.stats
-        dt = t1 - t0  # NodeStats.add_time, inlined (the per-message path)
-        if not stats.timed:
-            stats.time_first = dt
-        stats.times.append(dt)
-        stats.timed += 1
-        stats.time_sum += dt
-        if dt > stats.time_max:
-            stats.time_max = dt
+        stats.add_time(t1 - t0)
         stats.calls += 1
         if gcpolicy.deferred:
             gcpolicy.called(self.node.id)
