@@ -69,7 +69,14 @@ def missing_path(value: str, kind: str, base: Path) -> str | None:
     if full.is_file():
         return None
     what = "is a directory, not a file" if full.is_dir() else "not found"
-    return f"file {value!r} {what}" + ("" if p.is_absolute() and p == full else f" (looked for {full})")
+    hint = ""
+    if not full.exists() and full.parent.is_dir():  # a typo: the nearest name in that folder
+        import difflib
+
+        near = difflib.get_close_matches(full.name, [q.name for q in full.parent.iterdir() if q.is_file()], n=1)
+        if near:
+            hint = f"; did you mean {str(Path(value).with_name(near[0]))!r}?"
+    return f"file {value!r} {what}" + ("" if p.is_absolute() and p == full else f" (looked for {full})") + hint
 
 
 class PluginParams(BaseModel):

@@ -472,6 +472,11 @@ def test_check_finds_files_a_node_names_that_are_missing_or_broken(write_yaml, t
     ps = problems(p, ["sim.params.world=w.yaml"], default_registry())  # exists but is not a world: its own file:line
     assert ps[0].startswith(f"--set:1:18: node 'sim' params.world: world {tmp_path / 'w.yaml'}:2:15: "
                             "boxes.0.size.2: Field required"), ps
+    (tmp_path / "worlds").mkdir()
+    (tmp_path / "worlds" / "room_two.yaml").write_text((REPO / "pipelines/worlds/atrv_two_obstacles.yaml").read_text())
+    ps = problems(p, ["sim.params.world=worlds/room_tow.yaml"], default_registry())  # a typo: the nearest name
+    assert ps[0].endswith("not found (looked for "
+                          f"{tmp_path / 'worlds' / 'room_tow.yaml'}); did you mean 'worlds/room_two.yaml'?"), ps
     ps = problems(p, ["sim.params.world=adir"], default_registry())
     assert ps[0] == (f"--set:1:18: node 'sim' params.world: file 'adir' is a directory, not a file "
                      f"(looked for {tmp_path / 'adir'})"), ps
