@@ -13,6 +13,7 @@ matched by ``seq`` (or by stamp within the plugin's tolerance); older unmatched 
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections import deque
@@ -73,6 +74,33 @@ class InputQueue:
 #: plugin calling sys.exit() is no Exception: on a realtime node thread it ended the thread silently
 #: and the run waited forever), never KeyboardInterrupt (the user's interrupt, on the main thread)
 NODE_ERRORS = (Exception, SystemExit)
+
+
+#: a node's ``setup()`` still running after this long gets one warning line on stderr (a driver
+#: waiting for hardware that does not answer: the run would otherwise sit silent)
+SETUP_WARN_S = 10.0
+
+
+def setup_node(rt: "NodeRuntime") -> None:
+    """``rt.plugin.setup()``, with one stderr warning line if it runs past :data:`SETUP_WARN_S`.
+
+    Every executor sets nodes up through this (the lockstep and real-time stages on the main
+    thread, each real-time source on its own). What ``setup()`` raises propagates unchanged.
+    """
+    t0 = time.monotonic()
+    nid = rt.node.id
+
+    def warn() -> None:
+        print(f"navflow: warning: node '{nid}' is still in setup() after {time.monotonic() - t0:.0f} s "
+              f"(a device that does not answer?)", file=sys.stderr, flush=True)
+
+    timer = threading.Timer(SETUP_WARN_S, warn)
+    timer.daemon = True
+    timer.start()
+    try:
+        rt.plugin.setup()
+    finally:
+        timer.cancel()
 
 
 class NodeFailed(Exception):

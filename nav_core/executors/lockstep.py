@@ -13,7 +13,8 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from nav_core.executors.base import NODE_ERRORS, STOP, NodeFailed, NodeRuntime, RunResult, instantiate, metrics_of
+from nav_core.executors.base import (NODE_ERRORS, STOP, NodeFailed, NodeRuntime, RunResult, instantiate, metrics_of,
+                                     setup_node)
 from nav_core.graph import Graph
 from nav_core.plugin import EndOfStream, StopPipeline
 from schemas.messages import Message
@@ -94,7 +95,7 @@ class LockstepExecutor:
                 return
             rt = self.rts[nid]
             try:
-                rt.plugin.setup()
+                setup_node(rt)
             except NODE_ERRORS as e:
                 self._started.append(rt)  # torn down too: a half-done setup may hold resources
                 self.close()  # the setup failure is the error reported

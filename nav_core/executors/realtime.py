@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 from typing import Callable, Protocol
 
-from nav_core.executors.base import NODE_ERRORS, STOP, NodeRuntime, RunResult, instantiate, metrics_of
+from nav_core.executors.base import NODE_ERRORS, STOP, NodeRuntime, RunResult, instantiate, metrics_of, setup_node
 from nav_core.graph import Graph, placed_on
 from nav_core.plugin import EndOfStream, StopPipeline
 from schemas.messages import Message
@@ -285,7 +285,7 @@ class RealtimeExecutor:
         the same thread.
         """
         try:
-            rt.plugin.setup()
+            setup_node(rt)
         except NODE_ERRORS as e:
             self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid)
             _quiet_teardown(rt)  # release what a half-done setup opened (teardown is idempotent)
@@ -443,7 +443,7 @@ class RealtimeExecutor:
                 if self._stop_requested():  # a stop asked for while the nodes were being set up
                     break
                 try:
-                    rt.plugin.setup()
+                    setup_node(rt)
                 except NODE_ERRORS as e:
                     self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid)
                     _quiet_teardown(rt)  # release what a half-done setup opened

@@ -450,3 +450,61 @@ def test_a_sources_failing_teardown_does_not_cut_off_its_last_messages(write_yam
     res = _run_bounded(ex, duration_s=30)
     assert res.exit_code == 1 and res.reason == "node 'a' teardown failed: camera did not close"
     assert len(ex.rts["log"].plugin.received) == 5
+
+
+class SlowSetupRelay(Relay):
+    """A stage whose setup() waits for a device until the test releases it."""
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self.release = threading.Event()
+
+    def setup(self):
+        assert self.release.wait(60), "never released"
+
+
+class SlowSetupCounter(Counter):
+    """A source whose setup() waits for a device until the test releases it."""
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self.release = threading.Event()
+
+    def setup(self):
+        assert self.release.wait(60), "never released"
+        super().setup()
+
+
+@pytest.mark.parametrize("executor", ["lockstep", "realtime"])
+@pytest.mark.parametrize("slow", ["stage", "source"])
+def test_a_setup_that_takes_long_is_named_in_one_warning_line(write_yaml, monkeypatch, executor, slow):
+    """A driver whose setup() waits for hardware used to leave the run silent, under every executor."""
+    from nav_core.executors import base
+
+    monkeypatch.setattr(base, "SETUP_WARN_S", 0.2)
+    src = "t.slow_setup_counter" if slow == "source" else "core.counter"
+    relay = "t.slow_setup_relay" if slow == "stage" else "core.relay"
+    reg = Registry(extra={"core.counter": Counter, "core.relay": Relay, "core.recorder": Recorder,
+                          "t.slow_setup_relay": SlowSetupRelay, "t.slow_setup_counter": SlowSetupCounter},
+                   use_entry_points=False)
+    g = build_graph(load_document(write_yaml("t.yaml", f"""
+        name: t
+        nodes:
+          a: {{plugin: {src}, params: {{count: 5, rate_hz: 200}}}}
+          r: {{plugin: {relay}, inputs: {{twist_in: a/twist}}}}
+          log: {{plugin: core.recorder, inputs: {{msg: r/twist_out}}}}
+        """)), reg)
+    ex = LockstepExecutor(g) if executor == "lockstep" else RealtimeExecutor(g)
+    slow_id = "a" if slow == "source" else "r"
+    watch = _Watch(f"navflow: warning: node '{slow_id}' is still in setup() after ")
+    monkeypatch.setattr(sys, "stderr", watch)
+
+    def release_after_the_warning():
+        watch.seen.wait(60)
+        ex.rts[slow_id].plugin.release.set()
+
+    threading.Thread(target=release_after_the_warning, daemon=True).start()
+    res = _run_bounded(ex, frames=5)
+    assert res.exit_code == 0, res.reason
+    warned = [ln for ln in watch.lines if "still in setup()" in ln]
+    assert len(warned) == 1 and f"node '{slow_id}'" in warned[0], watch.lines  # the quick setups: none
