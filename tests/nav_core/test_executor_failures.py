@@ -452,19 +452,8 @@ def test_a_sources_failing_teardown_does_not_cut_off_its_last_messages(write_yam
     assert len(ex.rts["log"].plugin.received) == 5
 
 
-class SlowSetupRelay(Relay):
-    """A stage whose setup() waits for a device until the test releases it."""
-
-    def __init__(self, *a, **kw):
-        super().__init__(*a, **kw)
-        self.release = threading.Event()
-
-    def setup(self):
-        assert self.release.wait(60), "never released"
-
-
-class SlowSetupCounter(Counter):
-    """A source whose setup() waits for a device until the test releases it."""
+class _SlowSetup:
+    """Mixin: setup() waits for a device until the test sets ``release``, then sets up as usual."""
 
     def __init__(self, *a, **kw):
         super().__init__(*a, **kw)
@@ -473,6 +462,14 @@ class SlowSetupCounter(Counter):
     def setup(self):
         assert self.release.wait(60), "never released"
         super().setup()
+
+
+class SlowSetupRelay(_SlowSetup, Relay):
+    """A stage whose setup() waits for a device."""
+
+
+class SlowSetupCounter(_SlowSetup, Counter):
+    """A source whose setup() waits for a device."""
 
 
 @pytest.mark.parametrize("executor", ["lockstep", "realtime"])
