@@ -139,6 +139,8 @@ def load_document(path: str | Path, overrides: list[str] | None = None, _stack: 
     files: the same format, applied in order after the file itself), then ``--set`` overrides."""
     path = Path(path)
     disp = _display(path)
+    if path.is_dir():
+        raise PipelineError([Problem(None, f"pipeline file {disp!r} is a directory, not a YAML file")])
     if not path.is_file():
         raise PipelineError([Problem(None, f"pipeline file {disp!r} not found")])
     try:

@@ -242,6 +242,9 @@ def test_cli_check_exit_code_and_lines(write_yaml):
     r = subprocess.run([sys.executable, "-m", "nav_core.cli", "check", str(p.with_name("missing.yaml"))],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "missing.yaml" in r.stderr and "not found" in r.stderr
+    # a directory given as the pipeline was "not found" too, although it is there
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "check", str(p.parent)], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip().endswith(f"pipeline file '{p.parent}' is a directory, not a YAML file")
 
 
 def test_cli_check_does_not_import_heavy_libraries():
