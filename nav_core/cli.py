@@ -79,7 +79,9 @@ def _parser() -> argparse.ArgumentParser:
     gr.add_argument("--format", choices=["mermaid", "dot"], default="mermaid")
     gr.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     gr.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE")
-    sub.add_parser("warmup", help="compile (and cache) every numba kernel and navflow's byte code once")
+    wu = sub.add_parser("warmup", help="compile (and cache) every numba kernel and navflow's byte code once")
+    wu.add_argument("--jobs", type=_positive(int), default=None, metavar="N",
+                    help="worker processes compiling at once (default: one per available core)")
     rp = sub.add_parser("reproduce", help="reproduce a paper's experiments (see `navflow reproduce --list`)")
     rp.add_argument("study", nargs="?")
     rp.add_argument("args", nargs=argparse.REMAINDER)
@@ -367,33 +369,35 @@ def compile_bytecode(packages: tuple[str, ...] = ("nav_core", "schemas", "plugin
 
 
 def cmd_warmup(args) -> int:
-    import importlib
     import time
 
-    from nav_core.registry import default_registry
+    from nav_core import warmup
 
-    reg = default_registry()
-    seen: set[str] = set()
     t_all = time.perf_counter()
+    mods = warmup.modules()
+    jobs = args.jobs or warmup.default_jobs()
     failed = 0
-    for rec in reg.all_records():
-        if not rec.ok:
-            continue
-        mod = rec.cls.__module__
-        if mod in seen:
-            continue
-        seen.add(mod)
-        fn = getattr(importlib.import_module(mod), "warmup", None)
-        if fn is None:
-            continue
+    if jobs == 1:
+        for mod in mods:
+            try:
+                print(f"{mod}: {warmup.warm_one(mod):.2f} s", flush=True)
+            except Exception as e:
+                failed += 1
+                _err(f"warmup of {mod} failed: {type(e).__name__}: {e}")
+    else:
+        def report(mod: str, ok: bool, text: str) -> None:
+            if ok:
+                print(f"{mod}: {text} s", flush=True)
+            else:
+                _err(f"warmup of {mod} failed: {text}")
+
+        bad = warmup.parallel(mods, jobs, report)
+        failed = len(bad)
         t0 = time.perf_counter()
-        try:
-            fn()
-        except Exception as e:
-            failed += 1
-            _err(f"warmup of {mod} failed: {type(e).__name__}: {e}")
-            continue
-        print(f"{mod}: {time.perf_counter() - t0:.2f} s")
+        again = warmup.check([m for m in mods if m not in bad])
+        what = ("every kernel loads from the cache" if not again else
+                f"compiled {len(again)} kernels the workers' cache lacked: {', '.join(again)}")
+        print(f"check of {len(mods) - failed} modules after {jobs} workers: {what} ({time.perf_counter() - t0:.2f} s)")
     print(compile_bytecode())
     print(f"warm-up done in {time.perf_counter() - t_all:.1f} s")
     return 1 if failed else 0
