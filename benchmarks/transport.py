@@ -11,22 +11,32 @@ For a 64 B-class message (a Twist) and a 320x240x3 Image:
     (``arr.tobytes()`` + put, ``np.frombuffer(payload.to_bytes())`` on receive).
 
 Prints a table with median and p99 per hop and the navflow/raw ratio of (b)/(c), plus the
-codec's own cost beside one ``tobytes()`` copy. Numbers swing between runs on the shared
-2-core VM: compare the ratios of one run.
+codec's own cost beside one ``tobytes()`` copy.
 
 Usage::
 
-    .venv/bin/python benchmarks/transport.py [--n 2000] [--rounds 3] [--warm 200] [--pin]
+    .venv/bin/python benchmarks/transport.py [--blocks 40] [--block 100] [--warm 200] [--pin | --split]
 
-Each message type runs ``--rounds`` alternating navflow/raw rounds of ``--n`` round trips after
-``--warm`` warm-up trips; the table pools the rounds and also prints each round's median ratio.
+(b) and (c) are measured together: both ping-pong pairs (four processes: this one pings both) are
+alive at once and the round trips alternate in ``--blocks`` blocks of ``--block`` (the order swaps
+every block), after ``--warm`` trips of each. The shared 2-core VM has slow spells lasting
+seconds; measured one after the other (as this benchmark did until session 8, in 3-5 rounds of
+2000), a spell fell on whichever side was running and the per-round image ratio ranged 0.64-2.27.
+Interleaved, both sides see the same spells; the table gives the pooled medians and the median and
+interquartile range of the per-block ratios. What interleaving cannot even out is where the
+scheduler puts each run's threads (one placement per run): ``--split`` fixes it, each side on its
+own core as on two hosts; unpinned runs here gave image ratios of 1.19-1.30, ``--split`` runs
+1.24-1.34. The idle pair's threads cost the measured one a little CPU (navflow's idle pong polls
+its stop flag every 20 ms; raw's polls nothing): a bias of well under 1 %, against navflow.
 
-``--pin`` pins both ping-pong processes to CPU 0 (cross-core wake-ups cost ~70-140 us here).
+``--pin`` pins every process to CPU 0 (cross-core wake-ups cost ~70-140 us here); ``--split`` pins
+the ping process to CPU 0 and the pongs to CPU 1 (each side its own core, as on two hosts).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import socket
 import subprocess
@@ -131,7 +141,9 @@ def _navflow_pong(port: int, kind: str, n: int) -> None:
         raise SystemExit(f"pong executor stopped early: {res.reason}")
 
 
-def _navflow_ping(port: int, kind: str, n: int, warm: int) -> np.ndarray:
+@contextlib.contextmanager
+def _navflow_pinger(port: int, kind: str):
+    """The ping side over ``ZenohTransport``: yields ``trip()``, one timed round trip (s)."""
     import queue
 
     from nav_core.transport.zenoh_transport import ZenohTransport
@@ -141,7 +153,6 @@ def _navflow_ping(port: int, kind: str, n: int, warm: int) -> np.ndarray:
     graph = _pingpong_graph(port, kind)
     box: queue.SimpleQueue = queue.SimpleQueue()
     frame = np.random.default_rng(0).integers(0, 256, SHAPE, dtype=np.uint8)
-    rtts = []
     with ZenohTransport.for_host(graph.spec.hosts, "ping", match_timeout_s=10.0) as t:
         t.open(graph.name, "ping")
         t.subscribe("fwd", fout, box.put)
@@ -150,7 +161,11 @@ def _navflow_ping(port: int, kind: str, n: int, warm: int) -> np.ndarray:
         t.announce("sink")
         if t.wait_for_peers(["fwd"], 30.0):
             raise RuntimeError("pong process did not come up")
-        for i in range(n + warm):
+        seq = [0]
+
+        def trip() -> float:
+            i = seq[0]
+            seq[0] += 1
             h = Header(seq=i)
             msg = Twist(header=h, v=1.0, omega=0.5) if kind == "twist" else Image(header=h, data=frame)
             t0 = time.perf_counter()
@@ -158,9 +173,9 @@ def _navflow_ping(port: int, kind: str, n: int, warm: int) -> np.ndarray:
             back = box.get(timeout=10)
             dt = time.perf_counter() - t0
             assert back.header.seq == i
-            if i >= warm:
-                rtts.append(dt)
-    return np.array(rtts) / 2
+            return dt
+
+        yield trip
 
 
 # --- (c) raw zenoh-python ---------------------------------------------------------------------
@@ -198,7 +213,9 @@ def _raw_pong(port: int, kind: str, n: int) -> None:
         tok.undeclare()
 
 
-def _raw_ping(port: int, kind: str, n: int, warm: int) -> np.ndarray:
+@contextlib.contextmanager
+def _raw_pinger(port: int, kind: str):
+    """The ping side over raw zenoh-python: yields ``trip()``, one timed round trip (s)."""
     import queue
     import threading
 
@@ -206,7 +223,6 @@ def _raw_ping(port: int, kind: str, n: int, warm: int) -> np.ndarray:
 
     box: queue.SimpleQueue = queue.SimpleQueue()
     payload = np.random.default_rng(0).integers(0, 256, SHAPE, dtype=np.uint8) if kind == "image" else np.zeros(64, np.uint8)
-    rtts = []
     with _raw_session(port, "ping") as s:
         alive = threading.Event()
         live = s.liveliness().declare_subscriber("raw/@alive/*", lambda smp: alive.set(), history=True)
@@ -217,36 +233,53 @@ def _raw_ping(port: int, kind: str, n: int, warm: int) -> np.ndarray:
         t_end = time.monotonic() + 10
         while not pub.matching_status.matching and time.monotonic() < t_end:
             time.sleep(0.01)
-        for i in range(n + warm):
+
+        def trip() -> float:
             t0 = time.perf_counter()
             pub.put(payload.tobytes())
             box.get(timeout=10)
-            dt = time.perf_counter() - t0
-            if i >= warm:
-                rtts.append(dt)
+            return time.perf_counter() - t0
+
+        yield trip
         sub.undeclare()
         live.undeclare()
-    return np.array(rtts) / 2
 
 
-def _pingpong(mode: str, kind: str, n: int, warm: int, pin: bool) -> np.ndarray:
-    port = _free_port()
-    code = (
-        f"import sys; sys.path[:0] = [{str(Path(__file__).parent)!r}, {str(REPO)!r}]; "
-        f"import transport as bench; bench._{mode}_pong({port}, {kind!r}, {n + warm})"
-    )
-    cmd = [sys.executable, "-c", code]
-    if pin:
-        cmd = ["taskset", "-c", "0", *cmd]
-        os.sched_setaffinity(0, {0})
-    pong = subprocess.Popen(cmd, cwd=REPO)
+def _interleaved(kind: str, blocks: int, block: int, warm: int, pin: str | None) -> dict[str, np.ndarray]:
+    """Per-hop latencies (s, RTT / 2), shape (blocks, block), of navflow and raw zenoh, measured
+    with both ping-pong pairs alive at once, in alternating blocks of ``block`` round trips
+    (the order swaps every block). ``pin``: None (the scheduler places the threads), ``"same"``
+    (every process on CPU 0) or ``"split"`` (this ping process on CPU 0, the pongs on CPU 1)."""
+    total = blocks * block + warm
+    every = os.sched_getaffinity(0)
+    pongs = []
     try:
-        fn = _navflow_ping if mode == "navflow" else _raw_ping
-        return fn(port, kind, n, warm)
+        with contextlib.ExitStack() as stack:
+            trips = {}
+            for mode, pinger in (("navflow", _navflow_pinger), ("raw", _raw_pinger)):
+                port = _free_port()
+                code = (f"import sys; sys.path[:0] = [{str(Path(__file__).parent)!r}, {str(REPO)!r}]; "
+                        f"import transport as bench; bench._{mode}_pong({port}, {kind!r}, {total})")
+                cmd = [sys.executable, "-c", code]
+                if pin:
+                    cmd = ["taskset", "-c", "0" if pin == "same" else "1", *cmd]
+                pongs.append(subprocess.Popen(cmd, cwd=REPO))
+                trips[mode] = stack.enter_context(pinger(port, kind))
+            if pin:
+                os.sched_setaffinity(0, {0})
+            for trip in trips.values():
+                for _ in range(warm):
+                    trip()
+            hops: dict[str, list[list[float]]] = {m: [] for m in trips}
+            for b in range(blocks):
+                for m in (("navflow", "raw") if b % 2 == 0 else ("raw", "navflow")):
+                    trip = trips[m]
+                    hops[m].append([trip() / 2 for _ in range(block)])
     finally:
-        pong.wait(timeout=60)
-        if pin:
-            os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
+        os.sched_setaffinity(0, every)
+        for p in pongs:
+            p.wait(timeout=60)
+    return {m: np.array(v) for m, v in hops.items()}
 
 
 # --- (a) in-process hop under the real-time executor -------------------------------------------
@@ -302,41 +335,44 @@ def _codec_cost(n: int = 2000) -> tuple[float, float, float]:
     return t_copy * 1e6, t_enc * 1e6, t_dec * 1e6
 
 
+PIN_TEXT = {None: "", "same": ", both processes pinned to CPU 0", "split": ", ping pinned to CPU 0 and pong to CPU 1"}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--n", type=int, default=2000, help="round trips per case")
-    ap.add_argument("--warm", type=int, default=200, help="warm-up round trips (shared memory starts lazily)")
-    ap.add_argument("--pin", action="store_true", help="pin both processes to CPU 0")
-    ap.add_argument("--rounds", type=int, default=3, help="alternating navflow/raw rounds per message type")
+    ap.add_argument("--blocks", type=int, default=40, help="alternating navflow/raw blocks per message type")
+    ap.add_argument("--block", type=int, default=100, help="round trips per block")
+    ap.add_argument("--warm", type=int, default=200, help="warm-up round trips of each pair (shared memory starts lazily)")
+    ap.add_argument("--pin", action="store_const", const="same", help="pin every process to CPU 0")
+    ap.add_argument("--split", dest="pin", action="store_const", const="split",
+                    help="pin the ping process to CPU 0 and the pong processes to CPU 1 (two hosts' worth)")
     args = ap.parse_args()
 
     copy_us, enc_us, dec_us = _codec_cost()
     print(f"codec, 320x240x3 Image: tobytes {copy_us:.1f} us | encode {enc_us:.1f} us | decode {dec_us:.1f} us "
           f"| encode+decode / tobytes = {(enc_us + dec_us) / copy_us:.2f}")
     rows = []
+    n = args.blocks * args.block
     for kind in ("twist", "image"):
-        a = _stats(_inprocess(kind, args.n))
-        b_all, c_all, ratios = [], [], []
-        for r in range(args.rounds):  # alternate the order: the shared VM's load drifts
-            order = ("raw", "navflow") if r % 2 == 0 else ("navflow", "raw")
-            got = {m: _pingpong(m, kind, args.n, args.warm, args.pin) for m in order}
-            b_all.append(got["navflow"])
-            c_all.append(got["raw"])
-            ratios.append(np.median(got["navflow"]) / np.median(got["raw"]))
-        rows.append((kind, a, _stats(np.concatenate(b_all)), _stats(np.concatenate(c_all)), ratios))
+        a = _stats(_inprocess(kind, n))
+        hops = _interleaved(kind, args.blocks, args.block, args.warm, args.pin)
+        b, c = hops["navflow"], hops["raw"]
+        per_block = np.median(b, axis=1) / np.median(c, axis=1)
+        rows.append((kind, a, _stats(b.ravel()), _stats(c.ravel()), np.percentile(per_block, [25, 50, 75])))
     print()
-    print(f"per-hop latency, us (median / p99 over {args.rounds} x {args.n} round trips)"
-          f"{', pinned to CPU 0' if args.pin else ''}")
+    print(f"per-hop latency, us (median / p99 of {n} round trips each; navflow and raw alternate in "
+          f"{args.blocks} blocks of {args.block}{PIN_TEXT[args.pin]})")
     print(f"{'message':<14}{'(a) in-process':>18}{'(b) navflow zenoh':>22}{'(c) raw zenoh':>18}"
-          f"{'b/c median':>12}{'b/c p99':>10}   b/c median per round")
-    for kind, a, b, c, ratios in rows:
+          f"{'b/c median':>12}{'b/c p99':>10}   b/c per block: median (IQR)")
+    for kind, a, b, c, q in rows:
         label = "Twist (64 B)" if kind == "twist" else "Image 230 KB"
         print(f"{label:<14}{a[0]:>9.1f} /{a[1]:>7.1f}{b[0]:>12.1f} /{b[1]:>7.1f}{c[0]:>9.1f} /{c[1]:>7.1f}"
-              f"{b[0] / c[0]:>12.2f}{b[1] / c[1]:>10.2f}   {' '.join(f'{x:.2f}' for x in ratios)}")
+              f"{b[0] / c[0]:>12.2f}{b[1] / c[1]:>10.2f}   {q[1]:.2f} ({q[0]:.2f}-{q[2]:.2f})")
     print("\n(a) is at a 500 Hz source: the CPU idles 2 ms between hops, so caches are cold on each one.")
     for kind in ("twist", "image"):
-        m, p99 = _stats(_inprocess(kind, args.n * 2, rate_hz=20000.0))
+        m, p99 = _stats(_inprocess(kind, n, rate_hz=20000.0))
         print(f"(a) back to back (20 kHz source), {kind}: median {m:.1f} us, p99 {p99:.1f} us")
+
 
 if __name__ == "__main__":
     main()
