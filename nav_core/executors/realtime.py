@@ -204,7 +204,10 @@ class RealtimeExecutor:
         rt.push(port, msg)
         if self.inline and not rt.is_source and self._running[dst].acquire(blocking=False):
             try:
-                self._drain(dst, rt)
+                if rt._single is None:
+                    self._drain(dst, rt)
+                else:  # a lone fifo input (most nodes): the remote inlet's fast path, here too
+                    self._drain_single(dst, rt)
             except _Unwind:
                 raise
             except StopPipeline as e:  # a normal end requested by the consumer
