@@ -31,9 +31,9 @@ def modules() -> list[str]:
 
     out: list[str] = []
     for rec in default_registry().all_records():
-        if rec.ok and rec.cls.__module__ not in out and callable(getattr(importlib.import_module(rec.cls.__module__),
-                                                                        "warmup", None)):
-            out.append(rec.cls.__module__)
+        mod = rec.cls.__module__ if rec.ok else None
+        if mod is not None and mod not in out and callable(getattr(importlib.import_module(mod), "warmup", None)):
+            out.append(mod)
     return out
 
 
