@@ -162,6 +162,14 @@ class Context:
         producing an output nobody reads, e.g. the simulator's ground-truth renders."""
         return self.consumed_outputs is None or port in self.consumed_outputs
 
+    def warn(self, message: str) -> None:
+        """One warning line on stderr, ``navflow: warning: node '<id>': <message>``: something the
+        run goes on after but the user should know (a recording that ends before its declared
+        length). Errors are raised instead."""
+        import sys
+
+        print(f"navflow: warning: node '{self.node_id or '?'}': {message}", file=sys.stderr, flush=True)
+
     def profile(self, section: str, key: str, default: Any = None) -> Any:
         """``robot[section][key]`` of the robot profile, or ``default`` when absent (or null)."""
         sec = self.robot.get(section) if isinstance(self.robot, dict) else None

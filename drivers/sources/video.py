@@ -50,17 +50,33 @@ class VideoSource(CaptureSource):
             raise ValueError(f"source.video: cannot open {path} (unsupported codec or corrupt file)")
         fps = self.cap.get(cv2.CAP_PROP_FPS)
         self.fps = self.params.rate_hz or (fps if fps and fps > 0 else 25.0)
+        n = self.cap.get(cv2.CAP_PROP_FRAME_COUNT)  # 0 or -1 when the container does not say
+        self.declared = int(n) if n and n > 0 else None
         self.path = path
         self.seq = 0
+        self._checked_end = False
 
     def rate_hz(self) -> float:
         return float(self.fps)
+
+    def _check_end(self) -> None:
+        """At the first end of the file: one warning if it ended well before the frame count its
+        container declares (a cut-off or corrupt recording plays what it has, then ends as a
+        normal end of stream). Decoders count a frame or two differently at the end: 2 % slack."""
+        if self._checked_end:
+            return
+        self._checked_end = True
+        n = self.declared  # self.seq: the frames of the first pass (this is its end)
+        if n and self.seq < n - max(2, int(0.02 * n)):
+            self.ctx.warn(f"{self.path} ended after {self.seq} of the {n} frames its container declares "
+                          f"(cut off or corrupt?)")
 
     def process(self) -> dict:
         import cv2
 
         ok, frame = self.cap.read()
         if not ok:
+            self._check_end()
             if not self.params.loop or self.seq == 0:
                 raise EndOfStream(f"{self.seq} frames from {self.path}")
             self.cap.set(cv2.CAP_PROP_POS_FRAMES, 0)

@@ -104,6 +104,42 @@ def test_video_end_of_stream_and_loop(tmp_path):
         VideoSource({"path": str(tmp_path / "missing.avi")}, Context()).setup()
 
 
+@pytest.mark.skipif(not (DATA / "vtest.avi").exists(), reason="vtest.avi not installed")
+def test_a_cut_off_recording_plays_what_it_has_and_says_so_once(tmp_path, capfd):
+    """A recording that ends before the frame count its container declares used to end as if it
+    were whole: here vtest.avi cut to its first 300 KB (OpenCV itself reads 16 of 795 frames)."""
+    cut = tmp_path / "cut.avi"
+    cut.write_bytes((DATA / "vtest.avi").read_bytes()[:300_000])
+    ref = cv2.VideoCapture(str(cut))
+    n_ref = 0
+    while ref.read()[0]:
+        n_ref += 1
+    ref.release()
+    assert 0 < n_ref < 795
+    for loop in (False, True):
+        node = VideoSource({"path": str(cut), "loop": loop}, Context(node_id="cam"))
+        node.setup()
+        got = 0
+        try:
+            for _ in range(2 * n_ref + 3):  # past the end twice when looping
+                node.process()
+                got += 1
+        except EndOfStream:
+            pass
+        node.teardown()
+        assert got == (2 * n_ref + 3 if loop else n_ref)
+        warns = [ln for ln in capfd.readouterr().err.splitlines() if ln.startswith("navflow: warning:")]
+        assert warns == [f"navflow: warning: node 'cam': {cut} ended after {n_ref} of the 795 frames its "
+                         f"container declares (cut off or corrupt?)"]
+    node = VideoSource({"path": str(DATA / "vtest.avi")}, Context(node_id="cam"))  # whole: no warning
+    node.setup()
+    with pytest.raises(EndOfStream):
+        while True:
+            node.process()
+    node.teardown()
+    assert node.seq == 795 and "warning" not in capfd.readouterr().err
+
+
 class _DeadCapture:
     def __init__(self, frames):
         self.frames = frames
