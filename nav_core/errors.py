@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import difflib
+import typing
 from dataclasses import dataclass
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -49,3 +52,53 @@ class RunError(Exception):
     """The run stopped abnormally (a node failed, a producer was lost): CLI exit code 1."""
 
     exit_code = 1
+
+
+def validation_message(err: dict[str, Any], model: type | None = None) -> str:
+    """One pydantic error (an item of ``ValidationError.errors()``) as navflow words it, for the
+    pipeline, node params and every YAML file validated against a model. An unknown field names
+    the nearest field of ``model`` at that level when one is close ("did you mean 'hfov_rad'?")."""
+    loc = tuple(str(x) for x in err["loc"])
+    if err["type"] == "extra_forbidden":
+        near = difflib.get_close_matches(loc[-1], fields_at(model, loc[:-1]), n=1) if model is not None and loc else []
+        hint = f"did you mean {near[0]!r}?" if near else "check the spelling"
+        return f"unknown field (not in the model); {hint}"
+    if err["type"] == "missing":
+        return "field required"
+    if "input" in err and not isinstance(err["input"], (dict, list)):
+        return f"{err['msg']} (got {err['input']!r})"
+    return err["msg"]
+
+
+def fields_at(model: type, loc: tuple[str, ...]) -> list[str]:
+    """The field names of the pydantic model reached from ``model`` along ``loc`` (through
+    optional fields, lists and dicts of models; ``[]`` where the path cannot be followed)."""
+    ann: Any = model
+    for key in loc:
+        ann = _unwrap(ann)
+        if _is_model(ann):
+            f = ann.model_fields.get(key)
+            ann = f.annotation if f is not None else None
+        elif typing.get_origin(ann) in (list, tuple, dict):
+            args = typing.get_args(ann)
+            ann = args[-1] if args else None
+        else:
+            return []
+    ann = _unwrap(ann)
+    return list(ann.model_fields) if _is_model(ann) else []
+
+
+def _is_model(ann: Any) -> bool:
+    from pydantic import BaseModel
+
+    return isinstance(ann, type) and issubclass(ann, BaseModel)
+
+
+def _unwrap(ann: Any) -> Any:
+    """``X`` of ``X | None`` / ``Optional[X]`` / ``Annotated[X, ...]`` (a model or container first)."""
+    while typing.get_origin(ann) in (typing.Union, typing.Annotated) or type(ann).__name__ == "UnionType":
+        args = [a for a in typing.get_args(ann) if a is not type(None)]
+        models = [a for a in args if _is_model(a)]
+        containers = [a for a in args if typing.get_origin(a) in (list, tuple, dict)]
+        ann = (models or containers or args or [None])[0]
+    return ann

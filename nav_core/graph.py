@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
-from nav_core.errors import PipelineError, Problem
+from nav_core.errors import PipelineError, Problem, validation_message
 from nav_core.loader import Document, _display, _merge, load_document, parse_yaml
 from nav_core.plugin import Context, Input, Plugin, PluginParams
 from nav_core.registry import Registry, default_registry
@@ -86,19 +86,12 @@ def _loc_field(loc: tuple) -> str:
 
 
 def _pydantic_problems(err: ValidationError, doc: Document, prefix: tuple[str, ...], node: str | None,
-                       field_prefix: str = "") -> list[Problem]:
+                       field_prefix: str = "", model: type[BaseModel] | None = None) -> list[Problem]:
     out = []
     for e in err.errors():
         loc = tuple(str(x) for x in e["loc"])
         fld = field_prefix + _loc_field(loc) if (field_prefix or loc) else None
-        msg = e["msg"]
-        if e["type"] == "extra_forbidden":
-            msg = "unknown field (not in the model); check the spelling"
-        elif e["type"] == "missing":
-            msg = "field required"
-        elif "input" in e and not isinstance(e["input"], (dict, list)):
-            msg = f"{msg} (got {e['input']!r})"
-        out.append(Problem(doc.mark(*prefix, *loc), msg, node, fld))
+        out.append(Problem(doc.mark(*prefix, *loc), validation_message(e, model), node, fld))
     return out
 
 
@@ -149,7 +142,7 @@ def _resolve_robot(spec_robot: Any, doc: Document, base: Path, problems: list[Pr
     try:
         return RobotProfile.model_validate(data).model_dump()
     except ValidationError as e:
-        problems.extend(_pydantic_problems(e, where, ("robot",), None, "robot."))
+        problems.extend(_pydantic_problems(e, where, ("robot",), None, "robot.", RobotProfile))
         return {}
 
 
@@ -201,7 +194,7 @@ def build_graph(doc: Document, registry: Registry | None = None, host: str | Non
     try:
         spec = PipelineSpec.model_validate(doc.data)
     except ValidationError as e:
-        raise PipelineError(_pydantic_problems(e, doc, (), None)) from None
+        raise PipelineError(_pydantic_problems(e, doc, (), None, model=PipelineSpec)) from None
     base = doc.path.parent if doc.path else Path.cwd()
     robot = _resolve_robot(spec.robot, doc, base, problems)
     _check_hosts(spec, doc, base, problems)
@@ -231,7 +224,7 @@ def build_graph(doc: Document, registry: Registry | None = None, host: str | Non
         try:
             params = cls.Params.model_validate(ns.params)
         except ValidationError as e:
-            problems.extend(_pydantic_problems(e, doc, ("nodes", nid, "params"), nid, "params."))
+            problems.extend(_pydantic_problems(e, doc, ("nodes", nid, "params"), nid, "params.", cls.Params))
             params = None
         pdirs = {k: d for k, v in ns.params.items() if isinstance(v, str)
                  and (d := doc.dir_of("nodes", nid, "params", k)) is not None}

@@ -290,7 +290,7 @@ def load_model_file(path: str | Path, model: type[BaseModel], what: str) -> Any:
     (:func:`nav_core.loader.parse_yaml`: marks kept, a duplicate key is an error)."""
     from pydantic import ValidationError
 
-    from nav_core.errors import PipelineError
+    from nav_core.errors import PipelineError, validation_message
     from nav_core.loader import Document, parse_yaml
 
     path = Path(path)
@@ -312,8 +312,7 @@ def load_model_file(path: str | Path, model: type[BaseModel], what: str) -> Any:
         for err in e.errors():
             m = doc.mark(*(str(x) for x in err["loc"]))
             fld = ".".join(str(x) for x in err["loc"])
-            got = f" (got {err['input']!r})" if not isinstance(err.get("input"), (dict, list)) and fld else ""
-            parts.append(f"{m if m is not None else path}: {fld + ': ' if fld else ''}{err['msg']}{got}")
+            parts.append(f"{m if m is not None else path}: {fld + ': ' if fld else ''}{validation_message(err, model)}")
         raise ValueError(f"{what} " + "; ".join(parts)) from None
 
 

@@ -127,6 +127,34 @@ def test_params_fail_their_model(write_yaml):
     assert any(m.startswith(f"{p}:7:") and "node 'a' params.colour: unknown field" in m for m in msgs), msgs
 
 
+def test_a_misspelt_field_names_the_nearest_one_at_its_own_level(write_yaml):
+    """Unknown fields said only "check the spelling"; now the nearest field of the same model is
+    named, in the pipeline itself, in a node's params and in the robot profile (nested, through an
+    optional section), and nothing is suggested when nothing is near."""
+    p = write_yaml("spec.yaml", """
+        name: x
+        clock: {rate: 20}
+        nodes: {}
+        """)
+    assert problems(p) == [f"{p}:2:15: clock.rate: unknown field (not in the model); did you mean 'rate_hz'?"]
+    p = write_yaml("p.yaml", """
+        name: x
+        robot:
+          profile: robots/atrv_mini.yaml
+          camera: {hfov_deg: 0.9}
+        nodes:
+          a:
+            plugin: core.counter
+            params: {cuont: 3, zzzz: 1}
+        """)
+    (p.parent / "robots").mkdir()
+    (p.parent / "robots" / "atrv_mini.yaml").write_text(Path("pipelines/robots/atrv_mini.yaml").read_text())
+    msgs = problems(p)
+    assert f"{p}:4:22: robot.camera.hfov_deg: unknown field (not in the model); did you mean 'hfov_rad'?" in msgs, msgs
+    assert f"{p}:8:21: node 'a' params.cuont: unknown field (not in the model); did you mean 'count'?" in msgs, msgs
+    assert f"{p}:8:30: node 'a' params.zzzz: unknown field (not in the model); check the spelling" in msgs, msgs
+
+
 def test_undeclared_host(write_yaml):
     p = write_yaml("p.yaml", """
         name: x
@@ -474,7 +502,7 @@ def test_check_finds_files_a_node_names_that_are_missing_or_broken(write_yaml, t
     assert len(ps) == 2 and all("\n" not in m for m in ps)
     ps = problems(p, ["sim.params.world=w.yaml"], default_registry())  # exists but is not a world: its own file:line
     assert ps[0].startswith(f"--set:1:18: node 'sim' params.world: world {tmp_path / 'w.yaml'}:2:15: "
-                            "boxes.0.size.2: Field required"), ps
+                            "boxes.0.size.2: field required"), ps
     (tmp_path / "worlds").mkdir()
     (tmp_path / "worlds" / "room_two.yaml").write_text((REPO / "pipelines/worlds/atrv_two_obstacles.yaml").read_text())
     ps = problems(p, ["sim.params.world=worlds/room_tow.yaml"], default_registry())  # a typo: the nearest name
