@@ -238,7 +238,10 @@ def cmd_describe(args) -> int:
 
     reg = default_registry()
     if args.plugin not in reg:
-        _err(f"unknown plugin {args.plugin!r}; see `navflow plugins`")
+        import difflib
+
+        near = difflib.get_close_matches(args.plugin, reg.names(), n=1)
+        _err(f"unknown plugin {args.plugin!r}; {f'did you mean {near[0]!r}?' if near else 'see `navflow plugins`'}")
         return 2
     rec = reg.record(args.plugin)
     if not rec.ok:

@@ -15,6 +15,7 @@ works.
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -207,8 +208,11 @@ def load_document(path: str | Path, overrides: list[str] | None = None, _stack: 
 
 def apply_overrides(doc: Document, overrides: list[str]) -> None:
     """Apply ``key.path=value`` overrides in place (value parsed as YAML)."""
+    from schemas.pipeline import PipelineSpec
+
     problems: list[Problem] = []
     nodes = doc.data.get("nodes") if isinstance(doc.data.get("nodes"), dict) else {}
+    top = list(PipelineSpec.model_fields)
     for i, item in enumerate(overrides):
         where = Mark("--set", i + 1, 1)
         if "=" not in item:
@@ -221,6 +225,13 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
             continue
         if parts[0] in nodes and parts[0] not in ("nodes", "robot", "hosts", "clock", "name"):
             parts = ["nodes"] + parts
+        elif parts[0] not in top:  # neither a node nor a pipeline field: most likely a misspelt node
+            near = difflib.get_close_matches(parts[0], list(nodes) + top, n=1)
+            hint = (f"; did you mean {'node ' if near[0] in nodes else ''}{near[0]!r}?" if near else
+                    f"; its nodes: {', '.join(nodes) or 'none'}")
+            problems.append(Problem(where, f"override {item!r}: {parts[0]!r} is neither a node of this pipeline "
+                                           f"nor a pipeline field{hint}"))
+            continue
         if parts[0] == "robot" and len(parts) > 1 and isinstance(doc.data.get("robot"), str):
             doc.data["robot"] = {"profile": doc.data["robot"]}  # a profile path gains overrides
         try:

@@ -72,6 +72,13 @@ def test_run_bad_override_and_unknown_host_exit_2(tmp_path):
     assert r.returncode == 2 and "host 'mars' is not declared" in r.stderr
 
 
+def test_describe_of_a_misspelt_plugin_names_the_one_meant():
+    r = navflow("describe", "colour.treshold")
+    assert r.returncode == 2 and r.stderr.strip() == "navflow: error: unknown plugin 'colour.treshold'; did you mean 'colour.threshold'?"
+    r = navflow("describe", "zzzz")
+    assert r.returncode == 2 and r.stderr.strip() == "navflow: error: unknown plugin 'zzzz'; see `navflow plugins`"
+
+
 def test_every_registered_plugin_loads_and_describes(capsys):
     from nav_core.registry import default_registry
 

@@ -327,9 +327,26 @@ def test_set_that_creates_a_node_or_key_points_at_the_set_not_the_file(write_yam
     # and --set nodes.ghost.params.count=3 at the file's `nodes:` line: neither is where the mistake is
     p = write_yaml("p.yaml", ONE_COUNTER)
     msg = one(p, ["a.params.count=2", "ghost.params.count=3"])
-    assert msg.startswith("--set:2:") and "ghost: unknown field" in msg, msg
+    assert msg.startswith("--set:2:") and "'ghost' is neither a node of this pipeline nor a pipeline field" in msg, msg
     msg = one(p, ["nodes.ghost.params.count=3"])
     assert msg.startswith("--set:1:") and "nodes.ghost.plugin: field required" in msg, msg
+
+
+def test_set_on_a_misspelt_node_names_the_node_meant(write_yaml):
+    # --set thresold.params.space=hsi said "thresold: unknown field (not in the model); check the
+    # spelling", as if a pipeline field were misspelt
+    p = write_yaml("p.yaml", """
+        name: x
+        nodes:
+          threshold: {plugin: core.counter}
+          gauss: {plugin: core.counter}
+        """)
+    assert one(p, ["thresold.params.count=2"]) == (
+        "--set:1:1: override 'thresold.params.count=2': 'thresold' is neither a node of this pipeline nor a "
+        "pipeline field; did you mean node 'threshold'?")
+    assert one(p, ["clok.rate_hz=5"]).endswith("did you mean 'clock'?")
+    assert one(p, ["zzz.a=1"]).endswith("nor a pipeline field; its nodes: threshold, gauss")
+    assert build_graph(load_document(p, ["threshold.params.count=2", "clock.rate_hz=5"]), registry())
 
 
 def test_set_with_a_value_that_is_not_yaml_is_one_line(write_yaml):
