@@ -247,7 +247,9 @@ def build_graph(doc: Document, registry: Registry | None = None, host: str | Non
                 continue
             src, sport = ref.split("/")
             if src not in spec.nodes:
-                problems.append(Problem(m, f"no node {src!r} in this pipeline", nid, f"inputs.{port}"))
+                near = difflib.get_close_matches(src, list(spec.nodes), n=1)
+                hint = f"; did you mean {near[0]!r}?" if near else ""
+                problems.append(Problem(m, f"no node {src!r} in this pipeline{hint}", nid, f"inputs.{port}"))
                 continue
             if src not in nodes:
                 continue  # its own problem is already reported

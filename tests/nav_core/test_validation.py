@@ -61,10 +61,16 @@ def test_unknown_output_port_and_node(write_yaml):
           c:
             plugin: core.recorder
             inputs: {msg: nobody/twist}
+          d:
+            plugin: core.recorder
+            inputs: {msg: bb/twist_out}
         """)
     msgs = problems(p)
     assert any(m.startswith(f"{p}:6:") and "node 'b'" in m and "has no output 'twists'" in m for m in msgs), msgs
-    assert any(m.startswith(f"{p}:9:") and "node 'c'" in m and "no node 'nobody'" in m for m in msgs), msgs
+    assert any(m.startswith(f"{p}:9:") and "node 'c'" in m and m.endswith("no node 'nobody' in this pipeline")
+               for m in msgs), msgs
+    assert any(m.startswith(f"{p}:12:") and m.endswith("no node 'bb' in this pipeline; did you mean 'b'?")
+               for m in msgs), msgs
 
 
 def test_type_mismatch(write_yaml):
