@@ -253,6 +253,8 @@ def _interleaved(kind: str, blocks: int, block: int, warm: int, pin: str | None)
     total = blocks * block + warm
     every = os.sched_getaffinity(0)
     pongs = []
+    if pin:  # before the pingers open: threads started later inherit it, earlier ones keep every CPU
+        os.sched_setaffinity(0, {0})
     try:
         with contextlib.ExitStack() as stack:
             trips = {}
@@ -265,8 +267,6 @@ def _interleaved(kind: str, blocks: int, block: int, warm: int, pin: str | None)
                     cmd = ["taskset", "-c", "0" if pin == "same" else "1", *cmd]
                 pongs.append(subprocess.Popen(cmd, cwd=REPO))
                 trips[mode] = stack.enter_context(pinger(port, kind))
-            if pin:
-                os.sched_setaffinity(0, {0})
             for trip in trips.values():
                 for _ in range(warm):
                     trip()

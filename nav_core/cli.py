@@ -395,12 +395,15 @@ def cmd_warmup(args) -> int:
                 _err(f"warmup of {mod} failed: {text}")
 
         bad = warmup.parallel(mods, jobs, report)
-        failed = len(bad)
         t0 = time.perf_counter()
-        again = warmup.check([m for m in mods if m not in bad])
+        good = [m for m in mods if m not in bad]
+        again, errors = warmup.check(good)
+        for mod, text in errors.items():
+            _err(f"warmup of {mod} failed in the check: {text}")
+        failed = len(bad) + len(errors)
         what = ("every kernel loads from the cache" if not again else
                 f"compiled {len(again)} kernels the workers' cache lacked: {', '.join(again)}")
-        print(f"check of {len(mods) - failed} modules after {jobs} workers: {what} ({time.perf_counter() - t0:.2f} s)")
+        print(f"check of {len(good)} modules after {jobs} workers: {what} ({time.perf_counter() - t0:.2f} s)")
     print(compile_bytecode())
     print(f"warm-up done in {time.perf_counter() - t_all:.1f} s")
     return 1 if failed else 0

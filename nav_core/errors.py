@@ -77,15 +77,19 @@ def fields_at(model: type, loc: tuple[str, ...]) -> list[str]:
     for key in loc:
         ann = _unwrap(ann)
         if _is_model(ann):
-            f = ann.model_fields.get(key)
+            f = ann.model_fields.get(key) or next((f for f in ann.model_fields.values() if f.alias == key), None)
             ann = f.annotation if f is not None else None
-        elif typing.get_origin(ann) in (list, tuple, dict):
+        elif typing.get_origin(ann) is tuple:
+            args = typing.get_args(ann)  # tuple[X, ...] or tuple[A, B, ...] indexed by position
+            fixed = not (len(args) == 2 and args[1] is Ellipsis)
+            ann = (args[int(key)] if key.isdigit() and int(key) < len(args) else None) if fixed else args[0]
+        elif typing.get_origin(ann) in (list, dict):
             args = typing.get_args(ann)
             ann = args[-1] if args else None
         else:
             return []
     ann = _unwrap(ann)
-    return list(ann.model_fields) if _is_model(ann) else []
+    return [f.alias or name for name, f in ann.model_fields.items()] if _is_model(ann) else []
 
 
 def _is_model(ann: Any) -> bool:

@@ -211,10 +211,10 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
     from schemas.pipeline import PipelineSpec
 
     problems: list[Problem] = []
-    nodes = doc.data.get("nodes") if isinstance(doc.data.get("nodes"), dict) else {}
     top = list(PipelineSpec.model_fields)
     for i, item in enumerate(overrides):
         where = Mark("--set", i + 1, 1)
+        nodes = doc.data.get("nodes") if isinstance(doc.data.get("nodes"), dict) else {}  # an earlier --set may add one
         if "=" not in item:
             problems.append(Problem(where, f"override {item!r} must look like key.path=value"))
             continue
@@ -223,7 +223,7 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
         if not parts:
             problems.append(Problem(where, f"override {item!r} has an empty key"))
             continue
-        if parts[0] in nodes and parts[0] not in ("nodes", "robot", "hosts", "clock", "name"):
+        if parts[0] in nodes and parts[0] not in top:  # a pipeline field wins; such a node is nodes.<id>...
             parts = ["nodes"] + parts
         elif parts[0] not in top:  # neither a node nor a pipeline field: most likely a misspelt node
             near = difflib.get_close_matches(parts[0], list(nodes) + top, n=1)

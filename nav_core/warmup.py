@@ -51,19 +51,24 @@ def warm_one(mod: str) -> float:
 
 
 def serve() -> None:
-    """Worker: warm each module named on stdin, one reply line each, until stdin closes. The
-    replies have stdout to themselves: whatever a module prints (Python or C) goes to stderr."""
+    """Worker: warm each module named on the command pipe (fd 0), one reply line each, until it
+    closes. The protocol has both pipes to itself: a module's output (Python or C) goes to stderr,
+    and a module that reads stdin reads /dev/null instead of the next command."""
+    commands = os.fdopen(os.dup(0), "r", newline="\n")
     reply = os.fdopen(os.dup(1), "w", buffering=1)
+    devnull = os.open(os.devnull, os.O_RDONLY)
+    os.dup2(devnull, 0)
+    os.close(devnull)
     os.dup2(2, 1)
     sys.stdout = sys.stderr
-    for line in sys.stdin:
+    for line in commands:
         mod = line.strip()
         if not mod:
             continue
         try:
             dt = warm_one(mod)
         except Exception as e:  # noqa: BLE001  reported by the parent, which counts the failure
-            text = f"{type(e).__name__}: {e}".replace("\n", " ")
+            text = " ".join(f"{type(e).__name__}: {e}".split())  # one line, whatever the message holds
             reply.write(f"fail {mod} {text}\n")
         else:
             reply.write(f"ok {mod} {dt:.2f}\n")
@@ -71,39 +76,50 @@ def serve() -> None:
 
 def parallel(mods: list[str], jobs: int, report: Callable[[str, bool, str], None]) -> list[str]:
     """Warm ``mods`` on ``jobs`` worker processes; ``report(module, ok, seconds or error)`` per
-    module as it finishes. Returns the modules that failed (a worker that dies fails its module)."""
+    module as it finishes. Returns the modules that failed. A worker that dies fails the module it
+    was warming, and a new worker takes over the modules still queued."""
     queue = sorted(mods, key=_kernel_count, reverse=True)
     failed: list[str] = []
     sel = selectors.DefaultSelector()
-    workers = []
-    for _ in range(min(jobs, len(queue))):
+    workers: list[subprocess.Popen] = []
+    busy: dict[subprocess.Popen, str] = {}
+
+    def spawn() -> None:
         w = subprocess.Popen([sys.executable, "-m", "nav_core.warmup"], stdin=subprocess.PIPE,
                              stdout=subprocess.PIPE, text=True, bufsize=1)
         workers.append(w)
         sel.register(w.stdout, selectors.EVENT_READ, w)
-    busy: dict[subprocess.Popen, str] = {}
+        feed(w)
 
     def feed(w: subprocess.Popen) -> None:
-        if queue:
-            busy[w] = queue.pop(0)
-            w.stdin.write(busy[w] + "\n")
-            w.stdin.flush()
-        else:
-            w.stdin.close()  # the worker ends at EOF
+        try:
+            if queue:
+                busy[w] = queue.pop(0)
+                w.stdin.write(busy[w] + "\n")
+                w.stdin.flush()
+            else:
+                w.stdin.close()  # the worker ends at EOF
+        except OSError:  # it died after its last reply: the module goes back, its EOF follows
+            mod = busy.pop(w, None)
+            if mod is not None:
+                queue.insert(0, mod)
 
     try:
-        for w in workers:
-            feed(w)
+        for _ in range(min(jobs, len(queue))):
+            spawn()
         while sel.get_map():
             for key, _ in sel.select():
                 w = key.data
                 line = w.stdout.readline()
                 if not line:  # the worker ended (EOF after its last module, or it died)
                     sel.unregister(w.stdout)
+                    code = w.wait()
                     mod = busy.pop(w, None)
                     if mod is not None:
                         failed.append(mod)
-                        report(mod, False, f"worker exited with code {w.wait()}")
+                        report(mod, False, f"worker exited with code {code}")
+                    if queue and len(workers) < jobs + len(mods):  # a bound: workers that die at once
+                        spawn()  # the modules still queued get a new worker
                     continue
                 kind, mod, rest = (line.rstrip("\n").split(" ", 2) + ["", ""])[:3]
                 busy.pop(w, None)
@@ -116,25 +132,33 @@ def parallel(mods: list[str], jobs: int, report: Callable[[str, bool, str], None
             if w.poll() is None:
                 w.kill()
             w.wait()
+    for mod in queue:  # only if workers kept dying before taking a module
+        failed.append(mod)
+        report(mod, False, "no worker process lived to take it")
     return failed
 
 
-def check(mods: list[str]) -> list[str]:
-    """Load every module's kernels in this process; returns the kernels that had to be compiled
-    (none after a complete warm-up: each then comes from the cache). numba's own overloads that
-    a compile pulls in (``np.empty_like``'s, ...) are not listed: they are never cached by themselves."""
+def check(mods: list[str]) -> tuple[list[str], dict[str, str]]:
+    """Load every module's kernels in this process. Returns the kernels that had to be compiled
+    (none after a complete warm-up: each then comes from the cache; numba's own overloads that a
+    compile pulls in, ``np.empty_like``'s, ..., are not listed: they are never cached by
+    themselves) and the modules whose warm-up raised, with the error."""
     import numba.core.event as ev
 
+    errors: dict[str, str] = {}
     with ev.install_recorder("numba:compile") as rec:
         for mod in mods:
-            warm_one(mod)
+            try:
+                warm_one(mod)
+            except Exception as e:  # noqa: BLE001  reported by the caller, which counts the failure
+                errors[mod] = " ".join(f"{type(e).__name__}: {e}".split())
     names: list[str] = []
     for _, e in rec.buffer:
         f = e.data["dispatcher"].py_func
         name = f"{f.__module__}.{f.__qualname__}"
         if e.is_start and not f.__module__.startswith("numba.") and name not in names:
             names.append(name)
-    return names
+    return names, errors
 
 
 def default_jobs() -> int:

@@ -62,12 +62,13 @@ class VideoSource(CaptureSource):
     def _check_end(self) -> None:
         """At the first end of the file: one warning if it ended well before the frame count its
         container declares (a cut-off or corrupt recording plays what it has, then ends as a
-        normal end of stream). Decoders count a frame or two differently at the end: 2 % slack."""
+        normal end of stream). Decoders count a frame or two differently at the end, and a container
+        without a count gets one estimated from its duration: 5 % slack."""
         if self._checked_end:
             return
         self._checked_end = True
         n = self.declared  # self.seq: the frames of the first pass (this is its end)
-        if n and self.seq < n - max(2, int(0.02 * n)):
+        if n and self.seq < n - max(2, int(0.05 * n)):
             self.ctx.warn(f"{self.path} ended after {self.seq} of the {n} frames its container declares "
                           f"(cut off or corrupt?)")
 

@@ -355,6 +355,60 @@ def test_set_on_a_misspelt_node_names_the_node_meant(write_yaml):
     assert build_graph(load_document(p, ["threshold.params.count=2", "clock.rate_hz=5"]), registry())
 
 
+def test_set_of_a_pipeline_field_is_never_taken_by_a_node_of_that_name(write_yaml):
+    # a node called 'executor' turned --set executor=realtime into nodes.executor = 'realtime'; and on
+    # a file without nodes, --set a.params.count=2 after --set nodes.a.plugin=... said "its nodes: none"
+    p = write_yaml("p.yaml", """
+        name: x
+        nodes:
+          executor: {plugin: core.counter}
+        """)
+    g = build_graph(load_document(p, ["executor=realtime", "nodes.executor.params.count=4"]), registry())
+    assert g.spec.executor == "realtime" and g.nodes["executor"].params.count == 4
+    q = write_yaml("q.yaml", """
+        name: y
+        """)
+    g = build_graph(load_document(q, ["nodes.a.plugin=core.counter", "a.params.count=2"]), registry())
+    assert g.nodes["a"].params.count == 2
+
+
+def test_field_hints_follow_aliases_and_tuple_positions():
+    from typing import Optional
+
+    from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+    from nav_core.errors import validation_message
+
+    class Leaf(BaseModel):
+        model_config = ConfigDict(extra="forbid", populate_by_name=True)
+        if_: str = Field("", alias="if")
+        gain: float = 1.0
+
+    class Other(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+        offset: float = 0.0
+
+    class Top(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+        rules: list[Leaf] = []
+        pair: tuple[Other, Leaf] = (Other(), Leaf())
+        many: Optional[tuple[Leaf, ...]] = None
+
+    def msgs(data):
+        try:
+            Top.model_validate(data)
+        except ValidationError as e:
+            return [validation_message(err, Top) for err in e.errors()]
+        return []
+
+    assert msgs({"rules": [{"iff": "x"}]}) == ["unknown field (not in the model); did you mean 'if'?"]
+    assert msgs({"pair": [{"ofset": 1}, {"gian": 2}]}) == [
+        "unknown field (not in the model); did you mean 'offset'?",
+        "unknown field (not in the model); did you mean 'gain'?"]
+    assert msgs({"many": [{"gian": 2}]}) == ["unknown field (not in the model); did you mean 'gain'?"]
+    assert msgs({"rulez": []}) == ["unknown field (not in the model); did you mean 'rules'?"]
+
+
 def test_set_with_a_value_that_is_not_yaml_is_one_line(write_yaml):
     # PyYAML's message for --set a.params.count=[1 spans five lines (the snippet, a caret, "in <unicode
     # string>"): the error was not one line and named a string the user never saw

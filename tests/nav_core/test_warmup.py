@@ -27,30 +27,44 @@ def warmup():
 '''
 
 
-def _modules(tmp_path, monkeypatch, n: int) -> list[str]:
-    pkg = tmp_path / "wu_pkg"
+SPECIAL_MODULES = {
+    # a message with a carriage return (text-mode pipes end lines there too)
+    "broken": "def warmup():\n    raise ValueError('no camera\\rmodel')\n",
+    # a worker that dies, after writing a fake reply to fd 1 from below Python's sys.stdout
+    "dies": "import os\n\ndef warmup():\n    os.write(1, b'ok {pkg}.dies 1.0 (only looks like a reply)\\n')\n    os._exit(3)\n",
+    # a module that reads stdin (the worker's command pipe, were it not moved out of the way)
+    "reads": "import sys\n\ndef warmup():\n    assert sys.stdin.readline() == ''\n",
+}
+
+
+def _modules(tmp_path, monkeypatch, n: int) -> tuple[str, list[str]]:
+    pkg_name = f"wu_{tmp_path.name}"  # one package per test: sys.modules keeps what a test imported
+    pkg = tmp_path / pkg_name
     pkg.mkdir()
     (pkg / "__init__.py").write_text("")
     for i in range(n):
         (pkg / f"k{i}.py").write_text(KERNEL_MODULE.format(i=i))
-    (pkg / "broken.py").write_text("def warmup():\n    raise ValueError('no camera model')\n")
-    (pkg / "dies.py").write_text("import os\n\ndef warmup():\n    print(\"ok wu_pkg.dies 1.0 (a line that only looks like a reply)\")\n    os._exit(3)\n")
+    for name, src in SPECIAL_MODULES.items():
+        (pkg / f"{name}.py").write_text(src.format(pkg=pkg_name))
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setenv("PYTHONPATH", str(tmp_path))  # the workers import them too
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
-    return [f"wu_pkg.k{i}" for i in range(n)]
+    return pkg_name, [f"{pkg_name}.k{i}" for i in range(n)]
 
 
 def test_workers_fill_the_cache_and_name_what_failed(tmp_path, monkeypatch):
-    mods = _modules(tmp_path, monkeypatch, 3)
+    pkg, mods = _modules(tmp_path, monkeypatch, 3)
     got: list[tuple[str, bool, str]] = []
-    bad = warmup.parallel([*mods, "wu_pkg.broken", "wu_pkg.dies"], 2, lambda m, ok, t: got.append((m, ok, t)))
-    assert sorted(bad) == ["wu_pkg.broken", "wu_pkg.dies"]
+    # the dying module first, on one of two workers: the modules queued behind it get a new worker
+    order = [f"{pkg}.dies", *mods, f"{pkg}.broken", f"{pkg}.reads"]
+    bad = warmup.parallel(order, 2, lambda m, ok, t: got.append((m, ok, t)))
+    assert sorted(bad) == [f"{pkg}.broken", f"{pkg}.dies"]
     result = {m: (ok, t) for m, ok, t in got}
-    assert set(result) == {*mods, "wu_pkg.broken", "wu_pkg.dies"}  # every module reported once
-    assert all(result[m][0] and float(result[m][1]) > 0 for m in mods)
-    assert result["wu_pkg.broken"] == (False, "ValueError: no camera model")
-    assert result["wu_pkg.dies"] == (False, "worker exited with code 3")
+    assert sorted(result) == sorted(order) and len(got) == len(order)  # every module reported once
+    assert all(result[m][0] and float(result[m][1]) > 0 for m in mods)  # compiled: takes a while
+    assert result[f"{pkg}.reads"][0]  # it read EOF, not the next command
+    assert result[f"{pkg}.broken"] == (False, "ValueError: no camera model")
+    assert result[f"{pkg}.dies"] == (False, "worker exited with code 3")
     # a fresh process (independent of the check pass) loads every kernel without compiling one
     code = textwrap.dedent(f"""
         import numba.core.event as ev
@@ -65,10 +79,11 @@ def test_workers_fill_the_cache_and_name_what_failed(tmp_path, monkeypatch):
     assert r.stdout.strip() == "0"
 
 
-def test_check_names_what_the_cache_lacked(tmp_path, monkeypatch):
-    mods = _modules(tmp_path, monkeypatch, 2)
-    assert warmup.check(mods) == ["wu_pkg.k0._scale_0", "wu_pkg.k1._scale_1"]  # nothing cached yet
-    assert warmup.check(mods) == []  # loaded in this process now
+def test_check_names_what_the_cache_lacked_and_what_failed(tmp_path, monkeypatch):
+    pkg, mods = _modules(tmp_path, monkeypatch, 2)
+    assert warmup.check([*mods, f"{pkg}.broken"]) == (
+        [f"{pkg}.k0._scale_0", f"{pkg}.k1._scale_1"], {f"{pkg}.broken": "ValueError: no camera model"})
+    assert warmup.check(mods) == ([], {})  # loaded in this process now
 
 
 def test_warmup_jobs_must_be_positive():
