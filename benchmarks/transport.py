@@ -26,7 +26,7 @@ Interleaved, both sides see the same spells; the table gives the pooled medians 
 interquartile range of the per-block ratios. What interleaving cannot even out is where the
 scheduler puts each run's threads (one placement per run): ``--split`` fixes it, each side on its
 own core as on two hosts; unpinned runs here gave image ratios of 1.19-1.30, ``--split`` runs
-1.24-1.34. The idle pair's threads cost the measured one a little CPU (navflow's idle pong polls
+1.32 and 1.32. The idle pair's threads cost the measured one a little CPU (navflow's idle pong polls
 its stop flag every 20 ms; raw's polls nothing): a bias of well under 1 %, against navflow.
 
 ``--pin`` pins every process to CPU 0 (cross-core wake-ups cost ~70-140 us here); ``--split`` pins
