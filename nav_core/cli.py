@@ -238,10 +238,10 @@ def cmd_describe(args) -> int:
 
     reg = default_registry()
     if args.plugin not in reg:
-        import difflib
+        from nav_core.errors import nearest
 
-        near = difflib.get_close_matches(args.plugin, reg.names(), n=1)
-        _err(f"unknown plugin {args.plugin!r}; {f'did you mean {near[0]!r}?' if near else 'see `navflow plugins`'}")
+        near = nearest(args.plugin, reg.names())
+        _err(f"unknown plugin {args.plugin!r}; {f'did you mean {near!r}?' if near else 'see `navflow plugins`'}")
         return 2
     rec = reg.record(args.plugin)
     if not rec.ok:
@@ -380,20 +380,21 @@ def cmd_warmup(args) -> int:
     mods = warmup.modules()
     jobs = args.jobs or warmup.default_jobs()
     failed = 0
+
+    def report(mod: str, ok: bool, text: str) -> None:
+        if ok:
+            print(f"{mod}: {text} s", flush=True)
+        else:
+            _err(f"warmup of {mod} failed: {text}")
+
     if jobs == 1:
         for mod in mods:
             try:
-                print(f"{mod}: {warmup.warm_one(mod):.2f} s", flush=True)
+                report(mod, True, f"{warmup.warm_one(mod):.2f}")
             except Exception as e:
                 failed += 1
-                _err(f"warmup of {mod} failed: {type(e).__name__}: {e}")
+                report(mod, False, f"{type(e).__name__}: {e}")
     else:
-        def report(mod: str, ok: bool, text: str) -> None:
-            if ok:
-                print(f"{mod}: {text} s", flush=True)
-            else:
-                _err(f"warmup of {mod} failed: {text}")
-
         bad = warmup.parallel(mods, jobs, report)
         t0 = time.perf_counter()
         good = [m for m in mods if m not in bad]

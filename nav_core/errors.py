@@ -54,14 +54,21 @@ class RunError(Exception):
     exit_code = 1
 
 
+def nearest(name: str, choices) -> str | None:
+    """The choice closest to a misspelt ``name`` (difflib's ratio >= 0.6), or None: the one place
+    navflow picks what "did you mean ...?" names."""
+    near = difflib.get_close_matches(name, list(choices), n=1)
+    return near[0] if near else None
+
+
 def validation_message(err: dict[str, Any], model: type | None = None) -> str:
     """One pydantic error (an item of ``ValidationError.errors()``) as navflow words it, for the
     pipeline, node params and every YAML file validated against a model. An unknown field names
     the nearest field of ``model`` at that level when one is close ("did you mean 'hfov_rad'?")."""
     loc = tuple(str(x) for x in err["loc"])
     if err["type"] == "extra_forbidden":
-        near = difflib.get_close_matches(loc[-1], fields_at(model, loc[:-1]), n=1) if model is not None and loc else []
-        hint = f"did you mean {near[0]!r}?" if near else "check the spelling"
+        near = nearest(loc[-1], fields_at(model, loc[:-1])) if model is not None and loc else None
+        hint = f"did you mean {near!r}?" if near else "check the spelling"
         return f"unknown field (not in the model); {hint}"
     if err["type"] == "missing":
         return "field required"

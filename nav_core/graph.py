@@ -10,14 +10,13 @@ a malformed or missing robot profile, a file a node's params name that is missin
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from nav_core.errors import PipelineError, Problem, validation_message
+from nav_core.errors import PipelineError, Problem, nearest, validation_message
 from nav_core.loader import Document, _display, _merge, load_document, parse_yaml
 from nav_core.plugin import Context, Input, Plugin, PluginParams
 from nav_core.registry import Registry, default_registry
@@ -210,8 +209,8 @@ def build_graph(doc: Document, registry: Registry | None = None, host: str | Non
             problems.append(Problem(doc.mark("nodes", nid, "host"),
                                     f"host {ns.host!r} is not declared under hosts: ({declared})", nid, "host"))
         if ns.plugin not in registry:
-            near = difflib.get_close_matches(ns.plugin, registry.names(), n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else "; see `navflow plugins`"
+            near = nearest(ns.plugin, registry.names())
+            hint = f"; did you mean {near!r}?" if near else "; see `navflow plugins`"
             problems.append(Problem(doc.mark("nodes", nid, "plugin"), f"unknown plugin {ns.plugin!r}{hint}",
                                     nid, "plugin"))
             continue
@@ -247,8 +246,8 @@ def build_graph(doc: Document, registry: Registry | None = None, host: str | Non
                 continue
             src, sport = ref.split("/")
             if src not in spec.nodes:
-                near = difflib.get_close_matches(src, list(spec.nodes), n=1)
-                hint = f"; did you mean {near[0]!r}?" if near else ""
+                near = nearest(src, spec.nodes)
+                hint = f"; did you mean {near!r}?" if near else ""
                 problems.append(Problem(m, f"no node {src!r} in this pipeline{hint}", nid, f"inputs.{port}"))
                 continue
             if src not in nodes:

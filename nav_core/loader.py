@@ -15,14 +15,13 @@ works.
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from nav_core.errors import Mark, PipelineError, Problem
+from nav_core.errors import Mark, PipelineError, Problem, nearest
 
 KeyPath = tuple[str, ...]
 
@@ -226,8 +225,8 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
         if parts[0] in nodes and parts[0] not in top:  # a pipeline field wins; such a node is nodes.<id>...
             parts = ["nodes"] + parts
         elif parts[0] not in top:  # neither a node nor a pipeline field: most likely a misspelt node
-            near = difflib.get_close_matches(parts[0], list(nodes) + top, n=1)
-            hint = (f"; did you mean {'node ' if near[0] in nodes else ''}{near[0]!r}?" if near else
+            near = nearest(parts[0], [*nodes, *top])
+            hint = (f"; did you mean {'node ' if near in nodes else ''}{near!r}?" if near else
                     f"; its nodes: {', '.join(nodes) or 'none'}")
             problems.append(Problem(where, f"override {item!r}: {parts[0]!r} is neither a node of this pipeline "
                                            f"nor a pipeline field{hint}"))
