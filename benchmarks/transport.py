@@ -16,18 +16,32 @@ codec's own cost beside one ``tobytes()`` copy.
 Usage::
 
     .venv/bin/python benchmarks/transport.py [--blocks 40] [--block 100] [--warm 200] [--pin | --split]
+                                             [--alloc default|fixed|both]
 
-(b) and (c) are measured together: both ping-pong pairs (four processes: this one pings both) are
-alive at once and the round trips alternate in ``--blocks`` blocks of ``--block`` (the order swaps
-every block), after ``--warm`` trips of each. The shared 2-core VM has slow spells lasting
+(b) and (c) are measured together: both ping-pong pairs (four processes: one ping process pings
+both) are alive at once and the round trips alternate in ``--blocks`` blocks of ``--block`` (the
+order swaps every block), after ``--warm`` trips of each. The shared 2-core VM has slow spells lasting
 seconds; measured one after the other (as this benchmark did until session 8, in 3-5 rounds of
 2000), a spell fell on whichever side was running and the per-round image ratio ranged 0.64-2.27.
 Interleaved, both sides see the same spells; the table gives the pooled medians and the median and
 interquartile range of the per-block ratios. What interleaving cannot even out is where the
 scheduler puts each run's threads (one placement per run): ``--split`` fixes it, each side on its
-own core as on two hosts; unpinned runs here gave image ratios of 1.19-1.30, ``--split`` runs
-1.32 and 1.32. The idle pair's threads cost the measured one a little CPU (navflow's idle pong polls
-its stop flag every 20 ms; raw's polls nothing): a bias of well under 1 %, against navflow.
+own core as on two hosts. The idle pair's threads cost the measured one a little CPU (navflow's idle
+pong polls its stop flag every 20 ms; raw's polls nothing): a bias of well under 1 %, against navflow.
+
+**Each row runs in a fresh ping process, and under two malloc settings.** Raw zenoh's frame hop
+depends on the state of glibc's allocator by ~50-110 us: each raw round trip allocates and frees
+two 230 KB buffers per process (``tobytes``, ``to_bytes``), and whether those come back as pages
+already mapped or are faulted in afresh depends on malloc's dynamic mmap and trim thresholds, i.e.
+on what the process allocated before. Measured in session 9 (image, 3000 round trips per run): in a
+fresh ping process, navflow/raw 1.04-1.12 unpinned; in the same process right after a 20-frame
+in-process run (what this benchmark did until then, (a) before (b)/(c)), 1.22-1.34, with raw
+~70-100 us faster and navflow unchanged; with every process started with fixed thresholds
+(``--alloc fixed``), where raw is at its fast value every time, 1.26 unpinned, 1.36 ``--split`` and
+1.36-1.53 ``--pin``. navflow's own hop barely moves with the
+allocator: it encodes into one buffer per publisher, reused. ``--alloc both`` (the default)
+prints a row of each, so the reference raw program is both as a fresh process runs it and at its
+best.
 
 ``--pin`` pins every process to CPU 0 (cross-core wake-ups cost ~70-140 us here); ``--split`` pins
 the ping process to CPU 0 and the pongs to CPU 1 (each side its own core, as on two hosts).
@@ -37,6 +51,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import os
 import socket
 import subprocess
@@ -335,7 +350,28 @@ def _codec_cost(n: int = 2000) -> tuple[float, float, float]:
     return t_copy * 1e6, t_enc * 1e6, t_dec * 1e6
 
 
-PIN_TEXT = {None: "", "same": ", both processes pinned to CPU 0", "split": ", ping pinned to CPU 0 and pong to CPU 1"}
+PIN_TEXT = {None: "", "same": ", every process pinned to CPU 0", "split": ", ping pinned to CPU 0 and pongs to CPU 1"}
+
+#: glibc malloc settings of ``--alloc fixed``: no mmap for buffers below 4 MiB and no trimming of the
+#: heap's top, so a freed 230 KB buffer's pages are reused instead of being faulted in afresh
+FIXED_ALLOC = {"MALLOC_MMAP_THRESHOLD_": str(4 << 20), "MALLOC_TRIM_THRESHOLD_": str(128 << 20)}
+
+
+def _fresh_interleaved(kind: str, args, alloc: str) -> dict[str, np.ndarray]:
+    """:func:`_interleaved` in a new ping process (its pongs are its children): its allocator starts
+    from a fresh process's state, not from what this process did before (see the module docstring).
+    The hops come back as JSON on stdout."""
+    env = dict(os.environ)
+    for k in FIXED_ALLOC:
+        env.pop(k, None)
+    if alloc == "fixed":
+        env.update(FIXED_ALLOC)
+    cmd = [sys.executable, __file__, "--_one", kind, "--blocks", str(args.blocks), "--block", str(args.block),
+           "--warm", str(args.warm)]
+    if args.pin:
+        cmd += ["--pin" if args.pin == "same" else "--split"]
+    out = subprocess.run(cmd, env=env, cwd=REPO, check=True, stdout=subprocess.PIPE, text=True).stdout
+    return {m: np.array(v) for m, v in json.loads(out.strip().splitlines()[-1]).items()}
 
 
 def main() -> None:
@@ -346,29 +382,40 @@ def main() -> None:
     ap.add_argument("--pin", action="store_const", const="same", help="pin every process to CPU 0")
     ap.add_argument("--split", dest="pin", action="store_const", const="split",
                     help="pin the ping process to CPU 0 and the pong processes to CPU 1 (two hosts' worth)")
+    ap.add_argument("--alloc", choices=("default", "fixed", "both"), default="both",
+                    help="glibc malloc of the zenoh processes: as started (default), with fixed thresholds "
+                         "(no page faults on reused frame buffers), or one run of each (both)")
+    ap.add_argument("--_one", choices=tuple(_PORTS), help=argparse.SUPPRESS)  # internal: one fresh measurement
     args = ap.parse_args()
+    if args._one:
+        hops = _interleaved(args._one, args.blocks, args.block, args.warm, args.pin)
+        print(json.dumps({m: v.tolist() for m, v in hops.items()}))
+        return
 
     copy_us, enc_us, dec_us = _codec_cost()
     print(f"codec, 320x240x3 Image: tobytes {copy_us:.1f} us | encode {enc_us:.1f} us | decode {dec_us:.1f} us "
           f"| encode+decode / tobytes = {(enc_us + dec_us) / copy_us:.2f}")
-    rows = []
     n = args.blocks * args.block
+    allocs = ("default", "fixed") if args.alloc == "both" else (args.alloc,)
+    rows = []
     for kind in ("twist", "image"):
         a = _stats(_inprocess(kind, n))
-        hops = _interleaved(kind, args.blocks, args.block, args.warm, args.pin)
-        b, c = hops["navflow"], hops["raw"]
-        per_block = np.median(b, axis=1) / np.median(c, axis=1)
-        rows.append((kind, a, _stats(b.ravel()), _stats(c.ravel()), np.percentile(per_block, [25, 50, 75])))
+        for alloc in allocs:
+            hops = _fresh_interleaved(kind, args, alloc)
+            b, c = hops["navflow"], hops["raw"]
+            per_block = np.median(b, axis=1) / np.median(c, axis=1)
+            rows.append((kind, alloc, a, _stats(b.ravel()), _stats(c.ravel()), np.percentile(per_block, [25, 50, 75])))
     print()
     print(f"per-hop latency, us (median / p99 of {n} round trips each; navflow and raw alternate in "
-          f"{args.blocks} blocks of {args.block}{PIN_TEXT[args.pin]})")
-    print(f"{'message':<14}{'(a) in-process':>18}{'(b) navflow zenoh':>22}{'(c) raw zenoh':>18}"
+          f"{args.blocks} blocks of {args.block}, in a fresh ping process per row{PIN_TEXT[args.pin]})")
+    print(f"{'message':<14}{'malloc':<9}{'(a) in-process':>16}{'(b) navflow zenoh':>22}{'(c) raw zenoh':>18}"
           f"{'b/c median':>12}{'b/c p99':>10}   b/c per block: median (IQR)")
-    for kind, a, b, c, q in rows:
+    for kind, alloc, a, b, c, q in rows:
         label = "Twist (64 B)" if kind == "twist" else "Image 230 KB"
-        print(f"{label:<14}{a[0]:>9.1f} /{a[1]:>7.1f}{b[0]:>12.1f} /{b[1]:>7.1f}{c[0]:>9.1f} /{c[1]:>7.1f}"
+        print(f"{label:<14}{alloc:<9}{a[0]:>7.1f} /{a[1]:>7.1f}{b[0]:>12.1f} /{b[1]:>7.1f}{c[0]:>9.1f} /{c[1]:>7.1f}"
               f"{b[0] / c[0]:>12.2f}{b[1] / c[1]:>10.2f}   {q[1]:.2f} ({q[0]:.2f}-{q[2]:.2f})")
     print("\n(a) is at a 500 Hz source: the CPU idles 2 ms between hops, so caches are cold on each one.")
+    print("malloc 'fixed': every zenoh process runs with " + " ".join(f"{k}={v}" for k, v in FIXED_ALLOC.items()))
     for kind in ("twist", "image"):
         m, p99 = _stats(_inprocess(kind, n, rate_hz=20000.0))
         print(f"(a) back to back (20 kHz source), {kind}: median {m:.1f} us, p99 {p99:.1f} us")
