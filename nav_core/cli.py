@@ -22,7 +22,26 @@ EPILOG = """examples:
 """
 
 
-def _positive(kind):
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse with the one-line error of every other navflow error: ``prog: error: message (see
+    'prog --help')`` and exit 2, not the usage block above it (subcommands inherit the class)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def non_negative_int(text: str) -> int:
+    """An argparse type: an integer >= 0 (a seed: numpy's generators refuse negative ones)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0 (got {text})")
+    return v
+
+
+def positive(kind):
     """An argparse type: a number > 0 (``--frames -3`` or ``--duration 0`` would end the run at once, exit 0)."""
     def parse(text: str):
         try:
@@ -37,7 +56,7 @@ def _positive(kind):
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="navflow", description="YAML dataflow pipelines for vision-based robot "
+    p = ArgumentParser(prog="navflow", description="YAML dataflow pipelines for vision-based robot "
                                 "navigation (simulator by default).", epilog=EPILOG,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--debug", action="store_true", help="show tracebacks")
@@ -52,14 +71,14 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--host", help="run only the nodes placed on this host, over zenoh")
     r.add_argument("--executor", choices=["lockstep", "realtime", "zenoh"], help="override the pipeline's executor")
     g = r.add_mutually_exclusive_group()
-    g.add_argument("--frames", type=_positive(int), help="stop after N ticks / source frames")
-    g.add_argument("--duration", type=_positive(float), metavar="S",
+    g.add_argument("--frames", type=positive(int), help="stop after N ticks / source frames")
+    g.add_argument("--duration", type=positive(float), metavar="S",
                    help="stop after S seconds (sim time under lockstep)")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--report", metavar="DIR", help="write summary.json and node reports here")
-    r.add_argument("--peer-timeout", type=_positive(float), default=30.0, metavar="S",
+    r.add_argument("--peer-timeout", type=positive(float), default=30.0, metavar="S",
                    help="seconds to wait for remote producers")
-    r.add_argument("--stall-timeout", type=_positive(float), default=None, metavar="S",
+    r.add_argument("--stall-timeout", type=positive(float), default=None, metavar="S",
                    help="fail the run (exit 1, every other node torn down) when one process() call of a node "
                         "runs longer than S seconds (a first call, which may compile kernels: 60 s at least; realtime and zenoh "
                         "executors; without it: a warning after 2 s)")
@@ -80,7 +99,7 @@ def _parser() -> argparse.ArgumentParser:
     gr.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     gr.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE")
     wu = sub.add_parser("warmup", help="compile (and cache) every numba kernel and navflow's byte code once")
-    wu.add_argument("--jobs", type=_positive(int), default=None, metavar="N",
+    wu.add_argument("--jobs", type=positive(int), default=None, metavar="N",
                     help="worker processes compiling at once (default: one per available core)")
     rp = sub.add_parser("reproduce", help="reproduce a paper's experiments (see `navflow reproduce --list`)")
     rp.add_argument("study", nargs="?")
@@ -414,10 +433,13 @@ def cmd_reproduce(args) -> int:
     from importlib.metadata import entry_points
 
     eps = {ep.name: ep for ep in entry_points(group="navflow.reproduce")}
-    if args.list or not args.study:
+    if args.list:
         for name in sorted(eps):
             print(name)
-        return 0 if args.list else 2
+        return 0
+    if not args.study:
+        _err(f"reproduce: name a study (known: {', '.join(sorted(eps)) or 'none'}), e.g. navflow reproduce atrv")
+        return 2
     if args.study not in eps:
         _err(f"unknown study {args.study!r} (known: {', '.join(sorted(eps)) or 'none'})")
         return 2

@@ -140,6 +140,27 @@ def test_run_rejects_a_non_positive_frame_count_or_duration():
     assert "must be > 0 (got -3)" in navflow("run", "pipelines/examples/counter.yaml", "--frames", "-3").stderr
 
 
+def test_command_line_mistakes_are_one_line_each():
+    # argparse printed its usage block (5 lines for run) above the error; every other navflow error is one line
+    cases = [
+        (("run", "pipelines/examples/counter.yaml", "--frames", "-3"), "navflow run: error: argument --frames: must be > 0"),
+        (("run",), "navflow run: error: the following arguments are required: pipeline"),
+        (("nosuch",), "navflow: error: argument COMMAND: invalid choice: 'nosuch'"),
+        (("reproduce",), "navflow: error: reproduce: name a study (known: atrv)"),
+        # the study's own parser: a negative seed reached numpy ("ValueError: expected non-negative integer")
+        # and --range-points 0 ran the default number of poses
+        (("reproduce", "atrv", "--seed", "-1"), "navflow reproduce atrv: error: argument --seed: must be >= 0 (got -1)"),
+        (("reproduce", "atrv", "--range-points", "0"), "navflow reproduce atrv: error: argument --range-points: must be > 0"),
+        (("reproduce", "atrv", "--only", "foo"), "navflow reproduce atrv: error: argument --only: unknown experiment(s) foo"),
+    ]
+    for args, start in cases:
+        r = navflow(*args)
+        assert r.returncode == 2, (args, r.stderr)
+        lines = r.stderr.splitlines()
+        assert len(lines) == 1 and lines[0].startswith(start), (args, r.stderr)
+        assert r.stdout == "", (args, r.stdout)
+
+
 def test_stall_timeout_is_refused_under_lockstep_and_taken_under_realtime(capsys):
     # under lockstep a node runs on the main thread: nothing could watch it, so the flag is an error
     assert main(["run", "pipelines/examples/counter.yaml", "--stall-timeout", "5", "--executor", "lockstep"]) == 2

@@ -104,7 +104,6 @@ imported: they are reached through the plugin registry only.
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
@@ -891,18 +890,21 @@ def nav_table(res: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """``navflow reproduce atrv [--out DIR] [--seed N] [--quick] [--only range,colour,nav]``."""
-    ap = argparse.ArgumentParser(prog="navflow reproduce atrv",
-                                 description="Reproduce the ATRV-mini paper's range, colour and navigation experiments")
+    from nav_core.cli import ArgumentParser, non_negative_int, positive
+
+    ap = ArgumentParser(prog="navflow reproduce atrv",
+                        description="Reproduce the ATRV-mini paper's range, colour and navigation experiments")
     ap.add_argument("--out", default="runs/reproduce_atrv", help="output directory (results.json, PNGs)")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the poses, world variation and sensor noise")
+    ap.add_argument("--seed", type=non_negative_int, default=0, help="seed of the poses, world variation and sensor noise")
     ap.add_argument("--quick", action="store_true", help="a few points per experiment (for tests)")
     ap.add_argument("--only", default="range,colour,nav", help="comma-separated subset of range,colour,nav")
-    ap.add_argument("--range-points", type=int, default=None, help="range poses (default 32; quick 4)")
+    ap.add_argument("--range-points", type=positive(int), default=None, help="range poses (default 32; quick 4)")
     args = ap.parse_args(argv)
     only = [s.strip() for s in args.only.split(",") if s.strip()]
     bad = [s for s in only if s not in ("range", "colour", "nav")]
     if bad:
-        print(f"error: --only: unknown experiment(s) {', '.join(bad)} (expected range, colour, nav)", file=sys.stderr)
+        print(f"{ap.prog}: error: argument --only: unknown experiment(s) {', '.join(bad)} (expected range, colour, "
+              f"nav)", file=sys.stderr)
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
