@@ -3,11 +3,18 @@
 Files are read in sorted order with ``cv2.imread`` (BGR). A sidecar YAML of camera parameters
 (``K``, ``dist``, ``width``, ``height``, any extra keys such as ``baseline_m``) may be given; its
 size is checked against the images. Stamps are ``index / rate_hz`` in ns (deterministic).
+
+A poses file (``poses``: CSV with a header row naming at least ``x``, ``y`` and ``theta``, one row
+per image in file order; an optional ``file`` column is checked against each image's name) gives
+the robot's pose at each image (odometry frame, metres and radians, REP-103). The source then also
+emits ``odom``: that pose, the distance travelled so far and the velocities between images, which
+is what the monocular rig (stereo from motion, Eq. 8) needs from a folder of photos.
 """
 
 from __future__ import annotations
 
 import glob
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -16,7 +23,7 @@ import numpy as np
 from pydantic import Field
 
 from nav_core.plugin import EndOfStream, Output, Plugin, PluginParams, path_param
-from schemas.messages import Header, Image, StereoPair
+from schemas.messages import Header, Image, Odometry, StereoPair
 
 
 #: inside a JPEG scan an FF data byte is stuffed (FF 00) and restart markers (FF D0-D7) are part of it:
@@ -115,6 +122,52 @@ def list_images(pattern: str, base: Path) -> list[Path]:
     return [Path(p) for p in sorted(glob.glob(pat))]
 
 
+def load_poses(path: str | Path) -> tuple[np.ndarray, list[str] | None]:
+    """The poses CSV: (N, 3) float64 ``x, y, theta`` per row, and the ``file`` column (or None).
+
+    Raises ``FileNotFoundError`` / ``ValueError`` naming the file, and the line and column of a bad
+    value.
+    """
+    import csv
+
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise FileNotFoundError(f"poses file {p}: {e.strerror}") from None
+    rows = [(n, row) for n, row in enumerate(csv.reader(text.splitlines()), 1) if any(c.strip() for c in row)]
+    if not rows:
+        raise ValueError(f"poses file {p} is empty (expected a header row: x,y,theta)")
+    head_line, head = rows[0]
+    names = [c.strip().lower() for c in head]
+    missing = [c for c in ("x", "y", "theta") if c not in names]
+    if missing:
+        raise ValueError(f"{p}:{head_line}: the header row names no column {', '.join(missing)} "
+                         f"(expected x,y,theta, optionally file; got {','.join(names)})")
+    cols = {c: names.index(c) for c in ("x", "y", "theta")}
+    fcol = names.index("file") if "file" in names else None
+    poses, files = [], []
+    for line, row in rows[1:]:
+        if len(row) != len(names):
+            raise ValueError(f"{p}:{line}: {len(row)} values, the header has {len(names)}")
+        vals = []
+        for c in ("x", "y", "theta"):
+            cell = row[cols[c]].strip()
+            try:
+                v = float(cell)
+            except ValueError:
+                v = math.nan
+            if not math.isfinite(v):
+                raise ValueError(f"{p}:{line}: {c} {cell!r} is not a finite number")
+            vals.append(v)
+        poses.append(vals)
+        if fcol is not None:
+            files.append(row[fcol].strip())
+    if not poses:
+        raise ValueError(f"poses file {p} has a header row but no poses")
+    return np.array(poses, np.float64), (files if fcol is not None else None)
+
+
 def load_camera_sidecar(path: str | Path) -> dict[str, Any]:
     """Camera parameters from a YAML sidecar: ``K`` (3x3), ``dist`` (k1 k2 p1 p2 [k3]), ``width``,
     ``height`` and any extra keys; errors name the file and the key."""
@@ -138,6 +191,19 @@ def load_camera_sidecar(path: str | Path) -> dict[str, Any]:
     return out
 
 
+def _check_poses(path: Path, images: list[Path]) -> np.ndarray:
+    """The poses of ``path`` for ``images``: one row per image, and each ``file`` (if given) naming it."""
+    poses, files = load_poses(path)
+    if len(poses) != len(images):
+        raise ValueError(f"poses file {path} has {len(poses)} poses but {len(images)} images match: one per image")
+    if files is not None:
+        for k, (name, img) in enumerate(zip(files, images)):
+            if name and Path(name).name != img.name:
+                raise ValueError(f"poses file {path}: pose {k + 1} is for {name!r} but image {k + 1} (sorted) is "
+                                 f"{img.name!r}")
+    return poses
+
+
 class ImageFolder(Plugin):
     """Images or stereo pairs from files; loops or ends with EndOfStream."""
 
@@ -150,9 +216,33 @@ class ImageFolder(Plugin):
         loop: bool = Field(False, description="start again after the last file instead of ending")
         rate_hz: float = Field(10.0, gt=0, description="frame rate for stamps and the real-time executor")
         grayscale: bool = Field(False, description="read as mono8")
+        poses: str | None = path_param(None, description="CSV of the robot's pose at each image (header x,y,theta "
+                                       "[,file]; m, m, rad, odometry frame); set to emit odom")
 
     image = Output(Image, description="the image (left image of a pair)")
     stereo = Output(StereoPair, description="left/right pair when right_pattern is set")
+    odom = Output(Odometry, description="the robot's pose at the image, from the poses file (when poses is set)")
+
+    @classmethod
+    def check_params(cls, params: PluginParams, ctx) -> list[tuple[str, str]]:
+        """Besides the files existing: as many right files as left ones, and a poses file that
+        parses and has one row per image (what setup would otherwise fail on)."""
+        found = super().check_params(params, ctx)
+        bad = {name for name, _ in found}
+        if "pattern" in bad:
+            return found
+        left = list_images(params.pattern, ctx.base_for(params.pattern))
+        if params.right_pattern and "right_pattern" not in bad:
+            right = list_images(params.right_pattern, ctx.base_for(params.right_pattern))
+            if len(right) != len(left):
+                found.append(("right_pattern", f"{len(right)} files match {params.right_pattern!r} but {len(left)} "
+                                               f"match pattern {params.pattern!r}: a pair needs one of each"))
+        if params.poses and "poses" not in bad:
+            try:
+                _check_poses(ctx.resolve(params.poses), left)
+            except (OSError, ValueError) as e:
+                found.append(("poses", str(e)))
+        return found
 
     def setup(self) -> None:
         p = self.params
@@ -165,6 +255,7 @@ class ImageFolder(Plugin):
             raise ValueError(f"source.image_folder: {len(self.left)} left files ({p.pattern!r}) but "
                              f"{len(self.right)} right files ({p.right_pattern!r})")
         self.camera = load_camera_sidecar(self.ctx.resolve(p.camera)) if p.camera else {}
+        self.poses = _check_poses(self.ctx.resolve(p.poses), self.left) if p.poses else None
         self.index = 0
         self.seq = 0
         self.first: tuple[tuple[int, int], Path] | None = None
@@ -205,5 +296,22 @@ class ImageFolder(Plugin):
             out["stereo"] = StereoPair(header=Header(seq=self.seq, stamp_ns=stamp, frame_id="stereo"), left=li,
                                        right=Image(header=Header(seq=self.seq, stamp_ns=stamp, frame_id="right"),
                                                    data=right))
+        if self.poses is not None:
+            out["odom"] = self._odom(i, stamp)
         self.seq += 1
         return out
+
+    def _odom(self, i: int, stamp: int) -> Odometry:
+        """Odometry at image ``i``: its pose, the path length from the first image (along the poses,
+        in file order) and the velocities from image ``i - 1`` (0 at the first)."""
+        x, y, theta = (float(v) for v in self.poses[i])
+        steps = np.hypot(*np.diff(self.poses[:i + 1, :2], axis=0).T) if i else np.zeros(0)
+        v = omega = 0.0
+        if i:
+            dt = 1.0 / self.params.rate_hz
+            px, py, pth = self.poses[i - 1]
+            heading = math.cos(pth) * (x - px) + math.sin(pth) * (y - py)  # signed: reversing is negative
+            v = heading / dt
+            omega = math.atan2(math.sin(theta - pth), math.cos(theta - pth)) / dt
+        return Odometry(header=Header(seq=self.seq, stamp_ns=stamp, frame_id="odom"), x=x, y=y, theta=theta,
+                        v=v, omega=omega, distance_m=float(steps.sum()))

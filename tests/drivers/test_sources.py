@@ -264,3 +264,59 @@ def test_every_opencv_doc_png_passes_the_png_walk():
     pngs = sorted(DATA.rglob("*.png"))
     assert len(pngs) >= 10
     assert [p.name for p in pngs if _png_problem(p.read_bytes())] == []
+
+
+@needs_data
+def test_folder_poses_give_odometry_per_image(tmp_path):
+    # three real photos and the robot's pose at each: a 0.4 m straight step, then a 0.3 m step while
+    # turning 0.2 rad; odom carries the pose, the path length so far and the velocities between images
+    (tmp_path / "poses.csv").write_text("file,x,y,theta\nleft01.jpg,0,0,0\nleft02.jpg,0.4,0,0\n"
+                                        "left03.jpg,0.4,0.3,0.2\n")
+    node = ImageFolder({"pattern": str(DATA / "left0[1-3].jpg"), "poses": "poses.csv", "rate_hz": 2.0},
+                       Context(base_dir=tmp_path))
+    node.setup()
+    odoms = [node.process()["odom"] for _ in range(3)]
+    assert [(o.x, o.y, o.theta) for o in odoms] == [(0, 0, 0), (0.4, 0, 0), (0.4, 0.3, 0.2)]
+    assert [o.distance_m for o in odoms] == pytest.approx([0.0, 0.4, 0.7])
+    assert [o.header.seq for o in odoms] == [0, 1, 2] and odoms[1].header.stamp_ns == 500_000_000
+    assert odoms[1].v == pytest.approx(0.8) and odoms[1].omega == 0.0  # 0.4 m in 0.5 s
+    assert odoms[2].v == pytest.approx(0.0, abs=1e-12) and odoms[2].omega == pytest.approx(0.4)  # sideways, turning
+
+
+@needs_data
+@pytest.mark.parametrize("text, why", [
+    ("x,y\n0,0\n0.4,0\n", "poses.csv:1: the header row names no column theta"),
+    ("x,y,theta\n0,0,0\n", "has 1 poses but 2 images match"),
+    ("x,y,theta\n0,0,0\n0.4,abc,0\n", "poses.csv:3: y 'abc' is not a finite number"),
+    ("x,y,theta\n0,0,0\n0.4,0\n", "poses.csv:3: 2 values, the header has 3"),
+    ("file,x,y,theta\nleft02.jpg,0,0,0\nleft01.jpg,0.4,0,0\n", "pose 1 is for 'left02.jpg' but image 1 (sorted) is 'left01.jpg'"),
+    ("", "is empty"),
+])
+def test_folder_poses_file_problems_are_named_before_the_run(tmp_path, text, why):
+    from nav_core.graph import load_graph
+    from nav_core.errors import PipelineError
+
+    (tmp_path / "poses.csv").write_text(text)
+    (tmp_path / "p.yaml").write_text(
+        "name: p\nnodes:\n  cam:\n    plugin: source.image_folder\n"
+        f"    params: {{pattern: '{DATA}/left0[12].jpg', poses: poses.csv}}\n"
+        "  rec: {plugin: core.recorder, inputs: {msg: cam/odom}}\n")
+    with pytest.raises(PipelineError) as e:
+        load_graph(tmp_path / "p.yaml")
+    (prob,) = e.value.problems
+    assert str(prob).startswith(f"{tmp_path / 'p.yaml'}:5:") and "node 'cam' params.poses:" in str(prob) and why in str(prob), str(prob)
+
+
+@needs_data
+def test_folder_left_and_right_counts_are_checked_before_the_run(tmp_path):
+    from nav_core.graph import load_graph
+    from nav_core.errors import PipelineError
+
+    (tmp_path / "p.yaml").write_text(
+        "name: p\nnodes:\n  cam:\n    plugin: source.image_folder\n"
+        f"    params: {{pattern: '{DATA}/left0[1-3].jpg', right_pattern: '{DATA}/right0[12].jpg'}}\n"
+        "  rec: {plugin: core.recorder, inputs: {msg: cam/stereo}}\n")
+    with pytest.raises(PipelineError) as e:
+        load_graph(tmp_path / "p.yaml")
+    assert "node 'cam' params.right_pattern: 2 files match" in str(e.value.problems[0])
+    assert "but 3 match pattern" in str(e.value.problems[0])

@@ -60,6 +60,39 @@ def test_photo_folder_overlay_writes_per_frame_ranges(tmp_path):
     assert [rec["seq"] for rec in lines] == [0, 1, 2]
 
 
+def test_monocular_photo_folder_overlay_ranges_from_the_poses_file(tmp_path):
+    """Photos of one camera and the robot's pose at each (poses.csv) stand in for the drive: the
+    monocular pipeline ranges the yellow box from every capture after the first."""
+    from drivers.sim.core import Simulator
+
+    robot = load_graph(REPO / "pipelines/atrv_monocular.yaml", ["robot.camera.k1=0.0"]).robot
+    rows, truth = ["x,y,theta,file"], []
+    with Simulator(robot, REPO / "pipelines/worlds/atrv_range.yaml", seed=1, distortion=False) as sim:
+        half = sim.world.boxes[0].size[0] / 2
+        sim.set_object_pose("target", 4.0, 0.5, 0.0)  # off the axis: its vertical edges move in the image
+        for i in range(5):
+            sim.set_robot_pose(0.5 * i, 0.0, 0.0)
+            cv2.imwrite(str(tmp_path / f"img{i}.png"), sim.render_mono())
+            rows.append(f"{0.5 * i},0.0,0.0,img{i}.png")
+            truth.append(4.0 - half - 0.5 * i - sim.robot.camera.x_m)  # the front face, from the camera
+    (tmp_path / "poses.csv").write_text("\n".join(rows) + "\n")
+    rep = tmp_path / "rep"
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", "pipelines/atrv_monocular.yaml",
+                        "--overlay", "pipelines/overlays/image_folder_monocular.yaml",
+                        "--set", f"camera.params.pattern={tmp_path}/img*.png",
+                        "--set", f"camera.params.poses={tmp_path}/poses.csv",
+                        "--set", "robot.camera.k1=0.0", "--report", str(rep)],
+                       cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    lines = [json.loads(ln) for ln in (rep / "ranges.jsonl").read_text().splitlines()]
+    assert [rec["seq"] for rec in lines] == [0, 1, 2, 3, 4]
+    assert not lines[0]["valid"] and "first capture" in lines[0]["reason"]
+    for rec, d in zip(lines[1:], truth[1:]):
+        assert rec["valid"] and "baseline 0.500 m" in rec["reason"], rec["reason"]
+        # the mechanism (poses -> baseline -> Eq. 8), not the accuracy: integer pixels over 0.5 m
+        assert min(rec["ranges"]) == pytest.approx(d, rel=0.2)
+
+
 def test_photo_folder_overlay_missing_files_is_a_clear_error(tmp_path):
     r = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", "pipelines/atrv_rotated.yaml",
                         "--overlay", "pipelines/overlays/image_folder.yaml",
