@@ -87,8 +87,12 @@ def _loc_field(loc: tuple) -> str:
 def _pydantic_problems(err: ValidationError, doc: Document, prefix: tuple[str, ...], node: str | None,
                        field_prefix: str = "", model: type[BaseModel] | None = None) -> list[Problem]:
     out = []
-    for e in err.errors():
+    errors = err.errors()
+    locs = [tuple(str(x) for x in e["loc"]) for e in errors]
+    for e in errors:
         loc = tuple(str(x) for x in e["loc"])
+        if e["type"] == "too_short" and any(len(o) > len(loc) and o[:len(loc)] == loc for o in locs):
+            continue  # "at least 1 item after validation, not 0": its items' own errors say why
         fld = field_prefix + _loc_field(loc) if (field_prefix or loc) else None
         out.append(Problem(doc.mark(*prefix, *loc), validation_message(e, model), node, fld))
     return out
@@ -183,11 +187,24 @@ def placed_on(spec: PipelineSpec, node_host: str | None) -> str | None:
 
 
 def build_graph(doc: Document, registry: Registry | None = None, host: str | None = None) -> Graph:
-    """Validate a loaded document and wire it into a Graph (raises PipelineError).
+    """Validate a loaded document and wire it into a Graph (raises PipelineError, with the problems
+    loading left pending first: malformed ``--set`` items).
 
     ``host``: the process runs only that host's nodes (``navflow run --host``), so only their
     :meth:`~nav_core.plugin.Plugin.check_params` run (another machine's files need not exist here).
     """
+    try:
+        graph = _build_graph(doc, registry, host)
+    except PipelineError as e:
+        if doc.pending:
+            raise PipelineError([*doc.pending, *e.problems]) from None
+        raise
+    if doc.pending:
+        raise PipelineError(list(doc.pending))
+    return graph
+
+
+def _build_graph(doc: Document, registry: Registry | None, host: str | None) -> Graph:
     registry = registry or default_registry()
     problems: list[Problem] = []
     try:
@@ -285,7 +302,9 @@ def build_graph(doc: Document, registry: Registry | None = None, host: str | Non
 def _check_params(node: Node, spec: PipelineSpec, robot: dict, base: Path, doc: Document,
                   problems: list[Problem]) -> None:
     """The plugin's own pre-run checks (:meth:`Plugin.check_params`: files its params name)."""
-    ctx = Context(pipeline=spec.name, node_id=node.id, robot=robot, base_dir=base, param_dirs=node.value_dirs())
+    wired = frozenset(port for port, ref in spec.nodes[node.id].inputs.items() if ref)
+    ctx = Context(pipeline=spec.name, node_id=node.id, robot=robot, base_dir=base, param_dirs=node.value_dirs(),
+                  connected_inputs=wired)
     try:
         found = node.cls.check_params(node.params, ctx)
     except Exception as e:  # a plugin's check is third-party code: its bug is a problem, not a crash

@@ -32,6 +32,9 @@ class Document:
     marks: dict[KeyPath, Mark] = field(default_factory=dict)
     path: Path | None = None
     files: list[Path] = field(default_factory=list)
+    #: problems found while loading that validation reports with its own (malformed ``--set`` items:
+    #: the other overrides still apply, so every mistake of one command line is named at once)
+    pending: list[Problem] = field(default_factory=list)
 
     def dir_of(self, *path: str) -> Path | None:
         """The folder of the file that set the value at ``path`` (an included file, an overlay), so a
@@ -201,7 +204,10 @@ def load_document(path: str | Path, overrides: list[str] | None = None, _stack: 
         files.extend(sub.files)
     doc = Document(merged, mmarks, path, files)
     if overrides:
-        apply_overrides(doc, overrides)
+        try:
+            apply_overrides(doc, overrides)
+        except PipelineError as e:  # reported by build_graph, with whatever else is wrong
+            doc.pending.extend(e.problems)
     return doc
 
 
@@ -255,6 +261,9 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
             problems.append(Problem(where, f"override {item!r}: {blocked} is not a mapping"))
             continue
         cur[parts[-1]] = value
-        doc.marks[tuple(parts)] = Mark("--set", i + 1, len(key) + 2)
+        path = tuple(parts)
+        for k in [k for k in doc.marks if len(k) > len(path) and k[:len(path)] == path]:
+            del doc.marks[k]  # the replaced value's items: their errors are now this --set's
+        doc.marks[path] = Mark("--set", i + 1, len(key) + 2)
     if problems:
         raise PipelineError(problems)

@@ -154,6 +154,8 @@ class Context:
     #: the node's output ports that something consumes (a wired input, here or on another host);
     #: None = unknown or all (the executor taps every output, or the plugin runs outside a graph)
     consumed_outputs: frozenset[str] | None = None
+    #: the node's input ports that are wired; None = unknown (the plugin runs outside a graph)
+    connected_inputs: frozenset[str] | None = None
     #: a str param's value -> the folder of the file that set it (see :meth:`base_for`)
     param_dirs: dict[str, Path] = field(default_factory=dict)
 
@@ -161,6 +163,11 @@ class Context:
         """Whether anything reads the output ``port`` (True when unknown): a source may skip
         producing an output nobody reads, e.g. the simulator's ground-truth renders."""
         return self.consumed_outputs is None or port in self.consumed_outputs
+
+    def connected(self, port: str) -> bool:
+        """Whether the input ``port`` is wired (True when unknown): ``check_params`` can tell a
+        setting that needs an optional input from a missing wire."""
+        return self.connected_inputs is None or port in self.connected_inputs
 
     def warn(self, message: str) -> None:
         """One warning line on stderr, ``navflow: warning: node '<id>': <message>``: something the

@@ -364,9 +364,10 @@ def make_context(graph: Graph, node: Node, seed: int, report_dir: Path | None, e
     (``on_output``), so every output counts as consumed."""
     tick = 1.0 / graph.spec.clock.rate_hz if executor == "lockstep" else None
     consumed = None if tapped else frozenset(e.src_port for e in graph.edges if e.src == node.id)
+    wired = frozenset(e.dst_port for e in graph.edges if e.dst == node.id)
     return Context(pipeline=graph.name, node_id=node.id, robot=graph.robot, seed=seed, base_dir=graph.base_dir,
                    report_dir=report_dir, executor=executor, clock_ns=clock_ns, tick_s=tick,
-                   consumed_outputs=consumed, param_dirs=node.value_dirs())
+                   consumed_outputs=consumed, connected_inputs=wired, param_dirs=node.value_dirs())
 
 
 def instantiate(graph: Graph, ids: list[str], seed: int, report_dir: Path | None, executor: str,

@@ -999,6 +999,25 @@ class Correspond(Plugin):
     stereo = Input(StereoPair, sync="pair", required=False, description="colour pair, for image: grey")
     correspondences = Output(Correspondences)
 
+    @classmethod
+    def check_params(cls, params, ctx) -> list[tuple[str, str]]:
+        """A setting that reads the colour pair needs the optional ``stereo`` input wired: without
+        it every frame would give no correspondences (and no range), found only in the report."""
+        found = super().check_params(params, ctx)
+        if ctx.connected("stereo"):
+            return found
+        wire = "wire inputs.stereo to the colour pair (e.g. stereo: sim/stereo)"
+        if params.method == "correlation" and params.image == "grey":
+            found.append(("image", f"image: grey correlates the grey images of input 'stereo', which is not wired: "
+                                   f"{wire} or use image: mask"))
+        elif params.method == "regions" and params.refine == "face_edge":
+            found.append(("refine", f"refine: face_edge measures edges in the colour pair of input 'stereo', which "
+                                    f"is not wired: {wire} or use refine: epipolar"))
+        elif params.method == "regions" and params.refine != "none" and params.image == "grey":
+            found.append(("image", f"image: grey refines on the grey images of input 'stereo', which is not wired: "
+                                   f"{wire} or use image: mask"))
+        return found
+
     def process(
         self, points: StereoInterestPoints, masks: StereoMasks, stereo: StereoPair | None = None
     ) -> dict[str, Message]:

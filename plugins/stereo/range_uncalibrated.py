@@ -279,6 +279,17 @@ class Range(Plugin):
     masks = Input(StereoMasks, sync="pair", required=False, description="thresholded images, for free space (Eq. 15-17)")
     range = Output(RangeEstimate)
 
+    @classmethod
+    def check_params(cls, params, ctx) -> list[tuple[str, str]]:
+        """A rig this node cannot range (a single camera), found before the run instead of in setup."""
+        found = super().check_params(params, ctx)
+        rig = params.rig if params.rig is not None else ctx.profile("camera", "rig")
+        if rig is not None and rig not in ("parallel", "toed_in"):
+            where = "params.rig" if params.rig is not None else "the robot profile's camera.rig"
+            found.append(("rig", f"camera rig {rig!r} ({where}) has no stereo range; expected parallel or toed_in "
+                                 f"(use stereo.monocular for a single camera)"))
+        return found
+
     def setup(self) -> None:
         p, ctx, node = self.params, self.ctx, self.ctx.node_id or "stereo.range"
         self._rig = ctx.setting(p.rig, "camera", "rig")

@@ -646,3 +646,14 @@ def test_run_on_one_host_checks_only_that_hosts_files(tmp_path):
     r = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", str(split), "--host", "robot", "--set", bad[0]],
                        capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.startswith("--set:1:18: node 'sim' params.world: file "), r.stderr
+
+
+def test_every_mistake_of_one_command_line_is_named_at_once(write_yaml):
+    # a malformed --set stopped the load: the bad value of a well-formed one was reported only on
+    # the next try
+    p = write_yaml("p.yaml", ONE_COUNTER)
+    ps = problems(p, ["a.params.count=abc", "ghost.params.x=1", "badformat"])
+    assert len(ps) == 3, ps
+    assert ps[0].startswith("--set:2:1: override 'ghost.params.x=1': 'ghost' is neither a node"), ps
+    assert ps[1] == "--set:3:1: override 'badformat' must look like key.path=value", ps
+    assert ps[2].startswith("--set:1:16: node 'a' params.count: Input should be a valid integer"), ps

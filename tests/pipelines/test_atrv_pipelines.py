@@ -186,3 +186,49 @@ def test_split_pipeline_over_zenoh_and_the_robot_stops_when_the_laptop_dies(tmp_
     assert robot.returncode == 1 and "was lost" in r_out + r_err, (r_out, r_err)
     s2 = json.loads((tmp_path / "robot2" / "summary.json").read_text())
     assert s2["exit_code"] == 1 and s2["collisions"] == 0
+
+
+@pytest.mark.parametrize("overrides, where, field, text", [
+    # each ran (exit 0) with every range invalid: "no correspondences ... correlation:no-stereo"
+    (["correspond.params.method=correlation", "correspond.params.image=grey"], "--set:2:", "params.image",
+     "image: grey correlates the grey images of input 'stereo', which is not wired"),
+    (["correspond.params.refine=face_edge"], "--set:1:", "params.refine",
+     "refine: face_edge measures edges in the colour pair of input 'stereo', which is not wired"),
+    (["correspond.params.refine=epipolar", "correspond.params.image=grey"], "--set:2:", "params.image",
+     "image: grey refines on the grey images of input 'stereo'"),
+    # failed the run in the range node's setup (exit 1)
+    (["robot.camera.rig=mono"], "atrv_base.yaml:", "params.rig",
+     "camera rig 'mono' (the robot profile's camera.rig) has no stereo range"),
+])
+def test_settings_the_wiring_cannot_serve_are_found_before_the_run(overrides, where, field, text):
+    from nav_core.errors import PipelineError
+
+    with pytest.raises(PipelineError) as e:
+        load_graph(REPO / "pipelines/atrv_rotated.yaml", overrides)
+    (prob,) = e.value.problems
+    line = str(prob)
+    assert where in line and text in line, line
+    assert prob.field == field and prob.node in ("correspond", "range"), line
+
+
+def test_the_colour_pair_settings_validate_once_the_pair_is_wired():
+    g = load_graph(REPO / "pipelines/atrv_rotated.yaml",
+                   ["correspond.params.refine=face_edge", "correspond.params.image=grey",
+                    "correspond.inputs.stereo=sim/stereo"])
+    assert any(e.dst == "correspond" and e.dst_port == "stereo" for e in g.edges)
+
+
+def test_a_list_set_on_the_command_line_is_reported_there_once():
+    # --set 'threshold.params.colours=[purple]' was reported at atrv_base.yaml's colours line (the
+    # replaced list's item 0 kept its mark), plus "Tuple should have at least 1 item after validation"
+    from nav_core.errors import PipelineError
+
+    with pytest.raises(PipelineError) as e:
+        load_graph(REPO / "pipelines/atrv_rotated.yaml", ["threshold.params.colours=[purple]"])
+    assert [str(p) for p in e.value.problems] == [
+        "--set:1:26: node 'threshold' params.colours.0: Input should be 'red', 'green', 'blue' or 'yellow' "
+        "(got 'purple')"]
+    with pytest.raises(PipelineError) as e:  # an empty list is still too short, said once
+        load_graph(REPO / "pipelines/atrv_rotated.yaml", ["threshold.params.colours=[]"])
+    (prob,) = e.value.problems
+    assert str(prob).startswith("--set:1:26: node 'threshold' params.colours: Tuple should have at least 1 item")
