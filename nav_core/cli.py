@@ -105,6 +105,10 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("study", nargs="?")
     rp.add_argument("args", nargs=argparse.REMAINDER)
     rp.add_argument("--list", action="store_true")
+    for cmd in sub.choices.values():  # `navflow run ... --debug` as well as `navflow --debug run ...`
+        if cmd is not rp:  # reproduce hands its own arguments to the study
+            cmd.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                             help="show tracebacks (a failing node's too)")
     return p
 
 
@@ -219,6 +223,8 @@ def cmd_run(args) -> int:
         line += " | " + ", ".join(f"{k}={result.summary[k]:.3g}" if isinstance(result.summary[k], float)
                                   else f"{k}={result.summary[k]}" for k in keys)
     print(line, file=sys.stderr if result.exit_code else sys.stdout)
+    if args.debug and result.error_traceback:
+        print(result.error_traceback, file=sys.stderr)
     if args.report:
         print(f"report: {Path(args.report) / 'summary.json'}")
     return result.exit_code

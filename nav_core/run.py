@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from nav_core import gcpolicy
-from nav_core.executors.base import NodeFailed, RunResult
+from nav_core.executors.base import NodeFailed, RunResult, format_traceback
 from nav_core.graph import Graph
 from schemas.messages import Message
 
@@ -116,7 +116,7 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
             ex = make_executor(graph, executor, host, seed, rdir, on_output, peer_timeout_s=peer_timeout_s,
                                stall_timeout_s=stall_timeout_s)
         except NodeFailed as e:  # a plugin's constructor raised: no node was set up, nothing to tear down
-            result = RunResult(str(e), 1, 0, 0.0, {}, error_node=e.node)
+            result = RunResult(str(e), 1, 0, 0.0, {}, error_node=e.node, error_traceback=format_traceback(e.exc))
         else:
             bar = Progress(f"{graph.name}") if progress else None
             result = ex.run(frames=frames, duration_s=duration_s, progress=bar)
@@ -132,6 +132,7 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
         "exit_reason": result.reason,
         "exit_code": result.exit_code,
         "error_node": result.error_node,
+        "error_traceback": result.error_traceback,
         "ticks": result.ticks,
         "wall_s": result.wall_s,
     }

@@ -226,6 +226,15 @@ class RunResult:
     summary: dict[str, Any] = field(default_factory=dict)
     error_node: str | None = None
     transport: dict[str, Any] | None = None  # the inter-process transport's counters, if one ran
+    #: the failing node's traceback (``navflow --debug run`` prints it; summary.json keeps it)
+    error_traceback: str | None = None
+
+
+def format_traceback(exc: BaseException) -> str:
+    """``exc``'s traceback as text (what Python prints for it, without the trailing newline)."""
+    import traceback
+
+    return "".join(traceback.format_exception(exc)).rstrip()
 
 
 class NodeRuntime:

@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from nav_core.executors.base import (NODE_ERRORS, STOP, NodeFailed, NodeRuntime, RunResult, instantiate, metrics_of,
-                                     setup_node)
+from nav_core.executors.base import (NODE_ERRORS, STOP, NodeFailed, NodeRuntime, RunResult, format_traceback,
+                                     instantiate, metrics_of, setup_node)
 from nav_core.graph import Graph
 from nav_core.plugin import EndOfStream, StopPipeline
 from schemas.messages import Message
@@ -110,6 +110,7 @@ class LockstepExecutor:
         node is :attr:`teardown_failed_node`)."""
         failure = None
         self.teardown_failed_node: str | None = None
+        self.teardown_traceback: str | None = None
         STOP.tearing_down = True  # navflow run's further signals no longer raise (base.StopRequest)
         for rt in reversed(getattr(self, "_started", [])):
             try:
@@ -118,6 +119,7 @@ class LockstepExecutor:
                 if failure is None:
                     failure = f"node '{rt.node.id}' teardown failed: {e}"
                     self.teardown_failed_node = rt.node.id
+                    self.teardown_traceback = format_traceback(e)
         self._started = []
         return failure
 
@@ -139,7 +141,7 @@ class LockstepExecutor:
             limit = int(round(duration_s * 1e9 / self.dt_ns))
             limit = min(limit, frames) if frames is not None else limit
         t0 = time.perf_counter()
-        reason, code, err_node = "", 0, None
+        reason, code, err_node, tb = "", 0, None, None
         try:
             self.start()
             while True:
@@ -160,12 +162,12 @@ class LockstepExecutor:
         except StopPipeline as e:
             reason = f"stopped: {e}" if str(e) else "stopped"
         except NodeFailed as e:
-            reason, code, err_node = str(e), 1, e.node
+            reason, code, err_node, tb = str(e), 1, e.node, format_traceback(e.exc)
         except KeyboardInterrupt:  # navflow run's third signal (its first one decides the code), or a library's Ctrl-C
             reason, code = STOP.interrupted()
         finally:
             failure = self.close()
             if failure and code == 0:
-                reason, code, err_node = failure, 1, self.teardown_failed_node
+                reason, code, err_node, tb = failure, 1, self.teardown_failed_node, self.teardown_traceback
         return RunResult(reason, code, self.tick, time.perf_counter() - t0, metrics_of(self.rts),
-                         error_node=err_node)
+                         error_node=err_node, error_traceback=tb)

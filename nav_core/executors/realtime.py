@@ -15,7 +15,8 @@ import time
 from pathlib import Path
 from typing import Callable, Protocol
 
-from nav_core.executors.base import NODE_ERRORS, STOP, NodeRuntime, RunResult, instantiate, metrics_of, setup_node
+from nav_core.executors.base import (NODE_ERRORS, STOP, NodeRuntime, RunResult, format_traceback, instantiate,
+                                     metrics_of, setup_node)
 from nav_core.graph import Graph, placed_on
 from nav_core.plugin import EndOfStream, StopPipeline
 from schemas.messages import Message
@@ -103,6 +104,7 @@ class RealtimeExecutor:
         self._reason: str | None = None
         self._code = 0
         self._err_node: str | None = None
+        self._tb: str | None = None  # the failure's traceback
         self._emitted = {nid: 0 for nid in self.rts if self.rts[nid].node.is_source}
         self._busy = {nid: False for nid in self.rts}
         # routing: (src, port) -> local consumers, and remote publishers
@@ -131,10 +133,11 @@ class RealtimeExecutor:
         return time.monotonic_ns() - self._t0
 
     # stopping -------------------------------------------------------------------------------
-    def stop(self, reason: str, code: int = 0, node: str | None = None) -> None:
+    def stop(self, reason: str, code: int = 0, node: str | None = None, exc: BaseException | None = None) -> None:
         with self._lock:
             if self._reason is None:
                 self._reason, self._code, self._err_node = reason, code, node
+                self._tb = format_traceback(exc) if exc is not None else None
         self._halted = True
         self._stop.set()
         for ev in self._wake.values():
@@ -150,6 +153,7 @@ class RealtimeExecutor:
         with self._lock:
             if self._code == 0:
                 self._reason, self._code, self._err_node = f"node '{nid}' teardown failed: {e}", 1, nid
+                self._tb = format_traceback(e)
 
     # delivery -------------------------------------------------------------------------------
     def _enqueue(self, dst: str, port: str, msg: Message) -> None:
@@ -193,7 +197,7 @@ class RealtimeExecutor:
                 self.stop(f"stopped: {e}" if str(e) else "stopped")
             except NODE_ERRORS as e:
                 rt.stats.errors += 1
-                self.stop(f"node '{dst}' failed: {type(e).__name__}: {e}", 1, dst)
+                self.stop(f"node '{dst}' failed: {type(e).__name__}: {e}", 1, dst, exc=e)
             finally:
                 release()
 
@@ -217,7 +221,7 @@ class RealtimeExecutor:
                 rt.ended = True
             except NODE_ERRORS as e:
                 rt.stats.errors += 1
-                self.stop(f"node '{dst}' failed: {type(e).__name__}: {e}", 1, dst)
+                self.stop(f"node '{dst}' failed: {type(e).__name__}: {e}", 1, dst, exc=e)
                 raise _Unwind() from e
             finally:
                 self._running[dst].release()
@@ -290,7 +294,7 @@ class RealtimeExecutor:
         try:
             setup_node(rt)
         except NODE_ERRORS as e:
-            self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid)
+            self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid, exc=e)
             _quiet_teardown(rt)  # release what a half-done setup opened (teardown is idempotent)
             ready.set()
             return
@@ -341,7 +345,7 @@ class RealtimeExecutor:
             self.stop(f"stopped: {e}" if str(e) else "stopped")
         except NODE_ERRORS as e:
             self.rts[nid].stats.errors += 1
-            self.stop(f"node '{nid}' failed: {type(e).__name__}: {e}", 1, nid)
+            self.stop(f"node '{nid}' failed: {type(e).__name__}: {e}", 1, nid, exc=e)
 
     def _idle(self) -> bool:
         """All local sources ended and nothing left to process."""
@@ -448,7 +452,7 @@ class RealtimeExecutor:
                 try:
                     setup_node(rt)
                 except NODE_ERRORS as e:
-                    self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid)
+                    self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid, exc=e)
                     _quiet_teardown(rt)  # release what a half-done setup opened
                     break
                 except KeyboardInterrupt:  # a setup given up on (a third signal): torn down like a failed one
@@ -570,4 +574,5 @@ class RealtimeExecutor:
             sys.setswitchinterval(switch)
         ticks = max(self._emitted.values(), default=0)
         return RunResult(self._reason or "stopped", self._code, ticks, time.perf_counter() - t0,
-                         metrics_of(self.rts), error_node=self._err_node, transport=transport_stats)
+                         metrics_of(self.rts), error_node=self._err_node, transport=transport_stats,
+                         error_traceback=self._tb)

@@ -207,3 +207,25 @@ def test_run_with_a_report_path_that_is_a_file_says_so(tmp_path):
     r = navflow("run", "pipelines/examples/counter.yaml", "--frames", "2", "--report", str(f))
     assert r.returncode == 2 and f.read_text() == "x", r.stderr
     assert r.stderr.strip().splitlines() == [f"navflow: error: report directory {f} is a file, not a directory"], r.stderr
+
+
+def test_debug_shows_a_failing_nodes_traceback_and_the_report_keeps_it(tmp_path):
+    # --debug only re-raised errors of the command itself: a node's failure was one line either way
+    import cv2
+    import numpy as np
+
+    cv2.imwrite(str(tmp_path / "a0.png"), np.zeros((8, 8, 3), np.uint8))
+    (tmp_path / "a1.png").write_bytes(b"not an image")
+    (tmp_path / "p.yaml").write_text(
+        "name: p\nnodes:\n  cam: {plugin: source.image_folder, params: {pattern: 'a*.png'}}\n"
+        "  rec: {plugin: core.recorder, inputs: {msg: cam/image}}\n")
+    for executor in ("lockstep", "realtime"):
+        plain = navflow("run", str(tmp_path / "p.yaml"), "--executor", executor)
+        assert plain.returncode == 1 and "Traceback" not in plain.stderr, plain.stderr
+        assert "node 'cam' failed: ValueError: cannot decode image file" in plain.stderr
+        for args in (("run", str(tmp_path / "p.yaml"), "--debug"), ("--debug", "run", str(tmp_path / "p.yaml"))):
+            r = navflow(*args, "--executor", executor, "--report", str(tmp_path / executor))
+            assert r.returncode == 1, r.stderr
+            assert "Traceback (most recent call last)" in r.stderr and "in read_image" in r.stderr, r.stderr
+        tb = json.loads((tmp_path / executor / "summary.json").read_text())["error_traceback"]
+        assert tb.startswith("Traceback") and tb.endswith("a1.png (corrupt or not an image)"), tb
