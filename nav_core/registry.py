@@ -8,6 +8,9 @@ Built-in and third-party plugins register the same way::
 Entry points are loaded lazily, on first use. A plugin that fails to import, or whose class is
 malformed, becomes an error record (:attr:`Registry.errors`) shown by ``navflow plugins``; it only
 breaks the pipelines that use it. ``NAVFLOW_DISABLE_PLUGINS=name,name`` blocks plugins by name.
+Two installed distributions registering one name with different targets make that name an error
+record naming both (which one a pipeline would get would depend on ``sys.path`` order): disable
+or uninstall one.
 """
 
 from __future__ import annotations
@@ -43,11 +46,16 @@ class Registry:
                  extra_entry_points: list[EntryPoint] | None = None):
         self._eps: dict[str, EntryPoint] = {}
         self._records: dict[str, PluginRecord] = {}
+        self._clashes: dict[str, list[str]] = {}  # name -> the different targets registered for it
         blocked = {b.strip() for b in os.environ.get("NAVFLOW_DISABLE_PLUGINS", "").split(",") if b.strip()}
         self._blocked = blocked
         if use_entry_points:
             for ep in entry_points(group=GROUP):
-                self._eps.setdefault(ep.name, ep)
+                first = self._eps.setdefault(ep.name, ep)
+                if first.value != ep.value:  # the same target twice (a stale metadata copy) is no clash
+                    targets = self._clashes.setdefault(ep.name, [_origin(first)])
+                    if _origin(ep) not in targets:
+                        targets.append(_origin(ep))
         for ep in extra_entry_points or ():
             self._eps[ep.name] = ep
         for name, cls in (extra or {}).items():
@@ -66,6 +74,9 @@ class Registry:
         rec = PluginRecord(name, ep.value)
         if name in self._blocked:
             rec.blocked, rec.error = True, "disabled by NAVFLOW_DISABLE_PLUGINS"
+        elif name in self._clashes:
+            rec.error = (f"registered more than once, by {' and by '.join(self._clashes[name])}: uninstall one "
+                         f"(which one loaded would depend on sys.path order)")
         else:
             try:
                 rec.cls = ep.load()
@@ -96,6 +107,13 @@ class Registry:
     @property
     def errors(self) -> list[PluginRecord]:
         return [r for r in self.all_records() if not r.ok]
+
+
+def _origin(ep: EntryPoint) -> str:
+    """``ep``'s target and the distribution that declares it (``mod:Cls (dist 1.0)``)."""
+    dist = getattr(ep, "dist", None)
+    name = getattr(dist, "name", None) or (dist.metadata["Name"] if dist is not None else None)
+    return f"{ep.value} ({name} {dist.version})" if dist is not None and name else ep.value
 
 
 _default: Registry | None = None

@@ -229,3 +229,29 @@ def test_debug_shows_a_failing_nodes_traceback_and_the_report_keeps_it(tmp_path)
             assert "Traceback (most recent call last)" in r.stderr and "in read_image" in r.stderr, r.stderr
         tb = json.loads((tmp_path / executor / "summary.json").read_text())["error_traceback"]
         assert tb.startswith("Traceback") and tb.endswith("a1.png (corrupt or not an image)"), tb
+
+
+def _fake_dist(root, name, entry):
+    info = root / f"{name}-0.1.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[navflow.plugins]\n{entry}\n")
+
+
+def test_a_plugin_name_two_distributions_register_is_an_error_naming_both(tmp_path):
+    # the first on sys.path won silently: `navflow plugins` then blamed the built-in's name for the
+    # other package's class ("not a navflow Plugin subclass"), and a pipeline got whichever loaded
+    import os
+
+    _fake_dist(tmp_path, "thirdparty", "core.counter = json:dumps")
+    _fake_dist(tmp_path, "samecopy", "core.relay = plugins.core.basic:Relay")  # same target: no clash
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "plugins"], capture_output=True, text=True,
+                       cwd=REPO, env=env)
+    line = next(ln for ln in r.stdout.splitlines() if ln.startswith("core.counter") and "ERROR" in ln)
+    assert "registered more than once, by" in line and "json:dumps (thirdparty 0.1)" in line, line
+    assert "plugins.core.basic:Counter (navflow" in line, line
+    assert not any(ln.startswith("core.relay") and "ERROR" in ln for ln in r.stdout.splitlines()), r.stdout
+    c = subprocess.run([sys.executable, "-m", "nav_core.cli", "check", "pipelines/examples/counter.yaml"],
+                       capture_output=True, text=True, cwd=REPO, env=env)
+    assert c.returncode == 2 and "plugin 'core.counter' is unusable: registered more than once" in c.stderr, c.stderr
