@@ -291,8 +291,12 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None) -> 
     order, cycle = _toposort(list(nodes), edges)
     if cycle:
         path = " -> ".join(cycle + [cycle[0]])
-        problems.append(Problem(doc.mark("nodes", cycle[0]), f"cycle without a 'latest' input to break it: {path}",
-                                cycle[0]))
+        # at the input that closes it: the first-declared node's fifo input from the cycle's last node
+        port = next((e.dst_port for e in edges if e.dst == cycle[0] and e.src == cycle[-1] and e.policy != "latest"),
+                    None)
+        mark = doc.mark("nodes", cycle[0], "inputs", port) if port else doc.mark("nodes", cycle[0])
+        problems.append(Problem(mark, f"cycle without a 'latest' input to break it: {path}", cycle[0],
+                                f"inputs.{port}" if port else None))
     if problems:
         raise PipelineError(problems)
     host_dirs = {h: d for h in spec.hosts if (d := doc.dir_of("hosts", h, "zenoh_config")) is not None}

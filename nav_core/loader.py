@@ -137,22 +137,23 @@ def _display(path: Path) -> str:
 
 
 def load_document(path: str | Path, overrides: list[str] | None = None, _stack: tuple[Path, ...] = (),
-                  overlays: list[str | Path] | None = None) -> Document:
+                  overlays: list[str | Path] | None = None, _what: str = "pipeline file") -> Document:
     """Load a pipeline YAML file with its includes, then ``overlays`` merged on top (``--overlay``
     files: the same format, applied in order after the file itself), then ``--set`` overrides."""
     path = Path(path)
     disp = _display(path)
     if path.is_dir():
-        raise PipelineError([Problem(None, f"pipeline file {disp!r} is a directory, not a YAML file")])
+        raise PipelineError([Problem(None, f"{_what} {disp!r} is a directory, not a YAML file")])
     if not path.is_file():
-        raise PipelineError([Problem(None, f"pipeline file {disp!r} not found")])
+        raise PipelineError([Problem(None, f"{_what} {disp!r} not found")])
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as e:
-        raise PipelineError([Problem(None, f"cannot read pipeline file {disp!r}: {e}")]) from None
+        raise PipelineError([Problem(None, f"cannot read {_what} {disp!r}: {e}")]) from None
     data, marks = parse_yaml(text, disp)
     if not isinstance(data, dict):
-        raise PipelineError([Problem(marks.get(()), "a pipeline file must be a mapping (name:, nodes:, ...)")])
+        raise PipelineError([Problem(marks.get(()), f"a{'n' if _what[0] in 'aeiou' else ''} {_what} must be a mapping "
+                                                    f"(name:, nodes:, ...)")])
     files = [path]
     includes = data.pop("include", None) or []
     if isinstance(includes, str):
@@ -198,7 +199,7 @@ def load_document(path: str | Path, overrides: list[str] | None = None, _stack: 
     mmarks.update({k: v for k, v in marks.items() if k != ("include",)})
     mmarks[()] = marks.get((), Mark(disp, 1, 1))
     for ov in overlays or ():
-        sub = load_document(ov, None, _stack + (path,))
+        sub = load_document(ov, None, _stack + (path,), _what="overlay file")
         merged = _merge(merged, sub.data)
         mmarks.update({k: v for k, v in sub.marks.items() if k != ()})
         files.extend(sub.files)

@@ -152,6 +152,11 @@ def test_command_line_mistakes_are_one_line_each():
         (("reproduce", "atrv", "--seed", "-1"), "navflow reproduce atrv: error: argument --seed: must be >= 0 (got -1)"),
         (("reproduce", "atrv", "--range-points", "0"), "navflow reproduce atrv: error: argument --range-points: must be > 0"),
         (("reproduce", "atrv", "--only", "foo"), "navflow reproduce atrv: error: argument --only: unknown experiment(s) foo"),
+        # was "navflow: error: NotADirectoryError: [Errno 20] ..." with exit 1
+        (("reproduce", "atrv", "--out", "README.md/x"), "navflow reproduce atrv: error: argument --out: README.md/x: Not a directory"),
+        (("reproduce", "atrv", "--out", "README.md"), "navflow reproduce atrv: error: argument --out: README.md: is a file"),
+        # was "pipeline file 'nothere.yaml' not found"
+        (("check", "pipelines/examples/counter.yaml", "--overlay", "nothere.yaml"), "overlay file 'nothere.yaml' not found"),
     ]
     for args, start in cases:
         r = navflow(*args)

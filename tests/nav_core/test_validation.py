@@ -107,7 +107,8 @@ def test_cycle_without_latest_edge_is_an_error_and_with_one_is_fine(write_yaml):
           b: {plugin: core.relay, inputs: {twist_in: a/twist_out}}
         """)
     msg = one(bad)
-    assert msg.startswith(f"{bad}:3:3: node 'a'") and "cycle without a 'latest'" in msg and "a -> b -> a" in msg
+    # at the input that closes the cycle (it named only the node, at its line)
+    assert msg.startswith(f"{bad}:3:46: node 'a' inputs.twist_in: cycle without a 'latest'") and "a -> b -> a" in msg, msg
     good = write_yaml("good.yaml", """
         name: x
         nodes:

@@ -907,7 +907,13 @@ def main(argv: list[str] | None = None) -> int:
               f"nav)", file=sys.stderr)
         return 2
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        if out.exists() and not out.is_dir():
+            raise NotADirectoryError(0, "is a file, not a directory")
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:  # before anything runs: nothing half-written
+        print(f"{ap.prog}: error: argument --out: {out}: {e.strerror or e}", file=sys.stderr)
+        return 2
     results: dict[str, Any] = {"study": "atrv", "seed": args.seed, "quick": bool(args.quick)}
     t0 = time.perf_counter()
     if "range" in only:
