@@ -127,6 +127,51 @@ def test_sync_group_matches_by_seq_and_drops_unmatched(write_yaml):
     assert not rt.ready()
 
 
+
+def test_sync_group_matches_by_stamp_within_the_tolerance(write_yaml):
+    """Two cameras without a shared frame counter: pairs are matched by stamp (within 5 ms here), and
+    a message with no partner that close is dropped and counted."""
+    from nav_core.graph import build_graph
+    from nav_core.loader import load_document
+    from nav_core.registry import Registry
+    from nav_core.plugin import Input, Output, Plugin
+
+    class StampPair(Plugin):
+        sync_by = "stamp"
+        sync_tolerance_ns = 5_000_000
+        left = Input(Twist, sync="pair", depth=8)
+        right = Input(Twist, sync="pair", depth=8)
+        out = Output(Twist)
+
+        def process(self, left, right):
+            return {"out": Twist(header=left.header, v=left.v + right.v)}
+
+    p = write_yaml("stamps.yaml", """
+        name: stamps
+        nodes:
+          a: {plugin: core.counter}
+          b: {plugin: core.counter}
+          pair: {plugin: t.stamp_pair, inputs: {left: a/twist, right: b/twist}}
+        """)
+    reg = Registry(extra={"core.counter": nav_helpers.Counter, "t.stamp_pair": StampPair}, use_entry_points=False)
+    g = build_graph(load_document(p), reg)
+    rt = NodeRuntime(g.nodes["pair"], StampPair())
+    ms = 1_000_000
+    # left at 0, 100, 200 ms (seq 0, 1, 2); right at 103 and 196 ms with its own seqs (7, 8)
+    for s, t in ((0, 0), (1, 100), (2, 200)):
+        rt.push("left", Twist(header=Header(seq=s, stamp_ns=t * ms), v=s))
+    for s, t in ((7, 103), (8, 196)):
+        rt.push("right", Twist(header=Header(seq=s, stamp_ns=t * ms), v=10 * s))
+    assert rt.ready()
+    out = rt.call(rt.take_inputs())
+    assert out["out"].v == 1 + 70 and rt.queues["left"].dropped == 1  # left 0 ms had no partner
+    assert rt.ready()
+    assert rt.call(rt.take_inputs())["out"].v == 2 + 80  # 4 ms apart: within the tolerance
+    assert not rt.ready()
+    rt.push("left", Twist(header=Header(seq=3, stamp_ns=300 * ms), v=3))
+    rt.push("right", Twist(header=Header(seq=9, stamp_ns=306 * ms), v=90))  # 6 ms: too far, not a pair
+    assert not rt.ready() and rt.queues["left"].dropped == 2
+
 def test_lockstep_node_failure_exits_nonzero_and_tears_everything_down(write_yaml):
     nav_helpers.TEARDOWNS.clear()
     p = write_yaml("boom.yaml", """
