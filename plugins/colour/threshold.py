@@ -165,10 +165,6 @@ def _y601(b, g, r):
     return np.int32(s >> np.int32(14))
 
 
-#: candidates of Eq. 1's T counted directly (from the darkest Cb up) before the histogram
-_T_PROBES = 4
-
-
 @njit(cache=True)
 def _cb_eq1_below(bgr, cb, words, limit, h_min, rowmin):
     """BGR -> Cb plane (OpenCV 14-bit fixed point; Y computed, not stored) and Eq. 1's
@@ -177,7 +173,7 @@ def _cb_eq1_below(bgr, cb, words, limit, h_min, rowmin):
     ``cb`` is (H, Wp) uint8 with ``Wp >= W`` a multiple of 8 (pad columns are set to 255) and
     ``words`` the same memory as (H, Wp / 8) uint64. With ``limit > 128`` every pixel is
     histogrammed. With ``limit <= 128``, T is searched from the image's darkest Cb ``m0`` up:
-    the counts of m0 .. m0 + :data:`_T_PROBES` - 1 are taken exactly by vectorised compares over
+    the counts of m0 .. m0 + 3 (four candidates) are taken exactly by vectorised compares over
     the rows whose minimum can hold them; only if none exceeds ``h_min`` is the rest histogrammed,
     and then only the 32-pixel chunks holding a value below ``limit`` (a SWAR byte test on four
     words decides), so the scalar scatter touches only chunks crossing a dark-Cb object.
@@ -223,7 +219,7 @@ def _cb_eq1_below(bgr, cb, words, limit, h_min, rowmin):
     # 2 of ~75 here, and noisy test scenes): count the candidates m0, m0 + 1, ... exactly, one
     # vectorised compare per pixel of the rows that can hold them (~1 us), before any histogram.
     t = np.int64(m0)
-    for _ in range(_T_PROBES):
+    for _ in range(4):  # candidates of Eq. 1's T counted directly, from the darkest Cb up
         if t >= limit:
             return -1
         t8 = np.uint8(t)

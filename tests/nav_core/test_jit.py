@@ -75,3 +75,30 @@ def test_blas_probe_wants_the_compiled_module_not_a_left_over_pxd(tmp_path, monk
     assert jit._scipy_has_cython_blas() is False
     (tmp_path / "linalg" / ("cython_blas" + importlib.machinery.EXTENSION_SUFFIXES[0])).write_bytes(b"")
     assert jit._scipy_has_cython_blas() is True
+
+
+def test_no_kernel_reads_a_module_constant():
+    """STYLE: kernels take every threshold as an argument and never read module globals (numba
+    freezes a global's value into the compiled, cached code: changing the module constant later
+    silently keeps the old value in every cached kernel). Functions, modules and types are fine."""
+    import importlib
+    import pkgutil
+
+    import numpy as np
+
+    import plugins
+    from nav_core.jit import LazyKernel
+
+    kernels, constants = 0, []
+    for info in pkgutil.walk_packages(plugins.__path__, "plugins."):
+        mod = importlib.import_module(info.name)
+        for name, k in vars(mod).items():
+            if not (isinstance(k, LazyKernel) and k.py_func.__module__ == mod.__name__):
+                continue
+            kernels += 1
+            g = k.py_func.__globals__
+            for ref in k.py_func.__code__.co_names:
+                v = g.get(ref)
+                if isinstance(v, (int, float, str, tuple, list, dict, np.ndarray, np.generic)):
+                    constants.append(f"{mod.__name__}.{name} reads {ref} = {v!r}")
+    assert kernels > 30 and constants == [], constants
