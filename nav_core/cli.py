@@ -122,7 +122,8 @@ def _load(path: str, args, host: str | None = None):
     from nav_core.graph import load_graph
 
     try:
-        return load_graph(path, args.overrides, overlays=args.overlays, host=host)
+        return load_graph(path, args.overrides, overlays=args.overlays, host=host,
+                          executor=getattr(args, "executor", None))
     except PipelineError as e:
         for prob in e.problems:
             print(prob, file=sys.stderr)

@@ -186,15 +186,18 @@ def placed_on(spec: PipelineSpec, node_host: str | None) -> str | None:
     return node_host if node_host is not None or not spec.hosts else next(iter(spec.hosts))
 
 
-def build_graph(doc: Document, registry: Registry | None = None, host: str | None = None) -> Graph:
+def build_graph(doc: Document, registry: Registry | None = None, host: str | None = None,
+                executor: str | None = None) -> Graph:
     """Validate a loaded document and wire it into a Graph (raises PipelineError, with the problems
     loading left pending first: malformed ``--set`` items).
 
     ``host``: the process runs only that host's nodes (``navflow run --host``), so only their
     :meth:`~nav_core.plugin.Plugin.check_params` run (another machine's files need not exist here).
+    ``executor``: the one the run will use when it is not the pipeline's own (``navflow run
+    --executor``); under lockstep, ``check_params`` sees the clock's tick (``Context.tick_s``).
     """
     try:
-        graph = _build_graph(doc, registry, host)
+        graph = _build_graph(doc, registry, host, executor)
     except PipelineError as e:
         if doc.pending:
             raise PipelineError([*doc.pending, *e.problems]) from None
@@ -204,7 +207,7 @@ def build_graph(doc: Document, registry: Registry | None = None, host: str | Non
     return graph
 
 
-def _build_graph(doc: Document, registry: Registry | None, host: str | None) -> Graph:
+def _build_graph(doc: Document, registry: Registry | None, host: str | None, executor: str | None) -> Graph:
     registry = registry or default_registry()
     problems: list[Problem] = []
     try:
@@ -246,7 +249,8 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None) -> 
                  and (d := doc.dir_of("nodes", nid, "params", k)) is not None}
         nodes[nid] = Node(nid, ns.plugin, cls, params, ns.host, {}, pdirs)  # type: ignore[arg-type]
         if params is not None and (host is None or placed_on(spec, ns.host) == host):
-            _check_params(nodes[nid], spec, robot, base, doc, problems)
+            lockstep = host is None and (executor or spec.executor) == "lockstep"
+            _check_params(nodes[nid], spec, robot, base, doc, problems, lockstep)
 
     edges: list[Edge] = []
     for nid, node in nodes.items():
@@ -304,11 +308,12 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None) -> 
 
 
 def _check_params(node: Node, spec: PipelineSpec, robot: dict, base: Path, doc: Document,
-                  problems: list[Problem]) -> None:
+                  problems: list[Problem], lockstep: bool = False) -> None:
     """The plugin's own pre-run checks (:meth:`Plugin.check_params`: files its params name)."""
     wired = frozenset(port for port, ref in spec.nodes[node.id].inputs.items() if ref)
     ctx = Context(pipeline=spec.name, node_id=node.id, robot=robot, base_dir=base, param_dirs=node.value_dirs(),
-                  connected_inputs=wired)
+                  connected_inputs=wired, executor="lockstep" if lockstep else "realtime",
+                  tick_s=1.0 / spec.clock.rate_hz if lockstep else None)
     try:
         found = node.cls.check_params(node.params, ctx)
     except Exception as e:  # a plugin's check is third-party code: its bug is a problem, not a crash
@@ -359,7 +364,7 @@ def _toposort(ids: list[str], edges: list[Edge]) -> tuple[list[str], list[str] |
 
 
 def load_graph(path: str | Path, overrides: list[str] | None = None, registry: Registry | None = None,
-               overlays: list[str | Path] | None = None, host: str | None = None) -> Graph:
+               overlays: list[str | Path] | None = None, host: str | None = None, executor: str | None = None) -> Graph:
     """Load, merge (includes, then overlays), override and validate a pipeline file (``host``: see
     :func:`build_graph`)."""
-    return build_graph(load_document(path, overrides, overlays=overlays), registry, host)
+    return build_graph(load_document(path, overrides, overlays=overlays), registry, host, executor)

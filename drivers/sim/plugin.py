@@ -81,7 +81,19 @@ class MujocoSim(Plugin):
                 load(ctx.resolve(value))
             except (OSError, ValueError) as e:
                 found.append((name, str(e)))
+        if (why := cls._clock_mismatch(params, ctx)) is not None:
+            found.append(("dt", why.removeprefix("params.dt = ")))
         return found
+
+    @staticmethod
+    def _clock_mismatch(params: PluginParams, ctx: Context) -> str | None:
+        """Why ``params.dt`` cannot run on the lockstep clock (``ctx.tick_s``), or None."""
+        tick, dt = ctx.tick_s, params.dt
+        if tick is None or abs(tick - dt) <= 1e-9 * max(tick, dt):
+            return None
+        return (f"params.dt = {dt:g} s but the pipeline's clock ticks every {tick:g} s (clock.rate_hz = "
+                f"{1 / tick:g}); sim time and the run clock would drift apart and the motion node would see "
+                f"stale data: set clock.rate_hz = {1 / dt:g} or params.dt = {tick:g}")
 
     def setup(self) -> None:
         from drivers.sim.core import Simulator
@@ -106,12 +118,8 @@ class MujocoSim(Plugin):
             self._goal = (w.goal.x, w.goal.y, p.goal_tolerance_m or w.goal.tolerance_m)
         else:
             self._goal = None
-        tick = self.ctx.tick_s
-        if tick is not None and abs(tick - p.dt) > 1e-9 * max(tick, p.dt):
-            raise ValueError(f"node {self.ctx.node_id or 'sim'}: params.dt = {p.dt:g} s but the pipeline's clock ticks "
-                             f"every {tick:g} s (clock.rate_hz = {1 / tick:g}); sim time and the run clock would drift "
-                             f"apart and the motion node would see stale data: set clock.rate_hz = {1 / p.dt:g} "
-                             f"or params.dt = {tick:g}")
+        if (why := self._clock_mismatch(p, self.ctx)) is not None:
+            raise ValueError(f"node {self.ctx.node_id or 'sim'}: {why}")
         self.dt_ns = int(round(p.dt * 1e9))
         cam_hz = p.camera_rate_hz or self.sim.robot.camera.fps
         self.cam_every = max(1, int(round(1.0 / (cam_hz * p.dt))))

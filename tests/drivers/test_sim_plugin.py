@@ -117,7 +117,7 @@ def test_ground_truth_is_rendered_only_when_something_reads_it(tmp_path):
     assert not {"gt_mask", "gt_depth"} & ports(None, ground_truth=False)
 
     p = tmp_path / "gt.yaml"
-    p.write_text(f"name: gt\nrobot: {ROOT}/pipelines/robots/atrv_mini.yaml\nnodes:\n"
+    p.write_text(f"name: gt\nclock: {{rate_hz: 20}}\nrobot: {ROOT}/pipelines/robots/atrv_mini.yaml\nnodes:\n"
                  f"  sim: {{plugin: sim.mujoco, params: {{world: {ROOT}/pipelines/worlds/atrv_two_obstacles.yaml}}}}\n"
                  f"  img: {{plugin: core.recorder, inputs: {{msg: sim/image}}}}\n"
                  f"  gt: {{plugin: core.recorder, inputs: {{msg: sim/gt_depth}}}}\n")

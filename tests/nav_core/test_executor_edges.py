@@ -151,4 +151,4 @@ def test_a_cycle_listed_after_its_consumer_is_reported_with_its_place(write_yaml
     with pytest.raises(PipelineError) as ei:
         graph(p)
     (prob,) = ei.value.problems
-    assert str(prob).startswith(f"{p}:4:3: node 'a'") and "a -> b -> a" in str(prob)
+    assert str(prob).startswith(f"{p}:4:46: node 'a' inputs.twist_in:") and "a -> b -> a" in str(prob)

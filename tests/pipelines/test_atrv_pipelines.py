@@ -232,3 +232,17 @@ def test_a_list_set_on_the_command_line_is_reported_there_once():
         load_graph(REPO / "pipelines/atrv_rotated.yaml", ["threshold.params.colours=[]"])
     (prob,) = e.value.problems
     assert str(prob).startswith("--set:1:26: node 'threshold' params.colours: Tuple should have at least 1 item")
+
+
+def test_a_clock_the_simulator_cannot_follow_is_found_before_a_lockstep_run():
+    # --set clock.rate_hz=10 (sim dt 0.05 s) passed navflow check and failed the run in the
+    # simulator's setup, exit 1; the real-time executors have no tick, so there it is no problem
+    from nav_core.errors import PipelineError
+
+    with pytest.raises(PipelineError) as e:
+        load_graph(REPO / "pipelines/atrv_rotated.yaml", ["clock.rate_hz=10"])
+    (prob,) = e.value.problems
+    assert prob.node == "sim" and prob.field == "params.dt", str(prob)
+    assert "0.05 s but the pipeline's clock ticks every 0.1 s" in str(prob) and "set clock.rate_hz = 20" in str(prob)
+    assert load_graph(REPO / "pipelines/atrv_rotated.yaml", ["clock.rate_hz=10"], executor="realtime")
+    assert load_graph(REPO / "pipelines/atrv_rotated.yaml", ["clock.rate_hz=10", "executor=realtime"])
