@@ -173,3 +173,19 @@ def test_subpixel_face_edge_on_the_poses_the_epipolar_refine_missed(rig, poses):
 
     assert max(errors(atrv.RANGE_METHODS["stereo"]["subpixel"])) < 1.0
     assert min(errors(EPIPOLAR_REFINE)) > 1.8
+
+
+@pytest.mark.slow
+def test_vision_and_sonar_reach_the_goal_in_every_world_and_sonar_alone_misses_the_low_boxes(tmp_path):
+    """The paper's finding (Figs. 13-22) in the worlds the quick run leaves out (it has
+    atrv_two_obstacles only): vision + sonar reaches the goal without collision in each, and sonar
+    alone drives into the low Type II boxes that only the camera sees."""
+    worlds = tuple(w for w in atrv.NAV_WORLDS if w != "atrv_two_obstacles")
+    both = atrv.run_nav(tmp_path, worlds, {"vision+sonar": atrv.NAV_MODES["vision+sonar"]}, 0)
+    for world in worlds:
+        r = both[world]["vision+sonar"]
+        assert r["goal_reached"] and r["collisions"] == 0 and r["min_clearance_m"] > 0.2, (world, r)
+        assert (tmp_path / "nav" / world / "vision_sonar" / "trajectory.png").stat().st_size > 10_000
+    sonar = atrv.run_nav(tmp_path, ("atrv_vision_only",), {"sonar": atrv.NAV_MODES["sonar"]}, 0)
+    r = sonar["atrv_vision_only"]["sonar"]
+    assert r["collisions"] >= 1 and all(c.startswith("type_ii") for c in r["collided_with"]), r
