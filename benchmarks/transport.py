@@ -30,15 +30,15 @@ own core as on two hosts. The idle pair's threads cost the measured one a little
 pong polls its stop flag every 20 ms; raw's polls nothing): a bias of well under 1 %, against navflow.
 
 **Each row runs in a fresh ping process, and under two malloc settings.** Raw zenoh's frame hop
-depends on the state of glibc's allocator by ~50-110 us: each raw round trip allocates and frees
+depends on the state of glibc's allocator by ~60-100 us: each raw round trip allocates and frees
 two 230 KB buffers per process (``tobytes``, ``to_bytes``), and whether those come back as pages
 already mapped or are faulted in afresh depends on malloc's dynamic mmap and trim thresholds, i.e.
 on what the process allocated before. Measured in session 9 (image, 3000 round trips per run): in a
 fresh ping process, navflow/raw 1.04-1.12 unpinned; in the same process right after a 20-frame
 in-process run (what this benchmark did until then, (a) before (b)/(c)), 1.22-1.34, with raw
 ~70-100 us faster and navflow unchanged; with every process started with fixed thresholds
-(``--alloc fixed``), where raw is at its fast value every time, 1.26 unpinned, 1.36 ``--split`` and
-1.36-1.53 ``--pin``. navflow's own hop barely moves with the
+(``--alloc fixed``), where raw is at its fast value every time, 1.26 unpinned, 1.36-1.39 ``--split``
+and 1.36-1.53 ``--pin``. navflow's own hop barely moves with the
 allocator: it encodes into one buffer per publisher, reused. ``--alloc both`` (the default)
 prints a row of each, so the reference raw program is both as a fresh process runs it and at its
 best.

@@ -106,9 +106,8 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("args", nargs=argparse.REMAINDER)
     rp.add_argument("--list", action="store_true")
     for cmd in sub.choices.values():  # `navflow run ... --debug` as well as `navflow --debug run ...`
-        if cmd is not rp:  # reproduce hands its own arguments to the study
-            cmd.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                             help="show tracebacks (a failing node's too)")
+        cmd.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                         help="show tracebacks (a failing node's too)")
     return p
 
 
@@ -447,6 +446,9 @@ def cmd_reproduce(args) -> int:
     if not args.study:
         _err(f"reproduce: name a study (known: {', '.join(sorted(eps)) or 'none'}), e.g. navflow reproduce atrv")
         return 2
+    if "--debug" in args.args:  # `navflow reproduce atrv ... --debug`: the study's arguments hold it
+        args.args = [a for a in args.args if a != "--debug"]
+        args.debug = True
     if args.study not in eps:
         _err(f"unknown study {args.study!r} (known: {', '.join(sorted(eps)) or 'none'})")
         return 2

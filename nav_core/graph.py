@@ -84,6 +84,14 @@ def _loc_field(loc: tuple) -> str:
     return ".".join(str(x) for x in loc)
 
 
+def _given_len(value: Any) -> int:
+    """How many items a too-short value held before validation dropped the bad ones (-1: unknown)."""
+    try:
+        return len(value)
+    except TypeError:
+        return -1
+
+
 def _pydantic_problems(err: ValidationError, doc: Document, prefix: tuple[str, ...], node: str | None,
                        field_prefix: str = "", model: type[BaseModel] | None = None) -> list[Problem]:
     out = []
@@ -91,8 +99,9 @@ def _pydantic_problems(err: ValidationError, doc: Document, prefix: tuple[str, .
     locs = [tuple(str(x) for x in e["loc"]) for e in errors]
     for e in errors:
         loc = tuple(str(x) for x in e["loc"])
-        if e["type"] == "too_short" and any(len(o) > len(loc) and o[:len(loc)] == loc for o in locs):
-            continue  # "at least 1 item after validation, not 0": its items' own errors say why
+        if (e["type"] == "too_short" and any(len(o) > len(loc) and o[:len(loc)] == loc for o in locs)
+                and _given_len(e.get("input")) >= e.get("ctx", {}).get("min_length", 0)):
+            continue  # "at least 1 item after validation, not 0": enough were given, its items' errors say why
         fld = field_prefix + _loc_field(loc) if (field_prefix or loc) else None
         out.append(Problem(doc.mark(*prefix, *loc), validation_message(e, model), node, fld))
     return out
@@ -249,8 +258,8 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
                  and (d := doc.dir_of("nodes", nid, "params", k)) is not None}
         nodes[nid] = Node(nid, ns.plugin, cls, params, ns.host, {}, pdirs)  # type: ignore[arg-type]
         if params is not None and (host is None or placed_on(spec, ns.host) == host):
-            lockstep = host is None and (executor or spec.executor) == "lockstep"
-            _check_params(nodes[nid], spec, robot, base, doc, problems, lockstep)
+            kind = executor or ("zenoh" if host else spec.executor)  # as nav_core.run.executor_kind
+            _check_params(nodes[nid], spec, robot, base, doc, problems, kind)
 
     edges: list[Edge] = []
     for nid, node in nodes.items():
@@ -308,12 +317,12 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
 
 
 def _check_params(node: Node, spec: PipelineSpec, robot: dict, base: Path, doc: Document,
-                  problems: list[Problem], lockstep: bool = False) -> None:
+                  problems: list[Problem], executor: str = "lockstep") -> None:
     """The plugin's own pre-run checks (:meth:`Plugin.check_params`: files its params name)."""
     wired = frozenset(port for port, ref in spec.nodes[node.id].inputs.items() if ref)
     ctx = Context(pipeline=spec.name, node_id=node.id, robot=robot, base_dir=base, param_dirs=node.value_dirs(),
-                  connected_inputs=wired, executor="lockstep" if lockstep else "realtime",
-                  tick_s=1.0 / spec.clock.rate_hz if lockstep else None)
+                  connected_inputs=wired, executor=executor,
+                  tick_s=1.0 / spec.clock.rate_hz if executor == "lockstep" else None)
     try:
         found = node.cls.check_params(node.params, ctx)
     except Exception as e:  # a plugin's check is third-party code: its bug is a problem, not a crash

@@ -9,8 +9,8 @@ Entry points are loaded lazily, on first use. A plugin that fails to import, or 
 malformed, becomes an error record (:attr:`Registry.errors`) shown by ``navflow plugins``; it only
 breaks the pipelines that use it. ``NAVFLOW_DISABLE_PLUGINS=name,name`` blocks plugins by name.
 Two installed distributions registering one name with different targets make that name an error
-record naming both (which one a pipeline would get would depend on ``sys.path`` order): disable
-or uninstall one.
+record naming both (which one a pipeline would get would depend on ``sys.path`` order): uninstall
+one (``NAVFLOW_DISABLE_PLUGINS`` blocks the name, so both).
 """
 
 from __future__ import annotations
@@ -58,6 +58,7 @@ class Registry:
                         targets.append(_origin(ep))
         for ep in extra_entry_points or ():
             self._eps[ep.name] = ep
+            self._clashes.pop(ep.name, None)  # given explicitly: that one is meant
         for name, cls in (extra or {}).items():
             self._records[name] = self._check(PluginRecord(name, f"{cls.__module__}:{cls.__qualname__}", cls))
 

@@ -132,9 +132,11 @@ def load_poses(path: str | Path) -> tuple[np.ndarray, list[str] | None]:
 
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8-sig")  # a spreadsheet's "CSV UTF-8" starts with a BOM
     except OSError as e:
         raise FileNotFoundError(f"poses file {p}: {e.strerror}") from None
+    except UnicodeDecodeError as e:
+        raise ValueError(f"poses file {p} is not UTF-8 text ({e.reason} at byte {e.start})") from None
     rows = [(n, row) for n, row in enumerate(csv.reader(text.splitlines()), 1) if any(c.strip() for c in row)]
     if not rows:
         raise ValueError(f"poses file {p} is empty (expected a header row: x,y,theta)")
@@ -144,6 +146,9 @@ def load_poses(path: str | Path) -> tuple[np.ndarray, list[str] | None]:
     if missing:
         raise ValueError(f"{p}:{head_line}: the header row names no column {', '.join(missing)} "
                          f"(expected x,y,theta, optionally file; got {','.join(names)})")
+    twice = sorted({c for c in names if c and names.count(c) > 1})
+    if twice:
+        raise ValueError(f"{p}:{head_line}: the header row names {', '.join(twice)} more than once")
     cols = {c: names.index(c) for c in ("x", "y", "theta")}
     fcol = names.index("file") if "file" in names else None
     poses, files = [], []
@@ -189,6 +194,10 @@ def load_camera_sidecar(path: str | Path) -> dict[str, Any]:
     if "dist" in data:
         out["dist"] = np.asarray(data["dist"], float).ravel()
     return out
+
+
+_LOOP_WITH_POSES = ("loop with poses would jump the robot back to the first pose on every lap (the monocular rig "
+                    "would see a negative baseline and stop ranging): record a longer drive instead")
 
 
 def _check_poses(path: Path, images: list[Path]) -> np.ndarray:
@@ -237,6 +246,8 @@ class ImageFolder(Plugin):
             if len(right) != len(left):
                 found.append(("right_pattern", f"{len(right)} files match {params.right_pattern!r} but {len(left)} "
                                                f"match pattern {params.pattern!r}: a pair needs one of each"))
+        if params.poses and params.loop:
+            found.append(("loop", _LOOP_WITH_POSES))
         if params.poses and "poses" not in bad:
             try:
                 _check_poses(ctx.resolve(params.poses), left)
@@ -255,6 +266,8 @@ class ImageFolder(Plugin):
             raise ValueError(f"source.image_folder: {len(self.left)} left files ({p.pattern!r}) but "
                              f"{len(self.right)} right files ({p.right_pattern!r})")
         self.camera = load_camera_sidecar(self.ctx.resolve(p.camera)) if p.camera else {}
+        if p.poses and p.loop:
+            raise ValueError(f"source.image_folder: {_LOOP_WITH_POSES}")
         self.poses = _check_poses(self.ctx.resolve(p.poses), self.left) if p.poses else None
         self.index = 0
         self.seq = 0

@@ -291,6 +291,7 @@ def test_folder_poses_give_odometry_per_image(tmp_path):
     ("x,y,theta\n0,0,0\n0.4,0\n", "poses.csv:3: 2 values, the header has 3"),
     ("file,x,y,theta\nleft02.jpg,0,0,0\nleft01.jpg,0.4,0,0\n", "pose 1 is for 'left02.jpg' but image 1 (sorted) is 'left01.jpg'"),
     ("", "is empty"),
+    ("x,y,x,theta\n0,0,0,0\n0.4,0,0.4,0\n", "poses.csv:1: the header row names x more than once"),
 ])
 def test_folder_poses_file_problems_are_named_before_the_run(tmp_path, text, why):
     from nav_core.graph import load_graph
@@ -320,3 +321,18 @@ def test_folder_left_and_right_counts_are_checked_before_the_run(tmp_path):
         load_graph(tmp_path / "p.yaml")
     assert "node 'cam' params.right_pattern: 2 files match" in str(e.value.problems[0])
     assert "but 3 match pattern" in str(e.value.problems[0])
+
+
+@needs_data
+def test_folder_poses_from_a_spreadsheet_and_no_loop(tmp_path):
+    # Excel's "CSV UTF-8" starts with a byte-order mark: the header read as '\ufeffx' ("names no column x")
+    (tmp_path / "poses.csv").write_bytes("\ufeffx,y,theta\r\n0,0,0\r\n0.5,0,0\r\n".encode("utf-8"))
+    node = ImageFolder({"pattern": str(DATA / "left0[12].jpg"), "poses": "poses.csv"}, Context(base_dir=tmp_path))
+    node.setup()
+    assert [node.process()["odom"].x for _ in range(2)] == [0.0, 0.5]
+    # a second lap would jump the pose back to the first (the monocular rig then never ranged again)
+    looping = ImageFolder({"pattern": str(DATA / "left0[12].jpg"), "poses": "poses.csv", "loop": True},
+                          Context(base_dir=tmp_path))
+    assert [name for name, _ in ImageFolder.check_params(looping.params, Context(base_dir=tmp_path))] == ["loop"]
+    with pytest.raises(ValueError, match="loop with poses would jump the robot back"):
+        looping.setup()

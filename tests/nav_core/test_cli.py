@@ -260,3 +260,24 @@ def test_a_plugin_name_two_distributions_register_is_an_error_naming_both(tmp_pa
     c = subprocess.run([sys.executable, "-m", "nav_core.cli", "check", "pipelines/examples/counter.yaml"],
                        capture_output=True, text=True, cwd=REPO, env=env)
     assert c.returncode == 2 and "plugin 'core.counter' is unusable: registered more than once" in c.stderr, c.stderr
+
+
+def test_an_explicit_entry_point_settles_a_clashing_name(tmp_path, monkeypatch):
+    import sys as _sys
+
+    _fake_dist(tmp_path, "thirdparty", "core.counter = json:dumps")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import importlib
+
+    importlib.invalidate_caches()
+    assert "registered more than once" in (Registry().record("core.counter").error or "")
+    reg = Registry(extra_entry_points=[EntryPoint("core.counter", "plugins.core.basic:Counter", GROUP)])
+    assert reg.record("core.counter").ok and _sys.path[0] == str(tmp_path)
+
+
+def test_debug_after_reproduce_reaches_the_study():
+    # `navflow reproduce atrv --debug` was "unrecognized arguments: --debug"
+    r = navflow("reproduce", "atrv", "--only", "foo", "--debug")
+    assert r.returncode == 2 and "unknown experiment(s) foo" in r.stderr and "unrecognized" not in r.stderr, r.stderr
+    r = navflow("reproduce", "--debug", "atrv", "--only", "foo")
+    assert r.returncode == 2 and "unknown experiment(s) foo" in r.stderr, r.stderr

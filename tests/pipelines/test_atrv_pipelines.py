@@ -246,3 +246,8 @@ def test_a_clock_the_simulator_cannot_follow_is_found_before_a_lockstep_run():
     assert "0.05 s but the pipeline's clock ticks every 0.1 s" in str(prob) and "set clock.rate_hz = 20" in str(prob)
     assert load_graph(REPO / "pipelines/atrv_rotated.yaml", ["clock.rate_hz=10"], executor="realtime")
     assert load_graph(REPO / "pipelines/atrv_rotated.yaml", ["clock.rate_hz=10", "executor=realtime"])
+    # a host's run is lockstep only when --executor says so (the zenoh executor otherwise)
+    split = REPO / "pipelines/atrv_rotated_split.yaml"
+    assert load_graph(split, ["clock.rate_hz=10"], host="robot")
+    with pytest.raises(PipelineError):
+        load_graph(split, ["clock.rate_hz=10"], host="robot", executor="lockstep")
