@@ -190,6 +190,11 @@ def _check_hosts(spec: PipelineSpec, doc: Document, base: Path, problems: list[P
             problems.extend(Problem(None, f"{line} (hosts.{name}.zenoh_config)") for line in str(e).splitlines())
 
 
+def executor_of(spec: PipelineSpec, executor: str | None = None, host: str | None = None) -> str:
+    """The executor a run uses: ``executor`` if given, zenoh with a ``host``, else the pipeline's."""
+    return executor or ("zenoh" if host else spec.executor)
+
+
 def placed_on(spec: PipelineSpec, node_host: str | None) -> str | None:
     """Where a node runs: its ``host``, else the first declared host (None if none are declared)."""
     return node_host if node_host is not None or not spec.hosts else next(iter(spec.hosts))
@@ -258,8 +263,7 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
                  and (d := doc.dir_of("nodes", nid, "params", k)) is not None}
         nodes[nid] = Node(nid, ns.plugin, cls, params, ns.host, {}, pdirs)  # type: ignore[arg-type]
         if params is not None and (host is None or placed_on(spec, ns.host) == host):
-            kind = executor or ("zenoh" if host else spec.executor)  # as nav_core.run.executor_kind
-            _check_params(nodes[nid], spec, robot, base, doc, problems, kind)
+            _check_params(nodes[nid], spec, robot, base, doc, problems, executor_of(spec, executor, host))
 
     edges: list[Edge] = []
     for nid, node in nodes.items():

@@ -18,7 +18,7 @@ from typing import Any, Callable
 
 from nav_core import gcpolicy
 from nav_core.executors.base import NodeFailed, RunResult, format_traceback
-from nav_core.graph import Graph
+from nav_core.graph import Graph, executor_of
 from schemas.messages import Message
 
 
@@ -71,7 +71,7 @@ class Progress:
 
 def executor_kind(graph: Graph, executor: str | None = None, host: str | None = None) -> str:
     """The executor a run uses: ``executor`` if given, zenoh with a ``host``, else the pipeline's."""
-    return executor or ("zenoh" if host else graph.spec.executor)
+    return executor_of(graph.spec, executor, host)
 
 
 def make_executor(graph: Graph, executor: str | None = None, host: str | None = None, seed: int = 0,

@@ -283,6 +283,21 @@ def test_folder_poses_give_odometry_per_image(tmp_path):
     assert odoms[2].v == pytest.approx(0.0, abs=1e-12) and odoms[2].omega == pytest.approx(0.4)  # sideways, turning
 
 
+def _folder_problems(tmp_path, params: str, port: str) -> list:
+    """The validation problems of a pipeline whose source.image_folder has ``params`` (a flow map's
+    inside, on line 5 of p.yaml) and whose recorder reads its output ``port``."""
+    from nav_core.errors import PipelineError
+    from nav_core.graph import load_graph
+
+    (tmp_path / "p.yaml").write_text(
+        "name: p\nnodes:\n  cam:\n    plugin: source.image_folder\n"
+        f"    params: {{{params}}}\n"
+        f"  rec: {{plugin: core.recorder, inputs: {{msg: cam/{port}}}}}\n")
+    with pytest.raises(PipelineError) as e:
+        load_graph(tmp_path / "p.yaml")
+    return e.value.problems
+
+
 @needs_data
 @pytest.mark.parametrize("text, why", [
     ("x,y\n0,0\n0.4,0\n", "poses.csv:1: the header row names no column theta"),
@@ -294,33 +309,17 @@ def test_folder_poses_give_odometry_per_image(tmp_path):
     ("x,y,x,theta\n0,0,0,0\n0.4,0,0.4,0\n", "poses.csv:1: the header row names x more than once"),
 ])
 def test_folder_poses_file_problems_are_named_before_the_run(tmp_path, text, why):
-    from nav_core.graph import load_graph
-    from nav_core.errors import PipelineError
-
     (tmp_path / "poses.csv").write_text(text)
-    (tmp_path / "p.yaml").write_text(
-        "name: p\nnodes:\n  cam:\n    plugin: source.image_folder\n"
-        f"    params: {{pattern: '{DATA}/left0[12].jpg', poses: poses.csv}}\n"
-        "  rec: {plugin: core.recorder, inputs: {msg: cam/odom}}\n")
-    with pytest.raises(PipelineError) as e:
-        load_graph(tmp_path / "p.yaml")
-    (prob,) = e.value.problems
+    (prob,) = _folder_problems(tmp_path, f"pattern: '{DATA}/left0[12].jpg', poses: poses.csv", "odom")
     assert str(prob).startswith(f"{tmp_path / 'p.yaml'}:5:") and "node 'cam' params.poses:" in str(prob) and why in str(prob), str(prob)
 
 
 @needs_data
 def test_folder_left_and_right_counts_are_checked_before_the_run(tmp_path):
-    from nav_core.graph import load_graph
-    from nav_core.errors import PipelineError
-
-    (tmp_path / "p.yaml").write_text(
-        "name: p\nnodes:\n  cam:\n    plugin: source.image_folder\n"
-        f"    params: {{pattern: '{DATA}/left0[1-3].jpg', right_pattern: '{DATA}/right0[12].jpg'}}\n"
-        "  rec: {plugin: core.recorder, inputs: {msg: cam/stereo}}\n")
-    with pytest.raises(PipelineError) as e:
-        load_graph(tmp_path / "p.yaml")
-    assert "node 'cam' params.right_pattern: 2 files match" in str(e.value.problems[0])
-    assert "but 3 match pattern" in str(e.value.problems[0])
+    probs = _folder_problems(tmp_path, f"pattern: '{DATA}/left0[1-3].jpg', right_pattern: '{DATA}/right0[12].jpg'",
+                             "stereo")
+    assert "node 'cam' params.right_pattern: 2 files match" in str(probs[0])
+    assert "but 3 match pattern" in str(probs[0])
 
 
 @needs_data

@@ -28,6 +28,19 @@ def test_colour_space_is_one_override():
         assert g.nodes["threshold"].params.space == space
 
 
+def _ranges_from_folder(tmp_path, pipeline: str, overlay: str, *camera_params: str) -> list[dict]:
+    """``navflow run pipelines/<pipeline>.yaml --overlay pipelines/overlays/<overlay>.yaml`` with the
+    camera's params set (undistorted renders: k1 = 0), as a user runs it; its ranges.jsonl records."""
+    rep = tmp_path / "rep"
+    sets = [a for kv in camera_params for a in ("--set", f"camera.params.{kv}")]
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", f"pipelines/{pipeline}.yaml",
+                        "--overlay", f"pipelines/overlays/{overlay}.yaml", *sets,
+                        "--set", "robot.camera.k1=0.0", "--report", str(rep)],
+                       cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return [json.loads(ln) for ln in (rep / "ranges.jsonl").read_text().splitlines()]
+
+
 def test_photo_folder_overlay_writes_per_frame_ranges(tmp_path):
     """Stereo pairs rendered to PNG files stand in for photos; the range of each is in ranges.jsonl."""
     from drivers.sim.core import Simulator
@@ -43,15 +56,8 @@ def test_photo_folder_overlay_writes_per_frame_ranges(tmp_path):
             cv2.imwrite(str(tmp_path / f"left{i}.png"), left)
             cv2.imwrite(str(tmp_path / f"right{i}.png"), right)
             truth.append(d)
-    rep = tmp_path / "rep"
-    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", "pipelines/atrv_rotated.yaml",
-                        "--overlay", "pipelines/overlays/image_folder.yaml",
-                        "--set", f"camera.params.pattern={tmp_path}/left*.png",
-                        "--set", f"camera.params.right_pattern={tmp_path}/right*.png",
-                        "--set", "robot.camera.k1=0.0", "--report", str(rep)],
-                       cwd=REPO, capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    lines = [json.loads(ln) for ln in (rep / "ranges.jsonl").read_text().splitlines()]
+    lines = _ranges_from_folder(tmp_path, "atrv_rotated", "image_folder", f"pattern={tmp_path}/left*.png",
+                                f"right_pattern={tmp_path}/right*.png")
     assert len(lines) == 3
     for rec, d in zip(lines, truth):
         assert rec["valid"], rec["reason"]
@@ -76,15 +82,8 @@ def test_monocular_photo_folder_overlay_ranges_from_the_poses_file(tmp_path):
             rows.append(f"{0.5 * i},0.0,0.0,img{i}.png")
             truth.append(4.0 - half - 0.5 * i - sim.robot.camera.x_m)  # the front face, from the camera
     (tmp_path / "poses.csv").write_text("\n".join(rows) + "\n")
-    rep = tmp_path / "rep"
-    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", "pipelines/atrv_monocular.yaml",
-                        "--overlay", "pipelines/overlays/image_folder_monocular.yaml",
-                        "--set", f"camera.params.pattern={tmp_path}/img*.png",
-                        "--set", f"camera.params.poses={tmp_path}/poses.csv",
-                        "--set", "robot.camera.k1=0.0", "--report", str(rep)],
-                       cwd=REPO, capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    lines = [json.loads(ln) for ln in (rep / "ranges.jsonl").read_text().splitlines()]
+    lines = _ranges_from_folder(tmp_path, "atrv_monocular", "image_folder_monocular", f"pattern={tmp_path}/img*.png",
+                                f"poses={tmp_path}/poses.csv")
     assert [rec["seq"] for rec in lines] == [0, 1, 2, 3, 4]
     assert not lines[0]["valid"] and "first capture" in lines[0]["reason"]
     for rec, d in zip(lines[1:], truth[1:]):
