@@ -332,7 +332,7 @@ def _inprocess(kind: str, n: int, rate_hz: float = 500.0) -> np.ndarray:
         graph = build_graph(load_document(p), Registry(extra=_pass_plugins()))
         RealtimeExecutor(graph, on_output=on_output).run(frames=n)
     hops = [stamps[(dst, s)] - stamps[(f"src/{src_port}", s)] for k, s in stamps if k == f"src/{src_port}" and (dst, s) in stamps]
-    return np.array(hops[10:])
+    return np.array(hops[min(10, len(hops) // 2):])  # the first hops warm up (a short run keeps half)
 
 
 def _codec_cost(n: int = 2000) -> tuple[float, float, float]:
@@ -415,7 +415,8 @@ def main() -> None:
         print(f"{label:<14}{alloc:<9}{a[0]:>7.1f} /{a[1]:>7.1f}{b[0]:>12.1f} /{b[1]:>7.1f}{c[0]:>9.1f} /{c[1]:>7.1f}"
               f"{b[0] / c[0]:>12.2f}{b[1] / c[1]:>10.2f}   {q[1]:.2f} ({q[0]:.2f}-{q[2]:.2f})")
     print("\n(a) is at a 500 Hz source: the CPU idles 2 ms between hops, so caches are cold on each one.")
-    print("malloc 'fixed': every zenoh process runs with " + " ".join(f"{k}={v}" for k, v in FIXED_ALLOC.items()))
+    if "fixed" in allocs:
+        print("malloc 'fixed': every zenoh process runs with " + " ".join(f"{k}={v}" for k, v in FIXED_ALLOC.items()))
     for kind in ("twist", "image"):
         m, p99 = _stats(_inprocess(kind, n, rate_hz=20000.0))
         print(f"(a) back to back (20 kHz source), {kind}: median {m:.1f} us, p99 {p99:.1f} us")
