@@ -99,6 +99,10 @@ def _parser() -> argparse.ArgumentParser:
     gr.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     gr.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE")
     wu = sub.add_parser("warmup", help="compile (and cache) every numba kernel and navflow's byte code once")
+    wu.add_argument("pipelines", nargs="*", metavar="PIPELINE",
+                    help="compile only the kernels of these pipelines' plugins (default: every plugin's)")
+    wu.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    wu.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE")
     wu.add_argument("--jobs", type=positive(int), default=None, metavar="N",
                     help="worker processes compiling at once (default: one per available core)")
     rp = sub.add_parser("reproduce", help="reproduce a paper's experiments (see `navflow reproduce --list`)")
@@ -402,7 +406,15 @@ def cmd_warmup(args) -> int:
     from nav_core import warmup
 
     t_all = time.perf_counter()
-    mods = warmup.modules()
+    if args.pipelines:
+        graphs = [_load(p, args) for p in args.pipelines]
+        if any(g is None for g in graphs):
+            return 2
+        mods = warmup.modules_of(graphs)
+        if not mods:
+            print(f"no kernels to compile: {', '.join(args.pipelines)} use(s) no plugin with numba kernels")
+    else:
+        mods = warmup.modules()
     jobs = args.jobs or warmup.default_jobs()
     failed = 0
 

@@ -1,4 +1,5 @@
-"""``navflow warmup``: compile every plugin module's numba kernels into the cache, on every core.
+"""``navflow warmup [PIPELINE ...]``: compile every plugin module's numba kernels into the cache, on
+every core (with pipelines: only the modules of their nodes' plugins).
 
 Each plugin module with kernels has a ``warmup()`` function that calls them once on tiny inputs.
 Compiling is one core's work per process (numba holds a global compiler lock and the GIL), so
@@ -35,6 +36,12 @@ def modules() -> list[str]:
         if mod is not None and mod not in out and callable(getattr(importlib.import_module(mod), "warmup", None)):
             out.append(mod)
     return out
+
+
+def modules_of(graphs) -> list[str]:
+    """The :func:`modules` that the nodes of ``graphs`` (validated pipelines) use, in that order."""
+    used = {node.cls.__module__ for g in graphs for node in g.nodes.values()}
+    return [m for m in modules() if m in used]
 
 
 def _kernel_count(mod: str) -> int:

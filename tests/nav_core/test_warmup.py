@@ -89,3 +89,26 @@ def test_check_names_what_the_cache_lacked_and_what_failed(tmp_path, monkeypatch
 def test_warmup_jobs_must_be_positive():
     r = subprocess.run([sys.executable, "-m", "nav_core.cli", "warmup", "--jobs", "0"], capture_output=True, text=True)
     assert r.returncode == 2 and "--jobs: must be > 0" in r.stderr
+
+
+def test_warmup_of_pipelines_takes_only_their_plugins_modules():
+    from pathlib import Path
+
+    from nav_core.graph import load_graph
+
+    repo = Path(__file__).resolve().parents[2]
+    rotated = warmup.modules_of([load_graph(repo / "pipelines/atrv_rotated.yaml")])
+    mono = warmup.modules_of([load_graph(repo / "pipelines/atrv_monocular.yaml")])
+    assert "plugins.stereo.correspond" in rotated and "plugins.stereo.monocular" not in rotated
+    assert "plugins.stereo.monocular" in mono and "plugins.stereo.correspond" not in mono
+    assert set(rotated) | set(mono) <= set(warmup.modules())  # never a module without kernels
+    both = warmup.modules_of([load_graph(repo / "pipelines/atrv_rotated.yaml"),
+                              load_graph(repo / "pipelines/atrv_monocular.yaml")])
+    assert set(both) == set(rotated) | set(mono)
+    # a pipeline without kernels compiles nothing (and says so); a bad one is named, exit 2
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "warmup", "pipelines/examples/counter.yaml"],
+                       cwd=repo, capture_output=True, text=True)
+    assert r.returncode == 0 and "no kernels to compile" in r.stdout and "warm-up done" in r.stdout, r.stderr
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "warmup", "pipelines/nosuch.yaml"],
+                       cwd=repo, capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip() == "pipeline file 'pipelines/nosuch.yaml' not found", r.stderr
