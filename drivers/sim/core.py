@@ -303,6 +303,14 @@ class Simulator:
             d = min(d, polygon_distance(robot, rect_corners(bx, by, byaw, b.size[0], b.size[1])))
         return d
 
+    def halt(self) -> None:
+        """Command zero velocity now (the motors stop; no time passes) and log it: the run's last
+        trajectory row then shows what the robot was told when the run ended (idempotent)."""
+        if self.v == 0.0 and self.omega == 0.0 and self.trajectory and self.trajectory[-1][4:] == (0.0, 0.0):
+            return
+        self.v = self.omega = 0.0
+        self._log()
+
     def _log(self) -> None:
         x, y, th = self._pose
         self.trajectory.append((self.t, x, y, th, self.v, self.omega))

@@ -212,6 +212,7 @@ class MujocoSim(Plugin):
     def teardown(self) -> None:
         sim = getattr(self, "sim", None)
         if sim is not None:
+            sim.halt()  # the robot is told to stop whatever ended the run (a motion sink's teardown)
             sim.close()
 
     def report(self, report_dir: Path) -> dict[str, Any]:

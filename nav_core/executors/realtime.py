@@ -13,29 +13,14 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import Callable
 
 from nav_core.executors.base import (NODE_ERRORS, STOP, NodeRuntime, RunResult, format_traceback, instantiate,
                                      metrics_of, setup_node)
 from nav_core.graph import Graph, placed_on
 from nav_core.plugin import EndOfStream, StopPipeline
+from nav_core.transport import Transport, zenoh_error_text
 from schemas.messages import Message
-
-
-class Transport(Protocol):
-    """What the executor needs from an inter-process transport (see nav_core.transport)."""
-
-    def open(self, pipeline: str, host: str) -> None: ...
-    def publisher(self, node: str, port: str) -> Callable[[Message], None]: ...
-    def subscribe(self, node: str, port: str, deliver: Callable[[Message], None],
-                  after: Callable[[], None] | None = None) -> None: ...
-    def announce(self, node: str) -> None: ...
-    def watch(self, node: str, on_lost: Callable[[str], None],
-              on_alive: Callable[[str], None] | None = None) -> None: ...
-    def wait_for_peers(self, nodes: list[str], timeout_s: float) -> list[str]: ...
-    def finish(self, node: str, reason: str) -> None: ...
-    def watch_end(self, node: str, on_end: Callable[[str, str], None]) -> None: ...
-    def close(self) -> None: ...
 
 
 def host_of(graph: Graph, node_id: str) -> str | None:
@@ -421,6 +406,21 @@ class RealtimeExecutor:
             if not missing or STOP.pending() or time.monotonic() >= deadline:
                 return missing
 
+    def _congestion(self, src: str, port: str) -> str | None:
+        """``"drop"`` for an output every remote consumer keeps only the newest message of (a
+        ``latest`` input, or a ``fifo`` of depth 1: a camera frame): a peer that stops reading (a
+        frozen host, a saturated link) then costs that port samples it would have replaced anyway,
+        instead of blocking the producing node, which on the robot may be the driver that also
+        applies the motion commands. None (the transport's default, ``block``: nothing lost) as
+        soon as one remote consumer queues more than one message."""
+        remote = [e for e in self.graph.edges if e.src == src and e.src_port == port and e.dst not in self.rts]
+
+        def newest_only(e) -> bool:
+            spec = self.graph.nodes[e.dst].cls.inputs[e.dst_port]
+            return spec.policy == "latest" or spec.depth == 1
+
+        return "drop" if remote and all(newest_only(e) for e in remote) else None
+
     def _on_lost(self, node: str) -> None:
         self.stop(f"producer '{node}' (host {host_of(self.graph, node)}) was lost", 1, node)
 
@@ -433,11 +433,18 @@ class RealtimeExecutor:
         threads: list[threading.Thread] = []
         transport_stats: dict | None = None
         try:
+            opened = True
             if self.transport is not None:
-                self.transport.open(self.graph.name, self.host or "")
+                try:
+                    self.transport.open(self.graph.name, self.host or "")
+                except Exception as e:  # a port in use, an address not on this machine: no node starts
+                    opened = False
+                    self.stop(f"host '{self.host}': the zenoh session did not open: {zenoh_error_text(e)}", 1, exc=e)
+            if self.transport is not None and opened:
                 for e in self.graph.edges:
                     if e.src in self.rts and e.dst not in self.rts and (e.src, e.src_port) not in self._remote:
-                        self._remote[(e.src, e.src_port)] = self.transport.publisher(e.src, e.src_port)
+                        self._remote[(e.src, e.src_port)] = self.transport.publisher(
+                            e.src, e.src_port, congestion=self._congestion(e.src, e.src_port))
                     if e.dst in self.rts and e.src not in self.rts:
                         # queue each message, then run the idle consumer on the transport's receive
                         # thread (one thread wake per hop); zenoh's own threads never run node code

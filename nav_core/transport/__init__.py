@@ -26,7 +26,7 @@ class Transport(Protocol):
 
     def open(self, pipeline: str, host: str) -> object: ...
 
-    def publisher(self, node: str, port: str) -> Callable[[Message], None]: ...
+    def publisher(self, node: str, port: str, congestion: str | None = None) -> Callable[[Message], None]: ...
 
     def subscribe(
         self, node: str, port: str, deliver: Callable[[Message], None], after: Callable[[], None] | None = None
@@ -47,4 +47,19 @@ class Transport(Protocol):
     def close(self) -> None: ...
 
 
-__all__ = ["Transport"]
+def zenoh_error_text(exc: BaseException) -> str:
+    """One line of a zenoh error for the user, without the Rust source locations zenoh appends
+    (`` at /root/.cargo/.../tcp.rs:61.``).
+
+    >>> zenoh_error_text(RuntimeError("Can not create a new TCP listener bound to tcp/127.0.0.1:7447: "
+    ...     "[127.0.0.1:7447: Address already in use (os error 98) at /x/tcp.rs:61.] at /y/unicast.rs:338."))
+    'Can not create a new TCP listener bound to tcp/127.0.0.1:7447: [127.0.0.1:7447: Address already in use (os error 98)]'
+    """
+    import re
+
+    text = " ".join(str(exc).split())
+    text = re.sub(r"\s+at\s+\S+\.rs:\d+\.?", "", text)
+    return text.strip().rstrip(".") or type(exc).__name__
+
+
+__all__ = ["Transport", "zenoh_error_text"]

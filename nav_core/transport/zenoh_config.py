@@ -399,7 +399,39 @@ def _endpoints(entry: Mapping[str, Any], key: str, host: str) -> list[str]:
         raise ZenohConfigError(
             f"hosts.{host}.{key}: {bad!r} are not zenoh endpoints '<proto>/<address>' (e.g. 'tcp/127.0.0.1:7447')"
         )
+    for e in eps:
+        why = _address_problem(e)
+        if why:
+            raise ZenohConfigError(f"hosts.{host}.{key}: {e!r}: {why}")
     return list(eps)
+
+
+def _address_problem(endpoint: str) -> str | None:
+    """What is wrong with the ``host:port`` of an IP endpoint (tcp, udp, tls, quic, ws), or None.
+
+    zenoh only finds these when the session opens (``navflow run``, after the nodes' checks), with
+    a Rust error naming no host: ``tcp/127.0.0.1:99999``, ``tcp/999.1.1.1:7447``, a missing port.
+    Host names are not resolved here (that needs the network the run will have).
+    """
+    proto, _, rest = endpoint.partition("/")
+    if proto not in ("tcp", "udp", "tls", "quic", "ws"):
+        return None
+    addr = re.split(r"[#?]", rest, maxsplit=1)[0]
+    host, sep, port = addr.rpartition(":")
+    if not sep or not host:
+        return f"no port: write {proto}/<address>:<port>, e.g. {proto}/127.0.0.1:7447"
+    if not port.isdigit() or not 0 <= int(port) <= 65535:
+        return f"port {port!r} is not a number in 0-65535"
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
+    if re.fullmatch(r"[0-9.]+", host) or ":" in host:
+        import ipaddress
+
+        try:
+            ipaddress.ip_address(host)
+        except ValueError:
+            return f"{host!r} is not an IP address"
+    return None
 
 
 def host_entry(entry: Any) -> Mapping[str, Any]:

@@ -124,6 +124,7 @@ class ZenohTransport:
         self.sent: dict[str, int] = defaultdict(int)
         self._rx_counts: list[tuple[str, list[int]]] = []  # (key, [count]) per subscription
         self.unmatched: dict[str, int] = defaultdict(int)
+        self.congestion_of: dict[str, str] = {}  # key -> "block" / "drop", per publisher
         self.decode_errors = 0
         self.deliver_errors = 0
         self.callback_errors: list[str] = []
@@ -188,13 +189,21 @@ class ZenohTransport:
         return self._session
 
     # data --------------------------------------------------------------------------------------
-    def publisher(self, node: str, port: str) -> Callable[[Message], None]:
-        """A function that encodes and publishes one message on ``node``'s output ``port``."""
+    def publisher(self, node: str, port: str, congestion: str | None = None) -> Callable[[Message], None]:
+        """A function that encodes and publishes one message on ``node``'s output ``port``.
+
+        ``congestion`` (``"block"`` / ``"drop"``) overrides the transport's for this port: the
+        executor asks for ``drop`` where every remote consumer reads the port as ``latest``.
+        """
         import zenoh
 
+        congestion = self.congestion if congestion is None else congestion
+        if congestion not in ("block", "drop"):
+            raise ValueError(f"congestion must be 'block' or 'drop', got {congestion!r}")
         session = self._require()
         key = data_key(self.pipeline, node, port)
-        cc = zenoh.CongestionControl.BLOCK if self.congestion == "block" else zenoh.CongestionControl.DROP
+        cc = zenoh.CongestionControl.BLOCK if congestion == "block" else zenoh.CongestionControl.DROP
+        self.congestion_of[key] = congestion
         pub = session.declare_publisher(key, congestion_control=cc)
         matched = threading.Event()
         # [matching now, first send done]: plain values for the per-message path (an Event's
@@ -444,4 +453,5 @@ class ZenohTransport:
                 "transport.unmatched": dict(self.unmatched),
                 "transport.decode_errors": self.decode_errors,
                 "transport.deliver_errors": self.deliver_errors,
+                "transport.congestion": dict(self.congestion_of),
             }

@@ -713,7 +713,7 @@ class Threshold(Plugin):
 
     Params = ThresholdParams
 
-    image = Input(Image, description="(H, W, 3) uint8 BGR camera image")
+    image = Input(Image, policy="fifo", depth=1, description="(H, W, 3) uint8 BGR camera image; the newest frame (a slow vision stage skips frames instead of falling behind the camera)")
     mask = Output(Mask, description="label image: red 255, green 200, blue 150, yellow 100")
 
     def process(self, image: Image) -> dict[str, Mask]:
@@ -726,7 +726,7 @@ class ThresholdStereo(Plugin):
 
     Params = ThresholdParams
 
-    stereo = Input(StereoPair, description="left/right (H, W, 3) uint8 BGR images")
+    stereo = Input(StereoPair, policy="fifo", depth=1, description="left/right (H, W, 3) uint8 BGR images; the newest pair (a slow vision stage skips pairs instead of falling behind the cameras)")
     masks = Output(StereoMasks, description="left/right label images")
 
     def process(self, stereo: StereoPair) -> dict[str, StereoMasks]:

@@ -18,9 +18,12 @@ algorithm. A small state machine, one step per odometry message (it never blocks
     within ``Goal.tolerance_m``: zero Twist and ``BehaviorState(goal_reached=True)``, latched until
     the goal moves.
 ``stopped``
-    zero Twist: odometry stale, no goal, or (``stop_when_blind``) every enabled sensor missing or
-    stale. A *missing* odometry means this node is not triggered at all: the motion sink's command
-    timeout then stops the robot (DESIGN.md §Safety path).
+    zero Twist: odometry stale, no goal, or (``stop_when_blind``) *any* enabled sensor missing or
+    stale. An enabled sensor is one switched on (``use_vision`` / ``use_sonar``) whose input is
+    wired. Any, not all: sonar alone misses the low yellow boxes that only vision sees (the paper's
+    sonar-only runs), so a vision stage that hangs or whose host is cut off must stop the robot,
+    not leave it driving on sonar. A *missing* odometry means this node is not triggered at all: the
+    motion sink's command timeout then stops the robot (DESIGN.md §Safety path).
 
 Sonar side reading (Eq. 13-14): the paper's prose says "if the summation of the left sensor data
 is greater than the summation of the right one, the robot moves to the obstacle's left", and
@@ -160,6 +163,8 @@ class MotionConfig:
     forward_extra_m: float
     stop_when_blind: bool
     arrive_fraction: float = 1.0
+    #: the sensors that must be fresh for the robot to move (``stop_when_blind``): enabled and wired
+    need: tuple[str, ...] = ("vision", "sonar")
 
 
 @dataclass(frozen=True)
@@ -199,8 +204,11 @@ def motion_step(state: MotionState, odom: Odometry, goal: Goal, vision: Sighting
     if state.reached or dist <= goal.tolerance_m * cfg.arrive_fraction:
         return (0.0, 0.0, MotionState(phase="goal_reached", goal_xy=gxy, reached=True),
                 f"within {goal.tolerance_m * cfg.arrive_fraction:.2f} m (odometry)")
-    if cfg.stop_when_blind and not (vision.alive or sonar.alive):
-        return 0.0, 0.0, MotionState(phase="stopped", goal_xy=gxy), "no fresh sensor data"
+    if cfg.stop_when_blind:
+        stale = [name for name, s in (("vision", vision), ("sonar", sonar)) if name in cfg.need and not s.alive]
+        if stale or not cfg.need:
+            why = f"no fresh {' or '.join(stale)} data" if stale else "no sensor enabled"
+            return 0.0, 0.0, MotionState(phase="stopped", goal_xy=gxy), why
     primary = vision if vision.seen else sonar  # vision is the cardinal sensor
     seen = vision.seen or sonar.seen
     phase = state.phase
@@ -253,7 +261,7 @@ class AtrvMotion(Plugin):
         sonar_timeout_s: float = Field(1.0, gt=0, description="a sonar scan older than this is ignored (s)")
         range_timeout_s: float = Field(1.0, gt=0, description="a RangeEstimate older than this is ignored (s); the paper needs 0.43 s per measurement (Sec. 3.9)")
         odom_timeout_s: float = Field(0.5, gt=0, description="odometry older than this (against the run clock) stops the robot (s)")
-        stop_when_blind: bool = Field(True, description="stop while every enabled sensor is missing or stale")
+        stop_when_blind: bool = Field(True, description="stop while any enabled sensor (use_vision / use_sonar with its input wired) is missing or stale: sonar alone misses the low boxes vision sees")
         goal_controller: str | None = path_param(None, description="fuzzy goal-controller YAML (relative to the YAML file that sets it); None: the default table")
         arrive_fraction: float = Field(0.5, gt=0, le=1, description="stop when the odometry puts the goal within this fraction of its tolerance, leaving the rest for odometry drift")
 
@@ -266,29 +274,40 @@ class AtrvMotion(Plugin):
 
     @classmethod
     def check_params(cls, params: PluginParams, ctx: Context) -> list[tuple[str, str]]:
-        return super().check_params(params, ctx) + GoalController.check_param(params, ctx)
+        """Besides the files: what setup() would refuse from the params and the robot profile (a
+        profile without front sonars or drive limits), found by ``navflow check``."""
+        return (super().check_params(params, ctx) + GoalController.check_param(params, ctx)
+                + cls._profile_problems(params, ctx))
+
+    @staticmethod
+    def _profile_problems(p: PluginParams, ctx: Context) -> list[tuple[str, str]]:
+        out = []
+        if not (p.max_v or ctx.profile("drive", "max_v")) or not (p.max_omega or ctx.profile("drive", "max_omega")):
+            out.append(("max_v", "max_v/max_omega not set and not in the robot profile (set params max_v and "
+                                 "max_omega, or give the pipeline a robot profile with drive.max_v/max_omega)"))
+        left = p.sonar_left if p.sonar_left is not None else ctx.profile("sonar", "front_left")
+        right = p.sonar_right if p.sonar_right is not None else ctx.profile("sonar", "front_right")
+        if p.use_sonar and not (left and right):
+            out.append(("use_sonar", "use_sonar is on but no front sonar indices are known (set params sonar_left "
+                                     "and sonar_right, give the robot profile sonar.front_left/front_right, or set "
+                                     "use_sonar: false)"))
+        return out
 
     def setup(self) -> None:
         p = self.params
+        problems = self._profile_problems(p, self.ctx)
+        if problems:
+            raise ValueError(f"node {self.ctx.node_id!r}: {problems[0][1]}")
         max_v = p.max_v or self.ctx.profile("drive", "max_v")
         max_omega = p.max_omega or self.ctx.profile("drive", "max_omega")
-        if not max_v or not max_omega:
-            raise ValueError(
-                f"node {self.ctx.node_id!r}: max_v/max_omega not set and not in the robot profile "
-                "(set params max_v and max_omega, or give the pipeline a robot profile)"
-            )
         self._left = tuple(p.sonar_left if p.sonar_left is not None else self.ctx.profile("sonar", "front_left") or ())
         self._right = tuple(p.sonar_right if p.sonar_right is not None else self.ctx.profile("sonar", "front_right") or ())
-        if p.use_sonar and not (self._left and self._right):
-            raise ValueError(
-                f"node {self.ctx.node_id!r}: use_sonar is on but no front sonar indices are known "
-                "(set params sonar_left and sonar_right, give the robot profile sonar.front_left/front_right, "
-                "or set use_sonar: false)"
-            )
         self._cfg = MotionConfig(
             max_v=float(max_v), max_omega=float(max_omega), avoid_omega=float(p.avoid_omega or max_omega),
             avoid_v_factor=p.avoid_v_factor, forward_extra_m=p.forward_extra_m, stop_when_blind=p.stop_when_blind,
             arrive_fraction=p.arrive_fraction,
+            need=tuple(name for name, on, port in (("vision", p.use_vision, "range"), ("sonar", p.use_sonar, "sonar"))
+                       if on and self.ctx.connected(port)),
         )
         path = None if p.goal_controller is None else self.ctx.resolve(p.goal_controller)
         self._ctl = GoalController.load(path)

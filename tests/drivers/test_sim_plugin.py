@@ -59,6 +59,22 @@ def test_outputs_stamps_and_goal_reached(tmp_path):
     assert (tmp_path / "trajectory.png").stat().st_size > 10_000
 
 
+def test_teardown_commands_zero_velocity_and_logs_it(tmp_path):
+    # a run that ends mid-drive (frames limit, signal, a lost host) leaves the robot told to stop
+    node = _node(ground_truth=False)
+    node.setup()
+    for k in range(10):
+        node.process(cmd_vel=Twist(header=Header(seq=k), v=0.5, omega=0.2))
+    moving = node.sim.trajectory[-1]
+    assert moving[4] > 0.0 and moving[5] > 0.0
+    node.teardown()
+    node.teardown()                                   # idempotent: one zero row
+    assert node.sim.trajectory[-1] == (*moving[:4], 0.0, 0.0) and node.sim.trajectory[-2] == moving
+    node.report(tmp_path)
+    last = list(csv.reader(open(tmp_path / "trajectory.csv")))[-1]
+    assert [float(v) for v in last[4:]] == [0.0, 0.0]
+
+
 def test_time_limit_and_command_timeout():
     node = _node(max_time_s=1.0, command_timeout_s=0.2, ground_truth=False)
     node.setup()

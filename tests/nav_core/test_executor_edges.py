@@ -50,7 +50,7 @@ class FakeTransport:
     def open(self, pipeline, host):
         return self
 
-    def publisher(self, node, port):
+    def publisher(self, node, port, congestion=None):
         return lambda msg: None
 
     def subscribe(self, node, port, deliver, after=None):

@@ -232,6 +232,68 @@ def test_cli_two_hosts_normal_end_is_not_a_loss(tmp_path):
                 p.wait()
 
 
+@pytest.mark.slow
+def test_frozen_vision_host_stops_the_robot_before_the_loss_is_reported(tmp_path):
+    """The ATRV split pipeline with the laptop (the vision chain) frozen mid-run (SIGSTOP: a hung
+    process or a dead link, the connection stays open). The robot's motion node stops it as soon as
+    its RangeEstimate goes stale (1 s), instead of driving on into the low box sonar cannot see;
+    the loss is reported after zenoh's lease (10 s) and the robot exits 1. The frames for the
+    frozen host are dropped, not blocking the simulator (the latest-policy ports are DROP)."""
+    port = free_port()
+    env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED="1")
+
+    def host(name: str) -> subprocess.Popen:
+        args = [sys.executable, "-m", "nav_core.cli", "run", "pipelines/atrv_rotated_split.yaml", "--host", name,
+                "--set", f"hosts.robot.listen=[tcp/127.0.0.1:{port}]",
+                "--set", f"hosts.laptop.connect=[tcp/127.0.0.1:{port}]",
+                "--duration", "90", "--report", str(tmp_path / name)]  # fmt: skip
+        return subprocess.Popen(args, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    robot, laptop = host("robot"), host("laptop")
+    try:
+        time.sleep(12.0)  # both set up (warm kernels: ~2 s), the robot driving for several seconds
+        assert robot.poll() is None and laptop.poll() is None, (robot.communicate(), laptop.communicate())
+        laptop.send_signal(signal.SIGSTOP)
+        out, err = robot.communicate(timeout=60)
+        assert robot.returncode == 1, (out, err)
+        assert "producer 'range' (host laptop) was lost" in out + err, (out, err)
+        summary = json.loads((tmp_path / "robot" / "summary.json").read_text())
+        assert summary["collisions"] == 0, summary
+        cc = summary["transport"]["transport.congestion"]
+        assert cc["navflow/atrv_rotated_split/sim/stereo"] == "drop", cc
+        rows = np.loadtxt(tmp_path / "robot" / "trajectory.csv", delimiter=",", skiprows=1).reshape(-1, 6)
+        moving = np.flatnonzero((rows[:, 4] != 0) | (rows[:, 5] != 0))
+        assert moving.size > 20, "the robot never drove before the freeze"
+        # it stopped long before the lease ran out: several seconds of sim time standing still
+        assert rows[-1, 0] - rows[moving[-1], 0] > 4.0, rows[moving[-1]:moving[-1] + 3]
+        assert (rows[-1, 4], rows[-1, 5]) == (0.0, 0.0)
+    finally:
+        for p in (robot, laptop):
+            if p.poll() is None:
+                p.send_signal(signal.SIGCONT)
+                p.kill()
+                p.wait()
+
+
+def test_a_listen_port_in_use_is_one_line_naming_the_host_and_the_report_keeps_it(tmp_path):
+    # it was "navflow: error: ZError: Can not create a new TCP listener ... at /root/.cargo/...rs:61.]"
+    # from the CLI's last-resort handler, with no summary.json and an empty report directory
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        r = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", str(TWO_HOST), "--host", "robot",
+                            "--set", f"hosts.robot.listen=[tcp/127.0.0.1:{port}]", "--report", str(tmp_path)],
+                           cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1, r.stderr
+    want = (f"host 'robot': the zenoh session did not open: Can not create a new TCP listener bound to "
+            f"tcp/127.0.0.1:{port}: [127.0.0.1:{port}: Address already in use (os error 98)]")
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"two_host: {want} after 0 ticks ("), r.stderr
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["exit_code"] == 1 and s["exit_reason"] == want
+
+
 def test_a_delete_sample_is_ignored_and_a_corrupt_one_counted():
     """The receive loop decodes first and looks at a sample's kind only when it does not decode:
     a DELETE on a data key (no payload) is still no data and no decode error, a corrupt PUT is one

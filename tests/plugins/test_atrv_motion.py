@@ -231,20 +231,50 @@ def test_stale_or_missing_inputs_stop_the_robot():
     odom = Odometry(header=Header(stamp_ns=clock[0] + 2_000_000_000))
     clock[0] += 2_000_000_000
     out = node.process(odom=odom, goal=g, sonar=son, range=rng)
-    assert (out["cmd_vel"].v, out["cmd_vel"].omega) == (0.0, 0.0) and "sensor" in out["state"].reason
+    assert (out["cmd_vel"].v, out["cmd_vel"].omega) == (0.0, 0.0)
+    assert out["state"].reason == "no fresh vision or sonar data", out["state"].reason
     out = node.process(odom=odom, goal=g, sonar=None, range=None)
     assert (out["cmd_vel"].v, out["cmd_vel"].omega) == (0.0, 0.0)
     # no goal
     out = node.process(odom=odom, goal=None, sonar=fresh(clock[0])[0], range=None)
     assert (out["cmd_vel"].v, out["cmd_vel"].omega) == (0.0, 0.0) and out["state"].reason == "no goal"
-    # a stale range with a fresh sonar: vision ignored, sonar drives (a Type II box right ahead is not avoided)
+    # a stale range with a fresh sonar (a vision stage that hung, its host cut off): the sonar alone
+    # would drive into the low Type II box right ahead, so the robot stops until vision is back
     son2 = sonar_scan(pose, [type2(1.0, 0.0)], clock[0])
     rng2 = vision_range(pose, [type2(1.0, 0.0)], clock[0] - 2_000_000_000)
     out = node.process(odom=odom, goal=g, sonar=son2, range=rng2)
-    assert out["state"].active == "go_to_goal"
+    assert (out["cmd_vel"].v, out["cmd_vel"].omega) == (0.0, 0.0) and out["state"].active == "stopped"
+    assert out["state"].reason == "no fresh vision data"
     rng3 = vision_range(pose, [type2(1.0, 0.0)], clock[0])
     out = node.process(odom=odom, goal=g, sonar=son2, range=rng3)
     assert out["state"].active.startswith("avoid_")
+    # and a fresh range with a stale sonar stops it too (sonar sees the tall boxes vision does not)
+    out = node.process(odom=odom, goal=g, sonar=sonar_scan(pose, [], clock[0] - 2_000_000_000), range=rng3)
+    assert out["state"].active == "stopped" and out["state"].reason == "no fresh sonar data"
+    # with stop_when_blind off the old degraded mode is back: vision stale, the sonar drives on
+    lax = _node(stop_when_blind=False)
+    out = lax.process(odom=odom, goal=g, sonar=son2, range=rng2)
+    assert out["state"].active == "go_to_goal" and out["cmd_vel"].v > 0.0
+
+
+def test_only_enabled_and_wired_sensors_must_be_fresh():
+    pose = (0.0, 0.0, 0.0)
+    g = Goal(x=5.0, y=0.0)
+    clock[0] = 10_000_000_000
+    odom = Odometry(header=Header(stamp_ns=clock[0]))
+    son = sonar_scan(pose, [], clock[0])
+    # vision switched off: a sonar alone drives
+    out = _node(use_vision=False).process(odom=odom, goal=g, sonar=son, range=None)
+    assert out["state"].active == "go_to_goal" and out["cmd_vel"].v > 0.0
+    # the range input not wired (a sonar-only graph): the same, with use_vision left on
+    node = AtrvMotion({}, Context(robot=ROBOT, node_id="motion", clock_ns=lambda: clock[0],
+                                  connected_inputs={"odom", "goal", "sonar"}))
+    node.setup()
+    out = node.process(odom=odom, goal=g, sonar=son, range=None)
+    assert out["state"].active == "go_to_goal" and out["cmd_vel"].v > 0.0
+    # nothing enabled: the robot never drives blind
+    out = _node(use_vision=False, use_sonar=False).process(odom=odom, goal=g, sonar=son, range=None)
+    assert out["state"].active == "stopped" and out["state"].reason == "no sensor enabled"
 
 
 def test_missing_profile_and_indices_are_reported():
