@@ -72,9 +72,12 @@ def validation_message(err: dict[str, Any], model: type | None = None) -> str:
         return f"unknown field (not in the model); {hint}"
     if err["type"] == "missing":
         return "field required"
+    msg = err["msg"]
+    if err["type"] == "value_error":  # a model's own validator: its words, without pydantic's prefix
+        msg = msg.removeprefix("Value error, ")
     if "input" in err and not isinstance(err["input"], (dict, list)):
-        return f"{err['msg']} (got {err['input']!r})"
-    return err["msg"]
+        return f"{msg} (got {err['input']!r})"
+    return msg
 
 
 def fields_at(model: type, loc: tuple[str, ...]) -> list[str]:

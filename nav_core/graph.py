@@ -191,8 +191,14 @@ def _check_hosts(spec: PipelineSpec, doc: Document, base: Path, problems: list[P
 
 
 def executor_of(spec: PipelineSpec, executor: str | None = None, host: str | None = None) -> str:
-    """The executor a run uses: ``executor`` if given, zenoh with a ``host``, else the pipeline's."""
-    return executor or ("zenoh" if host else spec.executor)
+    """The executor a run uses: ``executor`` if given, zenoh with a ``host``, else the pipeline's,
+    except that a zenoh pipeline run without a host runs every host's nodes in this one process,
+    threaded as over zenoh: ``realtime`` (``navflow run split.yaml`` works on one machine)."""
+    if executor:
+        return executor
+    if host:
+        return "zenoh"
+    return "realtime" if spec.executor == "zenoh" else spec.executor
 
 
 def placed_on(spec: PipelineSpec, node_host: str | None) -> str | None:

@@ -225,9 +225,13 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
             problems.append(Problem(where, f"override {item!r} must look like key.path=value"))
             continue
         key, raw = item.split("=", 1)
-        parts = [p for p in key.strip().split(".") if p]
-        if not parts:
+        parts = key.strip().split(".")
+        if not key.strip():
             problems.append(Problem(where, f"override {item!r} has an empty key"))
+            continue
+        if not all(parts):  # 'threshold..params.space' was read as 'threshold.params.space'
+            problems.append(Problem(where, f"override {item!r}: key {key.strip()!r} has an empty part "
+                                           f"(two dots, or a dot at an end)"))
             continue
         if parts[0] in nodes and parts[0] not in top:  # a pipeline field wins; such a node is nodes.<id>...
             parts = ["nodes"] + parts
@@ -261,8 +265,14 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
         if blocked is not None:
             problems.append(Problem(where, f"override {item!r}: {blocked} is not a mapping"))
             continue
-        cur[parts[-1]] = value
         path = tuple(parts)
+        removes = value is None and parts[0] == "nodes" and (len(parts) == 2 or (len(parts) == 4 and parts[2] == "inputs"))
+        if removes:  # as `sim: null` in an overlay: the node (or the input's wire) goes
+            cur.pop(parts[-1], None)
+            for k in [k for k in doc.marks if k[:len(path)] == path]:
+                del doc.marks[k]
+            continue
+        cur[parts[-1]] = value
         for k in [k for k in doc.marks if len(k) > len(path) and k[:len(path)] == path]:
             del doc.marks[k]  # the replaced value's items: their errors are now this --set's
         doc.marks[path] = Mark("--set", i + 1, len(key) + 2)

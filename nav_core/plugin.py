@@ -35,11 +35,13 @@ keys for ``summary.json``.
 from __future__ import annotations
 
 import inspect
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, ClassVar, Literal
+from typing import IO, Any, Callable, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from schemas.messages import Message
 
@@ -80,9 +82,18 @@ def missing_path(value: str, kind: str, base: Path) -> str | None:
 
 
 class PluginParams(BaseModel):
-    """Base of every plugin's ``Params``: unknown keys are errors, values are frozen."""
+    """Base of every plugin's ``Params``: unknown keys are errors, values are frozen, NaN is refused."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _not_nan(cls, v: Any) -> Any:
+        # a NaN failed its bounds with "should be less than 1" (every comparison is false) or, with
+        # no bounds, passed into the kernels; no param means anything by it
+        if (isinstance(v, float) and v != v) or (isinstance(v, str) and v.strip().lower().lstrip("+-") in ("nan", ".nan")):
+            raise ValueError("NaN is not a number a param can take")
+        return v
 
 
 class NoParams(PluginParams):
@@ -209,6 +220,26 @@ class Context:
         return p if p.is_absolute() else (self.base_for(path) / p)
 
 
+@contextmanager
+def report_file(path: str | Path, mode: str = "w", **open_kw: Any) -> Iterator[IO]:
+    """Open ``path`` for a report, atomically: the data goes to ``<path>.tmp``, which replaces
+    ``path`` only when the block ends without an exception, and is removed when it raises. A run
+    that fails while writing leaves the previous file (or none), never a half-written one.
+
+    >>> with report_file(Path(tmp) / "log.jsonl") as f:  # doctest: +SKIP
+    ...     f.write("{}\\n")
+    """
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with open(tmp, mode, **open_kw) as f:
+            yield f
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 class Plugin:
     """Base class of every node (stage, source or sink)."""
 
@@ -252,7 +283,8 @@ class Plugin:
         return float(getattr(self.params, "rate_hz", 10.0))
 
     def report(self, report_dir: Path) -> dict[str, Any]:
-        """Write this node's report files into ``report_dir``; return keys for summary.json."""
+        """Write this node's report files into ``report_dir`` (with :func:`report_file`); return
+        keys for summary.json. Called after the run, only if this node's ``setup()`` returned."""
         return {}
 
     @classmethod

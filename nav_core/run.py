@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -19,6 +20,7 @@ from typing import Any, Callable
 from nav_core import gcpolicy
 from nav_core.executors.base import NodeFailed, RunResult, format_traceback
 from nav_core.graph import Graph, executor_of
+from nav_core.plugin import report_file
 from schemas.messages import Message
 
 
@@ -35,9 +37,9 @@ def _jsonable(x: Any) -> Any:
 
 
 def write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_jsonable(data), indent=2, sort_keys=False) + "\n")
-    tmp.replace(path)
+    text = json.dumps(_jsonable(data), indent=2, sort_keys=False) + "\n"
+    with report_file(path) as f:
+        f.write(text)
 
 
 class Progress:
@@ -70,7 +72,7 @@ class Progress:
 
 
 def executor_kind(graph: Graph, executor: str | None = None, host: str | None = None) -> str:
-    """The executor a run uses: ``executor`` if given, zenoh with a ``host``, else the pipeline's."""
+    """The executor a run uses (:func:`nav_core.graph.executor_of`)."""
     return executor_of(graph.spec, executor, host)
 
 
@@ -87,7 +89,8 @@ def make_executor(graph: Graph, executor: str | None = None, host: str | None = 
                                 stall_timeout_s=stall_timeout_s)
     if kind == "zenoh":
         if not host:
-            raise ValueError("the zenoh executor needs --host NAME (one of the pipeline's hosts:)")
+            raise ValueError(f"the zenoh executor needs --host NAME (one of the pipeline's hosts: "
+                             f"{', '.join(graph.spec.hosts) or 'none declared'})")
         if host not in graph.spec.hosts:
             raise ValueError(f"host {host!r} is not declared in the pipeline (hosts: {', '.join(graph.spec.hosts)})")
         from nav_core.transport.zenoh_transport import ZenohTransport
@@ -107,6 +110,9 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
             raise NotADirectoryError(f"report directory {rdir} is a file, not a directory")
         try:
             rdir.mkdir(parents=True, exist_ok=True)
+            # writable? found now, not after the run (whose outcome would then be lost)
+            probe = tempfile.NamedTemporaryFile(dir=rdir, prefix=".navflow-probe-", delete=True)
+            probe.close()
         except OSError as e:  # before any node starts: nothing to tear down, nothing half-written
             raise OSError(f"report directory {rdir}: {e.strerror or e}") from None
     bar = None
@@ -138,6 +144,8 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
     }
     if rdir is not None and ex is not None:
         for nid, rt in ex.rts.items():
+            if not rt.was_set_up:  # the run stopped before its setup() returned: nothing to report
+                continue
             try:
                 extra = rt.plugin.report(rdir) or {}
                 json.dumps(_jsonable(extra))  # a value JSON cannot take is this node's report error

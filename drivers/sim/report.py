@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from nav_core.plugin import report_file
+
 
 def write_report(sim: Any, report_dir: str | Path, goal: tuple[float, float, float] | None,
                  goal_reached: bool) -> dict[str, Any]:
@@ -40,7 +42,7 @@ def write_report(sim: Any, report_dir: str | Path, goal: tuple[float, float, flo
     out = Path(report_dir)
     out.mkdir(parents=True, exist_ok=True)
     traj = np.asarray(sim.trajectory, float).reshape(-1, 6)
-    with open(out / "trajectory.csv", "w", newline="") as f:
+    with report_file(out / "trajectory.csv", newline="") as f:
         w = csv.writer(f)
         w.writerow(["t", "x", "y", "theta", "v", "omega"])
         for row in traj:
@@ -84,7 +86,8 @@ def write_report(sim: Any, report_dir: str | Path, goal: tuple[float, float, flo
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out / "trajectory.png")
+    with report_file(out / "trajectory.png", "wb") as f:
+        fig.savefig(f, format="png")
     plt.close(fig)
     return {"goal_reached": bool(goal_reached), "collisions": int(sim.collisions), "path_length_m": path_len,
             "min_clearance_m": float(clear) if math.isfinite(clear) else None, "sim_time_s": float(sim.t)}

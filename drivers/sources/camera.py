@@ -40,7 +40,14 @@ class CameraSource(CaptureSource):
         """The capture object (``cv2.VideoCapture``); a test may override it."""
         import cv2
 
-        return cv2.VideoCapture(self.params.device, cv2.CAP_V4L2)
+        # OpenCV's own "[ WARN:0@0.01] ... can't open camera by index" lines would come before
+        # navflow's one-line error (setup() says what failed); errors still print
+        old = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(min(old, cv2.utils.logging.LOG_LEVEL_ERROR))  # lower is quieter
+        try:
+            return cv2.VideoCapture(self.params.device, cv2.CAP_V4L2)
+        finally:
+            cv2.utils.logging.setLogLevel(old)
 
     def setup(self) -> None:
         import cv2

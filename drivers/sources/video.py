@@ -77,8 +77,11 @@ class VideoSource(CaptureSource):
 
         ok, frame = self.cap.read()
         if not ok:
+            if self.seq == 0:  # opened but not one frame decodes: an error, not an empty recording
+                raise ValueError(f"source.video: {self.path} decoded no frame (cut off before its first "
+                                 f"frame, or a codec this OpenCV cannot decode)")
             self._check_end()
-            if not self.params.loop or self.seq == 0:
+            if not self.params.loop:
                 raise EndOfStream(f"{self.seq} frames from {self.path}")
             self.cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
             ok, frame = self.cap.read()

@@ -99,6 +99,7 @@ def setup_node(rt: "NodeRuntime") -> None:
     timer.start()
     try:
         rt.plugin.setup()
+        rt.was_set_up = True  # its report() runs after the run (run_graph)
     finally:
         timer.cancel()
 
@@ -246,6 +247,7 @@ class NodeRuntime:
         self.queues: dict[str, InputQueue] = {p: InputQueue(node.cls.inputs[p]) for p in node.inputs}
         self.stats = NodeStats()
         self.ended = False
+        self.was_set_up = False  # setup() returned (setup_node)
         self.busy_since: float | None = None  # perf_counter() at the start of a process() in progress
         self.lock = threading.Lock()
         groups: dict[str, list[str]] = {}

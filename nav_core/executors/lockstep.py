@@ -99,7 +99,7 @@ class LockstepExecutor:
             except NODE_ERRORS as e:
                 self._started.append(rt)  # torn down too: a half-done setup may hold resources
                 self.close()  # the setup failure is the error reported
-                raise NodeFailed(nid, e) from e
+                raise NodeFailed(nid, e, "failed in setup") from e
             except KeyboardInterrupt:  # a setup given up on (a third signal): torn down like a failed one
                 self._started.append(rt)
                 raise

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
-from nav_core.plugin import EndOfStream, Input, Output, Plugin, PluginParams
+from nav_core.plugin import EndOfStream, Input, Output, Plugin, PluginParams, report_file
 from schemas.messages import Header, Image, Message, Twist
 
 
@@ -115,10 +115,7 @@ class Recorder(Plugin):
         return None
 
     def report(self, report_dir: Path) -> dict[str, Any]:
-        path = report_dir / f"{self.ctx.node_id}.jsonl"
-        tmp = path.with_suffix(".jsonl.tmp")
-        with tmp.open("w") as f:
+        with report_file(report_dir / f"{self.ctx.node_id}.jsonl") as f:
             for m in self.received:
                 f.write(json.dumps({"type": type(m).__name__, **scalar_fields(m)}, allow_nan=False) + "\n")
-        tmp.replace(path)
         return {}

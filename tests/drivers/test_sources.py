@@ -104,6 +104,18 @@ def test_video_end_of_stream_and_loop(tmp_path):
         VideoSource({"path": str(tmp_path / "missing.avi")}, Context()).setup()
 
 
+def test_a_video_that_opens_but_decodes_no_frame_is_an_error(tmp_path):
+    # it ended as a normal end of stream: "end of stream after 0 ticks", exit 0
+    path = tmp_path / "empty.avi"
+    cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (32, 24)).release()  # a header, no frame
+    for loop in (False, True):
+        node = VideoSource({"path": str(path), "loop": loop}, Context())
+        node.setup()
+        with pytest.raises(ValueError, match=r"empty\.avi decoded no frame"):
+            node.process()
+        node.teardown()
+
+
 @pytest.mark.skipif(not (DATA / "vtest.avi").exists(), reason="vtest.avi not installed")
 def test_a_cut_off_recording_plays_what_it_has_and_says_so_once(tmp_path, capfd):
     """A recording that ends before the frame count its container declares used to end as if it
@@ -180,6 +192,23 @@ def test_missing_camera_device_is_a_clear_error():
     node = CameraSource({"device": 63}, Context())
     with pytest.raises(RuntimeError, match="cannot open camera device 63"):
         node.setup()
+
+
+@pytest.mark.parametrize("executor", ["lockstep", "realtime"])
+def test_a_missing_camera_is_one_line_of_navflow_s_under_either_executor(tmp_path, executor):
+    # OpenCV printed two "[ WARN:0@...] ... can't open camera by index" lines first, and the two
+    # executors worded it differently ("failed:" / "failed in setup:")
+    import subprocess
+    import sys
+
+    p = tmp_path / "cam.yaml"
+    p.write_text("name: cam\nnodes:\n  cam: {plugin: source.camera, params: {device: 63}}\n"
+                 "  rec: {plugin: core.recorder, inputs: {msg: cam/image}}\n")
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", str(p), "--executor", executor],
+                       capture_output=True, text=True, cwd=Path(__file__).resolve().parents[2])
+    assert r.returncode == 1 and len(r.stderr.splitlines()) == 1, r.stderr
+    assert r.stderr.startswith("cam: node 'cam' failed in setup: RuntimeError: source.camera: cannot open camera "
+                               "device 63 (/dev/video63)"), r.stderr
 
 
 def test_folder_rejects_a_truncated_jpeg_and_images_of_another_size(tmp_path):

@@ -4,8 +4,9 @@ import json
 import subprocess
 import sys
 from importlib.metadata import EntryPoint
-
 from pathlib import Path
+
+import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 from nav_core.cli import main, render_graph
@@ -70,6 +71,25 @@ def test_run_bad_override_and_unknown_host_exit_2(tmp_path):
     assert r.returncode == 2 and r.stderr.startswith("--set:1:") and "node 'ticks' params.count" in r.stderr
     r = navflow("run", "pipelines/examples/counter.yaml", "--host", "mars")
     assert r.returncode == 2 and "host 'mars' is not declared" in r.stderr
+
+
+def test_a_split_pipeline_without_host_runs_whole_here_and_host_with_another_executor_is_refused(tmp_path):
+    # it failed with "the zenoh executor needs --host NAME (one of the pipeline's hosts:)" (empty list)
+    r = navflow("run", "pipelines/atrv_rotated_split.yaml", "--frames", "4", "--report", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.splitlines()[0] == ("navflow: note: no --host: every host's nodes (robot, laptop) run in this "
+                                        "process, on the realtime executor"), r.stderr
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["executor"] == "realtime" and {"sim", "motion", "threshold", "range"} <= set(s["nodes"])
+    # --host with lockstep ran every node here, silently
+    r = navflow("run", "pipelines/atrv_rotated_split.yaml", "--host", "robot", "--executor", "lockstep")
+    assert r.returncode == 2 and r.stderr.splitlines() == [
+        "navflow: error: --host robot runs that host's share of the pipeline over zenoh; --executor lockstep "
+        "would run every node here: drop one of the two"], r.stderr
+    from nav_core.run import make_executor
+
+    with pytest.raises(ValueError, match=r"needs --host NAME \(one of the pipeline's hosts: robot, laptop\)$"):
+        make_executor(load_graph(REPO / "pipelines/atrv_rotated_split.yaml"), "zenoh")
 
 
 def test_describe_of_a_misspelt_plugin_names_the_one_meant():

@@ -2,6 +2,7 @@
 a node that calls sys.exit(), a corrupt packet from another host, a report value JSON cannot take."""
 
 import json
+from pathlib import Path
 import sys
 import threading
 import time
@@ -505,3 +506,65 @@ def test_a_setup_that_takes_long_is_named_in_one_warning_line(write_yaml, monkey
     assert res.exit_code == 0, res.reason
     warned = [ln for ln in watch.lines if "still in setup()" in ln]
     assert len(warned) == 1 and f"node '{slow_id}'" in warned[0], watch.lines  # the quick setups: none
+
+
+class FailingSetup(Counter):
+    """A source whose setup() raises (a camera that does not open)."""
+
+    def setup(self):
+        raise OSError("no such camera")
+
+
+@pytest.mark.parametrize("executor", ["lockstep", "realtime"])
+def test_a_run_stopped_in_setup_reports_only_what_was_set_up_and_leaves_no_partial_file(write_yaml, tmp_path, executor):
+    """A recorder after a failing setup: its report() ran although its setup() never did
+    (AttributeError: no 'received') and left rec.jsonl.tmp beside summary.json (lockstep). Now
+    nodes that were never set up write nothing, and nothing half-written is ever left."""
+    from nav_core.run import run_graph
+
+    reg = Registry(extra={"t.bad": FailingSetup, "core.recorder": Recorder}, use_entry_points=False)
+    g = build_graph(load_document(write_yaml("s.yaml", """
+        name: s
+        nodes:
+          rec: {plugin: core.recorder, inputs: {msg: bad/twist}}
+          bad: {plugin: t.bad}
+        """)), reg)
+    rep = tmp_path / "rep"
+    res = run_graph(g, executor=executor, report_dir=rep, progress=False)
+    s = json.loads((rep / "summary.json").read_text())
+    assert res.exit_code == 1 and s["error_node"] == "bad" and "no such camera" in s["exit_reason"]
+    assert "report_errors" not in s, s["report_errors"]
+    # lockstep sets up in topological order (the source first: rec never is); realtime sets the
+    # stages up before its sources start, so rec reports what it got: nothing, as a complete file
+    want = ["summary.json"] if executor == "lockstep" else ["rec.jsonl", "summary.json"]
+    assert sorted(p.name for p in rep.iterdir()) == want
+    assert executor == "lockstep" or (rep / "rec.jsonl").read_text() == ""
+
+
+def test_report_file_replaces_only_on_success(tmp_path):
+    from nav_core.plugin import report_file
+
+    p = tmp_path / "log.jsonl"
+    with report_file(p) as f:
+        f.write("one\n")
+    with pytest.raises(RuntimeError):
+        with report_file(p) as f:
+            f.write("half")
+            raise RuntimeError("interrupted")
+    assert p.read_text() == "one\n" and sorted(x.name for x in tmp_path.iterdir()) == ["log.jsonl"]
+
+
+def test_an_unwritable_report_directory_is_refused_before_the_run(tmp_path, monkeypatch):
+    """It was found only after the whole run (Permission denied: 'summary.json.tmp'), losing the
+    outcome. Root ignores directory modes, so the probe's failure is simulated where it happens."""
+    import tempfile as tf
+
+    from nav_core import run as run_mod
+
+    def refuse(*a, **k):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tf, "NamedTemporaryFile", refuse)
+    g = build_graph(load_document(Path(__file__).resolve().parents[2] / "pipelines/examples/counter.yaml"), registry())
+    with pytest.raises(OSError, match=r"^report directory .*rep: Permission denied$"):
+        run_mod.run_graph(g, report_dir=tmp_path / "rep", progress=False)

@@ -507,6 +507,26 @@ def test_check_finds_a_hosts_bad_endpoint_and_zenoh_config_file(write_yaml, tmp_
                        f"(looked for {tmp_path / 'missing.json5'})")
 
 
+@pytest.mark.parametrize("endpoint, why", [
+    ("tcp/127.0.0.1:99999", "port '99999' is not a number in 0-65535"),
+    ("tcp/999.1.1.1:7447", "'999.1.1.1' is not an IP address"),
+    ("tcp/[::zz]:7447", "'::zz' is not an IP address"),
+    ("udp/127.0.0.1", "no port: write udp/<address>:<port>, e.g. udp/127.0.0.1:7447"),
+])
+def test_check_finds_an_endpoint_address_zenoh_would_refuse_at_open(write_yaml, endpoint, why):
+    # these passed `navflow check` and failed `navflow run --host` with a Rust error naming no host
+    p = write_yaml("split.yaml", f"""
+        name: split
+        hosts:
+          a: {{listen: ["{endpoint}"]}}
+          b: {{connect: ["tcp/robot.local:7447", "tcp/[::1]:7447", "unixsock-stream/tmp/z.sock"]}}
+        nodes:
+          src: {{plugin: core.counter, host: b}}
+          sink: {{plugin: core.recorder, host: a, inputs: {{msg: src/twist}}}}
+        """)
+    assert problems(p) == [f"{p}:3:7: hosts.a.listen: {endpoint!r}: {why}"]
+
+
 def test_check_says_a_zenoh_config_that_is_a_directory_is_one(write_yaml, tmp_path):
     # it said "zenoh config file 'conf' not found (looked for .../conf)" about a directory that is there
     (tmp_path / "conf").mkdir()
@@ -647,6 +667,41 @@ def test_run_on_one_host_checks_only_that_hosts_files(tmp_path):
     r = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", str(split), "--host", "robot", "--set", bad[0]],
                        capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.startswith("--set:1:18: node 'sim' params.world: file "), r.stderr
+
+
+@pytest.mark.parametrize("item, why", [
+    ("a..params.count=3", "override 'a..params.count=3': key 'a..params.count' has an empty part (two dots, or a dot at an end)"),
+    ("a.params.count.=3", "override 'a.params.count.=3': key 'a.params.count.' has an empty part (two dots, or a dot at an end)"),
+    (" =3", "override ' =3' has an empty key"),
+])
+def test_a_set_key_with_an_empty_part_is_refused(write_yaml, item, why):
+    # 'a..params.count=3' was silently read as a.params.count
+    assert problems(write_yaml("p.yaml", ONE_COUNTER), [item]) == [f"--set:1:1: {why}"]
+
+
+def test_a_node_or_an_input_set_to_null_is_removed_as_in_an_overlay():
+    # --set sim=null was "Input should be a valid dictionary or instance of NodeSpec", while an
+    # overlay's `sim: null` removes the node; a param set to null stays None (its meaning: "the profile's")
+    from nav_core.graph import load_graph
+
+    g = load_graph(REPO / "pipelines/atrv_rotated.yaml", ["ranges=null", "motion.inputs.range=null",
+                                                          "motion.params.max_v=null"])
+    assert "ranges" not in g.nodes and not any(e.dst == "motion" and e.dst_port == "range" for e in g.edges)
+    assert g.nodes["motion"].params.max_v is None
+    with pytest.raises(PipelineError) as ei:
+        load_graph(REPO / "pipelines/atrv_rotated.yaml", ["sim=null"])
+    assert all("no node 'sim' in this pipeline" in str(p) for p in ei.value.problems), ei.value.problems
+
+
+@pytest.mark.parametrize("raw", ["nan", ".nan", "-NaN"])
+def test_a_nan_param_is_named_as_such(raw):
+    # it said "Input should be less than 1" (every comparison with NaN is false); unbounded, it passed
+    from nav_core.graph import load_graph
+
+    with pytest.raises(PipelineError) as ei:
+        load_graph(REPO / "pipelines/atrv_rotated.yaml", [f"threshold.params.tolerance={raw}"])
+    (prob,) = ei.value.problems
+    assert str(prob).startswith("--set:1:28: node 'threshold' params.tolerance: NaN is not a number a param can take (got "), str(prob)
 
 
 def test_every_mistake_of_one_command_line_is_named_at_once(write_yaml):

@@ -163,6 +163,7 @@ def test_split_pipeline_over_zenoh_and_the_robot_stops_when_the_laptop_dies(tmp_
                 p.kill()
     assert robot.returncode == 0 and "time limit" in r_out + r_err, (r_out, r_err)
     assert laptop.returncode == 0 and "remote producers ended" in l_out + l_err, (l_out, l_err)
+    assert "messages in (no source on host laptop)" in l_out, l_out  # it said "after 0 ticks"
     rs = json.loads((tmp_path / "robot" / "summary.json").read_text())
     ls = json.loads((tmp_path / "laptop" / "summary.json").read_text())
     # on a fresh clone the laptop compiles its numba kernels during the run (threshold ~1 s), so only
@@ -208,6 +209,19 @@ def test_settings_the_wiring_cannot_serve_are_found_before_the_run(overrides, wh
     line = str(prob)
     assert where in line and text in line, line
     assert prob.field == field and prob.node in ("correspond", "range"), line
+
+
+def test_a_robot_profile_the_motion_node_cannot_drive_is_found_before_the_run():
+    # the Robotank profile has no sonar ring: `navflow check` said ok and the run failed in the
+    # motion node's setup (exit 1); sonar off, the same profile checks
+    from nav_core.errors import PipelineError
+
+    with pytest.raises(PipelineError) as e:
+        load_graph(REPO / "pipelines/atrv_monocular.yaml", ["robot=robots/robotank.yaml"])
+    (prob,) = e.value.problems
+    assert prob.node == "motion" and prob.field == "params.use_sonar", str(prob)
+    assert "use_sonar is on but no front sonar indices are known" in str(prob)
+    load_graph(REPO / "pipelines/atrv_monocular.yaml", ["robot=robots/robotank.yaml", "motion.params.use_sonar=false"])
 
 
 def test_the_colour_pair_settings_validate_once_the_pair_is_wired():

@@ -114,6 +114,7 @@ import numpy as np
 
 from nav_core.executors.lockstep import LockstepExecutor
 from nav_core.graph import load_graph
+from nav_core.plugin import report_file
 from nav_core.run import Progress, run_graph, write_json
 
 STUDIES = Path(__file__).resolve().parents[3] / "pipelines" / "studies"
@@ -546,7 +547,8 @@ def _plot_range(path: Path, rig: str, by_method: dict[str, Any]) -> None:
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
+    with report_file(path, "wb") as f:  # an interrupted study leaves no half-written PNG
+        fig.savefig(f, format="png")
     plt.close(fig)
 
 
@@ -724,7 +726,8 @@ def _plot_colour_grid(path: Path, grid: dict[str, dict[str, np.ndarray]], d: flo
             ax.set_title(f"{light}: {key}" if key == "input" else f"{key.upper()} masks", fontsize=9)
     fig.suptitle(f"Four-colour obstacle at {d:.1f} m, yaw 45 deg: input and thresholded labels (cf. paper Fig. 29)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path)
+    with report_file(path, "wb") as f:  # an interrupted study leaves no half-written PNG
+        fig.savefig(f, format="png")
     plt.close(fig)
 
 
