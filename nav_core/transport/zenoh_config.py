@@ -381,10 +381,45 @@ def read_zenoh_config(path: str | Path) -> dict[str, Any]:
     except UnicodeDecodeError as e:
         raise ZenohConfigError(f"{p}: zenoh config file is not UTF-8 text ({e.reason} at byte {e.start})") from e
     data, lines = load_json5(text, str(p))
-    errors = check_zenoh_config(data, str(p), lines)
+    errors = check_zenoh_config(data, str(p), lines) or zenoh_value_problems(data, str(p), lines)
     if errors:
         raise ZenohConfigError("\n".join(errors))
     return data
+
+
+def zenoh_value_problems(data: Mapping[str, Any], source: str = "<config>",
+                         lines: dict[str, int] | None = None) -> list[str]:
+    """The values zenoh itself refuses (``mode: "rooter"``, ``lease: "abc"``), one
+    ``file:line: ...`` each. Known keys with a wrong value pass :func:`check_zenoh_config`, and
+    zenoh's own error names no key, so each setting is tried alone to find the one it means.
+    Imports zenoh (only for a host that has a config file)."""
+    import zenoh
+
+    try:
+        zenoh.Config.from_json5(json.dumps(data))
+        return []
+    except zenoh.ZError as e:
+        whole = str(e)
+    lines = lines or {}
+
+    def leaves(value: Any, path: tuple[str, ...]):
+        if isinstance(value, dict) and value:
+            for k, v in value.items():
+                yield from leaves(v, path + (k,))
+        elif path:
+            yield path, value
+
+    out = []
+    for path, value in leaves(data, ()):
+        one: Any = value
+        for k in reversed(path):
+            one = {k: one}
+        try:
+            zenoh.Config.from_json5(json.dumps(one))
+        except zenoh.ZError as e:
+            key = "/".join(path)
+            out.append(f"{source}:{lines.get(key, 1)}: zenoh refuses {key} = {json.dumps(value)}: {e}")
+    return out or [f"{source}:1: zenoh rejected the config: {whole}"]
 
 
 # --- what navflow sets -------------------------------------------------------------------------

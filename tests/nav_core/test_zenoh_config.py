@@ -81,6 +81,21 @@ def test_unknown_keys_are_reported_with_file_line_and_hint(tmp_path):
     assert lines[1].startswith(f"{f}:6: unknown zenoh config key 'transprt'") and "'transport'" in lines[1]
 
 
+def test_values_zenoh_refuses_are_named_at_their_line(tmp_path):
+    # known keys with a wrong value passed `navflow check`; the run then failed with zenoh's own
+    # words ("unknown variant `rooter` ...") and no line
+    f = tmp_path / "zenoh.json5"
+    f.write_text('{\n  mode: "rooter",\n  scouting: { multicast: { enabled: "yes" } },\n'
+                 '  transport: { link: { tx: { lease: 3000 } } },\n}\n')
+    with pytest.raises(ZenohConfigError) as info:
+        read_zenoh_config(f)
+    assert str(info.value).splitlines() == [
+        f'{f}:2: zenoh refuses mode = "rooter": unknown variant `rooter`, expected one of `router`, `peer`, `client`',
+        f'{f}:3: zenoh refuses scouting/multicast/enabled = "yes": invalid type: string "yes", expected a boolean']
+    f.write_text('{ transport: { link: { tx: { lease: 3000 } } } }')
+    assert read_zenoh_config(f) == {"transport": {"link": {"tx": {"lease": 3000}}}}
+
+
 def test_lowlatency_is_refused():
     errors = check_zenoh_config({"transport": {"unicast": {"lowlatency": True}}}, "z.json5")
     assert len(errors) == 1 and "lowlatency" in errors[0] and "50 KB" in errors[0]
