@@ -103,7 +103,13 @@ def _pydantic_problems(err: ValidationError, doc: Document, prefix: tuple[str, .
                 and _given_len(e.get("input")) >= e.get("ctx", {}).get("min_length", 0)):
             continue  # "at least 1 item after validation, not 0": enough were given, its items' errors say why
         fld = field_prefix + _loc_field(loc) if (field_prefix or loc) else None
-        out.append(Problem(doc.mark(*prefix, *loc), validation_message(e, model), node, fld))
+        msg = validation_message(e, model)
+        if e["type"] == "missing" and not prefix and len(loc) == 3 and loc[0] == "nodes" and loc[2] == "plugin":
+            # an overlay's misspelt node id is a new node without a plugin: name the one meant
+            nodes = doc.data.get("nodes") if isinstance(doc.data.get("nodes"), dict) else {}
+            near = nearest(loc[1], [n for n, v in nodes.items() if isinstance(v, dict) and "plugin" in v])
+            msg = f"field required (a new node needs a plugin{f'; did you mean node {near!r}?' if near else ''})"
+        out.append(Problem(doc.mark(*prefix, *loc), msg, node, fld))
     return out
 
 

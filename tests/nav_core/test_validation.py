@@ -679,6 +679,18 @@ def test_a_set_key_with_an_empty_part_is_refused(write_yaml, item, why):
     assert problems(write_yaml("p.yaml", ONE_COUNTER), [item]) == [f"--set:1:1: {why}"]
 
 
+def test_an_overlay_s_misspelt_node_names_the_node_meant(tmp_path):
+    # it said only "nodes.thresh.plugin: field required"
+    from nav_core.graph import load_graph
+
+    ov = tmp_path / "ov.yaml"
+    ov.write_text("nodes:\n  thresh: {params: {space: hsi}}\n")
+    with pytest.raises(PipelineError) as ei:
+        load_graph(REPO / "pipelines/atrv_rotated.yaml", overlays=[ov])
+    assert [str(p) for p in ei.value.problems] == [
+        f"{ov}:2:3: nodes.thresh.plugin: field required (a new node needs a plugin; did you mean node 'threshold'?)"]
+
+
 def test_a_node_or_an_input_set_to_null_is_removed_as_in_an_overlay():
     # --set sim=null was "Input should be a valid dictionary or instance of NodeSpec", while an
     # overlay's `sim: null` removes the node; a param set to null stays None (its meaning: "the profile's")
