@@ -213,7 +213,8 @@ def cmd_run(args) -> int:
             _err(f"--host {args.host} runs that host's share of the pipeline over zenoh; --executor "
                  f"{args.executor} would run every node here: drop one of the two")
             return 2
-        if args.host is None and args.executor is None and graph.spec.executor == "zenoh" and graph.spec.hosts:
+        if graph.spec.executor == "zenoh" and executor_kind(graph, args.executor, args.host) == "realtime" \
+                and args.executor is None:
             print(f"navflow: note: no --host: every host's nodes ({', '.join(graph.spec.hosts)}) run in this "
                   f"process, on the realtime executor", file=sys.stderr)
         if args.stall_timeout is not None and executor_kind(graph, args.executor, args.host) == "lockstep":
@@ -233,8 +234,8 @@ def cmd_run(args) -> int:
     if any(n.cls.source for n in here) or not here:
         done = f"{result.ticks} ticks"
     else:  # a host of consumers only (the laptop of a split pipeline): ticks are the other host's
-        got = sum(int(m.get("msgs_in", 0)) for m in result.metrics.values()) if result.metrics else 0
-        done = f"{got} messages in (no source on host {args.host})"
+        got = sum((result.transport or {}).get("transport.received", {}).values())
+        done = f"{got} messages received (no source on host {args.host})"
     line = f"{graph.name}: {result.reason} after {done} ({result.wall_s:.2f} s wall clock)"
     keys = [k for k in ("goal_reached", "collisions", "path_length_m", "min_clearance_m", "sim_time_s")
             if k in result.summary]

@@ -252,6 +252,21 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
             why = getattr(e, "problem", None) or str(e).splitlines()[0]
             problems.append(Problem(where, f"override {item!r}: value is not valid YAML ({why}{at})"))
             continue
+        if value is None and parts[0] == "nodes" and (len(parts) == 2 or (len(parts) == 4 and parts[2] == "inputs")):
+            # as `sim: null` in an overlay: the node (or the input's wire) goes; nothing is made
+            path = tuple(parts)
+            holder = doc.data.get("nodes") if len(parts) == 2 else (
+                (doc.data.get("nodes") or {}).get(parts[1], {}) or {}).get("inputs")
+            if not isinstance(holder, dict) or parts[-1] not in holder:
+                near = nearest(parts[-1], list(holder) if isinstance(holder, dict) else [])
+                what = (f"no node {parts[1]!r} to remove" if len(parts) == 2 else
+                        f"node {parts[1]!r} has no input {parts[-1]!r} to remove")
+                problems.append(Problem(where, f"override {item!r}: {what}{f'; did you mean {near!r}?' if near else ''}"))
+                continue
+            del holder[parts[-1]]
+            for k in [k for k in doc.marks if k[:len(path)] == path]:
+                del doc.marks[k]
+            continue
         cur: Any = doc.data
         blocked = None
         for j, p in enumerate(parts[:-1]):
@@ -266,12 +281,6 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
             problems.append(Problem(where, f"override {item!r}: {blocked} is not a mapping"))
             continue
         path = tuple(parts)
-        removes = value is None and parts[0] == "nodes" and (len(parts) == 2 or (len(parts) == 4 and parts[2] == "inputs"))
-        if removes:  # as `sim: null` in an overlay: the node (or the input's wire) goes
-            cur.pop(parts[-1], None)
-            for k in [k for k in doc.marks if k[:len(path)] == path]:
-                del doc.marks[k]
-            continue
         cur[parts[-1]] = value
         for k in [k for k in doc.marks if len(k) > len(path) and k[:len(path)] == path]:
             del doc.marks[k]  # the replaced value's items: their errors are now this --set's

@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, Callable, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 from schemas.messages import Message
 
@@ -88,12 +88,29 @@ class PluginParams(BaseModel):
 
     @field_validator("*", mode="before")
     @classmethod
-    def _not_nan(cls, v: Any) -> Any:
+    def _not_nan(cls, v: Any, info: ValidationInfo) -> Any:
         # a NaN failed its bounds with "should be less than 1" (every comparison is false) or, with
-        # no bounds, passed into the kernels; no param means anything by it
-        if (isinstance(v, float) and v != v) or (isinstance(v, str) and v.strip().lower().lstrip("+-") in ("nan", ".nan")):
+        # no bounds, passed into the kernels (a goal of (nan, 1) is never reached); no param means
+        # anything by it. Before the field's own validation, so it is the error named; the text
+        # 'nan' counts only where the field takes no text (a file may be called nan)
+        field = cls.model_fields.get(info.field_name or "")
+        takes_text = field is not None and "str" in str(field.annotation)
+        if _has_nan(v, text=not takes_text):
             raise ValueError("NaN is not a number a param can take")
         return v
+
+
+def _has_nan(v: Any, text: bool) -> bool:
+    """A NaN float anywhere in ``v`` (lists, tuples, dicts), or with ``text`` the string 'nan'."""
+    if isinstance(v, float):
+        return v != v
+    if isinstance(v, str):
+        return text and v.strip().lower().lstrip("+-") in ("nan", ".nan")
+    if isinstance(v, (list, tuple)):
+        return any(_has_nan(x, text) for x in v)
+    if isinstance(v, dict):
+        return any(_has_nan(x, text) for x in v.values())
+    return False
 
 
 class NoParams(PluginParams):
@@ -229,6 +246,10 @@ def report_file(path: str | Path, mode: str = "w", **open_kw: Any) -> Iterator[I
     >>> with report_file(Path(tmp) / "log.jsonl") as f:  # doctest: +SKIP
     ...     f.write("{}\\n")
     """
+    if mode not in ("w", "wb"):  # "a" would silently become "replace with only the new data"
+        raise ValueError(f"report_file writes a whole file: mode 'w' or 'wb', not {mode!r}")
+    if mode == "w":
+        open_kw.setdefault("encoding", "utf-8")
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     try:

@@ -132,7 +132,7 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
             bar.close()
     summary: dict[str, Any] = {
         "pipeline": graph.name,
-        "executor": "zenoh" if host else ex.name if ex is not None else (executor or graph.spec.executor),
+        "executor": "zenoh" if host else ex.name if ex is not None else executor_kind(graph, executor, host),
         "host": host,
         "seed": seed,
         "exit_reason": result.reason,

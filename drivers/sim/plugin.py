@@ -6,7 +6,7 @@ odometry, potentiometers, goal and ground truth every tick). Stamps are sim time
 (``tick * dt``): the same seed gives identical frames and trajectories; the wall clock is never read.
 
 Spec: atrv.md, robotank.md, patrolbot.md "Robot and sensors"; robotank.md "Kinematics";
-DESIGN.md "Safety path" (command timeout -> zero velocity).
+README "Safety" (command timeout -> zero velocity; zero velocity on teardown).
 """
 
 from __future__ import annotations
@@ -212,8 +212,10 @@ class MujocoSim(Plugin):
     def teardown(self) -> None:
         sim = getattr(self, "sim", None)
         if sim is not None:
-            sim.halt()  # the robot is told to stop whatever ended the run (a motion sink's teardown)
-            sim.close()
+            try:
+                sim.halt()  # the robot is told to stop whatever ended the run (a motion sink's teardown)
+            finally:
+                sim.close()
 
     def report(self, report_dir: Path) -> dict[str, Any]:
         from drivers.sim.report import write_report

@@ -7,6 +7,7 @@ run's clock (``ctx.clock_ns``) when it ticks, else from the monotonic clock.
 
 from __future__ import annotations
 
+import threading
 import time
 from typing import Any
 
@@ -15,6 +16,8 @@ from pydantic import Field
 from drivers.sources.video import CaptureSource
 from nav_core.plugin import Output, PluginParams
 from schemas.messages import Header, Image
+
+_LOG_LEVEL_LOCK = threading.Lock()
 
 
 class CameraTimeout(RuntimeError):
@@ -42,12 +45,13 @@ class CameraSource(CaptureSource):
 
         # OpenCV's own "[ WARN:0@0.01] ... can't open camera by index" lines would come before
         # navflow's one-line error (setup() says what failed); errors still print
-        old = cv2.utils.logging.getLogLevel()
-        cv2.utils.logging.setLogLevel(min(old, cv2.utils.logging.LOG_LEVEL_ERROR))  # lower is quieter
-        try:
-            return cv2.VideoCapture(self.params.device, cv2.CAP_V4L2)
-        finally:
-            cv2.utils.logging.setLogLevel(old)
+        with _LOG_LEVEL_LOCK:  # the level is process-wide: two cameras opening at once restore in turn
+            old = cv2.utils.logging.getLogLevel()
+            cv2.utils.logging.setLogLevel(min(old, cv2.utils.logging.LOG_LEVEL_ERROR))  # lower is quieter
+            try:
+                return cv2.VideoCapture(self.params.device, cv2.CAP_V4L2)
+            finally:
+                cv2.utils.logging.setLogLevel(old)
 
     def setup(self) -> None:
         import cv2

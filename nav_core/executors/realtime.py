@@ -408,11 +408,12 @@ class RealtimeExecutor:
 
     def _congestion(self, src: str, port: str) -> str | None:
         """``"drop"`` for an output every remote consumer keeps only the newest message of (a
-        ``latest`` input, or a ``fifo`` of depth 1: a camera frame): a peer that stops reading (a
-        frozen host, a saturated link) then costs that port samples it would have replaced anyway,
-        instead of blocking the producing node, which on the robot may be the driver that also
-        applies the motion commands. None (the transport's default, ``block``: nothing lost) as
-        soon as one remote consumer queues more than one message."""
+        ``latest`` input, or a ``fifo`` of depth 1: a camera frame). While the link's queue is full
+        (a frozen peer, a saturated link) zenoh then discards the sample being sent instead of
+        blocking the producing node, which on the robot may be the driver that also applies the
+        motion commands; for a periodic stream the next sample takes its place. None (the
+        transport's default, ``block``: nothing lost, the sender waits) as soon as one remote
+        consumer queues more than one message: that producer can still be held up by such a peer."""
         remote = [e for e in self.graph.edges if e.src == src and e.src_port == port and e.dst not in self.rts]
 
         def newest_only(e) -> bool:
@@ -454,7 +455,7 @@ class RealtimeExecutor:
             for nid, rt in self.rts.items():
                 if rt.node.is_source:
                     continue
-                if self._stop_requested():  # a stop asked for while the nodes were being set up
+                if self._stop.is_set() or self._stop_requested():  # the session did not open, or a signal
                     break
                 try:
                     setup_node(rt)

@@ -35,6 +35,8 @@ import re
 from pathlib import Path
 from typing import Any, Mapping
 
+from nav_core.transport import zenoh_error_text
+
 # A leaf (None) is a value whose inside is not checked (lists, per-mode maps, free-form plugin
 # configs). A dict lists the allowed keys of a section.
 _V = None
@@ -418,8 +420,8 @@ def zenoh_value_problems(data: Mapping[str, Any], source: str = "<config>",
             zenoh.Config.from_json5(json.dumps(one))
         except zenoh.ZError as e:
             key = "/".join(path)
-            out.append(f"{source}:{lines.get(key, 1)}: zenoh refuses {key} = {json.dumps(value)}: {e}")
-    return out or [f"{source}:1: zenoh rejected the config: {whole}"]
+            out.append(f"{source}:{lines.get(key, 1)}: zenoh refuses {key} = {json.dumps(value)}: {zenoh_error_text(e)}")
+    return out or [f"{source}:1: zenoh rejected the config: {zenoh_error_text(RuntimeError(whole))}"]
 
 
 # --- what navflow sets -------------------------------------------------------------------------
@@ -453,13 +455,13 @@ def _address_problem(endpoint: str) -> str | None:
         return None
     addr = re.split(r"[#?]", rest, maxsplit=1)[0]
     host, sep, port = addr.rpartition(":")
-    if not sep or not host:
+    if not sep or not host or addr.endswith("]"):  # 'tcp/[::1]': the last ':' is the address's
         return f"no port: write {proto}/<address>:<port>, e.g. {proto}/127.0.0.1:7447"
     if not port.isdigit() or not 0 <= int(port) <= 65535:
         return f"port {port!r} is not a number in 0-65535"
     if host.startswith("[") and host.endswith("]"):
         host = host[1:-1]
-    if re.fullmatch(r"[0-9.]+", host) or ":" in host:
+    if re.fullmatch(r"\d+\.\d+\.\d+\.\d+", host) or ":" in host:  # (a short form like 127.1 is left to zenoh)
         import ipaddress
 
         try:

@@ -23,7 +23,7 @@ algorithm. A small state machine, one step per odometry message (it never blocks
     wired. Any, not all: sonar alone misses the low yellow boxes that only vision sees (the paper's
     sonar-only runs), so a vision stage that hangs or whose host is cut off must stop the robot,
     not leave it driving on sonar. A *missing* odometry means this node is not triggered at all: the
-    motion sink's command timeout then stops the robot (DESIGN.md §Safety path).
+    motion sink's command timeout then stops the robot (README, "Safety").
 
 Sonar side reading (Eq. 13-14): the paper's prose says "if the summation of the left sensor data
 is greater than the summation of the right one, the robot moves to the obstacle's left", and
@@ -282,12 +282,17 @@ class AtrvMotion(Plugin):
     @staticmethod
     def _profile_problems(p: PluginParams, ctx: Context) -> list[tuple[str, str]]:
         out = []
+        for flag, on, port, what in (("use_vision", p.use_vision, "range", "RangeEstimate"),
+                                     ("use_sonar", p.use_sonar, "sonar", "SonarScan")):
+            if on and not ctx.connected(port):  # it would drive without that sensor, silently
+                out.append((flag, f"{flag} is on but input {port!r} is not wired: wire it to a {what} "
+                                  f"output or set {flag}: false"))
         if not (p.max_v or ctx.profile("drive", "max_v")) or not (p.max_omega or ctx.profile("drive", "max_omega")):
             out.append(("max_v", "max_v/max_omega not set and not in the robot profile (set params max_v and "
                                  "max_omega, or give the pipeline a robot profile with drive.max_v/max_omega)"))
         left = p.sonar_left if p.sonar_left is not None else ctx.profile("sonar", "front_left")
         right = p.sonar_right if p.sonar_right is not None else ctx.profile("sonar", "front_right")
-        if p.use_sonar and not (left and right):
+        if p.use_sonar and ctx.connected("sonar") and not (left and right):
             out.append(("use_sonar", "use_sonar is on but no front sonar indices are known (set params sonar_left "
                                      "and sonar_right, give the robot profile sonar.front_left/front_right, or set "
                                      "use_sonar: false)"))

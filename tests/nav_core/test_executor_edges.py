@@ -51,6 +51,8 @@ class FakeTransport:
         return self
 
     def publisher(self, node, port, congestion=None):
+        self.congestion = getattr(self, "congestion", {})
+        self.congestion[(node, port)] = congestion
         return lambda msg: None
 
     def subscribe(self, node, port, deliver, after=None):
@@ -116,6 +118,25 @@ def test_a_source_fed_from_another_host_is_not_run_by_the_receive_thread(write_y
     res = ex.run(duration_s=0.5)
     assert res.exit_code == 0, res.reason
     assert res.metrics["plant"]["calls"] <= 15  # its own rate: ~10 calls, not thousands
+
+
+def test_a_port_only_newest_only_consumers_read_across_hosts_drops_and_a_queued_one_blocks(write_yaml):
+    """zenoh congestion per output: a peer that stops reading may cost a port whose remote readers
+    keep only the newest message (latest, or fifo depth 1) samples, never block its producer; a
+    port some remote reader queues (a recorder's fifo 1024) keeps zenoh's block."""
+    p = write_yaml("cc.yaml", """
+        name: cc
+        hosts: {robot: {}, laptop: {}}
+        nodes:
+          plant: {plugin: t.plant, host: robot, params: {ticks: 3}, inputs: {cmd: ctl/cmd}}
+          ctl: {plugin: t.controller, host: laptop, inputs: {state: plant/state}}
+          rec: {plugin: core.recorder, host: laptop, inputs: {msg: plant/state}}
+          src: {plugin: core.counter, host: robot, params: {count: 3}}
+          follower: {plugin: t.plant, host: laptop, inputs: {cmd: src/twist}}
+        """)
+    t = FakeTransport(1)
+    RealtimeExecutor(graph(p), host="robot", transport=t).run(duration_s=1.0)
+    assert t.congestion == {("plant", "state"): None, ("src", "twist"): "drop"}, t.congestion
 
 
 def test_a_stop_raised_by_an_inline_consumer_is_a_normal_end(write_yaml):

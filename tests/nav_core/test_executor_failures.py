@@ -552,6 +552,20 @@ def test_report_file_replaces_only_on_success(tmp_path):
             f.write("half")
             raise RuntimeError("interrupted")
     assert p.read_text() == "one\n" and sorted(x.name for x in tmp_path.iterdir()) == ["log.jsonl"]
+    with pytest.raises(ValueError, match="mode 'w' or 'wb', not 'a'"):  # appending would replace
+        with report_file(p, "a"):
+            pass
+    assert p.read_text() == "one\n"
+
+
+@pytest.mark.skipif(not Path("/sys/kernel").is_dir(), reason="no sysfs here")
+def test_a_report_directory_nobody_can_write_is_refused_before_the_run(tmp_path):
+    # sysfs: a directory even root cannot create files in
+    from nav_core import run as run_mod
+
+    g = build_graph(load_document(Path(__file__).resolve().parents[2] / "pipelines/examples/counter.yaml"), registry())
+    with pytest.raises(OSError, match=r"^report directory /sys/kernel: (Permission denied|Operation not permitted)$"):
+        run_mod.run_graph(g, report_dir="/sys/kernel", progress=False)
 
 
 def test_an_unwritable_report_directory_is_refused_before_the_run(tmp_path, monkeypatch):

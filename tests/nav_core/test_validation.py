@@ -512,6 +512,7 @@ def test_check_finds_a_hosts_bad_endpoint_and_zenoh_config_file(write_yaml, tmp_
     ("tcp/999.1.1.1:7447", "'999.1.1.1' is not an IP address"),
     ("tcp/[::zz]:7447", "'::zz' is not an IP address"),
     ("udp/127.0.0.1", "no port: write udp/<address>:<port>, e.g. udp/127.0.0.1:7447"),
+    ("tcp/[::1]", "no port: write tcp/<address>:<port>, e.g. tcp/127.0.0.1:7447"),
 ])
 def test_check_finds_an_endpoint_address_zenoh_would_refuse_at_open(write_yaml, endpoint, why):
     # these passed `navflow check` and failed `navflow run --host` with a Rust error naming no host
@@ -519,7 +520,7 @@ def test_check_finds_an_endpoint_address_zenoh_would_refuse_at_open(write_yaml, 
         name: split
         hosts:
           a: {{listen: ["{endpoint}"]}}
-          b: {{connect: ["tcp/robot.local:7447", "tcp/[::1]:7447", "unixsock-stream/tmp/z.sock"]}}
+          b: {{connect: ["tcp/robot.local:7447", "tcp/[::1]:7447", "tcp/127.1:7447", "unixsock-stream/tmp/z.sock"]}}
         nodes:
           src: {{plugin: core.counter, host: b}}
           sink: {{plugin: core.recorder, host: a, inputs: {{msg: src/twist}}}}
@@ -697,12 +698,21 @@ def test_a_node_or_an_input_set_to_null_is_removed_as_in_an_overlay():
     from nav_core.graph import load_graph
 
     g = load_graph(REPO / "pipelines/atrv_rotated.yaml", ["ranges=null", "motion.inputs.range=null",
-                                                          "motion.params.max_v=null"])
+                                                          "motion.params.use_vision=false", "motion.params.max_v=null"])
     assert "ranges" not in g.nodes and not any(e.dst == "motion" and e.dst_port == "range" for e in g.edges)
     assert g.nodes["motion"].params.max_v is None
     with pytest.raises(PipelineError) as ei:
         load_graph(REPO / "pipelines/atrv_rotated.yaml", ["sim=null"])
     assert all("no node 'sim' in this pipeline" in str(p) for p in ei.value.problems), ei.value.problems
+    # removing what is not there says so (and makes nothing): it was a silent no-op, or a new node
+    with pytest.raises(PipelineError) as ei:
+        load_graph(REPO / "pipelines/atrv_rotated.yaml", ["nodes.rnage=null", "nodes.ghost.inputs.x=null",
+                                                          "motion.inputs.rnage=null"])
+    assert [str(p) for p in ei.value.problems] == [
+        "--set:1:1: override 'nodes.rnage=null': no node 'rnage' to remove; did you mean 'range'?",
+        "--set:2:1: override 'nodes.ghost.inputs.x=null': node 'ghost' has no input 'x' to remove",
+        "--set:3:1: override 'motion.inputs.rnage=null': node 'motion' has no input 'rnage' to remove; "
+        "did you mean 'range'?"]
 
 
 @pytest.mark.parametrize("raw", ["nan", ".nan", "-NaN"])
@@ -714,6 +724,18 @@ def test_a_nan_param_is_named_as_such(raw):
         load_graph(REPO / "pipelines/atrv_rotated.yaml", [f"threshold.params.tolerance={raw}"])
     (prob,) = ei.value.problems
     assert str(prob).startswith("--set:1:28: node 'threshold' params.tolerance: NaN is not a number a param can take (got "), str(prob)
+
+
+def test_a_nan_inside_a_param_is_refused_and_a_file_called_nan_is_not():
+    from nav_core.graph import load_graph
+
+    with pytest.raises(PipelineError) as ei:  # a goal of (nan, 1) loaded, and was never reached
+        load_graph(REPO / "pipelines/atrv_rotated.yaml", ["sim.params.goal=[.nan, 1.0]"])
+    assert [p.field for p in ei.value.problems] == ["params.goal"], ei.value.problems
+    assert "NaN is not a number a param can take" in str(ei.value.problems[0])
+    with pytest.raises(PipelineError) as ei:  # text: a file name like any other
+        load_graph(REPO / "pipelines/atrv_rotated.yaml", ["sim.params.world=nan"])
+    assert "file 'nan' not found" in str(ei.value.problems[0]), ei.value.problems
 
 
 def test_every_mistake_of_one_command_line_is_named_at_once(write_yaml):

@@ -89,9 +89,10 @@ def test_values_zenoh_refuses_are_named_at_their_line(tmp_path):
                  '  transport: { link: { tx: { lease: 3000 } } },\n}\n')
     with pytest.raises(ZenohConfigError) as info:
         read_zenoh_config(f)
-    assert str(info.value).splitlines() == [
-        f'{f}:2: zenoh refuses mode = "rooter": unknown variant `rooter`, expected one of `router`, `peer`, `client`',
-        f'{f}:3: zenoh refuses scouting/multicast/enabled = "yes": invalid type: string "yes", expected a boolean']
+    lines = str(info.value).splitlines()  # after the colon, zenoh's own words (1.10: "unknown variant `rooter`, ...")
+    assert len(lines) == 2, lines
+    assert lines[0].startswith(f'{f}:2: zenoh refuses mode = "rooter": ') and len(lines[0]) > len(str(f)) + 40, lines
+    assert lines[1].startswith(f'{f}:3: zenoh refuses scouting/multicast/enabled = "yes": '), lines
     f.write_text('{ transport: { link: { tx: { lease: 3000 } } } }')
     assert read_zenoh_config(f) == {"transport": {"link": {"tx": {"lease": 3000}}}}
 

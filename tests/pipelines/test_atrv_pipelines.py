@@ -163,7 +163,7 @@ def test_split_pipeline_over_zenoh_and_the_robot_stops_when_the_laptop_dies(tmp_
                 p.kill()
     assert robot.returncode == 0 and "time limit" in r_out + r_err, (r_out, r_err)
     assert laptop.returncode == 0 and "remote producers ended" in l_out + l_err, (l_out, l_err)
-    assert "messages in (no source on host laptop)" in l_out, l_out  # it said "after 0 ticks"
+    assert "messages received (no source on host laptop)" in l_out, l_out  # it said "after 0 ticks"
     rs = json.loads((tmp_path / "robot" / "summary.json").read_text())
     ls = json.loads((tmp_path / "laptop" / "summary.json").read_text())
     # on a fresh clone the laptop compiles its numba kernels during the run (threshold ~1 s), so only

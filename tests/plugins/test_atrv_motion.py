@@ -266,9 +266,14 @@ def test_only_enabled_and_wired_sensors_must_be_fresh():
     # vision switched off: a sonar alone drives
     out = _node(use_vision=False).process(odom=odom, goal=g, sonar=son, range=None)
     assert out["state"].active == "go_to_goal" and out["cmd_vel"].v > 0.0
-    # the range input not wired (a sonar-only graph): the same, with use_vision left on
-    node = AtrvMotion({}, Context(robot=ROBOT, node_id="motion", clock_ns=lambda: clock[0],
-                                  connected_inputs={"odom", "goal", "sonar"}))
+    # use_vision left on with the range input not wired: refused, never vision silently dropped
+    sonar_only = Context(robot=ROBOT, node_id="motion", clock_ns=lambda: clock[0], connected_inputs={"odom", "goal", "sonar"})
+    with pytest.raises(ValueError, match="use_vision is on but input 'range' is not wired"):
+        AtrvMotion({}, sonar_only).setup()
+    assert AtrvMotion.check_params(AtrvMotion.Params(), sonar_only) == [
+        ("use_vision", "use_vision is on but input 'range' is not wired: wire it to a RangeEstimate output or "
+                       "set use_vision: false")]
+    node = AtrvMotion({"use_vision": False}, sonar_only)
     node.setup()
     out = node.process(odom=odom, goal=g, sonar=son, range=None)
     assert out["state"].active == "go_to_goal" and out["cmd_vel"].v > 0.0
