@@ -430,6 +430,15 @@ class Simulator:
                             borderMode=cv2.BORDER_REPLICATE)
         return img
 
+    def prepare_rendering(self, width: int | None = None, height: int | None = None) -> None:
+        """Open the camera-size renderer and draw one frame, discarded: the GL context and Mesa's
+        first draw (~0.1-0.2 s on llvmpipe) then happen here, at set-up, not in the first frame of
+        the run (where a real-time executor's ``--stall-timeout`` would see a slow call)."""
+        cam = self.robot.camera
+        r = self._renderer(width or cam.width, height or cam.height)
+        r.update_scene(self.data, camera=self.cameras[0], scene_option=self.scene_option)
+        r.render()
+
     def render_mono(self, width: int | None = None, height: int | None = None) -> np.ndarray:
         """The left (or only) camera's image, (H, W, 3) uint8 BGR."""
         return self._render("left", width, height)

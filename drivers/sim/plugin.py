@@ -111,6 +111,8 @@ class MujocoSim(Plugin):
         seed = self.ctx.seed if p.seed is None else p.seed
         self.sim = Simulator(robot, self.ctx.resolve(p.world), seed=seed, distortion=p.distortion,
                              sonar_schedule=p.sonar_schedule, msaa_samples=p.msaa_samples)
+        if self.sim.cameras:
+            self.sim.prepare_rendering()  # the GL context's cost in setup, not in a tick
         w = self.sim.world
         if p.goal is not None:
             self._goal = (p.goal[0], p.goal[1], p.goal_tolerance_m or (w.goal.tolerance_m if w.goal else 0.2))

@@ -14,5 +14,6 @@ def test_unusable_gl_backend_names_what_to_install():
                        cwd=REPO, env=env, capture_output=True, text=True)
     assert r.returncode == 1
     line = r.stderr.strip().splitlines()[-1]
-    assert "node 'sim' failed" in line and "MUJOCO_GL=no_such_backend" in line
+    # found when the node sets up (the GL context opens there), before the first tick
+    assert "node 'sim' failed in setup" in line and "MUJOCO_GL=no_such_backend" in line
     assert "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1" in line
