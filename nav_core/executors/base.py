@@ -187,6 +187,7 @@ class NodeStats:
     time_max: float = 0.0
     time_first: float = 0.0
     first_out_at: float | None = None  # perf_counter() when the node first emitted
+    ticks_skipped: int = 0  # a real-time source's periods given up after it fell behind its rate
 
     def add_time(self, dt: float) -> None:
         if not self.timed:
@@ -399,4 +400,8 @@ def instantiate(graph: Graph, ids: list[str], seed: int, report_dir: Path | None
 
 
 def metrics_of(rts: dict[str, NodeRuntime]) -> dict[str, dict[str, Any]]:
-    return {nid: rt.stats.summary(rt.queues) for nid, rt in rts.items()}
+    out = {nid: rt.stats.summary(rt.queues) for nid, rt in rts.items()}
+    for nid, rt in rts.items():
+        if rt.is_source:  # periods a real-time source could not keep (0 under lockstep: no clock to miss)
+            out[nid]["ticks_skipped"] = rt.stats.ticks_skipped
+    return out

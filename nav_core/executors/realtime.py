@@ -306,7 +306,8 @@ class RealtimeExecutor:
                     return
             nxt += period
             delay = nxt - time.monotonic()
-            if delay < -period:  # fell behind: do not try to catch up with a burst
+            if delay < -period:  # fell behind: do not try to catch up with a burst; count what was lost
+                rt.stats.ticks_skipped += int(-delay / period)
                 nxt = time.monotonic()
             elif delay > 0:
                 self._stop.wait(delay)

@@ -139,6 +139,34 @@ def test_a_port_only_newest_only_consumers_read_across_hosts_drops_and_a_queued_
     assert t.congestion == {("plant", "state"): None, ("src", "twist"): "drop"}, t.congestion
 
 
+class SlowCounter(Counter):
+    """A source whose every emit takes 30 ms (a camera driver on a loaded machine)."""
+
+    def process(self):
+        import time
+
+        time.sleep(0.03)
+        return super().process()
+
+
+def test_a_realtime_source_that_falls_behind_its_rate_counts_the_ticks_it_skipped(write_yaml):
+    # it reset its schedule silently: 391 of ~411 ticks in 20 s, every counter 0
+    reg = Registry(extra={"t.slow": SlowCounter, "core.recorder": Recorder}, use_entry_points=False)
+    p = write_yaml("slow.yaml", """
+        name: slow
+        nodes:
+          src: {plugin: t.slow, params: {rate_hz: 200, count: 1000000}}
+          rec: {plugin: core.recorder, inputs: {msg: src/twist}}
+        """)
+    res = RealtimeExecutor(build_graph(load_document(p), reg)).run(duration_s=0.6)
+    src = res.metrics["src"]
+    assert res.exit_code == 0 and 5 <= src["calls"] <= 25, src
+    assert src["ticks_skipped"] >= 2 * src["calls"], src  # 200 Hz asked, ~30 Hz possible
+    assert "ticks_skipped" not in res.metrics["rec"]
+    lock = LockstepExecutor(build_graph(load_document(p), reg)).run(frames=3)
+    assert lock.metrics["src"]["ticks_skipped"] == 0
+
+
 def test_a_stop_raised_by_an_inline_consumer_is_a_normal_end(write_yaml):
     p = write_yaml("s.yaml", """
         name: s
