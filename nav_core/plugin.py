@@ -303,6 +303,12 @@ class Plugin:
         """Rate of a source under the real-time executor."""
         return float(getattr(self.params, "rate_hz", 10.0))
 
+    def outcome(self) -> dict[str, Any]:
+        """Keys for summary.json and the run's last line that need no files (a simulator's goal
+        reached and collisions), with or without ``--report``; called after the run, only if this
+        node's ``setup()`` returned. ``report()`` may return the same keys."""
+        return {}
+
     def report(self, report_dir: Path) -> dict[str, Any]:
         """Write this node's report files into ``report_dir`` (with :func:`report_file`); return
         keys for summary.json. Called after the run, only if this node's ``setup()`` returned."""

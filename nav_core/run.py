@@ -142,12 +142,14 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
         "ticks": result.ticks,
         "wall_s": result.wall_s,
     }
-    if rdir is not None and ex is not None:
+    if ex is not None:
         for nid, rt in ex.rts.items():
             if not rt.was_set_up:  # the run stopped before its setup() returned: nothing to report
                 continue
             try:
-                extra = rt.plugin.report(rdir) or {}
+                extra = rt.plugin.outcome() or {}
+                if rdir is not None:
+                    extra = {**extra, **(rt.plugin.report(rdir) or {})}
                 json.dumps(_jsonable(extra))  # a value JSON cannot take is this node's report error
             except Exception as e:  # a failing report must not hide the run's outcome
                 extra = {}

@@ -219,6 +219,12 @@ class MujocoSim(Plugin):
             finally:
                 sim.close()
 
+    def outcome(self) -> dict[str, Any]:
+        """Goal reached, collisions, path length, minimum clearance, sim time (no files written)."""
+        from drivers.sim.report import outcome
+
+        return outcome(self.sim, self.goal_reached)
+
     def report(self, report_dir: Path) -> dict[str, Any]:
         from drivers.sim.report import write_report
 

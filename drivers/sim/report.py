@@ -42,12 +42,13 @@ def write_report(sim: Any, report_dir: str | Path, goal: tuple[float, float, flo
     out = Path(report_dir)
     out.mkdir(parents=True, exist_ok=True)
     traj = np.asarray(sim.trajectory, float).reshape(-1, 6)
+    result = outcome(sim, goal_reached)
     with report_file(out / "trajectory.csv", newline="") as f:
         w = csv.writer(f)
         w.writerow(["t", "x", "y", "theta", "v", "omega"])
         for row in traj:
             w.writerow([f"{row[0]:.6f}"] + [f"{v:.6f}" for v in row[1:]])
-    path_len = float(np.hypot(*np.diff(traj[:, 1:3], axis=0).T).sum()) if len(traj) > 1 else 0.0
+    path_len = result["path_length_m"]
 
     world = sim.world
     fig, ax = plt.subplots(figsize=(8, 5.5), dpi=100)
@@ -89,5 +90,14 @@ def write_report(sim: Any, report_dir: str | Path, goal: tuple[float, float, flo
     with report_file(out / "trajectory.png", "wb") as f:
         fig.savefig(f, format="png")
     plt.close(fig)
+    return result
+
+
+def outcome(sim: Any, goal_reached: bool) -> dict[str, Any]:
+    """``goal_reached``, ``collisions``, ``path_length_m``, ``min_clearance_m`` (closest approach of
+    the footprint to any box, from geometry; None before any), ``sim_time_s`` of a simulation."""
+    traj = np.asarray(sim.trajectory, float).reshape(-1, 6)
+    path_len = float(np.hypot(*np.diff(traj[:, 1:3], axis=0).T).sum()) if len(traj) > 1 else 0.0
+    clear = sim.min_clearance
     return {"goal_reached": bool(goal_reached), "collisions": int(sim.collisions), "path_length_m": path_len,
             "min_clearance_m": float(clear) if math.isfinite(clear) else None, "sim_time_s": float(sim.t)}

@@ -92,6 +92,16 @@ def test_a_split_pipeline_without_host_runs_whole_here_and_host_with_another_exe
         make_executor(load_graph(REPO / "pipelines/atrv_rotated_split.yaml"), "zenoh")
 
 
+def test_a_run_without_report_still_says_how_the_robot_did():
+    # the last line had no outcome without --report ("stopped: time limit after 1799 ticks"): a
+    # sonar-only run could not show that the robot hit the low box
+    r = navflow("run", "pipelines/atrv_rotated.yaml", "--frames", "20")
+    assert r.returncode == 0, r.stderr
+    (line,) = r.stdout.splitlines()
+    assert line.startswith("atrv_rotated: frames limit reached (20 ticks) after 20 ticks (") and \
+        "| goal_reached=False, collisions=0, path_length_m=" in line and "sim_time_s=1" in line, line
+
+
 def test_describe_of_a_misspelt_plugin_names_the_one_meant():
     r = navflow("describe", "colour.treshold")
     assert r.returncode == 2 and r.stderr.strip() == "navflow: error: unknown plugin 'colour.treshold'; did you mean 'colour.threshold'?"
