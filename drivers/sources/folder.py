@@ -14,6 +14,7 @@ is what the monocular rig (stereo from motion, Eq. 8) needs from a folder of pho
 from __future__ import annotations
 
 import glob
+import json
 import math
 import re
 from pathlib import Path
@@ -22,7 +23,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
-from nav_core.plugin import EndOfStream, Output, Plugin, PluginParams, path_param
+from nav_core.plugin import EndOfStream, Output, Plugin, PluginParams, path_param, report_file
 from schemas.messages import Header, Image, Odometry, StereoPair
 
 
@@ -272,6 +273,7 @@ class ImageFolder(Plugin):
         self.index = 0
         self.seq = 0
         self.first: tuple[tuple[int, int], Path] | None = None
+        self.emitted: list[tuple[int, int, int]] = []  # (seq, stamp_ns, file index) per frame sent
 
     def _check_size(self, img: np.ndarray, path: Path, like: tuple[np.ndarray, Path] | None = None) -> None:
         """``img`` against the sidecar's size, against the first frame's (a camera does not change size
@@ -311,8 +313,21 @@ class ImageFolder(Plugin):
                                                    data=right))
         if self.poses is not None:
             out["odom"] = self._odom(i, stamp)
+        self.emitted.append((self.seq, stamp, i))
         self.seq += 1
         return out
+
+    def report(self, report_dir: Path) -> dict[str, Any]:
+        """``<node id>.frames.jsonl``: which files each frame was, one line per frame sent
+        (``seq``, ``stamp_ns``, ``left``, and ``right`` for a pair). Every message downstream keeps
+        the frame's ``seq`` (``ranges.jsonl`` too), so a range is joined to its photo by it."""
+        with report_file(report_dir / f"{self.ctx.node_id or 'camera'}.frames.jsonl") as f:
+            for seq, stamp, i in self.emitted:
+                rec = {"seq": seq, "stamp_ns": stamp, "left": str(self.left[i])}
+                if self.right:
+                    rec["right"] = str(self.right[i])
+                f.write(json.dumps(rec) + "\n")
+        return {}
 
     def _odom(self, i: int, stamp: int) -> Odometry:
         """Odometry at image ``i``: its pose, the path length from the first image (along the poses,

@@ -30,6 +30,10 @@ def _run_folder(tmp_path, pairs):
                         "--set", f"camera.params.right_pattern={tmp_path}/r*.png", "--report", str(rep)],
                        cwd=REPO, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+    # which photos each frame was: joined to its range by seq
+    frames = [json.loads(ln) for ln in (rep / "camera.frames.jsonl").read_text().splitlines()]
+    assert [(f["seq"], Path(f["left"]).name, Path(f["right"]).name) for f in frames] == [
+        (i, f"l{i}.png", f"r{i}.png") for i in range(len(pairs))]
     return [json.loads(ln) for ln in (rep / "ranges.jsonl").read_text().splitlines()]
 
 
