@@ -228,9 +228,7 @@ def cmd_run(args) -> int:
     except (ValueError, OSError) as e:
         _err(str(e))
         return 2
-    from nav_core.graph import placed_on
-
-    here = [n for n in graph.nodes.values() if args.host is None or placed_on(graph.spec, n.host) == args.host]
+    here = [graph.nodes[nid] for nid in result.metrics]  # the nodes this process ran
     if any(n.cls.source for n in here) or not here:
         done = f"{result.ticks} ticks"
     else:  # a host of consumers only (the laptop of a split pipeline): ticks are the other host's

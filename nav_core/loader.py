@@ -212,6 +212,23 @@ def load_document(path: str | Path, overrides: list[str] | None = None, _stack: 
     return doc
 
 
+def _remove(doc: Document, parts: list[str]) -> str | None:
+    """Remove ``nodes.<id>`` or ``nodes.<id>.inputs.<port>`` (and their marks); what is wrong, or
+    None. Nothing is created on the way: removing what is not there is an error."""
+    node = (doc.data.get("nodes") or {}).get(parts[1]) if len(parts) == 4 else None
+    holder = doc.data.get("nodes") if len(parts) == 2 else (node.get("inputs") if isinstance(node, dict) else None)
+    if not isinstance(holder, dict) or parts[-1] not in holder:
+        near = nearest(parts[-1], list(holder) if isinstance(holder, dict) else [])
+        what = (f"no node {parts[1]!r} to remove" if len(parts) == 2 else
+                f"node {parts[1]!r} has no input {parts[-1]!r} to remove")
+        return what + (f"; did you mean {near!r}?" if near else "")
+    del holder[parts[-1]]
+    path = tuple(parts)
+    for k in [k for k in doc.marks if k[:len(path)] == path]:
+        del doc.marks[k]
+    return None
+
+
 def apply_overrides(doc: Document, overrides: list[str]) -> None:
     """Apply ``key.path=value`` overrides in place (value parsed as YAML)."""
     from schemas.pipeline import PipelineSpec
@@ -253,19 +270,9 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
             problems.append(Problem(where, f"override {item!r}: value is not valid YAML ({why}{at})"))
             continue
         if value is None and parts[0] == "nodes" and (len(parts) == 2 or (len(parts) == 4 and parts[2] == "inputs")):
-            # as `sim: null` in an overlay: the node (or the input's wire) goes; nothing is made
-            path = tuple(parts)
-            holder = doc.data.get("nodes") if len(parts) == 2 else (
-                (doc.data.get("nodes") or {}).get(parts[1], {}) or {}).get("inputs")
-            if not isinstance(holder, dict) or parts[-1] not in holder:
-                near = nearest(parts[-1], list(holder) if isinstance(holder, dict) else [])
-                what = (f"no node {parts[1]!r} to remove" if len(parts) == 2 else
-                        f"node {parts[1]!r} has no input {parts[-1]!r} to remove")
-                problems.append(Problem(where, f"override {item!r}: {what}{f'; did you mean {near!r}?' if near else ''}"))
-                continue
-            del holder[parts[-1]]
-            for k in [k for k in doc.marks if k[:len(path)] == path]:
-                del doc.marks[k]
+            why = _remove(doc, parts)  # as `sim: null` in an overlay: the node (or the wire) goes
+            if why:
+                problems.append(Problem(where, f"override {item!r}: {why}"))
             continue
         cur: Any = doc.data
         blocked = None
