@@ -17,7 +17,9 @@ nodes:
     inputs: {cmd_vel: null}
   mono:                         # the capture's image, for refine=radial (epipolar rays from the focus of expansion)
     inputs: {image: sim/image}
-    params: {track_max_travel_m: 0}   # measurements only: no dead-reckoned range between them
+    # measurements only: no dead-reckoned range between them; one value per pose, as the paper's
+    # range table (one obstacle: drop min and max, average the rest; navigation uses combine: auto)
+    params: {track_max_travel_m: 0, combine: single}
   motion: null
   threshold:                    # Eq. 1's h = 50 px: boxes out to 8 m count (the navigation base uses 200)
     params: {h: 50}

@@ -18,6 +18,8 @@ nodes:
     # drop region pairs whose left point is > 2 rows off the right point's epipolar line: two different
     # physical corners (a side face seen by one camera only, a corner cut by the image border)
     params: {epipolar_check_px: 2.0}
+  range:                        # the paper's range table scores one value per pose (one obstacle: drop the
+    params: {combine: single}   # min and max, average the rest); the navigation pipelines use combine: auto
   motion: null
   threshold:                    # Eq. 1's h = 50 px: boxes out to 8 m count (the navigation base uses 200)
     params: {h: 50}

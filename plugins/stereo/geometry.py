@@ -43,9 +43,14 @@ def untilt_u(u: np.ndarray, v: np.ndarray, width: int, height: int, k: float, ti
 
 
 def combine(
-    z: np.ndarray, y: np.ndarray, u: np.ndarray, mode: Literal["single", "edges"] = "single"
+    z: np.ndarray, y: np.ndarray, u: np.ndarray, mode: Literal["single", "edges", "auto"] = "single",
+    separate: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The paper's combining rule for the region measurements (§3.8).
+
+    "In case of two obstacles or one obstacle located at an angle, the distance has two values,
+    the average of the measurements which correspond to the same vertical edge"; one obstacle:
+    drop the smallest and the largest, average the rest.
 
     Parameters
     ----------
@@ -53,7 +58,10 @@ def combine(
         Valid depths (m) and lateral offsets (m).
     u : (N,) float
         Image abscissa (px) of each measurement, to tell the left vertical edge from the right.
-    mode : ``"single"`` or ``"edges"``
+    mode : ``"single"``, ``"edges"`` or ``"auto"``
+    separate : bool
+        ``auto`` only: the masks hold two objects apart (:func:`objects_apart`), so the left and
+        the right edge belong to different obstacles.
 
     Returns
     -------
@@ -61,6 +69,7 @@ def combine(
         ``single``: M = 1, the mean of all but the smallest and the largest Z (the mean of all
         when N <= 2); its lateral the mean of the same measurements'. ``edges``: M = 2 (left
         edge, right edge; 1 if all points share one side), each the mean of that edge's values.
+        ``auto``: ``edges`` when ``separate``, else ``single``.
 
     Examples
     --------
@@ -70,20 +79,62 @@ def combine(
     z = np.asarray(z, np.float64)
     y = np.asarray(y, np.float64)
     u = np.asarray(u, np.float64)
+    if mode not in ("single", "edges", "auto"):
+        raise ValueError(f"combine must be 'single', 'edges' or 'auto', got {mode!r}")
     if z.size == 0:
         return np.zeros(0), np.zeros(0)
-    if mode == "single":
+    if mode == "single" or (mode == "auto" and not separate):
         if z.size <= 2:
             return np.array([z.mean()]), np.array([y.mean()])
         order = np.argsort(z, kind="stable")
         mid = order[1:-1]
         return np.array([z[mid].mean()]), np.array([y[mid].mean()])
-    if mode != "edges":
-        raise ValueError(f"combine must be 'single' or 'edges', got {mode!r}")
     split = 0.5 * (u.min() + u.max())
     left = u < split
     groups = [g for g in (left, ~left) if g.any()]
     return np.array([z[g].mean() for g in groups]), np.array([y[g].mean() for g in groups])
+
+
+@njit(cache=True)
+def _column_gap(mask, label):
+    """Widest run of object-free columns between the first and the last object column (px); -1
+    without object pixels (``label == 0``: any non-zero pixel)."""
+    h, w = mask.shape
+    colany = np.zeros(w, np.uint8)
+    for v in range(h):
+        row = mask[v]
+        if label == 0:
+            for u in range(w):
+                colany[u] = max(colany[u], np.uint8(1) if row[u] != 0 else np.uint8(0))
+        else:
+            for u in range(w):
+                colany[u] = max(colany[u], np.uint8(1) if row[u] == label else np.uint8(0))
+    first = -1
+    widest = 0
+    run = 0
+    for u in range(w):
+        if colany[u]:
+            if first >= 0 and run > widest:
+                widest = run
+            if first < 0:
+                first = u
+            run = 0
+        elif first >= 0:
+            run += 1
+    return widest if first >= 0 else -1
+
+
+def objects_apart(mask: np.ndarray, label: int = 0, min_gap_px: int = 3) -> bool:
+    """Whether the mask holds objects side by side with at least ``min_gap_px`` object-free columns
+    between them: two obstacles for §3.8's combining rule (one obstacle at an angle stays one span).
+
+    Examples
+    --------
+    >>> m = np.zeros((10, 40), np.uint8); m[2:6, 3:10] = 100; m[4:8, 20:30] = 100
+    >>> objects_apart(m), objects_apart(m, min_gap_px=11)
+    (True, False)
+    """
+    return bool(_column_gap(_as_u8(mask, "mask"), int(label)) >= int(min_gap_px))
 
 
 # --- object regions -------------------------------------------------------------------------

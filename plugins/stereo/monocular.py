@@ -41,7 +41,7 @@ from nav_core.jit import njit
 from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams
-from plugins.stereo.geometry import centred, combine, mask_bbox, pixel_scale, region_maxima, untilt_u
+from plugins.stereo.geometry import centred, combine, mask_bbox, objects_apart, pixel_scale, region_maxima, untilt_u
 from plugins.stereo.range_uncalibrated import free_space
 from schemas.messages import Header, Image, InterestPoints, Mask, Message, Odometry, RangeEstimate
 
@@ -263,7 +263,10 @@ class Monocular(Plugin):
         min_shift_px: float = Field(0.5, ge=0, description="smallest outward image motion of a point, px")
         hfov_rad: float | None = Field(None, gt=0, lt=math.pi, description="horizontal FOV, rad; None = profile (paper: 48.8 deg)")
         width: int | None = Field(None, ge=1, description="image width, px; None = the mask's width")
-        combine: Literal["single", "edges"] = Field("single", description="combining rule (§3.8)")
+        combine: Literal["single", "edges", "auto"] = Field(
+            "auto", description="combining rule (§3.8), as stereo.range's: single, edges, or auto (edges when the "
+            "second capture's mask holds two objects side by side, split_gap_px apart)")
+        split_gap_px: int = Field(3, ge=1, description="combine: auto: object-free columns (px) between two objects")
         label: int = Field(0, ge=0, le=255, description="object label; 0 = any non-zero")
         row_step: int = Field(1, ge=1, description="subtraction: scan every n-th row")
         pairing: Literal["rows", "vertical_edges"] = Field(
@@ -562,6 +565,11 @@ def derotate_u(u: np.ndarray, dtheta: float, width: int, hfov_rad: float) -> np.
     return -np.tan(bearing - dtheta) / k + (width - 1) / 2.0
 
 
+def _apart(cur: dict[str, Any], p: Any) -> bool:
+    """combine: auto: the second capture's mask holds two objects side by side (§3.8's two obstacles)."""
+    return p.combine == "auto" and objects_apart(cur["mask"], p.label, p.split_gap_px)
+
+
 def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float, p: Any, hfov_rad: float,
                     dtheta: float = 0.0, lateral_m: float = 0.0, tilt_rad: float = 0.0) -> dict[str, Any]:
     """RangeEstimate fields from two captures (see :class:`Monocular`); never raises on bad data.
@@ -600,7 +608,7 @@ def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float
         if not ok.any():
             return {"valid": False, "reason": f"no radial match among {z.size} points"}
         y = -a2[ok] * z[ok]
-        ranges, lateral = combine(z[ok], y, u2[ok], p.combine)
+        ranges, lateral = combine(z[ok], y, u2[ok], p.combine, _apart(cur, p))
         return {"ranges": ranges, "lateral": lateral, "bearings": np.arctan2(lateral, ranges), "valid": True,
                 "depths": z, "reason": f"baseline {baseline_m:.3f} m, {int(ok.sum())} radial matches"}
     else:
@@ -627,9 +635,9 @@ def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float
         zs = np.array([np.median(z[ok][s]) for s in sides])
         ys = np.array([np.median(y[s]) for s in sides])
         us = np.array([np.median(u2[ok][s]) for s in sides])
-        ranges, lateral = combine(zs, ys, us, p.combine)
+        ranges, lateral = combine(zs, ys, us, p.combine, _apart(cur, p))
     else:
-        ranges, lateral = combine(z[ok], y, u2[ok], p.combine)
+        ranges, lateral = combine(z[ok], y, u2[ok], p.combine, _apart(cur, p))
     depths = np.zeros(0) if p.method == "subtraction" else z  # subtraction: medians of many rows per edge
     return {"ranges": ranges, "lateral": lateral, "bearings": np.arctan2(lateral, ranges), "valid": True,
             "depths": depths, "reason": f"baseline {baseline_m:.3f} m"}

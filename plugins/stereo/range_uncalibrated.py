@@ -38,7 +38,7 @@ import numpy as np
 from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams
-from plugins.stereo.geometry import centred, combine, mask_bbox, pixel_scale, untilt_u
+from plugins.stereo.geometry import centred, combine, mask_bbox, objects_apart, pixel_scale, untilt_u
 from schemas.messages import Correspondences, Header, Message, RangeEstimate, StereoMasks
 
 
@@ -196,10 +196,11 @@ def estimate_range(
     toe_in_rad: float = 0.0,
     tilt_rad: float = 0.0,
     height: int | None = None,
-    mode: Literal["single", "edges"] = "single",
+    mode: Literal["single", "edges", "auto"] = "single",
     left_mask: np.ndarray | None = None,
     right_mask: np.ndarray | None = None,
     label: int = 0,
+    split_gap_px: int = 3,
 ) -> dict[str, Any]:
     """The whole range stage as a pure function: the fields of a :class:`RangeEstimate`.
 
@@ -221,7 +222,10 @@ def estimate_range(
     ok = np.isfinite(z) & np.isfinite(y) & (z > 0)
     if not ok.any():
         return {"valid": False, "reason": f"no valid depth among {z.size} pairs (NaN or non-positive disparity)"}
-    ranges, lateral = combine(z[ok], y[ok], rp[ok, 0], mode)
+    # auto: two values when both cameras see two objects side by side (§3.8: "two obstacles")
+    separate = (mode == "auto" and left_mask is not None and right_mask is not None
+                and objects_apart(left_mask, label, split_gap_px) and objects_apart(right_mask, label, split_gap_px))
+    ranges, lateral = combine(z[ok], y[ok], rp[ok, 0], mode, separate)
     out: dict[str, Any] = {
         "ranges": ranges,
         "lateral": lateral,
@@ -270,8 +274,14 @@ class Range(Plugin):
         tilt_rad: float | None = Field(
             None, gt=-0.5 * math.pi, lt=0.5 * math.pi,
             description="downward pitch of the cameras, rad; None = profile camera.tilt_rad (0 if absent); paper: 0")
-        combine: Literal["single", "edges"] = Field(
-            "single", description="single: drop min and max, average the rest; edges: one value per vertical edge (§3.8)"
+        combine: Literal["single", "edges", "auto"] = Field(
+            "auto", description="§3.8's combining rule. single (one obstacle): drop min and max, average the rest; "
+            "edges (two obstacles, or one at an angle): one value per vertical edge; auto: edges when both masks "
+            "hold two objects side by side (split_gap_px), else single. Interpretation: the paper does not say how "
+            "it tells the cases apart; auto keeps one obstacle at an angle as single (its near and far edge averaged)"
+        )
+        split_gap_px: int = Field(
+            3, ge=1, description="combine: auto: object-free columns (px) between two objects for them to count as two"
         )
         label: int = Field(0, ge=0, le=255, description="object label in the masks for free space; 0 = any non-zero")
 
@@ -314,7 +324,7 @@ class Range(Plugin):
         fields = estimate_range(
             c.left, c.right, rig=self._rig, baseline_m=self._baseline, hfov_rad=self._hfov, width=int(width),
             toe_in_rad=self._alpha, tilt_rad=self._tilt, height=int(c.image_height or self._height or 0),
-            mode=self.params.combine,
+            mode=self.params.combine, split_gap_px=self.params.split_gap_px,
             left_mask=None if masks is None else masks.left.data,
             right_mask=None if masks is None else masks.right.data, label=self.params.label,
         )

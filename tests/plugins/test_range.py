@@ -172,3 +172,82 @@ def test_estimate_reports_the_per_pair_depths_it_combined():
     assert out["valid"] and out["depths"].shape == (5,) and math.isnan(out["depths"][2])
     np.testing.assert_allclose(out["depths"][[0, 1, 3, 4]], z_true[[0, 1, 3, 4]], rtol=1e-9)
     assert out["ranges"][0] == pytest.approx(np.mean([2.8, 3.0]))  # 2.5 and 3.3 dropped
+
+
+def _box_masks(boxes, alpha=ALPHA, w=W, h=240):
+    """Label masks of the toed-in pair for boxes ``(Z, y_right, y_left, half_height)`` (robot frame:
+    x forward, y left, z up; cameras at y = +-B/2 at the boxes' mid height, each turned in by alpha),
+    drawn from the ideal pinhole projection of each box's front face."""
+    f = (w / 2) / math.tan(HFOV / 2)
+
+    def project(p, cam_y, yaw):
+        d = np.asarray(p, float) - np.array([0.0, cam_y, 0.0])
+        c, s = math.cos(yaw), math.sin(yaw)
+        xf, yl = c * d[0] + s * d[1], -s * d[0] + c * d[1]
+        return (w - 1) / 2 - f * yl / xf, (h - 1) / 2 - f * d[2] / xf
+
+    masks = []
+    for cam_y, yaw in ((B / 2, -alpha), (-B / 2, alpha)):
+        m = np.zeros((h, w), np.uint8)
+        for z, y_right, y_left, hh in boxes:
+            (u0, v0), (u1, v1) = project((z, y_left, hh), cam_y, yaw), project((z, y_right, -hh), cam_y, yaw)
+            m[int(round(v0)):int(round(v1)) + 1, int(round(u0)):int(round(u1)) + 1] = 100
+        masks.append(m)
+    return masks
+
+
+def _chain_range(masks, mode):
+    """Moravec -> region correspondence -> toed-in range, the pipeline's stages on the masks."""
+    from plugins.features.moravec import interest_points
+    from plugins.stereo.correspond import correspond_regions
+
+    pl, sl, rl = interest_points(masks[0], label_values=[100])
+    pr, sr, rr = interest_points(masks[1], label_values=[100])
+    lp, rp, _, _ = correspond_regions(pl, sl, pr, sr, masks[0], masks[1], left_region=rl, right_region=rr)
+    return estimate_range(lp, rp, rig="toed_in", baseline_m=B, hfov_rad=HFOV, width=W, toe_in_rad=ALPHA,
+                          mode=mode, left_mask=masks[0], right_mask=masks[1])
+
+
+def test_two_obstacles_give_one_range_each_under_auto():
+    """§3.8: two obstacles -> two values, one per vertical edge. A box at 1.5 m on the left and one at
+    2.5 m on the right: ``single`` averages across them (a range that belongs to neither), ``auto``
+    reports each (the nearer is what the motion algorithm reacts to)."""
+    masks = _box_masks([(1.5, 0.1, 0.4, 0.1), (2.5, -0.6, -0.2, 0.2)])
+    single = _chain_range(masks, "single")
+    assert single["valid"] and single["ranges"].size == 1 and 1.8 < single["ranges"][0] < 2.2
+    auto = _chain_range(masks, "auto")
+    assert auto["valid"]
+    np.testing.assert_allclose(auto["ranges"], [1.5, 2.5], rtol=0.05)
+    assert auto["lateral"][0] > auto["lateral"][1]  # the left edge's obstacle first (y left, REP-103)
+    np.testing.assert_allclose(auto["bearings"], np.arctan2(auto["lateral"], auto["ranges"]))
+
+
+def test_auto_keeps_one_value_for_one_obstacle_square_on_or_at_an_angle():
+    """One box: ``auto`` is ``single``, also when its edges differ in depth (seen at an angle), where
+    the two edges' values are one obstacle's near and far end, not two obstacles."""
+    for boxes in ([(2.0, -0.2, 0.2, 0.1)], [(1.6, -0.2, 0.0, 0.1), (2.2, 0.0, 0.2, 0.1)]):
+        masks = _box_masks(boxes)  # the second: two faces that touch, the right one 0.6 m nearer
+        auto, single = _chain_range(masks, "auto"), _chain_range(masks, "single")
+        assert auto["ranges"].size == 1 and auto["ranges"][0] == single["ranges"][0]
+    assert _chain_range(_box_masks([(2.0, -0.2, 0.2, 0.1)]), "auto")["ranges"][0] == pytest.approx(2.0, rel=0.03)
+
+
+def test_objects_apart_and_auto_rule():
+    from plugins.stereo.geometry import objects_apart
+
+    m = np.zeros((20, 60), np.uint8)
+    assert not objects_apart(m)
+    m[5:9, 10:20] = 100
+    assert not objects_apart(m)
+    m[3:12, 22:30] = 100  # 2 free columns (20, 21) between: below the default 3
+    assert not objects_apart(m) and objects_apart(m, min_gap_px=2)
+    m[3:12, 22] = 0  # now 3
+    assert objects_apart(m) and not objects_apart(m, label=200) and objects_apart(m, label=100)
+    m[15, 20:23] = 50  # another label bridging the gap counts for label 0 (any object) only
+    assert not objects_apart(m) and objects_apart(m, label=100)
+    u = np.array([10.0, 50.0, 10.0, 50.0])
+    z = np.array([1.0, 2.0, 1.0, 2.0])
+    assert combine(z, np.zeros(4), u, "auto")[0].tolist() == [1.5]
+    np.testing.assert_allclose(combine(z, np.zeros(4), u, "auto", separate=True)[0], [1.0, 2.0])
+    with pytest.raises(ValueError, match="'auto'"):
+        combine(z, np.zeros(4), u, "nearest")
