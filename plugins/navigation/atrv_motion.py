@@ -143,11 +143,16 @@ def sonar_sighting(scan: SonarScan, left: Sequence[int], right: Sequence[int], d
 
 
 def vision_sighting(est: RangeEstimate, detect_m: float) -> Sighting:
-    """Vision sighting: the nearest valid range below ``detect_m`` (m), side by Eq. 15-17."""
-    if not est.valid or est.ranges.size == 0 or not np.any(np.isfinite(est.ranges)):
+    """Vision sighting: the nearest valid range below ``detect_m`` (m), side by Eq. 15-17.
+
+    Only finite, positive ranges count: a range of 0 or below (which ``stereo.range`` never
+    emits, but another producer might) is no sighting, not an obstacle in contact."""
+    r = est.ranges
+    good = np.isfinite(r) & (r > 0) if est.valid and r.size else np.zeros(0, bool)
+    if not good.any():
         return Sighting(True, False, math.inf, 0, "vision")
-    i = int(np.nanargmin(est.ranges))
-    z = float(est.ranges[i])
+    i = int(np.argmin(np.where(good, r, np.inf)))
+    z = float(r[i])
     bearing = float(est.bearings[i]) if est.bearings.size > i else float("nan")
     return Sighting(True, z < detect_m, z, vision_side(est.free_left_m, est.free_right_m, bearing), "vision")
 
@@ -163,6 +168,8 @@ class MotionConfig:
     forward_extra_m: float
     stop_when_blind: bool
     arrive_fraction: float = 1.0
+    #: an obstacle nearer than this (m) stops forward motion while avoiding; None: the paper's half speed
+    stop_m: float | None = None
     #: the sensors that must be fresh for the robot to move (``stop_when_blind``): enabled and wired
     need: tuple[str, ...] = ("vision", "sonar")
 
@@ -211,12 +218,18 @@ def motion_step(state: MotionState, odom: Odometry, goal: Goal, vision: Sighting
             return 0.0, 0.0, MotionState(phase="stopped", goal_xy=gxy), why
     primary = vision if vision.seen else sonar  # vision is the cardinal sensor
     seen = vision.seen or sonar.seen
+    v_avoid = cfg.avoid_v_factor * cfg.max_v
+    if cfg.stop_m is not None and seen:
+        near = min(s.range_m for s in (vision, sonar) if s.seen)
+        if near < cfg.stop_m:  # too close to drive on, even at half speed: turn on the spot
+            v_avoid = 0.0
     phase = state.phase
     if phase in ("avoid_left", "avoid_right"):
         if seen:
             state = MotionState(phase=phase, side=state.side, z_m=primary.range_m, goal_xy=gxy)
-            return (cfg.avoid_v_factor * cfg.max_v, state.side * cfg.avoid_omega, state,
-                    f"{primary.source} sees an obstacle at {primary.range_m:.2f} m")
+            return (v_avoid, state.side * cfg.avoid_omega, state,
+                    f"{primary.source} sees an obstacle at {primary.range_m:.2f} m"
+                    + ("; too close: turning on the spot" if v_avoid == 0.0 else ""))
         state = MotionState(phase="forward", side=state.side, z_m=state.z_m + cfg.forward_extra_m,
                             start_xy=(odom.x, odom.y), goal_xy=gxy)
         phase = "forward"
@@ -227,8 +240,9 @@ def motion_step(state: MotionState, odom: Odometry, goal: Goal, vision: Sighting
             side = RIGHT if w < 0 else LEFT
         name = "avoid_left" if side == LEFT else "avoid_right"
         state = MotionState(phase=name, side=side, z_m=primary.range_m, goal_xy=gxy)
-        return (cfg.avoid_v_factor * cfg.max_v, side * cfg.avoid_omega, state,
-                f"{primary.source} sees an obstacle at {primary.range_m:.2f} m; turning {name[6:]}")
+        return (v_avoid, side * cfg.avoid_omega, state,
+                f"{primary.source} sees an obstacle at {primary.range_m:.2f} m; turning {name[6:]}"
+                + (" on the spot (too close)" if v_avoid == 0.0 else ""))
     if phase == "forward":
         done = math.hypot(odom.x - state.start_xy[0], odom.y - state.start_xy[1])
         if done < state.z_m:
@@ -256,6 +270,7 @@ class AtrvMotion(Plugin):
         avoid_omega: float | None = Field(None, gt=0, description="raised turn rate while avoiding (rad/s, Sec. 4); None: max_omega")
         avoid_v_factor: float = Field(0.5, gt=0, le=1, description="translational speed factor while avoiding (Sec. 4: half)")
         forward_extra_m: float = Field(0.0, ge=0, description="added to Z in the forward phase (m); the paper's 0")
+        stop_m: float | None = Field(0.3, gt=0, description="an obstacle nearer than this to a front sonar or the cameras (m) stops forward motion: the robot turns on the spot toward the free side until it is clear (not in the paper, whose avoidance keeps half speed whatever the range); None: the paper's rule")
         use_sonar: bool = Field(True, description="use the sonar ring")
         use_vision: bool = Field(True, description="use vision RangeEstimates")
         sonar_timeout_s: float = Field(1.0, gt=0, description="a sonar scan older than this is ignored (s)")
@@ -290,6 +305,10 @@ class AtrvMotion(Plugin):
         if not (p.max_v or ctx.profile("drive", "max_v")) or not (p.max_omega or ctx.profile("drive", "max_omega")):
             out.append(("max_v", "max_v/max_omega not set and not in the robot profile (set params max_v and "
                                  "max_omega, or give the pipeline a robot profile with drive.max_v/max_omega)"))
+        if p.stop_m is not None and p.stop_m >= min(p.sonar_detect_m, p.vision_detect_m):
+            out.append(("stop_m", f"stop_m {p.stop_m:g} m must be below the detection distances (sonar_detect_m "
+                                  f"{p.sonar_detect_m:g} m, vision_detect_m {p.vision_detect_m:g} m): an obstacle "
+                                  f"is only stopped for once it is seen"))
         left = p.sonar_left if p.sonar_left is not None else ctx.profile("sonar", "front_left")
         right = p.sonar_right if p.sonar_right is not None else ctx.profile("sonar", "front_right")
         if p.use_sonar and ctx.connected("sonar") and not (left and right):
@@ -310,7 +329,7 @@ class AtrvMotion(Plugin):
         self._cfg = MotionConfig(
             max_v=float(max_v), max_omega=float(max_omega), avoid_omega=float(p.avoid_omega or max_omega),
             avoid_v_factor=p.avoid_v_factor, forward_extra_m=p.forward_extra_m, stop_when_blind=p.stop_when_blind,
-            arrive_fraction=p.arrive_fraction,
+            arrive_fraction=p.arrive_fraction, stop_m=p.stop_m,
             need=tuple(name for name, on, port in (("vision", p.use_vision, "range"), ("sonar", p.use_sonar, "sonar"))
                        if on and self.ctx.connected(port)),
         )

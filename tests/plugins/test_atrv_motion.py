@@ -359,3 +359,49 @@ def test_sonar_echo_beside_the_path_does_not_trigger_avoidance():
     assert sonar_sighting(scan(3, 0.9), left, right, 1.0).seen  # the literal reading: any front echo
     s = sonar_sighting(scan(0, 0.9), left, right, 1.0, corridor_m=0.47)
     assert s.seen and s.range_m == 0.9
+
+
+def _scan(ranges, stamp_ns) -> SonarScan:
+    poses = np.column_stack([SONAR_R * np.cos(SONAR_YAW), SONAR_R * np.sin(SONAR_YAW), SONAR_YAW])
+    return SonarScan(header=Header(stamp_ns=stamp_ns), ranges=np.asarray(ranges, float), poses=poses,
+                     valid=np.ones(24, bool), fire_time_ns=np.full(24, stamp_ns, np.int64), max_range_m=SONAR_MAX)
+
+
+def test_an_obstacle_inside_stop_m_stops_forward_motion():
+    """Every front sonar at 0.12 m: the paper's rule would still drive at half speed into it; with
+    stop_m (default 0.3 m) the robot turns on the spot toward the free side, then drives on."""
+    clock[0] = 10_000_000_000
+    odom = Odometry(header=Header(stamp_ns=clock[0]))
+    g = Goal(x=5.0, y=0.0)
+    ranges = np.full(24, SONAR_MAX)
+    ranges[[0, 1, 2, 3]] = 0.12
+    ranges[[20, 21, 22, 23]] = 0.14  # the right side a little freer: turn right
+    clear = vision_range((0.0, 0.0, 0.0), [], clock[0])
+    out = _node().process(odom=odom, goal=g, sonar=_scan(ranges, clock[0]), range=clear)
+    assert out["cmd_vel"].v == 0.0 and out["cmd_vel"].omega < 0.0 and out["state"].active == "avoid_right"
+    assert "on the spot" in out["state"].reason
+    paper = _node(stop_m=None).process(odom=odom, goal=g, sonar=_scan(ranges, clock[0]), range=clear)
+    assert paper["cmd_vel"].v == pytest.approx(0.5 * ROBOT["drive"]["max_v"]) and paper["cmd_vel"].omega < 0.0
+    # an obstacle at 0.6 m is avoided at half speed, as in the paper
+    ranges[[0, 1, 2, 3]], ranges[[20, 21, 22, 23]] = 0.6, 0.7
+    out = _node().process(odom=odom, goal=g, sonar=_scan(ranges, clock[0]), range=clear)
+    assert out["cmd_vel"].v == pytest.approx(0.5 * ROBOT["drive"]["max_v"])
+    # a stop distance the robot cannot see is refused before the run
+    problems = AtrvMotion.check_params(AtrvMotion.Params(stop_m=1.2), Context(robot=ROBOT))
+    assert [k for k, _ in problems] == ["stop_m"] and "below the detection distances" in problems[0][1]
+
+
+def test_non_positive_vision_ranges_are_no_sighting():
+    clock[0] = 10_000_000_000
+    odom = Odometry(header=Header(stamp_ns=clock[0]))
+    son = sonar_scan((0.0, 0.0, 0.0), [], clock[0])
+    for bad in ([-1.0], [0.0], [np.nan, -0.5]):
+        est = RangeEstimate(header=Header(stamp_ns=clock[0]), ranges=np.array(bad), bearings=np.zeros(len(bad)),
+                            lateral=np.zeros(len(bad)), method="external")
+        out = _node().process(odom=odom, goal=Goal(x=5.0, y=0.0), sonar=son, range=est)
+        assert out["state"].active == "go_to_goal", (bad, out["state"].reason)
+    # a valid range beside a bad one still counts
+    est = RangeEstimate(header=Header(stamp_ns=clock[0]), ranges=np.array([-1.0, 1.0]), bearings=np.zeros(2),
+                        lateral=np.zeros(2), free_left_m=1.0, free_right_m=0.5, method="external")
+    out = _node().process(odom=odom, goal=Goal(x=5.0, y=0.0), sonar=son, range=est)
+    assert out["state"].active == "avoid_left" and "1.00 m" in out["state"].reason
