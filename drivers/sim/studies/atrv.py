@@ -380,14 +380,22 @@ def _range_stereo(rig: str, overrides: list[str], poses, seed: int, tick: Callab
             rows.append({"d_m": d, "lateral_m": y, "yaw_rad": yaw, "true_m": true, "measured_m": z,
                          "true_strict_m": strict_truth(rng, np.array(pts_true, float)),
                          "pairs": len(pts_true), "reason": "" if rng is None else rng.reason})
-    return _range_result(rows)
+    return _range_result(rows, front_face=True)
 
 
-def _range_result(rows: list[dict[str, Any]]) -> dict[str, Any]:
+def _range_result(rows: list[dict[str, Any]], front_face: bool = False) -> dict[str, Any]:
+    """Stats against the matched corners' truth, the strict truth and by yaw; with ``front_face``
+    (the stereo rigs, whose ``d_m`` is the box's front face ahead of the rig centre, where their
+    ranges are measured from) also against ``d_m``: the distance to the obstacle itself, which is
+    what a robot avoids. The cameras look down from 0.6 m, so near boxes are matched on the far
+    edge of their top face too: the range the rule gives is then behind the front face."""
     meas = np.array([r["measured_m"] for r in rows], float)
-    return {"points": rows, **_stats(meas, np.array([r["true_m"] for r in rows], float)),
-            "strict": _stats(meas, np.array([r.get("true_strict_m", math.nan) for r in rows], float)),
-            "by_yaw": _by_yaw(rows)}
+    out = {"points": rows, **_stats(meas, np.array([r["true_m"] for r in rows], float)),
+           "strict": _stats(meas, np.array([r.get("true_strict_m", math.nan) for r in rows], float)),
+           "by_yaw": _by_yaw(rows)}
+    if front_face:
+        out["front_face"] = _stats(meas, np.array([r["d_m"] for r in rows], float))
+    return out
 
 
 def _by_yaw(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -532,7 +540,9 @@ def _plot_range(path: Path, rig: str, by_method: dict[str, Any]) -> None:
 
     fig, ax = plt.subplots(figsize=(6, 5), dpi=100)
     top = 0.0
-    for (method, r), mk in zip(by_method.items(), ("o", "x", "s", "+", "^", "v")):
+    markers = ("o", "x", "s", "+", "^", "v", "D", "*", "<", ">")
+    for i, (method, r) in enumerate(by_method.items()):
+        mk = markers[i % len(markers)]
         t = np.array([p["true_m"] for p in r["points"]], float)
         m = np.array([p["measured_m"] for p in r["points"]], float)
         ok = np.isfinite(t) & np.isfinite(m)
@@ -540,8 +550,14 @@ def _plot_range(path: Path, rig: str, by_method: dict[str, Any]) -> None:
             top = max(top, float(t[ok].max()), float(m[ok].max()))
         lab = f"{method}: max {r['max_pct']:.2f} %, mean {r['mean_pct']:.2f} %" if r["n"] else f"{method}: none"
         ax.plot(t[ok], m[ok], mk, label=lab, markersize=5, fillstyle="none")
+        if i == 0 and r.get("front_face", {}).get("n"):
+            d = np.array([p["d_m"] for p in r["points"]], float)
+            ff = r["front_face"]
+            okm = np.isfinite(m)
+            ax.plot(d[okm], m[okm], ".", color="0.6", markersize=4,
+                    label=f"{method} vs the front face (d_m): max {ff['max_pct']:.1f} %, mean {ff['mean_pct']:.1f} %")
     ax.plot([0, top], [0, top], "k-", linewidth=0.8, label="computed = real")
-    ax.set_xlabel("real distance (m)")
+    ax.set_xlabel("real distance (m): ground truth at the matched points")
     ax.set_ylabel("computed distance (m)")
     ax.set_title(f"ATRV-mini range, {rig} rig (cf. paper Figs. 11-12)")
     ax.grid(True, alpha=0.3)
@@ -793,6 +809,13 @@ def range_table(res: dict[str, Any]) -> str:
     for rig, by in res["rigs"].items():
         cells = [f"{method} (n={r['strict']['n']}) {_f(r['strict']['max_pct'], '.2f')} % / "
                  f"{_f(r['strict']['mean_pct'], '.2f')} %" for method, r in by.items() if r.get("strict", {}).get("n")]
+        if cells:
+            lines.append(f"  {rig}: " + "; ".join(cells))
+    lines.append("against the box's front face (d_m: the distance to the obstacle, not to the corners matched; "
+                 "near boxes are matched on their top face's far edge too): max, mean")
+    for rig, by in res["rigs"].items():
+        cells = [f"{method} (n={r['front_face']['n']}) {_f(r['front_face']['max_pct'], '.2f')} % / "
+                 f"{_f(r['front_face']['mean_pct'], '.2f')} %" for method, r in by.items() if r.get("front_face", {}).get("n")]
         if cells:
             lines.append(f"  {rig}: " + "; ".join(cells))
     lines.append(f"split by target yaw (|yaw| < {YAW_SPLIT_RAD} rad / >= {YAW_SPLIT_RAD} rad): max, mean")
