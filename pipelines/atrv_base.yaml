@@ -4,6 +4,7 @@
 # The rig-specific files (atrv_rotated.yaml, atrv_parallel.yaml, atrv_monocular.yaml) include this one.
 # Compare colour spaces with one flag:   --set threshold.params.space=hsi   (ycbcr | hsi | cmyk)
 # Sonar only / vision only:              --set motion.params.use_vision=false   /   --set motion.params.use_sonar=false
+include: [params/atrv_colour_bounds.yaml]   # the paper's fixed colour bounds, to retune per camera
 name: atrv_base
 description: ATRV-mini vision + sonar navigation (shared base)
 robot: robots/atrv_mini.yaml
@@ -14,7 +15,7 @@ nodes:
     params:
       world: worlds/atrv_two_obstacles.yaml
       dt: 0.05
-      camera_rate_hz: 10
+      camera_rate_hz: 10        # the paper's cameras gave 14 fps; a 20 Hz clock ticks only divisors of 20
       sonar_rate_hz: 10
       max_time_s: 90
     inputs: {cmd_vel: motion/cmd_vel}
