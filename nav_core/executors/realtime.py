@@ -53,6 +53,8 @@ class RealtimeExecutor:
     """Threads per node; with ``inline=True`` (the default) a producer runs an idle consumer's work
     on its own thread (run-to-completion, no thread wake-up on the hop); a busy consumer gets the
     message queued and is woken on its own thread, so queue policies and drop counters still hold.
+    A source with a wired input (an actuator driver, the simulator) never runs others inline: its
+    loop, and its command watchdog, keep their period whatever a stage downstream does.
     """
 
     name = "realtime"
@@ -91,6 +93,12 @@ class RealtimeExecutor:
         self._err_node: str | None = None
         self._tb: str | None = None  # the failure's traceback
         self._emitted = {nid: 0 for nid in self.rts if self.rts[nid].node.is_source}
+        # actuator sources (a source with a wired input: a driver taking commands, the simulator)
+        # never run other nodes on their own thread: a slow or hung stage downstream would hold the
+        # driver's loop, and with it its command watchdog. Their consumers are woken on their own
+        # threads (one wake-up per hop, ~50 us); pure sensor sources still run them inline.
+        self._handoff = frozenset(nid for nid, rt in self.rts.items()
+                                  if rt.node.is_source and any(e.dst == nid for e in graph.edges))
         self._busy = {nid: False for nid in self.rts}
         # routing: (src, port) -> local consumers, and remote publishers
         self._local: dict[tuple[str, str], list[tuple[str, str]]] = {}
@@ -215,6 +223,7 @@ class RealtimeExecutor:
 
     def _deliver(self, src: str, out: dict[str, Message]) -> None:
         routes, on_output = self._routes[src], self.on_output
+        push = self._enqueue if src in self._handoff else self._push_local
         for port, msg in out.items():
             if on_output is not None:
                 on_output(src, port, msg)
@@ -222,7 +231,7 @@ class RealtimeExecutor:
             if route is not None:
                 local, pub = route
                 for dst, dport in local:
-                    self._push_local(dst, dport, msg)
+                    push(dst, dport, msg)
                 if pub is not None:
                     pub(msg)
 

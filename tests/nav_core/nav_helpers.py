@@ -18,6 +18,7 @@ class Plant(Plugin):
     class Params(PluginParams):
         ticks: int = 10
         dt: float = 0.1
+        rate_hz: float = 10.0
 
     cmd = Input(Twist, policy="latest", required=False)
     state = Output(Twist)
@@ -87,6 +88,30 @@ class MotionSink(Plugin):
         TEARDOWNS.append("sink-stopped")
 
 
+class Hold(Plugin):
+    """A pass-through that, on its ``at``-th message, sets ``HOLD["entered"]`` and blocks until
+    ``HOLD["release"]`` is set (a stage that hangs)."""
+
+    class Params(PluginParams):
+        at: int = 3
+
+    twist_in = Input(Twist)
+    twist_out = Output(Twist)
+
+    def setup(self):
+        self.n = 0
+
+    def process(self, twist_in):
+        self.n += 1
+        if self.n == self.params.at:
+            HOLD["entered"].set()
+            HOLD["release"].wait(30.0)
+        return {"twist_out": twist_in}
+
+
+HOLD: dict = {}
+
+
 class Pair(Plugin):
     """Two inputs in one sync group; emits left.v + right.v for matched seqs."""
 
@@ -114,5 +139,5 @@ def registry() -> Registry:
     return Registry(extra={
         "core.counter": Counter, "core.relay": Relay, "core.recorder": Recorder,
         "t.plant": Plant, "t.controller": Controller, "t.boom": Boom, "t.sink": MotionSink, "t.pair": Pair,
-        "t.stopper": Stopper,
+        "t.stopper": Stopper, "t.hold": Hold,
     }, use_entry_points=False)

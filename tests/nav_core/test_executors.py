@@ -249,3 +249,35 @@ def test_node_stats_memory_is_bounded_and_mean_max_exact():
     assert s["proc_ms_p99"] == pytest.approx(np.percentile(times[-TIMES_KEPT:], 99) * 1e3)
     assert s["proc_ms_first"] == pytest.approx(1.0)  # the first call alone (kernel loads land there)
     assert NodeStats().summary({})["proc_ms_mean"] == 0.0 and NodeStats().summary({})["proc_ms_first"] == 0.0
+
+
+def test_a_hung_stage_does_not_hold_the_actuator_source(write_yaml):
+    """An actuator source (a source with a wired input: the simulator, a motor driver) never runs its
+    consumers on its own thread: with ``hold`` stuck in process() the plant still runs all its ticks
+    (its command watchdog would keep working), where inline dispatch would have held it at tick 3."""
+    import threading
+
+    nav_helpers.HOLD.update(entered=threading.Event(), release=threading.Event())
+    p = write_yaml("hold.yaml", """
+        name: hold
+        nodes:
+          plant: {plugin: t.plant, params: {ticks: 30, rate_hz: 200}, inputs: {cmd: ctl/cmd}}
+          hold: {plugin: t.hold, params: {at: 3}, inputs: {twist_in: plant/state}}
+          ctl: {plugin: t.controller, inputs: {state: hold/twist_out}}
+        """)
+    ex = RealtimeExecutor(graph(p))
+    result = {}
+    th = threading.Thread(target=lambda: result.update(res=ex.run()), daemon=True)
+    th.start()
+    try:
+        assert nav_helpers.HOLD["entered"].wait(20.0), "hold never got its third message"
+        plant = ex.rts["plant"].plugin
+        for _ in range(2000):  # up to 20 s for 27 ticks at 200 Hz, with hold stuck all along
+            if plant.n >= 30:
+                break
+            nav_helpers.HOLD["release"].wait(0.01)  # a 10 ms sleep (nothing sets it meanwhile)
+        assert plant.n == 30 and not nav_helpers.HOLD["release"].is_set()
+    finally:
+        nav_helpers.HOLD["release"].set()
+        th.join(30.0)
+    assert result["res"].exit_code == 0, result["res"].reason
