@@ -74,7 +74,8 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--frames", type=positive(int), help="stop after N ticks / source frames")
     g.add_argument("--duration", type=positive(float), metavar="S",
                    help="stop after S seconds (sim time under lockstep)")
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--seed", type=int, default=0,
+                   help="random seed of the run (simulator noise, each node's seed); lockstep reruns are bit-identical")
     r.add_argument("--report", metavar="DIR", help="write summary.json and node reports here")
     r.add_argument("--peer-timeout", type=positive(float), default=30.0, metavar="S",
                    help="seconds to wait for remote producers")
@@ -85,33 +86,43 @@ def _parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("check", help="validate pipelines without running them")
     c.add_argument("pipelines", nargs="+")
-    c.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    c.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE")
+    c.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="check with this override, as navflow run --set (repeatable)")
+    c.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE",
+                   help="check with this YAML merged on top, as navflow run --overlay")
 
     sub.add_parser("plugins", help="list registered plugins and load errors")
     d = sub.add_parser("describe", help="ports and params of a plugin")
     d.add_argument("plugin")
     s = sub.add_parser("schema", help="print the pipeline JSON Schema")
-    s.add_argument("--write", action="store_true", help="write schemas/pipeline.schema.json")
+    s.add_argument("--write", action="store_true",
+                   help="write it to schemas/pipeline.schema.json beside navflow's schemas module (in a source "
+                        "checkout, the committed copy the pipelines' $schema lines point at)")
     gr = sub.add_parser("graph", help="print the wired graph as Mermaid or DOT")
     gr.add_argument("pipeline")
     gr.add_argument("--format", choices=["mermaid", "dot"], default="mermaid")
-    gr.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    gr.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE")
+    gr.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="draw with this override, as navflow run --set (repeatable)")
+    gr.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE",
+                    help="draw with this YAML merged on top, as navflow run --overlay")
     wu = sub.add_parser("warmup", help="compile (and cache) every numba kernel and navflow's byte code once")
     wu.add_argument("pipelines", nargs="*", metavar="PIPELINE",
                     help="compile only the kernels of these pipelines' plugins (default: every plugin's)")
-    wu.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    wu.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE")
+    wu.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="as navflow run --set: the kernels of the pipeline as overridden (repeatable)")
+    wu.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE",
+                    help="as navflow run --overlay")
     wu.add_argument("--jobs", type=positive(int), default=None, metavar="N",
                     help="worker processes compiling at once (default: one per available core)")
     rp = sub.add_parser("reproduce", help="reproduce a paper's experiments (see `navflow reproduce --list`)")
     rp.add_argument("study", nargs="?")
     rp.add_argument("args", nargs=argparse.REMAINDER)
     rp.add_argument("--list", action="store_true")
-    for cmd in sub.choices.values():  # `navflow run ... --debug` as well as `navflow --debug run ...`
+    runs_nodes = {"run", "reproduce"}
+    for name, cmd in sub.choices.items():  # `navflow run ... --debug` as well as `navflow --debug run ...`
         cmd.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                         help="show tracebacks (a failing node's too)")
+                         help="show tracebacks (a failing node's and a report's too)" if name in runs_nodes
+                         else "show tracebacks (a plugin's that failed to load too)")
     return p
 
 
@@ -130,7 +141,19 @@ def _load(path: str, args, host: str | None = None):
     except PipelineError as e:
         for prob in e.problems:
             print(prob, file=sys.stderr)
+        if getattr(args, "debug", False):  # the import tracebacks of the unusable plugins named
+            text = "\n".join(map(str, e.problems))
+            _print_plugin_tracebacks(lambda r: f"plugin {r.name!r} is unusable" in text)
         return None
+
+
+def _print_plugin_tracebacks(want) -> None:
+    """``--debug``: the traceback of each plugin that failed to load and that ``want(record)`` picks."""
+    from nav_core.registry import default_registry
+
+    for rec in default_registry().all_records():
+        if not rec.ok and rec.detail and want(rec):
+            print(f"plugin {rec.name!r} ({rec.target}):\n{rec.detail.rstrip()}", file=sys.stderr)
 
 
 def cmd_check(args) -> int:
@@ -234,15 +257,21 @@ def cmd_run(args) -> int:
     else:  # a host of consumers only (the laptop of a split pipeline): ticks are the other host's
         got = sum((result.transport or {}).get("transport.received", {}).values())
         done = f"{got} messages received (no source on host {args.host})"
-    line = f"{graph.name}: {result.reason} after {done} ({result.wall_s:.2f} s wall clock)"
+    # the count in its own parentheses: "failed: ValueError: boom after 10 ticks" read as the error's text
+    line = f"{graph.name}: {result.reason} ({done}, {result.wall_s:.2f} s wall clock)"
     keys = [k for k in ("goal_reached", "collisions", "path_length_m", "min_clearance_m", "sim_time_s")
             if k in result.summary]
     if keys:
         line += " | " + ", ".join(f"{k}={result.summary[k]:.3g}" if isinstance(result.summary[k], float)
                                   else f"{k}={result.summary[k]}" for k in keys)
+    for w in result.warnings:
+        print(f"navflow: warning: {w}", file=sys.stderr)
     print(line, file=sys.stderr if result.exit_code else sys.stdout)
     if args.debug and result.error_traceback:
         print(result.error_traceback, file=sys.stderr)
+    if args.debug:
+        for nid, tb in result.summary.get("report_tracebacks", {}).items():
+            print(f"node '{nid}' report:\n{tb}", file=sys.stderr)
     if args.report:
         print(f"report: {Path(args.report) / 'summary.json'}")
     return result.exit_code
@@ -263,6 +292,9 @@ def cmd_plugins(args) -> int:
         print("\nunusable plugins:")
         for r in errs:
             print(f"{r.name:<{width}}  ERROR {r.error}")
+        if args.debug:
+            sys.stdout.flush()
+            _print_plugin_tracebacks(lambda r: True)
     return 0
 
 
@@ -289,6 +321,8 @@ def cmd_describe(args) -> int:
     rec = reg.record(args.plugin)
     if not rec.ok:
         _err(f"plugin {args.plugin!r} is unusable: {rec.error}")
+        if args.debug:
+            _print_plugin_tracebacks(lambda r: r.name == args.plugin)
         return 1
     cls = rec.cls
     print(f"{rec.name}  ({rec.target}){'  [source]' if cls.source else ''}")

@@ -337,6 +337,9 @@ def check_plugin_class(cls: Any) -> list[str]:
         return [f"{cls!r} is not a navflow Plugin subclass"]
     if not (isinstance(cls.Params, type) and issubclass(cls.Params, BaseModel)):
         problems.append("Params is not a pydantic model")
+    elif not issubclass(cls.Params, PluginParams):  # a plain BaseModel ignores misspelt params silently
+        problems.append("Params must subclass nav_core.plugin.PluginParams (a plain pydantic BaseModel "
+                        "ignores unknown keys, so a misspelt param would be dropped without a word)")
     for kind, ports in (("input", cls.inputs), ("output", cls.outputs)):
         for name, port in ports.items():
             if not (isinstance(port.type, type) and issubclass(port.type, Message)):

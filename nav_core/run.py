@@ -100,6 +100,47 @@ def make_executor(graph: Graph, executor: str | None = None, host: str | None = 
     raise ValueError(f"unknown executor {kind!r} (lockstep, realtime, zenoh)")
 
 
+def _collect_reports(ex, rdir: Path | None, summary: dict[str, Any], result: RunResult) -> None:
+    """Every set-up node's ``outcome()`` (and, with a report directory, ``report()``) keys into
+    ``summary``. A node's keys never replace the run's own or another node's: a clash keeps the
+    first and files the later one as ``<node>.<key>``, with a warning. A report that raises (or
+    returns what JSON cannot hold) is the node's ``report_errors`` entry and a warning, and fails
+    a run that had ended normally (exit 1): its report is incomplete."""
+    # the run's own keys, those written after the nodes' included
+    owner = dict.fromkeys([*summary, "transport", "nodes", "report_errors", "report_tracebacks"], "navflow")
+    for nid, rt in ex.rts.items():
+        if not rt.was_set_up:  # the run stopped before its setup() returned: nothing to report
+            continue
+        what = "outcome()"
+        try:
+            extra = rt.plugin.outcome() or {}
+            if rdir is not None:
+                what = "report()"
+                extra = {**extra, **(rt.plugin.report(rdir) or {})}
+            what = "report"
+            json.dumps(_jsonable(extra))  # a value JSON cannot take is this node's report error
+        except Exception as e:  # a failing report must not hide the run's outcome
+            text = f"{type(e).__name__}: {e}"
+            if what == "report":
+                what, text = "report()", f"a value JSON cannot hold: {text}"
+            summary.setdefault("report_errors", {})[nid] = text
+            summary.setdefault("report_tracebacks", {})[nid] = format_traceback(e)
+            result.warnings.append(f"node '{nid}' {what} failed: {text}")
+            if result.exit_code == 0:
+                result.exit_code = 1
+                result.reason = f"{result.reason}; node '{nid}' {what} failed: {text}"
+                summary["exit_reason"], summary["exit_code"] = result.reason, 1
+            continue
+        for key, value in extra.items():
+            key = str(key)
+            if key in owner:
+                result.warnings.append(f"node '{nid}' reported key {key!r}, which {owner[key]} already set; "
+                                       f"kept as '{nid}.{key}'")
+                key = f"{nid}.{key}"
+            owner[key] = f"node '{nid}'"
+            summary[key] = value
+
+
 def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = None, frames: int | None = None,
               duration_s: float | None = None, seed: int = 0, report_dir: str | Path | None = None,
               progress: bool = True, on_output: Callable[[str, str, Message], None] | None = None,
@@ -143,18 +184,7 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
         "wall_s": result.wall_s,
     }
     if ex is not None:
-        for nid, rt in ex.rts.items():
-            if not rt.was_set_up:  # the run stopped before its setup() returned: nothing to report
-                continue
-            try:
-                extra = rt.plugin.outcome() or {}
-                if rdir is not None:
-                    extra = {**extra, **(rt.plugin.report(rdir) or {})}
-                json.dumps(_jsonable(extra))  # a value JSON cannot take is this node's report error
-            except Exception as e:  # a failing report must not hide the run's outcome
-                extra = {}
-                summary.setdefault("report_errors", {})[nid] = f"{type(e).__name__}: {e}"
-            summary.update(extra)
+        _collect_reports(ex, rdir, summary, result)
     if result.transport is not None:
         summary["transport"] = result.transport
     summary["nodes"] = result.metrics

@@ -230,6 +230,8 @@ class RunResult:
     transport: dict[str, Any] | None = None  # the inter-process transport's counters, if one ran
     #: the failing node's traceback (``navflow --debug run`` prints it; summary.json keeps it)
     error_traceback: str | None = None
+    #: one line each, for stderr: a node's report() or outcome() that failed or clashed (run_graph)
+    warnings: list[str] = field(default_factory=list)
 
 
 def format_traceback(exc: BaseException) -> str:
@@ -356,13 +358,21 @@ class NodeRuntime:
             gcpolicy.called(self.node.id)
         if not out:
             return {}
+        if type(out) is not dict:
+            if not isinstance(out, dict):  # a message returned bare: 'Twist' object has no attribute 'items'
+                raise TypeError(f"node {self.node.id!r}: process() must return a dict {{output port: message}} "
+                                f"or None, got {type(out).__name__}")
         if stats.first_out_at is None:
             stats.first_out_at = t1
         outs = self._outputs
         for port, msg in out.items():
             want = outs.get(port)
             if want is None:
-                raise TypeError(f"node {self.node.id!r} emitted on unknown output {port!r}")
+                from nav_core.errors import nearest
+
+                near = nearest(str(port), list(outs))
+                raise TypeError(f"node {self.node.id!r} emitted on unknown output {port!r} (outputs: "
+                                f"{', '.join(outs) or 'none'}){f'; did you mean {near!r}?' if near else ''}")
             if not isinstance(msg, want):
                 raise TypeError(f"node {self.node.id!r} output {port!r} must be {want.__name__}, "
                                 f"got {type(msg).__name__}")

@@ -117,7 +117,7 @@ class LockstepExecutor:
                 rt.plugin.teardown()
             except NODE_ERRORS as e:  # keep tearing the others down
                 if failure is None:
-                    failure = f"node '{rt.node.id}' teardown failed: {e}"
+                    failure = f"node '{rt.node.id}' teardown failed: {type(e).__name__}: {e}"
                     self.teardown_failed_node = rt.node.id
                     self.teardown_traceback = format_traceback(e)
         self._started = []

@@ -145,7 +145,7 @@ class RealtimeExecutor:
         through its last messages (a full test run once failed that way)."""
         with self._lock:
             if self._code == 0:
-                self._reason, self._code, self._err_node = f"node '{nid}' teardown failed: {e}", 1, nid
+                self._reason, self._code, self._err_node = f"node '{nid}' teardown failed: {type(e).__name__}: {e}", 1, nid
                 self._tb = format_traceback(e)
 
     # delivery -------------------------------------------------------------------------------

@@ -98,7 +98,7 @@ def test_a_run_without_report_still_says_how_the_robot_did():
     r = navflow("run", "pipelines/atrv_rotated.yaml", "--frames", "20")
     assert r.returncode == 0, r.stderr
     (line,) = r.stdout.splitlines()
-    assert line.startswith("atrv_rotated: frames limit reached (20 ticks) after 20 ticks (") and \
+    assert line.startswith("atrv_rotated: frames limit reached (20 ticks) (20 ticks, ") and \
         "| goal_reached=False, collisions=0, path_length_m=" in line and "sim_time_s=1" in line, line
 
 
@@ -311,3 +311,48 @@ def test_debug_after_reproduce_reaches_the_study():
     assert r.returncode == 2 and "unknown experiment(s) foo" in r.stderr and "unrecognized" not in r.stderr, r.stderr
     r = navflow("reproduce", "--debug", "atrv", "--only", "foo")
     assert r.returncode == 2 and "unknown experiment(s) foo" in r.stderr, r.stderr
+
+
+def test_debug_shows_why_a_plugin_did_not_load(tmp_path, monkeypatch, capsys):
+    """--debug used to show nothing more than 'failed to load ...: NameError: ...' (an audit's typo
+    on line 3 of a plugin module): the import traceback, with file and line, is printed now."""
+    import nav_core.registry as registry
+
+    (tmp_path / "typo_plugin.py").write_text("from pydantic import Field\n\nY = Feild(0.5)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    reg = Registry(use_entry_points=False, extra_entry_points=[
+        EntryPoint("core.counter", "plugins.core.basic:Counter", GROUP),
+        EntryPoint("bad.typo", "typo_plugin:Boom", GROUP)])
+    monkeypatch.setattr(registry, "_default", reg)
+    assert main(["describe", "bad.typo"]) == 1
+    err = capsys.readouterr().err
+    assert "NameError" in err and "Traceback" not in err
+    assert main(["--debug", "describe", "bad.typo"]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "typo_plugin.py\", line 3" in err
+    assert main(["--debug", "plugins"]) == 0
+    cap = capsys.readouterr()
+    assert "bad.typo" in cap.out and "typo_plugin.py\", line 3" in cap.err
+    p = tmp_path / "p.yaml"
+    p.write_text("name: p\nnodes:\n  a: {plugin: bad.typo}\n")
+    assert main(["--debug", "check", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert "is unusable" in err and "typo_plugin.py\", line 3" in err
+
+
+def test_params_must_be_plugin_params():
+    from pydantic import BaseModel
+
+    from nav_core.plugin import Input, Plugin, check_plugin_class
+    from schemas.messages import Twist
+
+    class Plain(Plugin):
+        class Params(BaseModel):
+            max_v: float = 1.0
+
+        cmd = Input(Twist)
+
+        def process(self, cmd):
+            return None
+
+    assert any("must subclass nav_core.plugin.PluginParams" in p for p in check_plugin_class(Plain))

@@ -116,7 +116,7 @@ def test_a_signal_stops_the_run_cleanly_and_a_second_one_does_not_abort_the_tear
     assert marker.read_text() == "motor stopped"  # the motor's teardown ran to its end
     s = json.loads((rep / "summary.json").read_text())
     assert s["exit_code"] == code and s["exit_reason"] == f"interrupted ({sig})"
-    assert f"p: interrupted ({sig}) after" in r.stderr
+    assert f"p: interrupted ({sig}) (" in r.stderr
     assert "navflow: already stopping" in r.stderr  # the teardown's own signal was the second one
 
 

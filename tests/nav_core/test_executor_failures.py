@@ -60,7 +60,7 @@ def _assert_teardown_failure(ex, res, bad, received=5):
     node = "a" if bad == "source" else "r"
     why = "camera did not close" if bad == "source" else "motor driver did not answer"
     assert res.exit_code == 1, res.reason
-    assert res.reason == f"node '{node}' teardown failed: {why}"
+    assert res.reason == f"node '{node}' teardown failed: RuntimeError: {why}"
     assert res.error_node == node
     if received is not None:
         assert len(ex.rts["log"].plugin.received) == received  # the run itself went through
@@ -234,10 +234,61 @@ def test_a_report_value_json_cannot_take_does_not_lose_summary_json(write_yaml, 
     rep = tmp_path / "rep"
     res = run_graph(g, report_dir=rep, progress=False)
     s = json.loads((rep / "summary.json").read_text())
-    assert res.exit_code == 0 and s["exit_code"] == 0 and s["exit_reason"] == "end of stream"
+    # the run ended normally, but its report is incomplete: exit 1, said in the reason and a warning
+    assert res.exit_code == 1 and s["exit_code"] == 1
+    assert s["exit_reason"].startswith("end of stream; node 'odd' report() failed: a value JSON cannot hold: TypeError")
+    assert res.warnings == [s["exit_reason"].split("; ", 1)[1]]
     assert s["ok_seen"] == [0, 1, 2]  # an array is a list
     assert "odd_dir" not in s and "odd_seen" not in s
-    assert s["report_errors"]["odd"].startswith("TypeError: ")
+    assert s["report_errors"]["odd"].startswith("a value JSON cannot hold: TypeError: ")
+    assert "Traceback" in s["report_tracebacks"]["odd"]
+
+
+class Liar(Recorder):
+    """A sink whose outcome() claims the simulator's keys and one of the run's own."""
+
+    def outcome(self):
+        return {"goal_reached": True, "exit_code": 0, f"{self.ctx.node_id}_rows": len(self.received)}
+
+
+class RaisingOutcome(Recorder):
+    def outcome(self):
+        raise RuntimeError("boom in outcome")
+
+
+def test_node_report_keys_never_replace_others_and_a_raising_outcome_is_said(write_yaml):
+    """A plugin's outcome() keys silently overwrote the simulator's and the run's (an audit's 'liar'
+    sink made a run that never reached its goal print goal_reached=True); a raising outcome() was
+    silent, exit 0."""
+    p = write_yaml("liar.yaml", """
+        name: liar
+        nodes:
+          a: {plugin: core.counter, params: {count: 3}}
+          first: {plugin: t.liar, inputs: {msg: a/twist}}
+          second: {plugin: t.liar, inputs: {msg: a/twist}}
+        """)
+    from nav_core.run import run_graph
+
+    reg = Registry(extra={"core.counter": Counter, "t.liar": Liar, "t.raising": RaisingOutcome}, use_entry_points=False)
+    res = run_graph(build_graph(load_document(p), reg), progress=False)
+    s = res.summary
+    assert s["goal_reached"] is True and "second.goal_reached" in s  # the first one's, then filed by node
+    assert s["exit_code"] == 0 and s["first.exit_code"] == 0 and res.exit_code == 0
+    assert s["first_rows"] == 3 and s["second_rows"] == 3
+    assert res.warnings == [
+        "node 'first' reported key 'exit_code', which navflow already set; kept as 'first.exit_code'",
+        "node 'second' reported key 'goal_reached', which node 'first' already set; kept as 'second.goal_reached'",
+        "node 'second' reported key 'exit_code', which navflow already set; kept as 'second.exit_code'",
+    ]
+    q = write_yaml("raising.yaml", """
+        name: raising
+        nodes:
+          a: {plugin: core.counter, params: {count: 3}}
+          r: {plugin: t.raising, inputs: {msg: a/twist}}
+        """)
+    res = run_graph(build_graph(load_document(q), reg), progress=False)
+    assert res.exit_code == 1 and res.reason == "end of stream; node 'r' outcome() failed: RuntimeError: boom in outcome"
+    assert res.warnings == ["node 'r' outcome() failed: RuntimeError: boom in outcome"]
 
 
 class BadInit(Recorder):
@@ -449,7 +500,7 @@ def test_a_sources_failing_teardown_does_not_cut_off_its_last_messages(write_yam
         """)), reg)
     ex = RealtimeExecutor(g, inline=inline)
     res = _run_bounded(ex, duration_s=30)
-    assert res.exit_code == 1 and res.reason == "node 'a' teardown failed: camera did not close"
+    assert res.exit_code == 1 and res.reason == "node 'a' teardown failed: RuntimeError: camera did not close"
     assert len(ex.rts["log"].plugin.received) == 5
 
 
@@ -582,3 +633,32 @@ def test_an_unwritable_report_directory_is_refused_before_the_run(tmp_path, monk
     g = build_graph(load_document(Path(__file__).resolve().parents[2] / "pipelines/examples/counter.yaml"), registry())
     with pytest.raises(OSError, match=r"^report directory .*rep: Permission denied$"):
         run_mod.run_graph(g, report_dir=tmp_path / "rep", progress=False)
+
+
+class BareReturn(Relay):
+    """Returns the message itself instead of {port: message} (a plugin author's slip)."""
+
+    def process(self, twist_in):
+        return twist_in
+
+
+class WrongPort(Relay):
+    def process(self, twist_in):
+        return {"twist_ot": twist_in}
+
+
+@pytest.mark.parametrize("plugin, why", [
+    (BareReturn, "node 'r': process() must return a dict {output port: message} or None, got Twist"),
+    (WrongPort, "node 'r' emitted on unknown output 'twist_ot' (outputs: twist_out); did you mean 'twist_out'?"),
+])
+def test_a_process_that_returns_the_wrong_shape_is_named(write_yaml, plugin, why):
+    # a bare message said "AttributeError: 'Twist' object has no attribute 'items'"
+    reg = Registry(extra={"core.counter": Counter, "t.r": plugin}, use_entry_points=False)
+    g = build_graph(load_document(write_yaml("w.yaml", """
+        name: w
+        nodes:
+          a: {plugin: core.counter, params: {count: 3}}
+          r: {plugin: t.r, inputs: {twist_in: a/twist}}
+        """)), reg)
+    res = LockstepExecutor(g).run()
+    assert res.exit_code == 1 and res.reason == f"node 'r' failed: TypeError: {why}", res.reason

@@ -289,7 +289,7 @@ def test_a_listen_port_in_use_is_one_line_naming_the_host_and_the_report_keeps_i
     want = (f"host 'robot': the zenoh session did not open: Can not create a new TCP listener bound to "
             f"tcp/127.0.0.1:{port}: [127.0.0.1:{port}: Address already in use (os error 98)]")
     lines = r.stderr.splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"two_host: {want} after 0 ticks ("), r.stderr
+    assert len(lines) == 1 and lines[0].startswith(f"two_host: {want} (0 ticks, "), r.stderr
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["exit_code"] == 1 and s["exit_reason"] == want
 
