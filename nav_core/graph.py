@@ -239,9 +239,25 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
     try:
         spec = PipelineSpec.model_validate(doc.data)
     except ValidationError as e:
-        raise PipelineError(_pydantic_problems(e, doc, (), None, model=PipelineSpec)) from None
+        problems.extend(_pydantic_problems(e, doc, (), None, model=PipelineSpec))
+        # a wrong top-level value (name, executor, clock, ...) need not hide the nodes' problems: go
+        # on with those keys at their defaults; a malformed node or nodes map stops here
+        bad = {err["loc"][0] for err in e.errors() if err["loc"]}
+        if not bad or bad & {"nodes", "hosts"} or not isinstance(doc.data, dict):
+            raise PipelineError(problems) from None
+        data = {k: v for k, v in doc.data.items() if k not in bad}
+        if "name" in bad:
+            data["name"] = "pipeline"
+        try:
+            spec = PipelineSpec.model_validate(data)
+        except ValidationError:
+            raise PipelineError(problems) from None
     base = doc.path.parent if doc.path else Path.cwd()
+    before = len(problems)
     robot = _resolve_robot(spec.robot, doc, base, problems)
+    # an invalid profile resolves to {}: the nodes' own checks would then report what the profile
+    # lacks (no drive limits, no sonar indices) on top of the profile's real error
+    robot_ok = len(problems) == before
     _check_hosts(spec, doc, base, problems)
 
     nodes: dict[str, Node] = {}
@@ -274,7 +290,7 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
         pdirs = {k: d for k, v in ns.params.items() if isinstance(v, str)
                  and (d := doc.dir_of("nodes", nid, "params", k)) is not None}
         nodes[nid] = Node(nid, ns.plugin, cls, params, ns.host, {}, pdirs)  # type: ignore[arg-type]
-        if params is not None and (host is None or placed_on(spec, ns.host) == host):
+        if params is not None and robot_ok and (host is None or placed_on(spec, ns.host) == host):
             _check_params(nodes[nid], spec, robot, base, doc, problems, executor_of(spec, executor, host))
 
     edges: list[Edge] = []

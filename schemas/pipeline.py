@@ -74,11 +74,30 @@ class PipelineSpec(_Strict):
 
 
 def json_schema() -> dict[str, Any]:
+    """The JSON Schema of a pipeline *file*, for editors (``$schema`` on a file's first line).
+
+    A file may be a whole pipeline or a part of one: a file that ``include:``s another, an
+    ``--overlay``, a params fragment. So no key is required here, and a node or an input may be
+    ``null`` (which removes what an included file gave it). Names, types, enums and unknown keys
+    are still checked. ``navflow check`` validates the merged pipeline against
+    :class:`PipelineSpec` itself, with its required keys, the wiring and every node's params.
+    """
     schema = PipelineSpec.model_json_schema()
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["title"] = "navflow pipeline"
+    schema["description"] = (
+        "A navflow pipeline file: a whole pipeline, or a part of one merged with others through include: or "
+        "--overlay (no key is required in a part; null removes what an included file set). `navflow check` "
+        "validates the merged pipeline, with its required keys, wiring and params.")
+    schema.pop("required", None)
     props = schema.setdefault("properties", {})
     props["include"] = {"type": "array", "items": {"type": "string"}, "description": "YAML files merged under this one"}
+    node = schema["$defs"]["NodeSpec"]
+    node.pop("required", None)
+    inputs = node["properties"]["inputs"]
+    inputs["additionalProperties"] = {"anyOf": [inputs["additionalProperties"], {"type": "null"}]}
+    nodes = props["nodes"]
+    nodes["additionalProperties"] = {"anyOf": [nodes["additionalProperties"], {"type": "null"}]}
     return schema
 
 

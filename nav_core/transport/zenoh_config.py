@@ -443,6 +443,11 @@ def _endpoints(entry: Mapping[str, Any], key: str, host: str) -> list[str]:
     return list(eps)
 
 
+#: the link protocols of the eclipse-zenoh wheel (1.10): an endpoint with another one opens with
+#: "Unicast not supported for <proto> protocol" (unixpipe, serial and vsock are not built in)
+PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws", "unixsock-stream")
+
+
 def _address_problem(endpoint: str) -> str | None:
     """What is wrong with the ``host:port`` of an IP endpoint (tcp, udp, tls, quic, ws), or None.
 
@@ -451,6 +456,12 @@ def _address_problem(endpoint: str) -> str | None:
     Host names are not resolved here (that needs the network the run will have).
     """
     proto, _, rest = endpoint.partition("/")
+    if proto not in PROTOCOLS:
+        from nav_core.errors import nearest
+
+        near = nearest(proto, PROTOCOLS)
+        return (f"protocol {proto!r} is not one this zenoh can open ({', '.join(PROTOCOLS)})"
+                + (f"; did you mean {near!r}?" if near else ""))
     if proto not in ("tcp", "udp", "tls", "quic", "ws"):
         return None
     addr = re.split(r"[#?]", rest, maxsplit=1)[0]

@@ -1,5 +1,6 @@
 """Every validation error kind names file:line:col and the node, all at once, exit code 2."""
 
+import json
 import re
 from pathlib import Path
 import subprocess
@@ -295,6 +296,28 @@ def test_committed_json_schema_is_current():
     assert SCHEMA_PATH.read_text() == json_schema_text(), "run `navflow schema --write`"
 
 
+def test_every_file_that_names_the_schema_passes_it_and_a_misspelt_key_does_not():
+    """The schema is what an editor checks a file against (its first line's $schema). It required
+    `nodes` and each node's `plugin`, so 11 of the 13 shipped files (includes, overlays, studies,
+    which leave those to another file or remove a node with null) showed errors in an editor."""
+    import jsonschema
+    import yaml
+
+    from schemas.pipeline import SCHEMA_PATH
+
+    repo = Path(__file__).resolve().parents[2]
+    validator = jsonschema.Draft202012Validator(json.loads(SCHEMA_PATH.read_text()))
+    files = [p for p in sorted((repo / "pipelines").rglob("*.yaml")) if "yaml-language-server" in p.read_text()]
+    assert len(files) >= 14
+    for p in files:
+        errors = [f"{'/'.join(map(str, e.path))}: {e.message}" for e in validator.iter_errors(yaml.safe_load(p.read_text()))]
+        assert not errors, (p, errors)
+    for bad in ({"name": "x", "nodes": {"a": {"plugin": "core.counter", "parms": {}}}},
+                {"name": "x", "executor": "zenho", "nodes": {}},
+                {"name": "x", "nodes": {"a": {"plugin": "core.recorder", "inputs": {"msg": 3}}}}):
+        assert list(validator.iter_errors(bad)), bad
+
+
 @pytest.mark.parametrize("nid", ["a*", "cam$", "why?", "x#1", "@alive", "a/b"])
 def test_node_ids_that_cannot_be_zenoh_key_chunks(write_yaml, nid):
     p = write_yaml("ids.yaml", f"""
@@ -513,6 +536,11 @@ def test_check_finds_a_hosts_bad_endpoint_and_zenoh_config_file(write_yaml, tmp_
     ("tcp/[::zz]:7447", "'::zz' is not an IP address"),
     ("udp/127.0.0.1", "no port: write udp/<address>:<port>, e.g. udp/127.0.0.1:7447"),
     ("tcp/[::1]", "no port: write tcp/<address>:<port>, e.g. tcp/127.0.0.1:7447"),
+    # a protocol the wheel has no link for: check said ok, the run exited 1 ("Unicast not supported")
+    ("tcpx/127.0.0.1:7447", "protocol 'tcpx' is not one this zenoh can open (tcp, udp, tls, quic, ws, "
+                            "unixsock-stream); did you mean 'tcp'?"),
+    ("serial/dev/ttyUSB0", "protocol 'serial' is not one this zenoh can open (tcp, udp, tls, quic, ws, "
+                           "unixsock-stream)"),
 ])
 def test_check_finds_an_endpoint_address_zenoh_would_refuse_at_open(write_yaml, endpoint, why):
     # these passed `navflow check` and failed `navflow run --host` with a Rust error naming no host
@@ -747,3 +775,28 @@ def test_every_mistake_of_one_command_line_is_named_at_once(write_yaml):
     assert ps[0].startswith("--set:2:1: override 'ghost.params.x=1': 'ghost' is neither a node"), ps
     assert ps[1] == "--set:3:1: override 'badformat' must look like key.path=value", ps
     assert ps[2].startswith("--set:1:16: node 'a' params.count: Input should be a valid integer"), ps
+
+
+def test_a_wrong_top_level_value_does_not_hide_the_nodes_problems(write_yaml):
+    # an invalid name: stopped the check there; the plugin and param typos came out one fix later
+    p = write_yaml("p3.yaml", """
+        name: "bad name!"
+        executor: lockstepp
+        nodes:
+          a: {plugin: core.countr}
+          b: {plugin: core.relay, params: {gian: 2}, inputs: {twist_in: a/twist}}
+        """)
+    msgs = problems(p)
+    assert [m.split(": ", 1)[0] for m in msgs] == [f"{p}:1:7", f"{p}:2:11", f"{p}:4:15", f"{p}:5:42"], msgs
+    assert "name" in msgs[0] and "lockstep" in msgs[1] and "did you mean 'core.counter'" in msgs[2]
+    assert "gian" in msgs[3] and "did you mean 'gain'" in msgs[3]
+
+
+def test_a_robot_profile_error_is_not_followed_by_the_nodes_complaints_about_it():
+    # a misspelt profile key resolved the profile to {}, and the motion node then said the profile had
+    # no drive limits and no sonar indices: two false errors under the real one
+    repo = Path(__file__).resolve().parents[2]
+    from nav_core.registry import default_registry
+
+    msgs = problems(repo / "pipelines/atrv_rotated.yaml", ["robot.camera.baselin_m=0.3"], reg=default_registry())
+    assert len(msgs) == 1 and "did you mean 'baseline_m'?" in msgs[0], msgs
