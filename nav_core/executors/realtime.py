@@ -43,6 +43,8 @@ class _Unwind(Exception):
 #: a node in one process() call this long (not its first call, which may compile kernels) gets a
 #: warning line on stderr; ``stall_timeout_s`` (``navflow run --stall-timeout``) fails the run
 STALL_WARN_S = 2.0
+#: after this long waiting for remote producers, one note line says who and where (s)
+PEER_NOTE_S = 5.0
 #: a node's first process() call may compile its numba kernels (seconds on an empty cache): it is
 #: held to ``max(stall_timeout_s, FIRST_CALL_STALL_S)``, so a short timeout does not fail a healthy
 #: cold start, while a first call that hangs is still caught
@@ -97,6 +99,7 @@ class RealtimeExecutor:
         # never run other nodes on their own thread: a slow or hung stage downstream would hold the
         # driver's loop, and with it its command watchdog. Their consumers are woken on their own
         # threads (one wake-up per hop, ~50 us); pure sensor sources still run them inline.
+        self._announced: set[str] = set()  # local nodes whose normal end was announced to the peers
         self._handoff = frozenset(nid for nid, rt in self.rts.items()
                                   if rt.node.is_source and any(e.dst == nid for e in graph.edges))
         self._busy = {nid: False for nid in self.rts}
@@ -297,6 +300,7 @@ class RealtimeExecutor:
             self._go.wait()
             if not self._stop.is_set():
                 self._guard(nid, lambda: self._source_loop(nid, rt, max_emits))
+                self._announce_end(nid, rt, max_emits)
         finally:
             try:
                 rt.plugin.teardown()
@@ -350,6 +354,11 @@ class RealtimeExecutor:
             if self._busy[nid] or (not rt.node.is_source and rt.ready()):
                 return False
         return all(p in self.remote_ended for p in self.remote_producers)
+
+    def _remote_all_ended(self) -> bool:
+        """Every remote producer announced a normal end, and no local stage is running or has input."""
+        return (bool(self.remote_producers) and all(p in self.remote_ended for p in self.remote_producers)
+                and not any(self._busy[n] or (not rt.node.is_source and rt.ready()) for n, rt in self.rts.items()))
 
     def _on_remote_end(self, node: str, reason: str) -> None:
         self.remote_ended[node] = reason
@@ -410,11 +419,29 @@ class RealtimeExecutor:
     def _wait_for_peers(self, nodes: list[str]) -> list[str]:
         """The transport's ``wait_for_peers`` in slices of 0.1 s, so that a stop request (a signal)
         ends the wait within one slice, not after ``--peer-timeout``."""
-        deadline = time.monotonic() + self.peer_timeout_s
+        t0 = time.monotonic()
+        deadline = t0 + self.peer_timeout_s
+        said = False
         while True:
             missing = self.transport.wait_for_peers(nodes, min(0.1, max(0.0, deadline - time.monotonic())))
             if not missing or STOP.pending() or time.monotonic() >= deadline:
                 return missing
+            if not said and time.monotonic() - t0 >= PEER_NOTE_S:  # a silent wait looked like a hang
+                said = True
+                print(f"navflow: note: host '{self.host}' is waiting for {self._peers_text(missing)} "
+                      f"(up to {self.peer_timeout_s:g} s, --peer-timeout)", file=sys.stderr, flush=True)
+
+    def _peers_text(self, missing: list[str]) -> str:
+        """``node 'sim' of host 'robot' (listen tcp/...)``: who is missing and where this host looks."""
+        by_host: dict[str | None, list[str]] = {}
+        for n in missing:
+            by_host.setdefault(host_of(self.graph, n), []).append(n)
+        mine = self.graph.spec.hosts.get(self.host) if self.host else None
+        where = ""
+        if mine is not None:
+            eps = [f"{k} {', '.join(v)}" for k, v in (("listening on", mine.listen), ("connecting to", mine.connect)) if v]
+            where = f"; this host is {' and '.join(eps)}" if eps else ""
+        return "; ".join(f"{', '.join(repr(n) for n in ns)} of host '{h}'" for h, ns in by_host.items()) + where
 
     def _congestion(self, src: str, port: str) -> str | None:
         """``"drop"`` for an output every remote consumer keeps only the newest message of (a
@@ -434,6 +461,28 @@ class RealtimeExecutor:
 
     def _on_lost(self, node: str) -> None:
         self.stop(f"producer '{node}' (host {host_of(self.graph, node)}) was lost", 1, node)
+
+    def _on_duplicate(self, node: str, sessions: list[str]) -> None:
+        """A node announced by two processes: another run of this pipeline on the same endpoints, or
+        a host started twice. Their data would mix into this run's: stop (the robot stops)."""
+        self.stop(f"node '{node}' (host {host_of(self.graph, node)}) is announced by {len(sessions)} processes "
+                  f"(zenoh sessions {', '.join(s[:8] for s in sessions)}): is another run of pipeline "
+                  f"'{self.graph.name}' using these endpoints, or host {host_of(self.graph, node)} started twice? "
+                  f"Give each run its own endpoints", 1, node)
+
+    def _announce_end(self, nid: str, rt: NodeRuntime, max_emits: int | None) -> None:
+        """A local source that ended normally says so at once (not only when this host's run ends):
+        a consumer host then ends in turn, and its end lets this host end. Without it, a split
+        pipeline with a cycle across hosts (sim -> laptop -> range -> motion) waited for ever."""
+        if self.transport is None or not rt.ended or self._code != 0 or nid in self._announced:
+            return
+        self._announced.add(nid)
+        n = self._emitted.get(nid, 0)
+        why = f"frames limit reached ({n})" if max_emits is not None and n >= max_emits else "end of stream"
+        try:
+            self.transport.finish(nid, why)
+        except Exception:  # the run's own end announces it again; the peers see a loss at worst
+            self._announced.discard(nid)
 
     def run(self, frames: int | None = None, duration_s: float | None = None,
             progress: Callable[[int, int | None], None] | None = None) -> RunResult:
@@ -460,7 +509,8 @@ class RealtimeExecutor:
                         # queue each message, then run the idle consumer on the transport's receive
                         # thread (one thread wake per hop); zenoh's own threads never run node code
                         deliver, after = self._inlet(e.dst, e.dst_port)
-                        self.transport.subscribe(e.src, e.src_port, deliver, after=after)
+                        self.transport.subscribe(e.src, e.src_port, deliver, after=after,
+                                                 expect=self.rts[e.dst].node.cls.inputs[e.dst_port].type)
                 self._build_routes()
             for nid, rt in self.rts.items():
                 if rt.node.is_source:
@@ -492,11 +542,14 @@ class RealtimeExecutor:
                         pass
                 self._stop_requested()
             if self.transport is not None and not self._stop.is_set():
+                if hasattr(self.transport, "on_duplicate"):
+                    self.transport.on_duplicate = self._on_duplicate
                 for nid in self.rts:
                     self.transport.announce(nid)
                 missing = self._wait_for_peers(sorted(self.remote_producers))
                 if not self._stop_requested() and missing:
-                    self.stop(f"remote producers not found within {self.peer_timeout_s:g} s: {', '.join(missing)}", 1)
+                    self.stop(f"remote producers not found within {self.peer_timeout_s:g} s: "
+                              f"{self._peers_text(missing)} (is that host running and reachable?)", 1)
                 for src in sorted(self.remote_producers):
                     self.transport.watch(src, self._on_lost)
                     self.transport.watch_end(src, self._on_remote_end)
@@ -524,6 +577,13 @@ class RealtimeExecutor:
                     reported = self._warn_transport(problems, reported, warned)
                 if deadline is not None and time.monotonic() >= deadline:
                     self.stop(f"duration limit reached ({duration_s:g} s)")
+                elif self._remote_all_ended() and not self._idle():
+                    # every producer on other hosts ended normally: this host's consumers of theirs get
+                    # nothing more (the robot of a split pipeline would stand blind until its time limit)
+                    self._stop.wait(0.02)  # let in-flight deliveries land before the final check
+                    if self._remote_all_ended():
+                        why = "; ".join(f"{n}: {r}" for n, r in sorted(self.remote_ended.items()))
+                        self.stop(f"remote producers ended ({why})")
                 elif self._idle():
                     self._stop.wait(0.02)  # let in-flight deliveries land before the final check
                     if self._idle():
@@ -583,7 +643,7 @@ class RealtimeExecutor:
                 stats = getattr(self.transport, "stats", None)
                 transport_stats = stats() if stats is not None else None
                 if self._code == 0:  # a normal end: peers consuming our outputs finish instead of failing
-                    for nid in self.rts:
+                    for nid in [n for n in self.rts if n not in self._announced]:
                         try:
                             self.transport.finish(nid, self._reason or "stopped")
                         except Exception as e:  # the run's outcome stands; the peers will see a loss

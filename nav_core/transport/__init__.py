@@ -21,7 +21,9 @@ class Transport(Protocol):
     ``on_lost`` and ``on_alive`` may run on the network library's threads: they must only enqueue
     or set a flag, never block. ``finish(node, reason)`` tells the peers a local node ended
     normally; ``watch_end`` reports such an end of a remote node (and its token then going away is
-    not a loss).
+    not a loss). ``subscribe`` drops (and counts) a message that is not an ``expect`` (the edge's
+    input type). A transport may have an ``on_duplicate(node, sessions)`` attribute, which the
+    executor sets: it is called when two processes announce the same node.
     """
 
     def open(self, pipeline: str, host: str) -> object: ...
@@ -29,7 +31,8 @@ class Transport(Protocol):
     def publisher(self, node: str, port: str, congestion: str | None = None) -> Callable[[Message], None]: ...
 
     def subscribe(
-        self, node: str, port: str, deliver: Callable[[Message], None], after: Callable[[], None] | None = None
+        self, node: str, port: str, deliver: Callable[[Message], None], after: Callable[[], None] | None = None,
+        expect: type = Message,
     ) -> None: ...
 
     def announce(self, node: str) -> None: ...

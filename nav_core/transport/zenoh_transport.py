@@ -4,10 +4,14 @@ Key expressions (never typed by hand; built by :func:`data_key` and :func:`alive
 
 - data: ``navflow/<pipeline>/<node>/<port>`` — published by the producing node's process, one
   encoded message (:mod:`nav_core.codec`) per sample;
-- presence: ``navflow/<pipeline>/@alive/<node>`` — a liveliness token per local node. ``@alive``
-  is a zenoh *verbatim chunk*: the wildcard ``navflow/<pipeline>/*/<port>`` of a data subscriber
-  can never match a presence key, and a node cannot be named ``@alive`` (names may not start
-  with ``@``).
+- presence: ``navflow/<pipeline>/@alive/<node>/<zid>`` — a liveliness token per local node,
+  ending in the zenoh session id of the process that runs it. ``@alive`` is a zenoh *verbatim
+  chunk*: the wildcard ``navflow/<pipeline>/*/<port>`` of a data subscriber can never match a
+  presence key, and a node cannot be named ``@alive`` (names may not start with ``@``). The
+  session id tells two processes that announce one node apart: zenoh merges tokens with one key,
+  so a second run of the pipeline on the same endpoints (or a second laptop) was invisible, its
+  data mixed into the first's, and the first one's loss went unnoticed. A node seen from two
+  sessions is reported to ``on_duplicate``.
 
 Presence is zenoh liveliness: a token disappears when its session closes, when the process dies
 (its TCP link closes at once) or when the link lease (``transport/link/tx/lease``, 10 s by
@@ -61,9 +65,9 @@ def data_key(pipeline: str, node: str, port: str) -> str:
     return f"{ROOT}/{_chunk('pipeline', pipeline)}/{_chunk('node', node)}/{_chunk('port', port)}"
 
 
-def alive_key(pipeline: str, node: str) -> str:
-    """``navflow/<pipeline>/@alive/<node>``, the liveliness key of a node."""
-    return f"{ROOT}/{_chunk('pipeline', pipeline)}/{ALIVE}/{_chunk('node', node)}"
+def alive_key(pipeline: str, node: str, zid: str) -> str:
+    """``navflow/<pipeline>/@alive/<node>/<zid>``, the liveliness key of a node run by session ``zid``."""
+    return f"{ROOT}/{_chunk('pipeline', pipeline)}/{ALIVE}/{_chunk('node', node)}/{_chunk('session id', zid)}"
 
 
 def end_key(pipeline: str, node: str) -> str:
@@ -118,6 +122,11 @@ class ZenohTransport:
         self._lock = threading.Lock()
         self._alive_cv = threading.Condition(self._lock)
         self._alive: set[str] = set()
+        self._alive_in: dict[str, set[str]] = defaultdict(set)  # node -> session ids announcing it
+        #: called ``(node, session ids)`` (on a zenoh thread: only set a flag or stop) when a node is
+        #: announced by more than one process
+        self.on_duplicate: Callable[[str, list[str]], None] | None = None
+        self.zid = ""
         self._ended: dict[str, str] = {}  # node -> reason it finished with (normal end, not a loss)
         self._watchers: dict[str, list[tuple[Callable[[str], None], Callable[[str], None] | None]]] = defaultdict(list)
         self._end_watchers: dict[str, list[Callable[[str, str], None]]] = defaultdict(list)
@@ -152,8 +161,9 @@ class ZenohTransport:
         cfg = build_config(self.hosts, host, self.config_file)
         self.pipeline, self.host = pipeline, host
         self._session = zenoh.open(cfg)
+        self.zid = str(self._session.zid())
         sub = self._session.liveliness().declare_subscriber(
-            f"{ROOT}/{pipeline}/{ALIVE}/*", self._on_liveliness, history=True
+            f"{ROOT}/{pipeline}/{ALIVE}/*/*", self._on_liveliness, history=True
         )
         self._entities.append(sub)
         self._entities.append(self._session.declare_subscriber(f"{ROOT}/{pipeline}/{END}/*", self._on_end))
@@ -244,7 +254,8 @@ class ZenohTransport:
         return send
 
     def subscribe(
-        self, node: str, port: str, deliver: Callable[[Message], None], after: Callable[[], None] | None = None
+        self, node: str, port: str, deliver: Callable[[Message], None], after: Callable[[], None] | None = None,
+        expect: type = Message,
     ) -> None:
         """Deliver every message of ``node``'s ``port`` on a receive thread of this subscription.
 
@@ -253,7 +264,9 @@ class ZenohTransport:
         blocks in ``recv()`` without the GIL, so a sample wakes exactly one Python thread. That
         thread takes everything queued (``recv`` then ``try_recv`` until empty), decodes each and
         calls ``deliver(msg)``, then calls ``after()`` once. ``after`` may run node code: it runs on
-        this thread, never on zenoh's. The thread ends when the transport closes.
+        this thread, never on zenoh's. The thread ends when the transport closes. A message that
+        decodes to another type than ``expect`` (another program, or another version of the
+        pipeline, publishing on the key) is dropped and counted like one that does not decode.
         """
         import zenoh
 
@@ -265,7 +278,7 @@ class ZenohTransport:
         with self._lock:
             self._rx_counts.append((key, count))
         th = threading.Thread(
-            target=self._receive, args=(key, sub.handler, deliver, after, count),
+            target=self._receive, args=(key, sub.handler, deliver, after, count, expect),
             name=f"navflow-rx:{node}/{port}", daemon=True
         )
         self._threads.append(th)
@@ -282,7 +295,7 @@ class ZenohTransport:
         return out
 
     def _receive(self, key: str, handler, deliver: Callable[[Message], None], after: Callable[[], None] | None,
-                 count: list[int]) -> None:
+                 count: list[int], expect: type = Message) -> None:
         import zenoh
 
         put, closed = zenoh.SampleKind.PUT, zenoh.ZError
@@ -302,11 +315,16 @@ class ZenohTransport:
                     if sample.kind == put:
                         self._decode_error(key, e)
                 else:
-                    count[0] += 1
-                    try:
-                        deliver(msg)
-                    except Exception as e:  # keep receiving: count and keep for the executor
-                        self._callback_error(f"{key}: deliver raised {type(e).__name__}: {e}")
+                    if type(msg) is not expect and not isinstance(msg, expect):
+                        self._decode_error(key, DecodeError(
+                            f"a {type(msg).__name__} where this key carries {expect.__name__} (another program "
+                            f"or pipeline version publishing on it?)"))
+                    else:
+                        count[0] += 1
+                        try:
+                            deliver(msg)
+                        except Exception as e:  # keep receiving: count and keep for the executor
+                            self._callback_error(f"{key}: deliver raised {type(e).__name__}: {e}")
                 try:
                     sample = try_recv()
                 except closed:  # undeclared while this batch ran (the transport closing): finish it
@@ -333,7 +351,7 @@ class ZenohTransport:
     def announce(self, node: str) -> None:
         """Declare the liveliness token of a node that runs in this process."""
         session = self._require()
-        key = alive_key(self.pipeline, node)
+        key = alive_key(self.pipeline, node, self.zid)
         if node not in self._tokens:
             self._tokens[node] = session.liveliness().declare_token(key)
 
@@ -362,16 +380,36 @@ class ZenohTransport:
     def _on_liveliness(self, sample) -> None:
         import zenoh
 
-        node = str(sample.key_expr).rsplit("/", 1)[-1]
+        node, zid = str(sample.key_expr).rsplit("/", 2)[-2:]
         alive = sample.kind == zenoh.SampleKind.PUT
+        duplicate: list[str] = []
         with self._alive_cv:
+            zids = self._alive_in[node]
+            was_alive = bool(zids)
             if alive:
+                zids.add(zid)
                 self._alive.add(node)
                 self._ended.pop(node, None)
+                if len(zids) > 1:
+                    duplicate = sorted(zids)
             else:
+                zids.discard(zid)
+                if zids:  # another process still announces it: not gone
+                    return
                 self._alive.discard(node)
             self._alive_cv.notify_all()
             watchers = list(self._watchers.get(node, ()))
+        if duplicate:
+            if self.on_duplicate is not None:
+                try:
+                    self.on_duplicate(node, duplicate)
+                except Exception as e:  # never raise into zenoh's thread
+                    with self._lock:
+                        self.deliver_errors += 1
+                        self.callback_errors.append(f"duplicate callback for {node!r} raised {type(e).__name__}: {e}")
+            return
+        if alive and was_alive:
+            return
         if alive:
             for _, on_alive in watchers:
                 self._call(on_alive, node)

@@ -55,7 +55,7 @@ class FakeTransport:
         self.congestion[(node, port)] = congestion
         return lambda msg: None
 
-    def subscribe(self, node, port, deliver, after=None):
+    def subscribe(self, node, port, deliver, after=None, expect=None):
         def run(first, last):
             for i in range(first, last):
                 deliver(Twist(header=Header(seq=i), v=1.0))

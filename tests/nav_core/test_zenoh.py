@@ -321,6 +321,67 @@ def test_a_delete_sample_is_ignored_and_a_corrupt_one_counted():
         assert cons.received[data_key("test", "cam", "twist")] == 2 and got.empty()
 
 
+
+def test_a_host_waiting_for_its_producers_says_who_and_where():
+    """The wait was silent for 30 s, then 'remote producers not found within 30 s: sim', naming
+    neither the producers' host nor where this one looks."""
+    port = free_port()
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", str(TWO_HOST), "--host", "base",
+                        "--set", f"hosts.base.connect=[tcp/127.0.0.1:{port}]", "--peer-timeout", "5.5"],
+                       cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1, r.stderr
+    where = f"'ticks' of host 'robot'; this host is connecting to tcp/127.0.0.1:{port}"
+    assert f"navflow: note: host 'base' is waiting for {where} (up to 5.5 s, --peer-timeout)" in r.stderr, r.stderr
+    assert f"remote producers not found within 5.5 s: {where} (is that host running and reachable?)" in r.stderr
+
+
+def test_a_message_of_another_type_on_a_key_is_dropped_and_counted():
+    """An audit published Twists on the range key: the motion node got them and failed on
+    'Twist' object has no attribute 'valid' (exit 1). The receiver now checks the edge's type."""
+    from nav_core.transport.zenoh_transport import ZenohTransport, data_key
+    from schemas.messages import Header, RangeEstimate, Twist
+
+    port = free_port()
+    got: queue.Queue = queue.Queue()
+    with ZenohTransport(hosts_for(port), match_timeout_s=10.0) as prod, ZenohTransport(hosts_for(port)) as cons:
+        prod.open("test", "robot")
+        cons.open("test", "base")
+        cons.subscribe("range", "range", got.put, expect=RangeEstimate)
+        send = prod.publisher("range", "range")
+        send(Twist(header=Header(seq=0), v=1.0))  # another program on the key
+        send(RangeEstimate(header=Header(seq=1), method="test", valid=False, reason="nothing"))
+        one = got.get(timeout=20)
+        assert isinstance(one, RangeEstimate) and one.header.seq == 1 and got.empty()
+        assert cons.decode_errors == 1 and "a Twist where this key carries RangeEstimate" in cons.callback_errors[0]
+        assert cons.received[data_key("test", "range", "range")] == 1
+
+
+def test_a_node_announced_by_two_processes_is_reported_and_its_loss_still_seen():
+    """zenoh merges liveliness tokens with one key: a second laptop (or a second run of the same
+    split pipeline on the same endpoints) announcing 'range' was invisible, its data mixed in, and
+    the first laptop's death went unnoticed. Presence keys end in the session id now."""
+    from nav_core.transport.zenoh_transport import ZenohTransport
+
+    port = free_port()
+    dup: queue.Queue = queue.Queue()
+    lost = threading.Event()
+    with ZenohTransport(hosts_for(port)) as robot, ZenohTransport(hosts_for(port)) as lap1:
+        robot.open("test", "robot")
+        robot.on_duplicate = lambda node, zids: dup.put((node, zids))
+        lap1.open("test", "base")
+        lap1.announce("range")
+        assert robot.wait_for_peers(["range"], 20.0) == []
+        robot.watch("range", on_lost=lambda node: lost.set())
+        with ZenohTransport(hosts_for(port)) as lap2:
+            lap2.open("test", "base")
+            lap2.announce("range")
+            node, zids = dup.get(timeout=20)
+            assert node == "range" and sorted(zids) == sorted([lap1.zid, lap2.zid])
+        assert not lost.wait(1.0), "one of the two is still there: not lost"
+        lap1.close()  # the last one goes: lost
+        assert lost.wait(20.0)
+
+
 if __name__ == "__main__":
     role, port, count, *rest = sys.argv[1:]
     if role == "producer":

@@ -138,7 +138,7 @@ def test_build_config_sets_the_keys(tmp_path):
 
 def test_keys_are_derived_and_checked():
     assert data_key("atrv", "cam", "frame") == "navflow/atrv/cam/frame"
-    assert alive_key("atrv", "cam") == "navflow/atrv/@alive/cam"
+    assert alive_key("atrv", "cam", "2b2a8d95b194edf9") == "navflow/atrv/@alive/cam/2b2a8d95b194edf9"
     for bad in ["", "a/b", "*", "@alive", "x y", "a$"]:
         with pytest.raises(ValueError, match="zenoh key chunk"):
             data_key("p", bad, "out")

@@ -144,6 +144,32 @@ def _free_port():
 
 
 @pytest.mark.slow
+def test_split_pipeline_ends_on_both_hosts_when_the_robot_runs_a_frame_count(tmp_path):
+    """An audit's top finding: `--frames 60` on the robot hung both processes for ever. The graph
+    has a cycle across the hosts (sim -> laptop -> range -> motion): the robot waited for 'range' to
+    end, the laptop for 'sim', whose end was only announced when the robot's whole run was over. A
+    source that ends now says so at once. A frame count on the laptop, which runs no source, is
+    refused (it was ignored)."""
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", "pipelines/atrv_rotated_split.yaml", "--host",
+                        "laptop", "--frames", "30"], cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 2 and "host 'laptop' runs no source" in r.stderr, r.stderr
+    port = _free_port()
+    laptop = _split("laptop", port, "--report", str(tmp_path / "laptop"))
+    robot = _split("robot", port, "--frames", "40", "--report", str(tmp_path / "robot"))
+    try:
+        r_out, r_err = robot.communicate(timeout=120)
+        l_out, l_err = laptop.communicate(timeout=30)
+    finally:
+        for p in (robot, laptop):
+            if p.poll() is None:
+                p.kill()
+    assert robot.returncode == 0 and "frames limit reached (40)" in r_out, (r_out, r_err)
+    assert laptop.returncode == 0 and "sim: frames limit reached (40)" in l_out, (l_out, l_err)
+    rows = (tmp_path / "robot" / "trajectory.csv").read_text().strip().splitlines()
+    assert rows[-1].endswith(",0.000000,0.000000")  # the robot's last command: stop
+
+
+@pytest.mark.slow
 def test_split_pipeline_over_zenoh_and_the_robot_stops_when_the_laptop_dies(tmp_path):
     """Simulator + motion on 'robot', vision on 'laptop', two processes over zenoh on 127.0.0.1.
     A normal end (time limit) ends both with exit 0 and ranges crossed the link; killing the
