@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
 import sys
 from pathlib import Path
@@ -50,6 +51,9 @@ def positive(kind):
             raise argparse.ArgumentTypeError(f"{text!r} is not a{'n integer' if kind is int else ' number'}") from None
         if not v > 0:  # also rejects NaN
             raise argparse.ArgumentTypeError(f"must be > 0 (got {text})")
+        if kind is float and not math.isfinite(v) or v > 1e9:  # inf overflowed the lockstep tick count
+            raise argparse.ArgumentTypeError(f"must be at most 1e9 (got {text}); leave it out to run until "
+                                             f"the pipeline ends")
         return v
     parse.__name__ = kind.__name__
     return parse
@@ -74,7 +78,7 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--frames", type=positive(int), help="stop after N ticks / source frames")
     g.add_argument("--duration", type=positive(float), metavar="S",
                    help="stop after S seconds (sim time under lockstep)")
-    r.add_argument("--seed", type=int, default=0,
+    r.add_argument("--seed", type=non_negative_int, default=0,
                    help="random seed of the run (simulator noise, each node's seed); lockstep reruns are bit-identical")
     r.add_argument("--report", metavar="DIR", help="write summary.json and node reports here")
     r.add_argument("--peer-timeout", type=positive(float), default=30.0, metavar="S",
@@ -240,6 +244,14 @@ def cmd_run(args) -> int:
                 and args.executor is None:
             print(f"navflow: note: no --host: every host's nodes ({', '.join(graph.spec.hosts)}) run in this "
                   f"process, on the realtime executor", file=sys.stderr)
+        if args.frames is not None and args.host is not None:
+            from nav_core.graph import placed_on
+
+            if not any(n.cls.source for n in graph.nodes.values() if placed_on(graph.spec, n.host) == args.host):
+                _err(f"--frames counts this host's source ticks, and host {args.host!r} runs no source: use "
+                     f"--duration S here, or --frames on the host that runs the sources (this one then ends "
+                     f"when they do)")
+                return 2
         if args.stall_timeout is not None and executor_kind(graph, args.executor, args.host) == "lockstep":
             _err("--stall-timeout needs --executor realtime or zenoh: under lockstep every node runs on the "
                  "main thread, one tick at a time, and nothing can watch it")
@@ -272,7 +284,7 @@ def cmd_run(args) -> int:
     if args.debug:
         for nid, tb in result.summary.get("report_tracebacks", {}).items():
             print(f"node '{nid}' report:\n{tb}", file=sys.stderr)
-    if args.report:
+    if args.report and "navflow" not in result.summary.get("report_errors", {}):  # (summary.json written)
         print(f"report: {Path(args.report) / 'summary.json'}")
     return result.exit_code
 

@@ -256,9 +256,20 @@ def report_file(path: str | Path, mode: str = "w", **open_kw: Any) -> Iterator[I
         with open(tmp, mode, **open_kw) as f:
             yield f
         tmp.replace(path)
+    except OSError as e:  # a full disk, a dir made read-only meanwhile: say which file
+        _discard(tmp)
+        raise OSError(e.errno, f"cannot write {path}: {e.strerror or e}") from e  # (errno picks the subclass)
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        _discard(tmp)
         raise
+
+
+def _discard(tmp: Path) -> None:
+    """Remove a report's temporary file, if there is one to remove (its folder may not even be one)."""
+    try:
+        tmp.unlink(missing_ok=True)
+    except OSError:
+        pass
 
 
 class Plugin:

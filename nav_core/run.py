@@ -107,30 +107,26 @@ def _collect_reports(ex, rdir: Path | None, summary: dict[str, Any], result: Run
     returns what JSON cannot hold) is the node's ``report_errors`` entry and a warning, and fails
     a run that had ended normally (exit 1): its report is incomplete."""
     # the run's own keys, those written after the nodes' included
-    owner = dict.fromkeys([*summary, "transport", "nodes", "report_errors", "report_tracebacks"], "navflow")
+    owner = dict.fromkeys([*summary, "transport", "nodes", "report_errors", "report_tracebacks", "files"], "navflow")
     for nid, rt in ex.rts.items():
         if not rt.was_set_up:  # the run stopped before its setup() returned: nothing to report
             continue
-        what = "outcome()"
-        try:
-            extra = rt.plugin.outcome() or {}
-            if rdir is not None:
-                what = "report()"
-                extra = {**extra, **(rt.plugin.report(rdir) or {})}
-            what = "report"
-            json.dumps(_jsonable(extra))  # a value JSON cannot take is this node's report error
-        except Exception as e:  # a failing report must not hide the run's outcome
-            text = f"{type(e).__name__}: {e}"
-            if what == "report":
-                what, text = "report()", f"a value JSON cannot hold: {text}"
-            summary.setdefault("report_errors", {})[nid] = text
-            summary.setdefault("report_tracebacks", {})[nid] = format_traceback(e)
-            result.warnings.append(f"node '{nid}' {what} failed: {text}")
-            if result.exit_code == 0:
-                result.exit_code = 1
-                result.reason = f"{result.reason}; node '{nid}' {what} failed: {text}"
-                summary["exit_reason"], summary["exit_code"] = result.reason, 1
-            continue
+        extra: dict[str, Any] = {}
+        # outcome() and report() apart: a report that cannot be written (a full disk) keeps the outcome
+        for what, call in (("outcome()", rt.plugin.outcome),
+                           ("report()", (lambda p=rt.plugin: p.report(rdir)) if rdir is not None else None)):
+            if call is None:
+                continue
+            called = False
+            try:
+                got = call() or {}
+                called = True
+                json.dumps(_jsonable(got))  # a value JSON cannot take is this node's report error
+            except Exception as e:  # a failing report must not hide the run's outcome
+                text = f"{type(e).__name__}: {e}"
+                _report_failed(summary, result, nid, what, f"a value JSON cannot hold: {text}" if called else text, e)
+                continue
+            extra.update(got)
         for key, value in extra.items():
             key = str(key)
             if key in owner:
@@ -141,11 +137,29 @@ def _collect_reports(ex, rdir: Path | None, summary: dict[str, Any], result: Run
             summary[key] = value
 
 
+def _report_failed(summary: dict[str, Any], result: RunResult, nid: str | None, what: str, text: str,
+                   exc: BaseException) -> None:
+    """A report step that failed: ``report_errors`` / ``report_tracebacks``, a warning line, and exit
+    1 for a run that had ended normally (its report is incomplete)."""
+    key = nid or "navflow"
+    summary.setdefault("report_errors", {})[key] = text
+    summary.setdefault("report_tracebacks", {})[key] = format_traceback(exc)
+    who = f"node '{nid}' {what}" if nid else what
+    result.warnings.append(f"{who} failed: {text}")
+    if result.exit_code == 0:
+        result.exit_code = 1
+        result.reason = f"{result.reason}; {who} failed: {text}"
+        summary["exit_reason"], summary["exit_code"] = result.reason, 1
+
+
 def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = None, frames: int | None = None,
               duration_s: float | None = None, seed: int = 0, report_dir: str | Path | None = None,
               progress: bool = True, on_output: Callable[[str, str, Message], None] | None = None,
               peer_timeout_s: float = 30.0, stall_timeout_s: float | None = None) -> RunResult:
     rdir = Path(report_dir) if report_dir is not None else None
+    # file times come from the kernel's coarse clock, a few ms behind time_ns(): a margin, so a file
+    # written just after the start still counts as this run's
+    started_ns = time.time_ns() - 100_000_000
     if rdir is not None:
         if rdir.exists() and not rdir.is_dir():
             raise NotADirectoryError(f"report directory {rdir} is a file, not a directory")
@@ -156,6 +170,90 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
             probe.close()
         except OSError as e:  # before any node starts: nothing to tear down, nothing half-written
             raise OSError(f"report directory {rdir}: {e.strerror or e}") from None
+        _lock_report_dir(rdir)
+    try:
+        return _run_graph(graph, rdir, started_ns, executor=executor, host=host, frames=frames,
+                          duration_s=duration_s, seed=seed, progress=progress, on_output=on_output,
+                          peer_timeout_s=peer_timeout_s, stall_timeout_s=stall_timeout_s)
+    finally:
+        if rdir is not None:
+            (rdir / LOCK_NAME).unlink(missing_ok=True)
+
+
+#: the lock a run holds on its report directory (its pid inside)
+LOCK_NAME = ".navflow-run.lock"
+
+
+def _lock_report_dir(rdir: Path) -> None:
+    """Take ``rdir`` for this run, and clear the files an earlier run listed in its summary.json.
+
+    Two runs writing into one directory (the two hosts of a split pipeline given the same
+    ``--report``) overwrote each other's summary.json without a word: the second is refused while the
+    first's process lives. The earlier run's own files (``files`` in its summary.json) are removed
+    first, so its trajectory.png cannot sit beside a run that wrote none (an image-folder run after
+    a simulator run). Other files in the directory are left alone.
+    """
+    import os
+
+    lock = rdir / LOCK_NAME
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().strip() or 0)
+            except (OSError, ValueError):
+                pid = 0
+            if pid and _alive(pid):
+                raise OSError(f"report directory {rdir} is in use by another navflow run (pid {pid}): give each "
+                              f"run (each host of a split pipeline) its own --report directory") from None
+            lock.unlink(missing_ok=True)  # left by a run that was killed
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(f"{os.getpid()}\n")
+        break
+    try:
+        previous = json.loads((rdir / "summary.json").read_text(encoding="utf-8")).get("files", [])
+    except (OSError, ValueError, AttributeError):
+        previous = []
+    for name in previous if isinstance(previous, list) else []:
+        p = rdir / str(name)
+        try:
+            if p.resolve().is_relative_to(rdir.resolve()) and p.is_file():
+                p.unlink()
+        except OSError:
+            pass
+
+
+def _alive(pid: int) -> bool:
+    import os
+
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _written_since(rdir: Path, started_ns: int) -> list[str]:
+    """This run's files in ``rdir`` (modified since it started), relative; summary.json is one."""
+    out = []
+    for p in rdir.rglob("*"):
+        try:
+            if p.is_file() and p.stat().st_mtime_ns >= started_ns and not p.name.endswith(".tmp") \
+                    and p.name != LOCK_NAME:
+                out.append(p.relative_to(rdir).as_posix())
+        except OSError:
+            pass
+    return sorted(set(out) | {"summary.json"})
+
+
+def _run_graph(graph: Graph, rdir: Path | None, started_ns: int, *, executor: str | None, host: str | None,
+               frames: int | None, duration_s: float | None, seed: int, progress: bool,
+               on_output: Callable[[str, str, Message], None] | None, peer_timeout_s: float,
+               stall_timeout_s: float | None) -> RunResult:
     bar = None
     ex = None
     try:
@@ -190,5 +288,9 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
     summary["nodes"] = result.metrics
     result.summary = summary
     if rdir is not None:
-        write_json(rdir / "summary.json", summary)
+        summary["files"] = _written_since(rdir, started_ns)
+        try:
+            write_json(rdir / "summary.json", summary)
+        except OSError as e:  # the run's outcome is still printed; exit 1, not 2 (a command-line error)
+            _report_failed(summary, result, None, "writing summary.json", str(e), e)
     return result

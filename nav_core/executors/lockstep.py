@@ -138,7 +138,7 @@ class LockstepExecutor:
             progress: Callable[[int, int | None], None] | None = None) -> RunResult:
         limit = frames
         if duration_s is not None:
-            limit = int(round(duration_s * 1e9 / self.dt_ns))
+            limit = max(1, int(round(duration_s * 1e9 / self.dt_ns)))  # a positive duration runs a tick at least
             limit = min(limit, frames) if frames is not None else limit
         t0 = time.perf_counter()
         reason, code, err_node, tb = "", 0, None, None

@@ -163,7 +163,9 @@ def test_run_rejects_a_non_positive_frame_count_or_duration():
     # and `--peer-timeout -1` reported "remote producers not found within -1 s" (exit 1) without waiting
     for flag, value in (("--frames", "-3"), ("--frames", "0"), ("--duration", "-1"), ("--duration", "nan"),
                         ("--frames", "x"), ("--peer-timeout", "-1"), ("--peer-timeout", "nan"),
-                        ("--stall-timeout", "0")):
+                        ("--stall-timeout", "0"),
+                        # inf crashed the lockstep tick count (OverflowError, exit 1, no report)
+                        ("--duration", "inf"), ("--duration", "1e300"), ("--seed", "-1")):
         r = navflow("run", "pipelines/examples/counter.yaml", flag, value)
         assert r.returncode == 2, (flag, value, r.stdout)
         assert f"argument {flag}:" in r.stderr and "Traceback" not in r.stderr, r.stderr

@@ -662,3 +662,88 @@ def test_a_process_that_returns_the_wrong_shape_is_named(write_yaml, plugin, why
         """)), reg)
     res = LockstepExecutor(g).run()
     assert res.exit_code == 1 and res.reason == f"node 'r' failed: TypeError: {why}", res.reason
+
+
+class UnwritableReport(Recorder):
+    """outcome() works; report() writes where the disk refuses (a path under a regular file)."""
+
+    def outcome(self):
+        return {"kept_rows": len(self.received)}
+
+    def report(self, report_dir):
+        from nav_core.plugin import report_file
+
+        (report_dir / "afile").write_text("x")
+        with report_file(report_dir / "afile" / "rows.json") as f:
+            f.write("[]")
+
+
+def test_a_report_the_disk_refuses_names_the_file_keeps_the_outcome_and_exits_1(write_yaml, tmp_path):
+    """A full disk (an audit used a 64 KB tmpfs): the outcome keys vanished with the report, the
+    error named no file and the run exited 0; a summary.json that could not be written exited 2,
+    as if the command line were wrong, and printed no outcome."""
+    from nav_core.run import run_graph
+
+    reg = Registry(extra={"core.counter": Counter, "t.unwritable": UnwritableReport}, use_entry_points=False)
+    g = build_graph(load_document(write_yaml("u.yaml", """
+        name: u
+        nodes:
+          a: {plugin: core.counter, params: {count: 3}}
+          w: {plugin: t.unwritable, inputs: {msg: a/twist}}
+        """)), reg)
+    rep = tmp_path / "rep"
+    res = run_graph(g, report_dir=rep, progress=False)
+    s = json.loads((rep / "summary.json").read_text())
+    assert res.exit_code == 1 and s["exit_code"] == 1 and s["kept_rows"] == 3
+    assert f"cannot write {rep / 'afile' / 'rows.json'}" in s["report_errors"]["w"], s["report_errors"]
+    assert res.warnings[0].startswith("node 'w' report() failed: NotADirectoryError: ")
+    rep2 = tmp_path / "rep2"
+    (rep2 / "summary.json.tmp").mkdir(parents=True)  # summary.json itself cannot be written
+    res = run_graph(g, report_dir=rep2, progress=False)
+    assert res.exit_code == 1 and res.summary["kept_rows"] == 3
+    assert any(w.startswith("writing summary.json failed: ") and "summary.json" in w for w in res.warnings), res.warnings
+
+
+def test_a_report_dir_is_one_runs_and_an_earlier_runs_files_do_not_linger(write_yaml, tmp_path):
+    """An audit found an image-folder run's summary.json beside the trajectory.png of the simulator
+    run before it, and the two hosts of a split pipeline given one --report overwriting each other's
+    summary.json silently."""
+    import os
+    import subprocess
+
+    from nav_core.run import LOCK_NAME, run_graph
+
+    reg = Registry(extra={"core.counter": Counter, "t.array_report": ArrayReport}, use_entry_points=False)
+    with_rec = build_graph(load_document(write_yaml("a.yaml", """
+        name: a
+        nodes:
+          a: {plugin: core.counter, params: {count: 3}}
+          rec: {plugin: t.array_report, inputs: {msg: a/twist}}
+        """)), reg)
+    bare = build_graph(load_document(write_yaml("b.yaml", """
+        name: b
+        nodes:
+          a: {plugin: core.counter, params: {count: 3}}
+        """)), reg)
+    rep = tmp_path / "rep"
+    rep.mkdir()
+    (rep / "notes.txt").write_text("mine")  # not navflow's: left alone
+    os.utime(rep / "notes.txt", (1e9, 1e9))  # written long before the run
+    res = run_graph(with_rec, report_dir=rep, progress=False)
+    assert res.summary["files"] == ["rec.jsonl", "summary.json"] and (rep / "rec.jsonl").is_file()
+    res = run_graph(bare, report_dir=rep, progress=False)
+    assert res.summary["files"] == ["summary.json"]
+    assert not (rep / "rec.jsonl").exists() and (rep / "notes.txt").read_text() == "mine"
+    assert not (rep / LOCK_NAME).exists()  # released
+    # another live process holds the directory: refused before anything runs
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (rep / LOCK_NAME).write_text(f"{holder.pid}\n")
+        with pytest.raises(OSError, match=f"in use by another navflow run \\(pid {holder.pid}\\)"):
+            run_graph(bare, report_dir=rep, progress=False)
+    finally:
+        holder.kill()
+        holder.wait()
+    # a lock left by a killed run is taken over
+    assert run_graph(bare, report_dir=rep, progress=False).exit_code == 0 and not (rep / LOCK_NAME).exists()
+    assert sorted(os.listdir(rep)) == ["notes.txt", "summary.json"]
