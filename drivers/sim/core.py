@@ -152,6 +152,7 @@ class Simulator:
         self.t = 0.0
         self.v = self.omega = 0.0
         self.collisions = 0
+        self.collision_xy: list[tuple[float, float]] = []  # where each collision began (world frame, m)
         self.colliding = False
         self.last_contact = ""
         self.travel_left = self.travel_right = 0.0
@@ -271,6 +272,7 @@ class Simulator:
         if blocked:
             if not self.colliding:
                 self.collisions += 1
+                self.collision_xy.append((float(x), float(y)))
             self.last_contact = other
             self.set_robot_pose(x, y, th)
             v = omega = 0.0

@@ -48,6 +48,8 @@ class MujocoSim(Plugin):
             "either (a wired input, or an executor tapping every output: studies, tests): the renders cost more "
             "than the colour pair")
         command_timeout_s: float = Field(0.5, gt=0, description="no fresh command for this long -> zero velocity")
+        report_title: str | None = Field(None, description="a label for trajectory.png's title, e.g. the run's "
+                                         "variant ('vision+sonar'); None: the world and the robot only")
         sonar_schedule: list[list[int]] | None = Field(
             None, description="firing slots of sonar indices overriding the profile's (None: the profile's)")
 
@@ -228,4 +230,4 @@ class MujocoSim(Plugin):
     def report(self, report_dir: Path) -> dict[str, Any]:
         from drivers.sim.report import write_report
 
-        return write_report(self.sim, report_dir, self._goal, self.goal_reached)
+        return write_report(self.sim, report_dir, self._goal, self.goal_reached, title=self.params.report_title)

@@ -17,13 +17,14 @@ from nav_core.plugin import report_file
 
 
 def write_report(sim: Any, report_dir: str | Path, goal: tuple[float, float, float] | None,
-                 goal_reached: bool) -> dict[str, Any]:
+                 goal_reached: bool, title: str | None = None) -> dict[str, Any]:
     """Write ``trajectory.csv`` (t, x, y, theta, v, omega) and ``trajectory.png`` into ``report_dir``.
 
     Parameters
     ----------
     sim : a :class:`drivers.sim.core.Simulator` after the run.
     goal : ``(x, y, tolerance_m)`` or None.
+    title : a label for the figure's title (the run's variant), or None.
 
     Returns
     -------
@@ -62,7 +63,8 @@ def write_report(sim: Any, report_dir: str | Path, goal: tuple[float, float, flo
         colour = b.rgba[:3] if not b.faces else b.faces.get("+x", b.rgba)[:3]
         ax.add_patch(Polygon(rect_corners(x, y, yaw, b.size[0], b.size[1]), closed=True, facecolor=colour,
                              edgecolor="k", label=None))
-        ax.annotate(b.name, (x, y), ha="center", va="center", fontsize=7)
+        # above the box: a name is often wider than the box it names
+        ax.annotate(b.name, (x, y + 0.5 * max(b.size[0], b.size[1]) + 0.08), ha="center", va="bottom", fontsize=7)
     for ball in world.balls:
         ax.add_patch(Circle(ball.position, ball.radius_m, color=ball.rgba[:3]))
         if ball.waypoints:
@@ -71,18 +73,23 @@ def write_report(sim: Any, report_dir: str | Path, goal: tuple[float, float, flo
     ax.plot(traj[:, 1], traj[:, 2], "-", color="tab:blue", linewidth=1.8, label="robot path")
     fp = sim.robot.footprint
     ax.add_patch(Polygon(rect_corners(*traj[-1, 1:4], fp.length_m, fp.width_m), closed=True, fill=False,
-                         edgecolor="tab:blue", linestyle="--"))
+                         edgecolor="tab:blue", linestyle="--", label="robot at the end"))
     ax.plot(traj[0, 1], traj[0, 2], "o", color="tab:green", markersize=8, label="start")
     if goal is not None:
-        ax.add_patch(Circle(goal[:2], goal[2], fill=False, edgecolor="tab:red"))
+        ax.add_patch(Circle(goal[:2], goal[2], fill=False, edgecolor="tab:red", label="goal tolerance"))
         ax.plot(goal[0], goal[1], "*", color="tab:red", markersize=14, label="goal")
+    hits = np.asarray(getattr(sim, "collision_xy", []), float).reshape(-1, 2)
+    if len(hits):
+        ax.plot(hits[:, 0], hits[:, 1], "x", color="red", markersize=10, markeredgewidth=2.5, label="collision")
     ax.set_aspect("equal")
     ax.autoscale_view()
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     clear = sim.min_clearance
-    ax.set_title(f"{world.name} / {sim.robot.name}: path {path_len:.2f} m, collisions {sim.collisions}, "
-                 f"min clearance {clear:.2f} m" if math.isfinite(clear) else f"{world.name} / {sim.robot.name}")
+    head = f"{world.name} / {sim.robot.name}" + (f": {title}" if title else "")
+    stats = (f"goal {'reached' if goal_reached else 'not reached'}, path {path_len:.2f} m, collisions "
+             f"{sim.collisions}" + (f", min clearance {clear:.2f} m" if math.isfinite(clear) else ""))
+    ax.set_title(f"{head}\n{stats}", fontsize=10)
     # outside the arena, so it never covers the goal, a box or the robot
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
     ax.grid(True, alpha=0.3)

@@ -100,6 +100,7 @@ def test_collision_stops_robot_and_counts_once():
         x, _, _ = sim.pose()
         assert any(blocked)
         assert sim.collisions == 1
+        assert len(sim.collision_xy) == 1 and sim.collision_xy[0] == pytest.approx((x, 0.0), abs=1e-9)  # plotted
         assert x + 0.25 <= 1.0 - 0.15 + 1e-9          # the footprint never entered the box
         assert sim.last_contact == "b"
         assert sim.min_clearance < 0.03

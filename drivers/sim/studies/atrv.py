@@ -717,6 +717,9 @@ def run_colour(out: Path, distances: list[float], lights: tuple[str, ...], seed:
     return res
 
 
+SPACE_NAMES = {"ycbcr": "YCbCr", "hsi": "HSI", "cmyk": "CMYK"}
+
+
 def _plot_colour_grid(path: Path, grid: dict[str, dict[str, np.ndarray]], d: float) -> None:
     import matplotlib
 
@@ -739,9 +742,11 @@ def _plot_colour_grid(path: Path, grid: dict[str, dict[str, np.ndarray]], d: flo
                 ax.imshow(rgb)
             ax.set_xticks([])
             ax.set_yticks([])
-            ax.set_title(f"{light}: {key}" if key == "input" else f"{key.upper()} masks", fontsize=9)
-    fig.suptitle(f"Four-colour obstacle at {d:.1f} m, yaw 45 deg: input and thresholded labels (cf. paper Fig. 29)", fontsize=10)
-    fig.tight_layout()
+            ax.set_title(f"{light}: input" if key == "input" else f"{SPACE_NAMES.get(key, key)} masks", fontsize=9)
+    fig.suptitle(f"Four-colour obstacle at {d:.1f} m, yaw 45 deg: input and thresholded labels (cf. paper Fig. 29)",
+                 fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.97))  # room for the suptitle above the first row's titles
+    fig.subplots_adjust(hspace=0.35)
     with report_file(path, "wb") as f:  # an interrupted study leaves no half-written PNG
         fig.savefig(f, format="png")
     plt.close(fig)
@@ -770,7 +775,8 @@ def run_nav(out: Path, worlds: tuple[str, ...], modes: dict[str, list[str]], see
                     hits.append(msg.other)
 
             rdir = out / "nav" / world / mode.replace("+", "_")
-            graph = load_graph(STUDIES / "atrv_nav.yaml", [f"sim.params.world=../worlds/{world}.yaml", *ov])
+            graph = load_graph(STUDIES / "atrv_nav.yaml", [f"sim.params.world=../worlds/{world}.yaml",
+                                                           f"sim.params.report_title={mode}", *ov])
             r = run_graph(graph, seed=seed, report_dir=rdir, progress=False, on_output=on_output)
             s = r.summary
             with open(rdir / "trajectory.csv") as f:
@@ -831,7 +837,8 @@ def range_table(res: dict[str, Any]) -> str:
 
 
 def colour_table(res: dict[str, Any], stage: str = "raw") -> str:
-    lines = [f"Colour segmentation ({stage} masks; {len(res['distances_m'])} distances x lights "
+    nd = len(res['distances_m'])
+    lines = [f"Colour segmentation ({stage} masks; {nd} distance{'s' if nd != 1 else ''} x lights "
              f"{', '.join(res['lights'])}): detected object px / background px wrongly labelled",
              "| space | " + " | ".join(COLOURS) + " | paper (yellow) |", "|---|" + "---|" * (len(COLOURS) + 1)]
     for s in SPACES:
@@ -920,7 +927,8 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = ArgumentParser(prog="navflow reproduce atrv",
                         description="Reproduce the ATRV-mini paper's range, colour and navigation experiments")
-    ap.add_argument("--out", default="runs/reproduce_atrv", help="output directory (results.json, PNGs)")
+    ap.add_argument("--out", default="runs/reproduce_atrv",
+                    help="output directory for results.json and the PNGs (default: runs/reproduce_atrv, under the current directory)")
     ap.add_argument("--seed", type=non_negative_int, default=0, help="seed of the poses, world variation and sensor noise")
     ap.add_argument("--quick", action="store_true", help="a few points per experiment (for tests)")
     ap.add_argument("--only", default="range,colour,nav", help="comma-separated subset of range,colour,nav")
