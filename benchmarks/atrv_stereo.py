@@ -103,8 +103,8 @@ def chain(repeats: int = 300, rounds: int = 5) -> float:
         pl, sl, rl = interest_points(ml)
         pr, sr, rr = interest_points(mr)
         lp, rp, _, _ = correspond_regions(pl, sl, pr, sr, ml, mr, left_region=rl, right_region=rr)
-        return estimate_range(lp, rp, rig="parallel", baseline_m=0.45, hfov_rad=hfov, width=W,
-                              left_mask=ml, right_mask=mr)
+        return estimate_range(lp, rp, rig="parallel", baseline_m=0.45, hfov_rad=hfov, width=W, mode="auto",
+                              left_mask=ml, right_mask=mr, label=100)  # the pipeline's combine: auto
 
     est = once()
     if not est.get("valid"):
