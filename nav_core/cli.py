@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import math
 import os
 import sys
 from pathlib import Path
@@ -42,8 +41,10 @@ def non_negative_int(text: str) -> int:
     return v
 
 
-def positive(kind):
-    """An argparse type: a number > 0 (``--frames -3`` or ``--duration 0`` would end the run at once, exit 0)."""
+def positive(kind, most: float | None = None, unset: str = ""):
+    """An argparse type: a number > 0 (``--frames -3`` or ``--duration 0`` would end the run at once,
+    exit 0), and with ``most`` at most that (``--duration inf`` overflowed the lockstep tick count);
+    ``unset`` says what leaving the option out does, for that message."""
     def parse(text: str):
         try:
             v = kind(text)
@@ -51,9 +52,8 @@ def positive(kind):
             raise argparse.ArgumentTypeError(f"{text!r} is not a{'n integer' if kind is int else ' number'}") from None
         if not v > 0:  # also rejects NaN
             raise argparse.ArgumentTypeError(f"must be > 0 (got {text})")
-        if kind is float and not math.isfinite(v) or v > 1e9:  # inf overflowed the lockstep tick count
-            raise argparse.ArgumentTypeError(f"must be at most 1e9 (got {text}); leave it out to run until "
-                                             f"the pipeline ends")
+        if most is not None and not v <= most:
+            raise argparse.ArgumentTypeError(f"must be at most {most:.0e} (got {text}){f'; {unset}' if unset else ''}")
         return v
     parse.__name__ = kind.__name__
     return parse
@@ -75,8 +75,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--host", help="run only the nodes placed on this host, over zenoh")
     r.add_argument("--executor", choices=["lockstep", "realtime", "zenoh"], help="override the pipeline's executor")
     g = r.add_mutually_exclusive_group()
-    g.add_argument("--frames", type=positive(int), help="stop after N ticks / source frames")
-    g.add_argument("--duration", type=positive(float), metavar="S",
+    until = "leave it out to run until the pipeline ends"
+    g.add_argument("--frames", type=positive(int, 1e9, until), help="stop after N ticks / source frames")
+    g.add_argument("--duration", type=positive(float, 1e9, until), metavar="S",
                    help="stop after S seconds (sim time under lockstep)")
     r.add_argument("--seed", type=non_negative_int, default=0,
                    help="random seed of the run (simulator noise, each node's seed); lockstep reruns are bit-identical")
@@ -193,7 +194,7 @@ def _interrupt_once():
     if threading.current_thread() is not threading.main_thread():  # only the main thread sets handlers
         yield
         return
-    from nav_core.executors.base import STOP
+    from nav_core.stop import STOP
 
     extra = 0
 
@@ -226,6 +227,13 @@ def _interrupt_once():
 
 
 def cmd_run(args) -> int:
+    # the signal handlers from the start: a SIGTERM while the pipeline loads (0.1-0.3 s) used to end
+    # the process with no line and no report; now the run stops before its first tick and says so
+    with _interrupt_once():
+        return _cmd_run(args)
+
+
+def _cmd_run(args) -> int:
     from nav_core.run import executor_kind, run_graph
 
     graph = _load(args.pipeline, args, args.host)
@@ -256,10 +264,9 @@ def cmd_run(args) -> int:
             _err("--stall-timeout needs --executor realtime or zenoh: under lockstep every node runs on the "
                  "main thread, one tick at a time, and nothing can watch it")
             return 2
-        with _interrupt_once():
-            result = run_graph(graph, executor=args.executor, host=args.host, frames=args.frames,
-                               duration_s=args.duration, seed=args.seed, report_dir=args.report,
-                               peer_timeout_s=args.peer_timeout, stall_timeout_s=args.stall_timeout)
+        result = run_graph(graph, executor=args.executor, host=args.host, frames=args.frames,
+                           duration_s=args.duration, seed=args.seed, report_dir=args.report,
+                           peer_timeout_s=args.peer_timeout, stall_timeout_s=args.stall_timeout)
     except (ValueError, OSError) as e:
         _err(str(e))
         return 2

@@ -236,6 +236,7 @@ def build_graph(doc: Document, registry: Registry | None = None, host: str | Non
 def _build_graph(doc: Document, registry: Registry | None, host: str | None, executor: str | None) -> Graph:
     registry = registry or default_registry()
     problems: list[Problem] = []
+    defaulted = False  # a wrong top-level value replaced by its default: node checks would judge that
     try:
         spec = PipelineSpec.model_validate(doc.data)
     except ValidationError as e:
@@ -252,12 +253,14 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
             spec = PipelineSpec.model_validate(data)
         except ValidationError:
             raise PipelineError(problems) from None
+        defaulted = True
     base = doc.path.parent if doc.path else Path.cwd()
     before = len(problems)
     robot = _resolve_robot(spec.robot, doc, base, problems)
-    # an invalid profile resolves to {}: the nodes' own checks would then report what the profile
-    # lacks (no drive limits, no sonar indices) on top of the profile's real error
-    robot_ok = len(problems) == before
+    # an invalid profile resolves to {}, a wrong clock to the default one: the nodes' own checks
+    # would then report what those lack (no drive limits, a sim dt off the clock) on top of the real
+    # error; only the file checks every plugin has (path params) still run
+    robot_ok = len(problems) == before and not defaulted
     _check_hosts(spec, doc, base, problems)
 
     nodes: dict[str, Node] = {}
@@ -290,8 +293,9 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
         pdirs = {k: d for k, v in ns.params.items() if isinstance(v, str)
                  and (d := doc.dir_of("nodes", nid, "params", k)) is not None}
         nodes[nid] = Node(nid, ns.plugin, cls, params, ns.host, {}, pdirs)  # type: ignore[arg-type]
-        if params is not None and robot_ok and (host is None or placed_on(spec, ns.host) == host):
-            _check_params(nodes[nid], spec, robot, base, doc, problems, executor_of(spec, executor, host))
+        if params is not None and (host is None or placed_on(spec, ns.host) == host):
+            _check_params(nodes[nid], spec, robot, base, doc, problems, executor_of(spec, executor, host),
+                          files_only=not robot_ok)
 
     edges: list[Edge] = []
     for nid, node in nodes.items():
@@ -349,14 +353,17 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
 
 
 def _check_params(node: Node, spec: PipelineSpec, robot: dict, base: Path, doc: Document,
-                  problems: list[Problem], executor: str = "lockstep") -> None:
-    """The plugin's own pre-run checks (:meth:`Plugin.check_params`: files its params name)."""
+                  problems: list[Problem], executor: str = "lockstep", files_only: bool = False) -> None:
+    """The plugin's own pre-run checks (:meth:`Plugin.check_params`: files its params name);
+    ``files_only``: just the base class's checks of the path params (the profile or the clock is
+    wrong, and a plugin's own checks would judge a stand-in)."""
     wired = frozenset(port for port, ref in spec.nodes[node.id].inputs.items() if ref)
     ctx = Context(pipeline=spec.name, node_id=node.id, robot=robot, base_dir=base, param_dirs=node.value_dirs(),
                   connected_inputs=wired, executor=executor,
                   tick_s=1.0 / spec.clock.rate_hz if executor == "lockstep" else None)
     try:
-        found = node.cls.check_params(node.params, ctx)
+        found = Plugin.check_params.__func__(node.cls, node.params, ctx) if files_only else \
+            node.cls.check_params(node.params, ctx)
     except Exception as e:  # a plugin's check is third-party code: its bug is a problem, not a crash
         found = [("", f"plugin {node.plugin!r} check_params failed: {type(e).__name__}: {e}")]
     for name, msg in found:

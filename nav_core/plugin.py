@@ -34,6 +34,7 @@ keys for ``summary.json``.
 
 from __future__ import annotations
 
+import errno
 import inspect
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -237,11 +238,37 @@ class Context:
         return p if p.is_absolute() else (self.base_for(path) / p)
 
 
+#: errors a write or a flush raises without a file name (full, quota, read-only, I/O, too large)
+_WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO, errno.EFBIG})
+
+
+class ReportLog:
+    """The report files one run wrote through :func:`report_file` (``nav_core.run`` opens one per
+    run): ``summary.json`` lists them, and only they are what a later run into the directory
+    clears."""
+
+    def __init__(self) -> None:
+        import threading
+
+        self._lock = threading.Lock()
+        self.paths: list[Path] = []
+
+    def add(self, path: Path) -> None:
+        with self._lock:
+            self.paths.append(path)
+
+
+#: the log of the run writing its report now (None outside a run)
+REPORT_LOG: list[ReportLog | None] = [None]
+
+
 @contextmanager
 def report_file(path: str | Path, mode: str = "w", **open_kw: Any) -> Iterator[IO]:
     """Open ``path`` for a report, atomically: the data goes to ``<path>.tmp``, which replaces
     ``path`` only when the block ends without an exception, and is removed when it raises. A run
-    that fails while writing leaves the previous file (or none), never a half-written one.
+    that fails while writing leaves the previous file (or none), never a half-written one. A disk
+    that refuses (full, read-only, a folder that is not one) raises an ``OSError`` naming
+    ``path``; the run's ``summary.json`` lists every file written this way (``files``).
 
     >>> with report_file(Path(tmp) / "log.jsonl") as f:  # doctest: +SKIP
     ...     f.write("{}\\n")
@@ -256,12 +283,20 @@ def report_file(path: str | Path, mode: str = "w", **open_kw: Any) -> Iterator[I
         with open(tmp, mode, **open_kw) as f:
             yield f
         tmp.replace(path)
-    except OSError as e:  # a full disk, a dir made read-only meanwhile: say which file
+    except OSError as e:
         _discard(tmp)
-        raise OSError(e.errno, f"cannot write {path}: {e.strerror or e}") from e  # (errno picks the subclass)
+        # the report's own file (its open, write, flush or replace): say which; any other OSError of
+        # the block (reading an input, say) stays as it was
+        if e.errno is not None and (e.filename in (str(tmp), str(path))
+                                    or (e.filename is None and e.errno in _WRITE_ERRNOS)):
+            raise OSError(e.errno, f"cannot write {path}: {e.strerror or e}") from e  # (errno picks the subclass)
+        raise
     except BaseException:
         _discard(tmp)
         raise
+    log = REPORT_LOG[0]
+    if log is not None:
+        log.add(path)
 
 
 def _discard(tmp: Path) -> None:
@@ -348,9 +383,10 @@ def check_plugin_class(cls: Any) -> list[str]:
         return [f"{cls!r} is not a navflow Plugin subclass"]
     if not (isinstance(cls.Params, type) and issubclass(cls.Params, BaseModel)):
         problems.append("Params is not a pydantic model")
-    elif not issubclass(cls.Params, PluginParams):  # a plain BaseModel ignores misspelt params silently
-        problems.append("Params must subclass nav_core.plugin.PluginParams (a plain pydantic BaseModel "
-                        "ignores unknown keys, so a misspelt param would be dropped without a word)")
+    elif not issubclass(cls.Params, PluginParams) and cls.Params.model_config.get("extra") != "forbid":
+        # pydantic's default ignores unknown keys: a misspelt param would be dropped without a word
+        problems.append("Params must subclass nav_core.plugin.PluginParams (or forbid extra keys: a pydantic "
+                        "model that ignores unknown keys drops a misspelt param without a word)")
     for kind, ports in (("input", cls.inputs), ("output", cls.outputs)):
         for name, port in ports.items():
             if not (isinstance(port.type, type) and issubclass(port.type, Message)):

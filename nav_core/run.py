@@ -9,6 +9,7 @@ never half-written.
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import sys
@@ -20,7 +21,7 @@ from typing import Any, Callable
 from nav_core import gcpolicy
 from nav_core.executors.base import NodeFailed, RunResult, format_traceback
 from nav_core.graph import Graph, executor_of
-from nav_core.plugin import report_file
+from nav_core.plugin import REPORT_LOG, ReportLog, report_file
 from schemas.messages import Message
 
 
@@ -157,9 +158,7 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
               progress: bool = True, on_output: Callable[[str, str, Message], None] | None = None,
               peer_timeout_s: float = 30.0, stall_timeout_s: float | None = None) -> RunResult:
     rdir = Path(report_dir) if report_dir is not None else None
-    # file times come from the kernel's coarse clock, a few ms behind time_ns(): a margin, so a file
-    # written just after the start still counts as this run's
-    started_ns = time.time_ns() - 100_000_000
+    lock = None
     if rdir is not None:
         if rdir.exists() and not rdir.is_dir():
             raise NotADirectoryError(f"report directory {rdir} is a file, not a directory")
@@ -170,87 +169,109 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
             probe.close()
         except OSError as e:  # before any node starts: nothing to tear down, nothing half-written
             raise OSError(f"report directory {rdir}: {e.strerror or e}") from None
-        _lock_report_dir(rdir)
+        lock = _lock_report_dir(rdir)
+        _clear_earlier_report(rdir)
+    log = ReportLog()
+    REPORT_LOG[0] = log
     try:
-        return _run_graph(graph, rdir, started_ns, executor=executor, host=host, frames=frames,
+        return _run_graph(graph, rdir, log, executor=executor, host=host, frames=frames,
                           duration_s=duration_s, seed=seed, progress=progress, on_output=on_output,
                           peer_timeout_s=peer_timeout_s, stall_timeout_s=stall_timeout_s)
     finally:
-        if rdir is not None:
-            (rdir / LOCK_NAME).unlink(missing_ok=True)
+        REPORT_LOG[0] = None
+        if lock is not None:
+            _unlock_report_dir(rdir, lock)
 
 
-#: the lock a run holds on its report directory (its pid inside)
+#: the lock a run holds on its report directory (an flock; its pid inside, for the message)
 LOCK_NAME = ".navflow-run.lock"
 
 
-def _lock_report_dir(rdir: Path) -> None:
-    """Take ``rdir`` for this run, and clear the files an earlier run listed in its summary.json.
+def _lock_report_dir(rdir: Path):
+    """Take ``rdir`` for this run: an exclusive ``flock`` on ``rdir/.navflow-run.lock``, held until
+    the run ends and the file removed (the kernel drops the lock when a process dies, so a killed
+    run's leftover file is no lock).
 
     Two runs writing into one directory (the two hosts of a split pipeline given the same
-    ``--report``) overwrote each other's summary.json without a word: the second is refused while the
-    first's process lives. The earlier run's own files (``files`` in its summary.json) are removed
-    first, so its trajectory.png cannot sit beside a run that wrote none (an image-folder run after
-    a simulator run). Other files in the directory are left alone.
+    ``--report``) overwrote each other's summary.json without a word: the second is refused.
     """
+    import fcntl
     import os
 
-    lock = rdir / LOCK_NAME
-    for _ in range(2):
+    path = rdir / LOCK_NAME
+    while True:
+        f = open(path, "a+", encoding="utf-8")
         try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            try:
-                pid = int(lock.read_text().strip() or 0)
-            except (OSError, ValueError):
-                pid = 0
-            if pid and _alive(pid):
-                raise OSError(f"report directory {rdir} is in use by another navflow run (pid {pid}): give each "
-                              f"run (each host of a split pipeline) its own --report directory") from None
-            lock.unlink(missing_ok=True)  # left by a run that was killed
-            continue
-        with os.fdopen(fd, "w") as f:
-            f.write(f"{os.getpid()}\n")
-        break
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            pid = f.read().strip()
+            f.close()
+            raise OSError(f"report directory {rdir} is in use by another navflow run{f' (pid {pid})' if pid else ''}: "
+                          f"give each run (each host of a split pipeline) its own --report directory") from None
+        except OSError as e:  # a file system without locks: run without one
+            f.close()
+            if e.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS):
+                raise OSError(f"report directory {rdir}: cannot lock {path}: {e.strerror or e}") from None
+            return None
+        try:  # the file a run that just ended removed (this one opened it before): take the new one
+            if os.stat(path).st_ino == os.fstat(f.fileno()).st_ino:
+                break
+        except FileNotFoundError:
+            pass
+        f.close()
+    f.seek(0)
+    f.truncate()
+    f.write(f"{os.getpid()}\n")
+    f.flush()
+    return f
+
+
+def _unlock_report_dir(rdir: Path, f) -> None:
+    """Remove the lock file while still holding it (a run waiting on it re-checks it is linked), then
+    release it."""
     try:
-        previous = json.loads((rdir / "summary.json").read_text(encoding="utf-8")).get("files", [])
+        (rdir / LOCK_NAME).unlink(missing_ok=True)
+    finally:
+        f.close()
+
+
+def _clear_earlier_report(rdir: Path) -> None:
+    """Remove the files the previous run into ``rdir`` wrote (``files`` of its summary.json), so its
+    trajectory.png cannot sit beside a run that wrote none (an image-folder run after a simulator
+    run). Only files navflow wrote through ``report_file`` are listed, and one changed after that
+    run's summary.json (someone edited or replaced it) is kept, as is everything else."""
+    summary = rdir / "summary.json"
+    try:
+        previous = json.loads(summary.read_text(encoding="utf-8")).get("files", [])
+        written_by = summary.stat().st_mtime_ns
     except (OSError, ValueError, AttributeError):
-        previous = []
+        return
+    root = rdir.resolve()
     for name in previous if isinstance(previous, list) else []:
         p = rdir / str(name)
         try:
-            if p.resolve().is_relative_to(rdir.resolve()) and p.is_file():
+            if p.name != "summary.json" and p.resolve().is_relative_to(root) and p.is_file() \
+                    and p.stat().st_mtime_ns <= written_by:
                 p.unlink()
         except OSError:
             pass
 
 
-def _alive(pid: int) -> bool:
-    import os
-
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def _written_since(rdir: Path, started_ns: int) -> list[str]:
-    """This run's files in ``rdir`` (modified since it started), relative; summary.json is one."""
-    out = []
-    for p in rdir.rglob("*"):
+def _report_files(rdir: Path, log: ReportLog) -> list[str]:
+    """The files this run wrote into ``rdir`` through ``report_file`` (relative), summary.json included."""
+    root = rdir.resolve()
+    out = {"summary.json"}
+    for p in log.paths:
         try:
-            if p.is_file() and p.stat().st_mtime_ns >= started_ns and not p.name.endswith(".tmp") \
-                    and p.name != LOCK_NAME:
-                out.append(p.relative_to(rdir).as_posix())
-        except OSError:
-            pass
-    return sorted(set(out) | {"summary.json"})
+            rel = p.resolve().relative_to(root)
+        except (OSError, ValueError):  # a report written elsewhere: not this directory's to clear
+            continue
+        out.add(rel.as_posix())
+    return sorted(out)
 
 
-def _run_graph(graph: Graph, rdir: Path | None, started_ns: int, *, executor: str | None, host: str | None,
+def _run_graph(graph: Graph, rdir: Path | None, log: ReportLog, *, executor: str | None, host: str | None,
                frames: int | None, duration_s: float | None, seed: int, progress: bool,
                on_output: Callable[[str, str, Message], None] | None, peer_timeout_s: float,
                stall_timeout_s: float | None) -> RunResult:
@@ -288,7 +309,7 @@ def _run_graph(graph: Graph, rdir: Path | None, started_ns: int, *, executor: st
     summary["nodes"] = result.metrics
     result.summary = summary
     if rdir is not None:
-        summary["files"] = _written_since(rdir, started_ns)
+        summary["files"] = _report_files(rdir, log)
         try:
             write_json(rdir / "summary.json", summary)
         except OSError as e:  # the run's outcome is still printed; exit 1, not 2 (a command-line error)

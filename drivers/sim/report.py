@@ -87,8 +87,9 @@ def write_report(sim: Any, report_dir: str | Path, goal: tuple[float, float, flo
     ax.set_ylabel("y (m)")
     clear = sim.min_clearance
     head = f"{world.name} / {sim.robot.name}" + (f": {title}" if title else "")
-    stats = (f"goal {'reached' if goal_reached else 'not reached'}, path {path_len:.2f} m, collisions "
-             f"{sim.collisions}" + (f", min clearance {clear:.2f} m" if math.isfinite(clear) else ""))
+    stats = ((f"goal {'reached' if goal_reached else 'not reached'}, " if goal is not None else "")
+             + f"path {path_len:.2f} m, collisions {sim.collisions}"
+             + (f", min clearance {clear:.2f} m" if math.isfinite(clear) else ""))
     ax.set_title(f"{head}\n{stats}", fontsize=10)
     # outside the arena, so it never covers the goal, a box or the robot
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)

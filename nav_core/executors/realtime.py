@@ -465,10 +465,12 @@ class RealtimeExecutor:
     def _on_duplicate(self, node: str, sessions: list[str]) -> None:
         """A node announced by two processes: another run of this pipeline on the same endpoints, or
         a host started twice. Their data would mix into this run's: stop (the robot stops)."""
-        self.stop(f"node '{node}' (host {host_of(self.graph, node)}) is announced by {len(sessions)} processes "
-                  f"(zenoh sessions {', '.join(s[:8] for s in sessions)}): is another run of pipeline "
-                  f"'{self.graph.name}' using these endpoints, or host {host_of(self.graph, node)} started twice? "
-                  f"Give each run its own endpoints", 1, node)
+        host = host_of(self.graph, node) if node in self.graph.nodes else None  # another version's node
+        where = f"host {host}" if host else "a host this pipeline does not place it on"
+        self.stop(f"node '{node}' ({where}) is announced by {len(sessions)} processes (zenoh sessions "
+                  f"{', '.join(s[:8] for s in sessions)}): is another run of pipeline '{self.graph.name}' using "
+                  f"these endpoints, or {'host ' + host if host else 'a host'} started twice? Give each run its "
+                  f"own endpoints", 1, node if host else None)
 
     def _announce_end(self, nid: str, rt: NodeRuntime, max_emits: int | None) -> None:
         """A local source that ended normally says so at once (not only when this host's run ends):

@@ -123,9 +123,8 @@ class ZenohTransport:
         self._alive_cv = threading.Condition(self._lock)
         self._alive: set[str] = set()
         self._alive_in: dict[str, set[str]] = defaultdict(set)  # node -> session ids announcing it
-        #: called ``(node, session ids)`` (on a zenoh thread: only set a flag or stop) when a node is
-        #: announced by more than one process
-        self.on_duplicate: Callable[[str, list[str]], None] | None = None
+        self._on_duplicate: Callable[[str, list[str]], None] | None = None
+        self._duplicates: list[tuple[str, list[str]]] = []  # seen before on_duplicate was set
         self.zid = ""
         self._ended: dict[str, str] = {}  # node -> reason it finished with (normal end, not a loss)
         self._watchers: dict[str, list[tuple[Callable[[str], None], Callable[[str], None] | None]]] = defaultdict(list)
@@ -137,6 +136,29 @@ class ZenohTransport:
         self.decode_errors = 0
         self.deliver_errors = 0
         self.callback_errors: list[str] = []
+
+    @property
+    def on_duplicate(self) -> Callable[[str, list[str]], None] | None:
+        """Called ``(node, session ids)`` when a node is announced by more than one process (on a
+        zenoh thread: it must only set a flag or stop). Duplicates seen before it is set (in the
+        liveliness history, during set-up) are passed to it when it is."""
+        return self._on_duplicate
+
+    @on_duplicate.setter
+    def on_duplicate(self, fn: Callable[[str, list[str]], None] | None) -> None:
+        with self._lock:
+            self._on_duplicate = fn
+            pending, self._duplicates = self._duplicates, []
+        for node, zids in pending if fn is not None else ():
+            self._report_duplicate(fn, node, zids)
+
+    def _report_duplicate(self, fn: Callable[[str, list[str]], None], node: str, zids: list[str]) -> None:
+        try:
+            fn(node, zids)
+        except Exception as e:  # never raise into zenoh's thread
+            with self._lock:
+                self.deliver_errors += 1
+                self.callback_errors.append(f"duplicate callback for {node!r} raised {type(e).__name__}: {e}")
 
     @classmethod
     def for_host(
@@ -392,6 +414,9 @@ class ZenohTransport:
                 self._ended.pop(node, None)
                 if len(zids) > 1:
                     duplicate = sorted(zids)
+                    fn = self._on_duplicate
+                    if fn is None:
+                        self._duplicates.append((node, duplicate))
             else:
                 zids.discard(zid)
                 if zids:  # another process still announces it: not gone
@@ -400,13 +425,8 @@ class ZenohTransport:
             self._alive_cv.notify_all()
             watchers = list(self._watchers.get(node, ()))
         if duplicate:
-            if self.on_duplicate is not None:
-                try:
-                    self.on_duplicate(node, duplicate)
-                except Exception as e:  # never raise into zenoh's thread
-                    with self._lock:
-                        self.deliver_errors += 1
-                        self.callback_errors.append(f"duplicate callback for {node!r} raised {type(e).__name__}: {e}")
+            if fn is not None:
+                self._report_duplicate(fn, node, duplicate)
             return
         if alive and was_alive:
             return

@@ -44,7 +44,7 @@ def untilt_u(u: np.ndarray, v: np.ndarray, width: int, height: int, k: float, ti
 
 def combine(
     z: np.ndarray, y: np.ndarray, u: np.ndarray, mode: Literal["single", "edges", "auto"] = "single",
-    separate: bool = False,
+    split_u: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The paper's combining rule for the region measurements (§3.8).
 
@@ -59,9 +59,10 @@ def combine(
     u : (N,) float
         Image abscissa (px) of each measurement, to tell the left vertical edge from the right.
     mode : ``"single"``, ``"edges"`` or ``"auto"``
-    separate : bool
-        ``auto`` only: the masks hold two objects apart (:func:`objects_apart`), so the left and
-        the right edge belong to different obstacles.
+    split_u : float or None
+        The column between two objects side by side (:func:`gap_column`, in the same image as
+        ``u``): ``edges`` splits there (else at the middle of the measurements' span), and
+        ``auto`` is ``edges`` when it is given, ``single`` otherwise.
 
     Returns
     -------
@@ -69,7 +70,7 @@ def combine(
         ``single``: M = 1, the mean of all but the smallest and the largest Z (the mean of all
         when N <= 2); its lateral the mean of the same measurements'. ``edges``: M = 2 (left
         edge, right edge; 1 if all points share one side), each the mean of that edge's values.
-        ``auto``: ``edges`` when ``separate``, else ``single``.
+        ``auto``: ``edges`` when ``split_u`` is given, else ``single``.
 
     Examples
     --------
@@ -83,13 +84,15 @@ def combine(
         raise ValueError(f"combine must be 'single', 'edges' or 'auto', got {mode!r}")
     if z.size == 0:
         return np.zeros(0), np.zeros(0)
-    if mode == "single" or (mode == "auto" and not separate):
+    if mode == "single" or (mode == "auto" and split_u is None):
         if z.size <= 2:
             return np.array([z.mean()]), np.array([y.mean()])
         order = np.argsort(z, kind="stable")
         mid = order[1:-1]
         return np.array([z[mid].mean()]), np.array([y[mid].mean()])
-    split = 0.5 * (u.min() + u.max())
+    # at the gap between the two objects: the middle of the points' span put a wide obstacle's
+    # points into both groups
+    split = 0.5 * (u.min() + u.max()) if split_u is None else float(split_u)
     left = u < split
     groups = [g for g in (left, ~left) if g.any()]
     return np.array([z[g].mean() for g in groups]), np.array([y[g].mean() for g in groups])
@@ -97,8 +100,8 @@ def combine(
 
 @njit(cache=True)
 def _column_gap(mask, label):
-    """Widest run of object-free columns between the first and the last object column (px); -1
-    without object pixels (``label == 0``: any non-zero pixel)."""
+    """``(width, centre)`` of the widest run of object-free columns between the first and the last
+    object column (px); ``(-1, -1.0)`` without object pixels (``label == 0``: any non-zero pixel)."""
     h, w = mask.shape
     colany = np.zeros(w, np.uint8)
     for v in range(h):
@@ -111,17 +114,21 @@ def _column_gap(mask, label):
                 colany[u] = max(colany[u], np.uint8(1) if row[u] == label else np.uint8(0))
     first = -1
     widest = 0
+    centre = -1.0
     run = 0
     for u in range(w):
         if colany[u]:
             if first >= 0 and run > widest:
                 widest = run
+                centre = u - 0.5 * (run + 1)  # the middle of columns u - run .. u - 1
             if first < 0:
                 first = u
             run = 0
         elif first >= 0:
             run += 1
-    return widest if first >= 0 else -1
+    if first < 0:
+        return -1, -1.0
+    return widest, centre
 
 
 def objects_apart(mask: np.ndarray, label: int = 0, min_gap_px: int = 3) -> bool:
@@ -134,7 +141,21 @@ def objects_apart(mask: np.ndarray, label: int = 0, min_gap_px: int = 3) -> bool
     >>> objects_apart(m), objects_apart(m, min_gap_px=11)
     (True, False)
     """
-    return bool(_column_gap(_as_u8(mask, "mask"), int(label)) >= int(min_gap_px))
+    return gap_column(mask, label, min_gap_px) is not None
+
+
+def gap_column(mask: np.ndarray, label: int = 0, min_gap_px: int = 3) -> float | None:
+    """The middle column (px) of the widest object-free gap of at least ``min_gap_px`` columns
+    between objects side by side in the mask, or None (one object, or none).
+
+    Examples
+    --------
+    >>> m = np.zeros((10, 40), np.uint8); m[2:6, 3:10] = 100; m[4:8, 20:30] = 100
+    >>> gap_column(m)
+    14.5
+    """
+    width, centre = _column_gap(_as_u8(mask, "mask"), int(label))
+    return float(centre) if width >= int(min_gap_px) else None
 
 
 # --- object regions -------------------------------------------------------------------------

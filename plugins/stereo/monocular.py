@@ -41,7 +41,7 @@ from nav_core.jit import njit
 from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams
-from plugins.stereo.geometry import centred, combine, mask_bbox, objects_apart, pixel_scale, region_maxima, untilt_u
+from plugins.stereo.geometry import centred, combine, gap_column, mask_bbox, pixel_scale, region_maxima, untilt_u
 from plugins.stereo.range_uncalibrated import free_space
 from schemas.messages import Header, Image, InterestPoints, Mask, Message, Odometry, RangeEstimate
 
@@ -565,9 +565,17 @@ def derotate_u(u: np.ndarray, dtheta: float, width: int, hfov_rad: float) -> np.
     return -np.tan(bearing - dtheta) / k + (width - 1) / 2.0
 
 
-def _apart(cur: dict[str, Any], p: Any) -> bool:
-    """combine: auto: the second capture's mask holds two objects side by side (§3.8's two obstacles)."""
-    return p.combine == "auto" and objects_apart(cur["mask"], p.label, p.split_gap_px)
+def _apart(cur: dict[str, Any], p: Any, w: int, hgt: int, kk: float, tilt_rad: float) -> float | None:
+    """combine: auto / edges: the levelled column (as the measurements' u) of the gap between two
+    objects side by side in the second capture's mask (§3.8's two obstacles), or None."""
+    if p.combine == "single":
+        return None
+    g = gap_column(cur["mask"], p.label, p.split_gap_px)
+    box = mask_bbox(cur["mask"], p.label)
+    if g is None or box is None:
+        return None
+    v = np.array([0.5 * (box[1] + box[3])])
+    return float(untilt_u(np.array([g]), v, w, hgt, kk, tilt_rad)[0])
 
 
 def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float, p: Any, hfov_rad: float,
@@ -608,7 +616,7 @@ def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float
         if not ok.any():
             return {"valid": False, "reason": f"no radial match among {z.size} points"}
         y = -a2[ok] * z[ok]
-        ranges, lateral = combine(z[ok], y, u2[ok], p.combine, _apart(cur, p))
+        ranges, lateral = combine(z[ok], y, u2[ok], p.combine, _apart(cur, p, w, hgt, kk, tilt_rad))
         return {"ranges": ranges, "lateral": lateral, "bearings": np.arctan2(lateral, ranges), "valid": True,
                 "depths": z, "reason": f"baseline {baseline_m:.3f} m, {int(ok.sum())} radial matches"}
     else:
@@ -635,9 +643,9 @@ def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float
         zs = np.array([np.median(z[ok][s]) for s in sides])
         ys = np.array([np.median(y[s]) for s in sides])
         us = np.array([np.median(u2[ok][s]) for s in sides])
-        ranges, lateral = combine(zs, ys, us, p.combine, _apart(cur, p))
+        ranges, lateral = combine(zs, ys, us, p.combine, _apart(cur, p, w, hgt, kk, tilt_rad))
     else:
-        ranges, lateral = combine(z[ok], y, u2[ok], p.combine, _apart(cur, p))
+        ranges, lateral = combine(z[ok], y, u2[ok], p.combine, _apart(cur, p, w, hgt, kk, tilt_rad))
     depths = np.zeros(0) if p.method == "subtraction" else z  # subtraction: medians of many rows per edge
     return {"ranges": ranges, "lateral": lateral, "bearings": np.arctan2(lateral, ranges), "valid": True,
             "depths": depths, "reason": f"baseline {baseline_m:.3f} m"}

@@ -38,7 +38,7 @@ import numpy as np
 from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams
-from plugins.stereo.geometry import centred, combine, mask_bbox, objects_apart, pixel_scale, untilt_u
+from plugins.stereo.geometry import centred, combine, gap_column, mask_bbox, objects_apart, pixel_scale, untilt_u
 from schemas.messages import Correspondences, Header, Message, RangeEstimate, StereoMasks
 
 
@@ -222,10 +222,13 @@ def estimate_range(
     ok = np.isfinite(z) & np.isfinite(y) & (z > 0)
     if not ok.any():
         return {"valid": False, "reason": f"no valid depth among {z.size} pairs (NaN or non-positive disparity)"}
-    # auto: two values when both cameras see two objects side by side (§3.8: "two obstacles")
-    separate = (mode == "auto" and left_mask is not None and right_mask is not None
-                and objects_apart(left_mask, label, split_gap_px) and objects_apart(right_mask, label, split_gap_px))
-    ranges, lateral = combine(z[ok], y[ok], rp[ok, 0], mode, separate)
+    # auto: two values when both cameras see two objects side by side (§3.8: "two obstacles"),
+    # split at the gap in the right image (whose columns rp holds)
+    split_u = None
+    if mode in ("auto", "edges") and left_mask is not None and right_mask is not None \
+            and objects_apart(left_mask, label, split_gap_px):
+        split_u = gap_column(right_mask, label, split_gap_px)
+    ranges, lateral = combine(z[ok], y[ok], rp[ok, 0], mode, split_u)
     out: dict[str, Any] = {
         "ranges": ranges,
         "lateral": lateral,

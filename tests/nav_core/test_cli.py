@@ -343,7 +343,7 @@ def test_debug_shows_why_a_plugin_did_not_load(tmp_path, monkeypatch, capsys):
 
 
 def test_params_must_be_plugin_params():
-    from pydantic import BaseModel
+    from pydantic import BaseModel, ConfigDict
 
     from nav_core.plugin import Input, Plugin, check_plugin_class
     from schemas.messages import Twist
@@ -358,3 +358,10 @@ def test_params_must_be_plugin_params():
             return None
 
     assert any("must subclass nav_core.plugin.PluginParams" in p for p in check_plugin_class(Plain))
+
+    class Forbidding(Plain):  # a model that refuses unknown keys is fine (a review: it was refused too)
+        class Params(BaseModel):
+            model_config = ConfigDict(extra="forbid")
+            max_v: float = 1.0
+
+    assert check_plugin_class(Forbidding) == []

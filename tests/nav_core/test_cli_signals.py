@@ -315,3 +315,13 @@ def test_a_signal_right_after_the_handler_is_installed_is_not_lost(monkeypatch):
     with cli._interrupt_once():
         assert STOP.pending() and STOP.code == 143
     assert not STOP.pending()
+
+
+def test_the_signal_handlers_are_in_place_before_the_heavy_imports():
+    """A SIGTERM in the first 0.2-0.5 s (numpy and pydantic loading) ended navflow run with no line
+    and no report: the handlers came with the executors' module. They need nothing heavy now."""
+    code = ("import signal, sys; from nav_core.cli import _interrupt_once; cm = _interrupt_once(); cm.__enter__(); "
+            "print(signal.getsignal(signal.SIGTERM) not in (signal.SIG_DFL, None), "
+            "sorted(m for m in ('numpy', 'pydantic', 'yaml') if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.split() == ["True", "[]"], (r.stdout, r.stderr)

@@ -707,7 +707,8 @@ def test_a_report_the_disk_refuses_names_the_file_keeps_the_outcome_and_exits_1(
 def test_a_report_dir_is_one_runs_and_an_earlier_runs_files_do_not_linger(write_yaml, tmp_path):
     """An audit found an image-folder run's summary.json beside the trajectory.png of the simulator
     run before it, and the two hosts of a split pipeline given one --report overwriting each other's
-    summary.json silently."""
+    summary.json silently. Only what navflow wrote is cleared (a review: a first version listed every
+    file modified during the run, a log tee'd into the directory included, and deleted it next time)."""
     import os
     import subprocess
 
@@ -727,23 +728,32 @@ def test_a_report_dir_is_one_runs_and_an_earlier_runs_files_do_not_linger(write_
         """)), reg)
     rep = tmp_path / "rep"
     rep.mkdir()
-    (rep / "notes.txt").write_text("mine")  # not navflow's: left alone
-    os.utime(rep / "notes.txt", (1e9, 1e9))  # written long before the run
+    (rep / "notes.txt").write_text("mine")  # not navflow's: left alone, even when written during a run
+
     res = run_graph(with_rec, report_dir=rep, progress=False)
     assert res.summary["files"] == ["rec.jsonl", "summary.json"] and (rep / "rec.jsonl").is_file()
+    (rep / "log.txt").write_text("a log")  # a `| tee rep/log.txt` of the run: not navflow's
     res = run_graph(bare, report_dir=rep, progress=False)
     assert res.summary["files"] == ["summary.json"]
-    assert not (rep / "rec.jsonl").exists() and (rep / "notes.txt").read_text() == "mine"
-    assert not (rep / LOCK_NAME).exists()  # released
-    # another live process holds the directory: refused before anything runs
-    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    assert not (rep / "rec.jsonl").exists()
+    assert (rep / "notes.txt").read_text() == "mine" and (rep / "log.txt").read_text() == "a log"
+    # a listed file changed after that run's summary.json (edited, replaced) is kept
+    run_graph(with_rec, report_dir=rep, progress=False)
+    os.utime(rep / "summary.json", ns=(1, 1))
+    run_graph(bare, report_dir=rep, progress=False)
+    assert (rep / "rec.jsonl").exists()
+    # another live process holds the directory's lock: refused before anything runs
+    code = ("import fcntl, sys, time; f = open(sys.argv[1], 'a+'); fcntl.flock(f, fcntl.LOCK_EX); "
+            "f.seek(0); f.truncate(); f.write('4242'); f.flush(); print('held', flush=True); time.sleep(60)")
+    holder = subprocess.Popen([sys.executable, "-c", code, str(rep / LOCK_NAME)], stdout=subprocess.PIPE, text=True)
     try:
-        (rep / LOCK_NAME).write_text(f"{holder.pid}\n")
-        with pytest.raises(OSError, match=f"in use by another navflow run \\(pid {holder.pid}\\)"):
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(OSError, match="in use by another navflow run \\(pid 4242\\)"):
             run_graph(bare, report_dir=rep, progress=False)
     finally:
         holder.kill()
         holder.wait()
-    # a lock left by a killed run is taken over
-    assert run_graph(bare, report_dir=rep, progress=False).exit_code == 0 and not (rep / LOCK_NAME).exists()
-    assert sorted(os.listdir(rep)) == ["notes.txt", "summary.json"]
+    # the kernel dropped the killed holder's lock: the next run takes it, and removes the file after
+    assert (rep / LOCK_NAME).exists()
+    assert run_graph(bare, report_dir=rep, progress=False).exit_code == 0
+    assert not (rep / LOCK_NAME).exists()

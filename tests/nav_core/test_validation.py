@@ -800,3 +800,11 @@ def test_a_robot_profile_error_is_not_followed_by_the_nodes_complaints_about_it(
 
     msgs = problems(repo / "pipelines/atrv_rotated.yaml", ["robot.camera.baselin_m=0.3"], reg=default_registry())
     assert len(msgs) == 1 and "did you mean 'baseline_m'?" in msgs[0], msgs
+    # the nodes' file checks still run (a review: they were skipped too, hiding a missing world file)
+    msgs = problems(repo / "pipelines/atrv_rotated.yaml", ["sim.params.world=worlds/nope.yaml",
+                                                           "robot.camera.baselin_m=0.3"], reg=default_registry())
+    assert len(msgs) == 2 and "'worlds/nope.yaml' not found" in msgs[1], msgs
+    # a wrong top-level value stands in as its default: the nodes' own checks do not judge it
+    for bad, want in (("robot=5", "robot."), ("clock.rate_hz=0", "clock.rate_hz")):
+        msgs = problems(repo / "pipelines/atrv_rotated.yaml", [bad], reg=default_registry())
+        assert msgs and all(want in m for m in msgs), msgs

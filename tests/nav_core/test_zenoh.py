@@ -377,6 +377,19 @@ def test_a_node_announced_by_two_processes_is_reported_and_its_loss_still_seen()
             lap2.announce("range")
             node, zids = dup.get(timeout=20)
             assert node == "range" and sorted(zids) == sorted([lap1.zid, lap2.zid])
+            # a process that joins later gets both tokens from the liveliness history, during its
+            # set-up, before the executor sets on_duplicate (a review): told once the callback is set
+            import types
+
+            import zenoh
+
+            late = ZenohTransport(hosts_for(port))
+            for zid in ("aaaa", "bbbb"):
+                late._on_liveliness(types.SimpleNamespace(key_expr=f"navflow/test/@alive/range/{zid}",
+                                                          kind=zenoh.SampleKind.PUT))
+            told: list = []
+            late.on_duplicate = lambda node, zids: told.append((node, zids))
+            assert told == [("range", ["aaaa", "bbbb"])] and late.alive() == {"range"}
         assert not lost.wait(1.0), "one of the two is still there: not lost"
         lap1.close()  # the last one goes: lost
         assert lost.wait(20.0)

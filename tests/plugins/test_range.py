@@ -222,6 +222,16 @@ def test_two_obstacles_give_one_range_each_under_auto():
     np.testing.assert_allclose(auto["bearings"], np.arctan2(auto["lateral"], auto["ranges"]))
 
 
+def test_auto_splits_two_obstacles_at_the_gap_between_them():
+    """Two boxes of different widths through the chain (the split itself, at the gap rather than at
+    the middle of the points' span, is checked in test_objects_apart_and_auto_rule)."""
+    from plugins.stereo.geometry import gap_column
+
+    masks = _box_masks([(2.0, 0.4, 0.6, 0.1), (4.0, -1.0, 0.0, 0.2)])  # narrow near box left, wide far one right
+    assert gap_column(masks[0], 100) is not None and gap_column(masks[1], 100) is not None
+    np.testing.assert_allclose(_chain_range(masks, "auto")["ranges"], [2.0, 4.0], rtol=0.03)
+
+
 def test_auto_keeps_one_value_for_one_obstacle_square_on_or_at_an_angle():
     """One box: ``auto`` is ``single``, also when its edges differ in depth (seen at an angle), where
     the two edges' values are one obstacle's near and far end, not two obstacles."""
@@ -233,7 +243,7 @@ def test_auto_keeps_one_value_for_one_obstacle_square_on_or_at_an_angle():
 
 
 def test_objects_apart_and_auto_rule():
-    from plugins.stereo.geometry import objects_apart
+    from plugins.stereo.geometry import gap_column, objects_apart
 
     m = np.zeros((20, 60), np.uint8)
     assert not objects_apart(m)
@@ -243,11 +253,17 @@ def test_objects_apart_and_auto_rule():
     assert not objects_apart(m) and objects_apart(m, min_gap_px=2)
     m[3:12, 22] = 0  # now 3
     assert objects_apart(m) and not objects_apart(m, label=200) and objects_apart(m, label=100)
+    assert gap_column(m) == 21.0  # columns 20-22
     m[15, 20:23] = 50  # another label bridging the gap counts for label 0 (any object) only
     assert not objects_apart(m) and objects_apart(m, label=100)
     u = np.array([10.0, 50.0, 10.0, 50.0])
     z = np.array([1.0, 2.0, 1.0, 2.0])
     assert combine(z, np.zeros(4), u, "auto")[0].tolist() == [1.5]
-    np.testing.assert_allclose(combine(z, np.zeros(4), u, "auto", separate=True)[0], [1.0, 2.0])
+    np.testing.assert_allclose(combine(z, np.zeros(4), u, "auto", split_u=30.0)[0], [1.0, 2.0])
+    # split at the gap, not at the middle of the points' span: a wide near box's points stay together
+    u = np.array([10.0, 100.0, 10.0, 100.0, 120.0, 125.0])
+    z = np.array([1.0, 1.0, 1.0, 1.0, 3.0, 3.0])
+    np.testing.assert_allclose(combine(z, np.zeros(6), u, "auto", split_u=110.0)[0], [1.0, 3.0])
+    assert combine(z, np.zeros(6), u, "edges")[0].tolist() == [1.0, 2.0]  # the middle (67.5) mixes them
     with pytest.raises(ValueError, match="'auto'"):
         combine(z, np.zeros(4), u, "nearest")
