@@ -150,15 +150,7 @@ class ZenohTransport:
             self._on_duplicate = fn
             pending, self._duplicates = self._duplicates, []
         for node, zids in pending if fn is not None else ():
-            self._report_duplicate(fn, node, zids)
-
-    def _report_duplicate(self, fn: Callable[[str, list[str]], None], node: str, zids: list[str]) -> None:
-        try:
-            fn(node, zids)
-        except Exception as e:  # never raise into zenoh's thread
-            with self._lock:
-                self.deliver_errors += 1
-                self.callback_errors.append(f"duplicate callback for {node!r} raised {type(e).__name__}: {e}")
+            self._call("duplicate", fn, node, zids)
 
     @classmethod
     def for_host(
@@ -392,12 +384,7 @@ class ZenohTransport:
             self._ended[node] = reason
             watchers = list(self._end_watchers.get(node, ()))
         for fn in watchers:
-            try:
-                fn(node, reason)
-            except Exception as e:  # never raise into zenoh's thread
-                with self._lock:
-                    self.deliver_errors += 1
-                    self.callback_errors.append(f"end callback for {node!r} raised {type(e).__name__}: {e}")
+            self._call("end", fn, node, reason)
 
     def _on_liveliness(self, sample) -> None:
         import zenoh
@@ -425,14 +412,13 @@ class ZenohTransport:
             self._alive_cv.notify_all()
             watchers = list(self._watchers.get(node, ()))
         if duplicate:
-            if fn is not None:
-                self._report_duplicate(fn, node, duplicate)
+            self._call("duplicate", fn, node, duplicate)
             return
         if alive and was_alive:
             return
         if alive:
             for _, on_alive in watchers:
-                self._call(on_alive, node)
+                self._call("liveliness", on_alive, node)
         elif watchers:
             # the end announcement and the token's removal travel separately: give the first
             # end_grace_s to arrive before calling the disappearance a loss
@@ -445,17 +431,19 @@ class ZenohTransport:
             if node in self._ended or node in self._alive:
                 return  # it said it ended normally (or came back): not a loss
         for on_lost, _ in watchers:
-            self._call(on_lost, node)
+            self._call("liveliness", on_lost, node)
 
-    def _call(self, fn: Callable[[str], None] | None, node: str) -> None:
+    def _call(self, kind: str, fn: Callable[..., None] | None, node: str, *args: Any) -> None:
+        """``fn(node, *args)`` (a ``kind`` callback: liveliness, end, duplicate), never raising into
+        zenoh's thread: a failure is counted and kept for the executor."""
         if fn is None:
             return
         try:
-            fn(node)
-        except Exception as e:  # never raise into zenoh's thread: count and keep for the executor
+            fn(node, *args)
+        except Exception as e:
             with self._lock:
                 self.deliver_errors += 1
-                self.callback_errors.append(f"liveliness callback for {node!r} raised {type(e).__name__}: {e}")
+                self.callback_errors.append(f"{kind} callback for {node!r} raised {type(e).__name__}: {e}")
 
     def watch(
         self, node: str, on_lost: Callable[[str], None], on_alive: Callable[[str], None] | None = None
@@ -470,7 +458,7 @@ class ZenohTransport:
             self._watchers[node].append((on_lost, on_alive))
             alive_now = node in self._alive
         if alive_now:
-            self._call(on_alive, node)
+            self._call("liveliness", on_alive, node)
 
     def watch_end(self, node: str, on_end: Callable[[str, str], None]) -> None:
         """Call ``on_end(node, reason)`` when ``node`` announces a normal end (runs on zenoh's thread:

@@ -810,20 +810,17 @@ def range_table(res: dict[str, Any]) -> str:
                          f"{_f(r['nrmse'], '.4f')} | {_f(r['mean_pct'], '.2f')} % | {_f(r['std_pct'], '.2f')} | "
                          f"{p[0]} % / {p[1]} / {p[2]} % / {p[3]} |")
     lines.append("targets (both stereo rigs): integer max <= 3.5 %, mean <= 1.58 %; sub-pixel max <= 2.0 %, mean <= 1.0 %")
-    lines.append("strict ground truth (the mean truth of exactly the pairs the rule kept, not the truths' own middle): "
-                 "max, mean")
-    for rig, by in res["rigs"].items():
-        cells = [f"{method} (n={r['strict']['n']}) {_f(r['strict']['max_pct'], '.2f')} % / "
-                 f"{_f(r['strict']['mean_pct'], '.2f')} %" for method, r in by.items() if r.get("strict", {}).get("n")]
-        if cells:
-            lines.append(f"  {rig}: " + "; ".join(cells))
-    lines.append("against the box's front face (d_m: the distance to the obstacle, not to the corners matched; "
-                 "near boxes are matched on their top face's far edge too): max, mean")
-    for rig, by in res["rigs"].items():
-        cells = [f"{method} (n={r['front_face']['n']}) {_f(r['front_face']['max_pct'], '.2f')} % / "
-                 f"{_f(r['front_face']['mean_pct'], '.2f')} %" for method, r in by.items() if r.get("front_face", {}).get("n")]
-        if cells:
-            lines.append(f"  {rig}: " + "; ".join(cells))
+    for key, title in (("strict", "strict ground truth (the mean truth of exactly the pairs the rule kept, not the "
+                                   "truths' own middle): max, mean"),
+                       ("front_face", "against the box's front face (d_m: the distance to the obstacle, not to the "
+                                      "corners matched; near boxes are matched on their top face's far edge too): "
+                                      "max, mean")):
+        lines.append(title)
+        for rig, by in res["rigs"].items():
+            cells = [f"{method} (n={r[key]['n']}) {_f(r[key]['max_pct'], '.2f')} % / {_f(r[key]['mean_pct'], '.2f')} %"
+                     for method, r in by.items() if r.get(key, {}).get("n")]
+            if cells:
+                lines.append(f"  {rig}: " + "; ".join(cells))
     lines.append(f"split by target yaw (|yaw| < {YAW_SPLIT_RAD} rad / >= {YAW_SPLIT_RAD} rad): max, mean")
     for rig, by in res["rigs"].items():
         for method, r in by.items():
