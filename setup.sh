@@ -2,8 +2,9 @@
 # Install navflow into ./.venv on a fresh Debian/Ubuntu machine.
 #   ./setup.sh          runtime only
 #   ./setup.sh --test   plus the test tools and the data the tests use
-# System packages: Mesa EGL for headless MuJoCo rendering (MUJOCO_GL=egl) and, for the tests,
-# Debian's opencv-doc (real chessboard stereo pairs and videos under /usr/share/doc/opencv-doc).
+# System packages: Mesa EGL for headless MuJoCo rendering (MUJOCO_GL=egl), python3-venv when the
+# Python has no ensurepip (Debian's own) and, for the tests, Debian's opencv-doc (real chessboard
+# stereo pairs and videos under /usr/share/doc/opencv-doc).
 set -euo pipefail
 cd "$(dirname "$0")"
 extra=""
@@ -11,6 +12,13 @@ pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1)
 if [ "${1:-}" = "--test" ]; then
   extra="[test]"
   pkgs+=(opencv-doc)
+fi
+PY=${PYTHON:-python3}
+"$PY" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else 1)' \
+  || { echo "setup: navflow needs Python >= 3.11 (found $("$PY" --version 2>&1)); set PYTHON=..." >&2; exit 1; }
+# Debian/Ubuntu's own Python makes venvs only with python3-venv (its ensurepip) installed
+if ! "$PY" -c 'import ensurepip, venv' 2>/dev/null; then
+  pkgs+=(python3-venv "python$("$PY" -c 'import sys; print("%d.%d" % sys.version_info[:2])')-venv")
 fi
 missing=()
 for p in "${pkgs[@]}"; do
@@ -23,9 +31,10 @@ if [ ${#missing[@]} -gt 0 ]; then
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
-PY=${PYTHON:-python3}
-"$PY" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else 1)' \
-  || { echo "setup: navflow needs Python >= 3.11 (found $("$PY" --version 2>&1)); set PYTHON=..." >&2; exit 1; }
+# a .venv left without pip (a venv made before python3-venv was there) is made again
+if [ -x .venv/bin/python ] && ! .venv/bin/python -m pip --version >/dev/null 2>&1; then
+  rm -rf .venv
+fi
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --disable-pip-version-check -e ".${extra}"
 echo "setup: navflow installed in $(pwd)/.venv" >&2
