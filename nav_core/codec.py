@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import struct
 import types
 import typing
@@ -260,6 +261,16 @@ def _encode_template(key: tuple) -> tuple[bytes, bytes, tuple[int, ...]]:
     return tpl
 
 
+#: the dtype strings an array may declare (what ``ndarray.dtype.str`` gives for bool and numbers)
+_DTYPE_STR = re.compile(r"^[<>|=]?[?biufc][1-9][0-9]?$")
+
+
+def _short(value: Any, n: int = 60) -> str:
+    """``repr(value)`` cut to about ``n`` characters: a foreign header's strings go into error lines."""
+    r = repr(value)
+    return r if len(r) <= n else f"{r[:n]}... ({len(r)} chars)"
+
+
 def _fail(msg: str) -> DecodeError:
     return DecodeError(f"navflow decode: {msg}")
 
@@ -274,10 +285,12 @@ def _check_layout(entry: Any, payload_len: int) -> tuple[str, np.dtype, tuple[in
         raise _fail(f"array {path!r}: shape {shape!r} is not a list of non-negative integers")
     if type(off) is not int or type(nbytes) is not int or off < 0 or nbytes < 0 or off % _ALIGN:
         raise _fail(f"array {path!r}: bad offset {off!r} / nbytes {nbytes!r}")
+    if not _DTYPE_STR.match(dt):  # a plain number type ('|u1', '<f4'): no structured or sub-array dtypes
+        raise _fail(f"array {_short(path)}: dtype {_short(dt)} is not a plain numeric dtype")
     try:
         dtype = np.dtype(dt)
-    except TypeError as e:
-        raise _fail(f"array {path!r}: unknown dtype {dt!r}") from e
+    except Exception as e:  # TypeError, and numpy's parser raises SyntaxError on some strings
+        raise _fail(f"array {_short(path)}: unknown dtype {_short(dt)}") from e
     if dtype.hasobject or dtype.itemsize == 0:
         raise _fail(f"array {path!r}: dtype {dt!r} cannot travel on the wire")
     if math.prod(shape) * dtype.itemsize != nbytes:
@@ -335,8 +348,8 @@ def decode(buf: bytes | bytearray | memoryview) -> Message:
         return _decode(buf)
     except DecodeError:
         raise
-    except (ValueError, TypeError, KeyError, IndexError, OverflowError, RecursionError, MemoryError, struct.error) as e:
-        raise _fail(f"malformed payload ({type(e).__name__}: {e})") from e
+    except Exception as e:  # any other failure on foreign bytes is a malformed payload (numpy's dtype
+        raise _fail(f"malformed payload ({type(e).__name__}: {e})") from e  # parser raises SyntaxError)
 
 
 def _decode(buf: bytes | bytearray | memoryview) -> Message:

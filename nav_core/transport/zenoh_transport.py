@@ -328,6 +328,8 @@ class ZenohTransport:
                     # not decode, so a PUT costs no kind check
                     if sample.kind == put:
                         self._decode_error(key, e)
+                except Exception as e:  # decode() names every malformed payload; this thread must live on
+                    self._decode_error(key, DecodeError(f"{type(e).__name__}: {e}"))
                 else:
                     if type(msg) is not expect and not isinstance(msg, expect):
                         self._decode_error(key, DecodeError(

@@ -188,7 +188,9 @@ def _reencode(buf: bytes, mutate) -> bytes:
         (lambda m: m["a"].clear(), "missing"),
         (lambda m: m["s"].__setitem__("extra", 1), "validate"),
         (lambda m: m["s"]["header"].__setitem__("seq", -1), "validate"),
-        (lambda m: m["a"][0].__setitem__(1, "O"), "cannot travel"),
+        (lambda m: m["a"][0].__setitem__(1, "O"), "not a plain numeric dtype"),
+        (lambda m: m["a"][0].__setitem__(1, ","), "not a plain numeric dtype"),  # numpy: SyntaxError
+        (lambda m: m["a"][0].__setitem__(1, "u1," * 1000), "not a plain numeric dtype"),  # slow to parse
         (lambda m: m["a"][0].__setitem__(2, [0, 10**40, 3]), "shape"),
     ],
 )
@@ -550,3 +552,25 @@ def test_format2_infinite_bound_is_checked():
     assert plan.build((1.5,), [], []).x == 1.5
     with pytest.raises(DecodeError, match="must be <"):
         plan.build((float("inf"),), [], [])
+
+
+def test_array_fields_refuse_a_conversion_that_changes_values():
+    """same_kind let narrowing casts through: a uint16 frame's 300 became 44 in a uint8 Image, an int64
+    region 2**31 + 5 became negative, 1e40 became inf as float32 (a data audit)."""
+    from pydantic import ValidationError
+
+    from schemas.messages import Image
+
+    with pytest.raises(ValidationError, match="do not fit uint8"):
+        Image(data=np.array([[[300, 65535, 256]]], np.uint16))
+    ok = Image(data=np.array([[[3, 255, 0]]], np.uint16))  # values that fit are converted
+    assert ok.data.dtype == np.uint8 and ok.data.tolist() == [[[3, 255, 0]]]
+    from schemas.ndarray import ArraySpec
+
+    with pytest.raises(ValueError, match="would become inf as float32"):
+        ArraySpec("float32", ((None,),)).check(np.array([1.0, 1e40]))
+    assert ArraySpec("float32", ((None,),)).check(np.array([1.0, np.inf, np.nan])).dtype == np.float32  # no loss
+    with pytest.raises(ValueError, match="do not fit int32"):
+        ArraySpec("int32", ((None,),)).check(np.array([2**31 + 5], np.int64))
+    with pytest.raises(ValueError, match="do not fit int64"):
+        ArraySpec("int64", ((None,),)).check(np.array([2**63 + 1], np.uint64))

@@ -294,13 +294,36 @@ def test_a_listen_port_in_use_is_one_line_naming_the_host_and_the_report_keeps_i
     assert s["exit_code"] == 1 and s["exit_reason"] == want
 
 
+def _with_dtype(payload: bytes, dtype: str) -> bytes:
+    """``payload`` (format 1 or 2) with its first array's dtype string replaced, CRC recomputed."""
+    import struct
+    import zlib
+
+    ver = payload[3]
+    if ver == 2:
+        hlen, blen = struct.unpack_from("<II", payload, 4)
+        head, block, rest = payload[16:16 + hlen], payload[16 + hlen:16 + hlen + blen], payload[16 + hlen + blen:]
+        meta = json.loads(head)
+        meta["a"][0][1] = dtype
+        head = json.dumps(meta).encode()
+        out = struct.pack("<3sBIII", b"NVF", 2, len(head), len(block), zlib.crc32(head + block)) + head + block
+    else:
+        (hlen,) = struct.unpack_from("<I", payload, 4)
+        head, rest = payload[12:12 + hlen], payload[12 + hlen:]
+        meta = json.loads(head)
+        meta["a"][0][1] = dtype
+        head = json.dumps(meta).encode()
+        out = struct.pack("<3sBII", b"NVF", 1, len(head), zlib.crc32(head)) + head
+    return out + bytes((-len(out)) % 8) + bytes(64)
+
+
 def test_a_delete_sample_is_ignored_and_a_corrupt_one_counted():
     """The receive loop decodes first and looks at a sample's kind only when it does not decode:
     a DELETE on a data key (no payload) is still no data and no decode error, a corrupt PUT is one
     decode error, and the messages around them arrive in order."""
     from nav_core.codec import encode
     from nav_core.transport.zenoh_transport import ZenohTransport, data_key
-    from schemas.messages import Header, Twist
+    from schemas.messages import Header, Image, Twist
 
     port = free_port()
     got: queue.Queue = queue.Queue()
@@ -314,10 +337,13 @@ def test_a_delete_sample_is_ignored_and_a_corrupt_one_counted():
         assert got.get(timeout=20).header.seq == 0
         raw.delete()
         raw.put(b"NVF\x02 not a navflow message")
+        # a header with a valid CRC whose dtype numpy's parser fails on with SyntaxError: it escaped
+        # decode() and ended this subscription's receive thread (a data audit); later messages were lost
+        raw.put(_with_dtype(encode(Image(header=Header(seq=8), data=np.zeros((1, 1), np.uint8))), ","))
         raw.put(encode(Twist(header=Header(seq=1), v=2.0)))
         one = got.get(timeout=20)
         assert (one.header.seq, one.v) == (1, 2.0)
-        assert cons.decode_errors == 1, cons.callback_errors  # the corrupt PUT, not the DELETE
+        assert cons.decode_errors == 2, cons.callback_errors  # the corrupt PUTs, not the DELETE
         assert cons.received[data_key("test", "cam", "twist")] == 2 and got.empty()
 
 
