@@ -9,7 +9,10 @@ Usage::
 
 ``None`` in a shape means "any length"; a tuple of shapes means "any of these" (for example a mono
 or a colour image). Arrays are stored as given (no copy) when they already have the right dtype;
-a list or an array of another dtype is converted only if the conversion is lossless (``same_kind``).
+a list or an array of another dtype is converted when it is of the same kind (``same_kind``: ints to
+ints, floats to floats, not float to int) and, for a narrower integer type, only if every value fits
+(a 16-bit frame's 300 would have wrapped to 44 in a uint8 Image); a float value beyond the target's
+range (1e40 as float32) is refused too. Narrowing a float's precision (float64 to float32) is allowed.
 """
 
 from __future__ import annotations
@@ -26,6 +29,22 @@ Shape = tuple[int | None, ...]
 #: validation context of ``nav_core.codec``'s decoder for a cached layout: its arrays (dtype and
 #: shape fixed by the layout) passed :meth:`ArraySpec.check` when the layout was first decoded
 TRUSTED_ARRAYS: dict[str, bool] = {"navflow_trusted_arrays": True}
+
+
+def _check_fits(arr: np.ndarray, want: np.dtype) -> None:
+    """A narrowing cast keeps every value: integers within ``want``'s range, finite floats finite."""
+    if want.kind in "iu" and arr.dtype.kind in "iub":
+        info = np.iinfo(want)
+        lo, hi = arr.min(), arr.max()
+        if lo < info.min or hi > info.max:
+            raise ValueError(f"array values {lo}..{hi} ({arr.dtype}) do not fit {want} ({info.min}..{info.max})")
+    elif want.kind == "f" and arr.dtype.kind == "f":
+        big = np.finfo(want).max
+        lo, hi = arr.min(), arr.max()  # two reductions; the finite-only pass only when one is beyond
+        if lo < -big or hi > big:
+            finite = arr[np.isfinite(arr)]  # an inf stays inf: no loss
+            if finite.size and (finite.min() < -big or finite.max() > big):
+                raise ValueError(f"array values beyond +-{big:.3g} ({arr.dtype}) would become inf as {want}")
 
 
 @dataclass(frozen=True)
@@ -50,6 +69,8 @@ class ArraySpec:
         if arr.dtype != want:
             if arr.size and not np.can_cast(arr.dtype, want, casting="same_kind"):
                 raise ValueError(f"array dtype {arr.dtype} cannot be stored as {want}")
+            if arr.size and not np.can_cast(arr.dtype, want, casting="safe"):
+                _check_fits(arr, want)
             arr = arr.astype(want)
         for s in self.shapes:
             if arr.ndim == len(s) and all(d is None or d == n for d, n in zip(s, arr.shape)):

@@ -111,16 +111,49 @@ def read_image(path: str | Path, grayscale: bool = False) -> np.ndarray:
         raise ValueError(f"image file {p} is truncated (its JPEG data has no end marker)")
     if raw[:8] == _PNG_SIGNATURE and (why := _png_problem(raw)):
         raise ValueError(f"image file {p} {why}")
-    img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE if grayscale else cv2.IMREAD_COLOR)
+    # from the bytes already read: cv2.imread of a path that is not UTF-8 (a name with bytes 0xff 0xfe)
+    # crashed the process (SIGSEGV, no message)
+    try:
+        img = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_GRAYSCALE if grayscale else cv2.IMREAD_COLOR)
+    except cv2.error as e:  # e.g. a header declaring more pixels than OpenCV's limit (2^30)
+        why = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
+        raise ValueError(f"cannot decode image file {p}: {why}") from None
     if img is None:
         raise ValueError(f"cannot decode image file {p} (corrupt or not an image)")
     return img
 
 
+def natural_key(path: Path) -> list:
+    """Sort key that orders the numbers in a name by value: ``img_2`` before ``img_10``."""
+    return [(0, int(t), t) if t.isdigit() else (1, 0, t) for t in re.split(r"(\d+)", path.name)] + [str(path)]
+
+
 def list_images(pattern: str, base: Path) -> list[Path]:
-    """Sorted files matching ``pattern`` (relative patterns are taken from ``base``)."""
+    """The files matching ``pattern`` (relative patterns are taken from ``base``), in natural order
+    (``img_2`` before ``img_10``; plain sorting played frame 10 second). Entries that are not files
+    (a directory, a broken link) are left out: :func:`non_files` names them for the check."""
+    return sorted((p for p in _matches(pattern, base) if p.is_file()), key=natural_key)
+
+
+def non_files(pattern: str, base: Path) -> list[Path]:
+    """Entries matching ``pattern`` that are not readable files (directories, broken links)."""
+    return sorted((p for p in _matches(pattern, base) if not p.is_file()), key=natural_key)
+
+
+def _matches(pattern: str, base: Path) -> list[Path]:
     pat = pattern if Path(pattern).is_absolute() else str(base / pattern)
-    return [Path(p) for p in sorted(glob.glob(pat))]
+    return [Path(p) for p in glob.glob(pat)]
+
+
+def pair_mismatch(left: list[Path], right: list[Path]) -> str | None:
+    """The first pair whose names carry different numbers (``left02.png`` with ``right03.png``: a
+    frame missing on one side shifts every later pair), or None."""
+    for i, (a, b) in enumerate(zip(left, right)):
+        na, nb = re.findall(r"\d+", a.stem), re.findall(r"\d+", b.stem)
+        if na and nb and [int(x) for x in na] != [int(x) for x in nb]:
+            return (f"pair {i + 1} is {a.name} with {b.name}: their numbers differ (is a frame missing on one "
+                    f"side?); pairs are taken in name order")
+    return None
 
 
 def load_poses(path: str | Path) -> tuple[np.ndarray, list[str] | None]:
@@ -242,11 +275,19 @@ class ImageFolder(Plugin):
         if "pattern" in bad:
             return found
         left = list_images(params.pattern, ctx.base_for(params.pattern))
+        for name, pat in (("pattern", params.pattern), ("right_pattern", params.right_pattern)):
+            odd = non_files(pat, ctx.base_for(pat)) if pat and name not in bad else []
+            if odd:
+                kind = "a directory" if odd[0].is_dir() else "not a file (a broken link?)"
+                found.append((name, f"{len(odd)} of the entries matching {pat!r} are not image files: {odd[0]} is "
+                                    f"{kind}"))
         if params.right_pattern and "right_pattern" not in bad:
             right = list_images(params.right_pattern, ctx.base_for(params.right_pattern))
             if len(right) != len(left):
                 found.append(("right_pattern", f"{len(right)} files match {params.right_pattern!r} but {len(left)} "
                                                f"match pattern {params.pattern!r}: a pair needs one of each"))
+            elif why := pair_mismatch(left, right):
+                found.append(("right_pattern", why))
         if params.poses and params.loop:
             found.append(("loop", _LOOP_WITH_POSES))
         if params.poses and "poses" not in bad:

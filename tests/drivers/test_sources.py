@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from drivers.sources.camera import CameraSource, CameraTimeout
-from drivers.sources.folder import ImageFolder
+from drivers.sources.folder import ImageFolder, read_image
 from drivers.sources.video import VideoSource
 from nav_core.plugin import Context, EndOfStream
 
@@ -364,3 +364,58 @@ def test_folder_poses_from_a_spreadsheet_and_no_loop(tmp_path):
     assert [name for name, _ in ImageFolder.check_params(looping.params, Context(base_dir=tmp_path))] == ["loop"]
     with pytest.raises(ValueError, match="loop with poses would jump the robot back"):
         looping.setup()
+
+
+def _png(path: Path, value: int = 90, size=(8, 6)) -> None:
+    import cv2
+
+    cv2.imwrite(str(path), np.full((size[1], size[0], 3), value, np.uint8))
+
+
+def test_folder_images_with_non_utf8_names_are_read_not_a_crash(tmp_path):
+    """A file named left_\\xff\\xfe.png (bytes a glob hands back as surrogates) crashed the whole run in
+    cv2.imread (SIGSEGV, exit 139, no message, no report): the image is decoded from its bytes."""
+    import os
+
+    d = os.fsencode(tmp_path)
+    with open(d + b"/left_\xff\xfe.png", "wb") as f:
+        import cv2
+
+        f.write(cv2.imencode(".png", np.full((6, 8, 3), 77, np.uint8))[1].tobytes())
+    node = ImageFolder({"pattern": "left_*.png"}, Context(base_dir=tmp_path))
+    node.setup()
+    assert int(node.process()["image"].data[0, 0, 0]) == 77
+
+
+def test_folder_order_pairs_and_entries_that_are_not_files(tmp_path):
+    """Frames play in natural order (img_10 came second); a pair whose numbers differ (a frame missing
+    on one side) and a match that is a directory are check problems (the directory failed mid-run
+    as 'image file not found')."""
+    for i in (1, 2, 10):
+        _png(tmp_path / f"img_{i}.png", value=i)
+    node = ImageFolder({"pattern": "img_*.png"}, Context(base_dir=tmp_path))
+    node.setup()
+    assert [int(node.process()["image"].data[0, 0, 0]) for _ in range(3)] == [1, 2, 10]
+    for name in ("left01", "left02", "left04", "right01", "right03", "right04"):
+        _png(tmp_path / f"{name}.png")
+    probs = _folder_problems(tmp_path, "pattern: 'left*.png', right_pattern: 'right*.png'", "stereo")
+    assert len(probs) == 1 and "pair 2 is left02.png with right03.png: their numbers differ" in str(probs[0])
+    (tmp_path / "right03.png").rename(tmp_path / "right02.png")
+    (tmp_path / "left05.png").mkdir()
+    probs = _folder_problems(tmp_path, "pattern: 'left*.png', right_pattern: 'right*.png'", "stereo")
+    assert len(probs) == 1 and f"{tmp_path / 'left05.png'} is a directory" in str(probs[0]), probs
+
+
+def test_folder_image_over_the_pixel_limit_is_named(tmp_path):
+    """A PNG declaring 60000 x 60000 px: OpenCV's bare assertion text named no file."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 60000, 60000, 8, 2, 0, 0, 0))
+           + chunk(b"IDAT", zlib.compress(b"\x00" * 64)) + chunk(b"IEND", b""))
+    (tmp_path / "bomb.png").write_bytes(png)
+    with pytest.raises(ValueError, match=f"cannot decode image file {tmp_path / 'bomb.png'}"):
+        read_image(tmp_path / "bomb.png")
