@@ -1,6 +1,7 @@
 """``source.image_folder``: images (or left/right pairs) from files matched by glob patterns.
 
-Files are read in sorted order with ``cv2.imread`` (BGR). A sidecar YAML of camera parameters
+Files are read in natural order (``img_2`` before ``img_10``; left and right pairs by position, their
+names' numbers checked to agree) and decoded from their bytes with ``cv2.imdecode`` (BGR). A sidecar YAML of camera parameters
 (``K``, ``dist``, ``width``, ``height``, any extra keys such as ``baseline_m``) may be given; its
 size is checked against the images. Stamps are ``index / rate_hz`` in ns (deterministic).
 
@@ -242,7 +243,7 @@ def _check_poses(path: Path, images: list[Path]) -> np.ndarray:
     if files is not None:
         for k, (name, img) in enumerate(zip(files, images)):
             if name and Path(name).name != img.name:
-                raise ValueError(f"poses file {path}: pose {k + 1} is for {name!r} but image {k + 1} (sorted) is "
+                raise ValueError(f"poses file {path}: pose {k + 1} is for {name!r} but image {k + 1} (in name order) is "
                                  f"{img.name!r}")
     return poses
 

@@ -333,7 +333,7 @@ def _folder_problems(tmp_path, params: str, port: str) -> list:
     ("x,y,theta\n0,0,0\n", "has 1 poses but 2 images match"),
     ("x,y,theta\n0,0,0\n0.4,abc,0\n", "poses.csv:3: y 'abc' is not a finite number"),
     ("x,y,theta\n0,0,0\n0.4,0\n", "poses.csv:3: 2 values, the header has 3"),
-    ("file,x,y,theta\nleft02.jpg,0,0,0\nleft01.jpg,0.4,0,0\n", "pose 1 is for 'left02.jpg' but image 1 (sorted) is 'left01.jpg'"),
+    ("file,x,y,theta\nleft02.jpg,0,0,0\nleft01.jpg,0.4,0,0\n", "pose 1 is for 'left02.jpg' but image 1 (in name order) is 'left01.jpg'"),
     ("", "is empty"),
     ("x,y,x,theta\n0,0,0,0\n0.4,0,0.4,0\n", "poses.csv:1: the header row names x more than once"),
 ])
