@@ -652,7 +652,8 @@ def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float
 
 
 def warmup() -> None:
-    """Compile (or load from the cache) the line-scan kernel once on tiny inputs."""
+    """Compile (or load from the cache) the line-scan and column-gap kernels once on tiny inputs."""
     a = np.zeros((4, 20), np.uint8)
     a[:, 8:12] = 255
     edge_pairs(a, np.roll(a, 1, axis=1))
+    gap_column(a)

@@ -336,3 +336,14 @@ class Range(Plugin):
             if masks is not None:  # the first cause, if the threshold found no object at all
                 fields["reason"] += _empty_masks(masks, self.params.label)
         return {"range": RangeEstimate(header=header, method=method, **fields)}
+
+
+def warmup() -> None:
+    """Compile (or load from the cache) the kernels a range uses: the masks' bounding boxes (free
+    space) and column gaps (``combine: auto``)."""
+    m = np.zeros((12, 40), np.uint8)
+    m[3:8, 4:12] = 100
+    m[3:8, 20:30] = 100
+    pts = np.array([[5.0, 4.0], [28.0, 4.0], [5.0, 7.0], [28.0, 7.0]])
+    estimate_range(pts + [2.0, 0.0], pts, rig="toed_in", baseline_m=0.45, hfov_rad=0.85, width=40, toe_in_rad=0.2,
+                   mode="auto", left_mask=m, right_mask=m, label=100)

@@ -7,6 +7,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 from nav_core import warmup
 
 KERNEL_MODULE = '''
@@ -112,3 +114,26 @@ def test_warmup_of_pipelines_takes_only_their_plugins_modules():
     r = subprocess.run([sys.executable, "-m", "nav_core.cli", "warmup", "pipelines/nosuch.yaml"],
                        cwd=repo, capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.strip() == "pipeline file 'pipelines/nosuch.yaml' not found", r.stderr
+
+
+@pytest.mark.slow
+def test_a_run_after_warming_its_pipeline_compiles_nothing(tmp_path):
+    """`navflow warmup PIPELINE` must cover every kernel the run calls: combine: auto's column-gap
+    kernel was reached by no module's warmup(), so the first run after a warm-up still compiled it
+    (its first range late by the compile time). Counted by the cache's index files."""
+    import os
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[2]
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    cli = [sys.executable, "-m", "nav_core.cli"]
+    r = subprocess.run([*cli, "warmup", "--jobs", "1", "pipelines/atrv_rotated.yaml", "pipelines/atrv_monocular.yaml"],
+                       cwd=repo, env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    before = sorted(p.name for p in (tmp_path / "cache").rglob("*.nbi"))
+    for pipeline in ("atrv_rotated", "atrv_monocular"):
+        r = subprocess.run([*cli, "run", f"pipelines/{pipeline}.yaml", "--frames", "30"], cwd=repo, env=env,
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+    after = sorted(p.name for p in (tmp_path / "cache").rglob("*.nbi"))
+    assert after == before, sorted(set(after) - set(before))
