@@ -348,17 +348,19 @@ class RealtimeExecutor:
 
     def _idle(self) -> bool:
         """All local sources ended and nothing left to process."""
-        for nid, rt in self.rts.items():
-            if rt.node.is_source and not rt.ended:
-                return False
-            if self._busy[nid] or (not rt.node.is_source and rt.ready()):
-                return False
-        return all(p in self.remote_ended for p in self.remote_producers)
+        return (all(rt.ended for rt in self.rts.values() if rt.node.is_source) and self._stages_idle()
+                and self._remote_ended())
 
     def _remote_all_ended(self) -> bool:
         """Every remote producer announced a normal end, and no local stage is running or has input."""
-        return (bool(self.remote_producers) and all(p in self.remote_ended for p in self.remote_producers)
-                and not any(self._busy[n] or (not rt.node.is_source and rt.ready()) for n, rt in self.rts.items()))
+        return bool(self.remote_producers) and self._remote_ended() and self._stages_idle()
+
+    def _remote_ended(self) -> bool:
+        return all(p in self.remote_ended for p in self.remote_producers)
+
+    def _stages_idle(self) -> bool:
+        """No node is running and no stage (non-source) has input waiting."""
+        return not any(self._busy[n] or (not rt.node.is_source and rt.ready()) for n, rt in self.rts.items())
 
     def _on_remote_end(self, node: str, reason: str) -> None:
         self.remote_ended[node] = reason

@@ -135,6 +135,16 @@ def _split(host, port, *extra):
                             stderr=subprocess.PIPE, text=True)
 
 
+def _finish(robot, laptop, robot_timeout_s: float):
+    """Both hosts' (stdout, stderr) once they ended; either is killed if the test fails first."""
+    try:
+        return robot.communicate(timeout=robot_timeout_s), laptop.communicate(timeout=30)
+    finally:
+        for p in (robot, laptop):
+            if p.poll() is None:
+                p.kill()
+
+
 def _free_port():
     import socket
 
@@ -156,13 +166,7 @@ def test_split_pipeline_ends_on_both_hosts_when_the_robot_runs_a_frame_count(tmp
     port = _free_port()
     laptop = _split("laptop", port, "--report", str(tmp_path / "laptop"))
     robot = _split("robot", port, "--frames", "40", "--report", str(tmp_path / "robot"))
-    try:
-        r_out, r_err = robot.communicate(timeout=120)
-        l_out, l_err = laptop.communicate(timeout=30)
-    finally:
-        for p in (robot, laptop):
-            if p.poll() is None:
-                p.kill()
+    (r_out, r_err), (l_out, l_err) = _finish(robot, laptop, robot_timeout_s=120)
     assert robot.returncode == 0 and "frames limit reached (40)" in r_out, (r_out, r_err)
     assert laptop.returncode == 0 and "sim: frames limit reached (40)" in l_out, (l_out, l_err)
     rows = (tmp_path / "robot" / "trajectory.csv").read_text().strip().splitlines()
@@ -180,13 +184,7 @@ def test_split_pipeline_over_zenoh_and_the_robot_stops_when_the_laptop_dies(tmp_
     port = _free_port()
     laptop = _split("laptop", port, "--report", str(tmp_path / "laptop"))
     robot = _split("robot", port, "--set", "sim.params.max_time_s=6", "--report", str(tmp_path / "robot"))
-    try:
-        r_out, r_err = robot.communicate(timeout=90)
-        l_out, l_err = laptop.communicate(timeout=30)
-    finally:
-        for p in (robot, laptop):
-            if p.poll() is None:
-                p.kill()
+    (r_out, r_err), (l_out, l_err) = _finish(robot, laptop, robot_timeout_s=90)
     assert robot.returncode == 0 and "time limit" in r_out + r_err, (r_out, r_err)
     assert laptop.returncode == 0 and "remote producers ended" in l_out + l_err, (l_out, l_err)
     assert "messages received (no source on host laptop)" in l_out, l_out  # it said "after 0 ticks"
