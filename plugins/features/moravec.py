@@ -38,6 +38,7 @@ from nav_core.jit import njit
 from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams
+from plugins.stereo.geometry import gap_column
 from schemas.messages import Image, InterestPoints, Mask, StereoInterestPoints, StereoMasks, StereoPair
 
 MARGIN = 3  # window radius 2 + shift 1: pixels nearer the border have no full Eq. 4 window
@@ -338,6 +339,7 @@ def interest_points(
     top_k: int = 16,
     nms_radius: int = 5,
     min_score: int = 0,
+    split_u: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Interest points of a (filtered) mask (Tsalatsanis 2007, §3.6, Eq. 4-5).
 
@@ -354,6 +356,12 @@ def interest_points(
         sides of the object's edge).
     top_k, nms_radius : number of global maxima and their suppression radius (px, Chebyshev).
     min_score : points need an interest value above this.
+    split_u : regions mode: a column between two objects side by side (e.g.
+        :func:`plugins.stereo.geometry.gap_column`). Each object's pixels left of it (columns
+        ``<= floor(split_u)``) and right of it are then two objects, each with its own 2x2
+        quadrants: ``region = 4 * (2 * label_rank + side) + quadrant``, side 0 left, 1 right.
+        Each side's interest values are computed with the other side's pixels blanked, so no
+        window reaches across the split.
 
     Returns
     -------
@@ -365,7 +373,10 @@ def interest_points(
     f = m if image is None else grey_masked(image, m)
     if mode == "regions":
         declared, extra = _declared(label_values)
-        return _region_points(m, f, bool(per_label), declared, extra, int(bbox_margin), math.floor(min_score))
+        args = (bool(per_label), declared, extra, int(bbox_margin), math.floor(min_score))
+        if split_u is None:
+            return _region_points(m, f, *args)
+        return _split_region_points(m, f, int(math.floor(split_u)), args)
     if mode != "top_k":
         raise ValueError(f"moravec: mode {mode!r} unknown; expected 'regions' or 'top_k'")
     interest = moravec(f)
@@ -378,6 +389,27 @@ def interest_points(
     idx = picked[:n]
     pts = np.stack([idx % w, idx // w], axis=1).astype(np.float32).reshape(-1, 2)
     return pts, flat[idx].astype(np.float32), np.full(n, -1, np.int32)
+
+
+def _split_region_points(m: np.ndarray, f: np.ndarray, split: int, args: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_region_points` on each side of column ``split`` (the other side blanked), regions
+    renumbered ``4 * (2 * rank + side) + quadrant`` and merged in region order."""
+    parts = []
+    for side in (0, 1):
+        ms, fs = m.copy(), f.copy()
+        if side == 0:
+            ms[:, split + 1:] = 0
+            fs[:, split + 1:] = 0
+        else:
+            ms[:, :split + 1] = 0
+            fs[:, :split + 1] = 0
+        pts, scores, region = _region_points(ms, fs, *args)
+        parts.append((pts, scores, 4 * (2 * (region // 4) + side) + region % 4))
+    pts = np.concatenate([p[0] for p in parts]).reshape(-1, 2)
+    scores = np.concatenate([p[1] for p in parts])
+    region = np.concatenate([p[2] for p in parts]).astype(np.int32)
+    order = np.argsort(region, kind="stable")
+    return pts[order], scores[order], region[order]
 
 
 _DECLARED: dict[tuple[int, ...], tuple[np.ndarray, int]] = {}
@@ -405,6 +437,7 @@ def warmup() -> None:
     m[3:6, 3:6] = 255
     interest_points(m)
     interest_points(m, mode="top_k")
+    interest_points(m, split_u=4.0)
 
 
 class MoravecParams(PluginParams):
@@ -425,13 +458,28 @@ class MoravecParams(PluginParams):
     min_score: int = Field(0, ge=0, description="points need an interest value above this (grey levels^2)")
 
 
-def _points(mask: Mask, image: Image | None, p: MoravecParams) -> InterestPoints:
+class MoravecStereoParams(MoravecParams):
+    """:class:`MoravecParams` plus the split of two objects side by side (regions mode)."""
+
+    split_objects: bool = Field(
+        True, description="regions mode: when both masks hold objects side by side (split_gap_px object-free "
+        "columns between them), give each side its own 2x2 quadrants (4 points per obstacle) instead of splitting "
+        "one box around both. Interpretation (the paper segments 'the area that contains the object of interest' "
+        "and handles the two closest obstacles); false: one box around all pixels of a label"
+    )
+    split_gap_px: int = Field(
+        3, ge=1, description="object-free columns between two objects for split_objects; keep it equal to "
+        "stereo.range's split_gap_px, which decides the two values from the same gap"
+    )
+
+
+def _points(mask: Mask, image: Image | None, p: MoravecParams, split_u: float | None = None) -> InterestPoints:
     if p.on == "grey" and image is None:
         raise ValueError("features.moravec: on='grey' needs the 'image' input wired")
     pts, scores, region = interest_points(
         mask.data, image.data if p.on == "grey" else None, mode=p.mode, per_label=p.per_label,
         label_values=list(mask.labels), bbox_margin=p.bbox_margin, top_k=p.top_k,
-        nms_radius=p.nms_radius, min_score=p.min_score,
+        nms_radius=p.nms_radius, min_score=p.min_score, split_u=split_u,
     )
     return InterestPoints(header=mask.header, points=pts, scores=scores, region=region)
 
@@ -450,9 +498,15 @@ class Moravec(Plugin):
 
 
 class MoravecStereo(Plugin):
-    """Moravec interest points of both filtered masks of a stereo pair."""
+    """Moravec interest points of both filtered masks of a stereo pair.
 
-    Params = MoravecParams
+    In regions mode, two objects side by side in both masks (``split_objects``) get 4 points each,
+    the quadrant maxima of each one's own bounding box, so each obstacle's pairs are its own corners
+    whatever the two objects' heights and widths (one box split around both pairs the corners of
+    different objects in about 1 layout of 6).
+    """
+
+    Params = MoravecStereoParams
 
     masks = Input(StereoMasks, description="left/right filtered label images")
     stereo = Input(StereoPair, required=False, description="camera images, only for on='grey'")
@@ -460,6 +514,12 @@ class MoravecStereo(Plugin):
 
     def process(self, masks: StereoMasks, stereo: StereoPair | None = None) -> dict[str, StereoInterestPoints]:
         p = self.params
-        left = _points(masks.left, stereo.left if stereo is not None else None, p)
-        right = _points(masks.right, stereo.right if stereo is not None else None, p)
+        split_l = split_r = None
+        if p.mode == "regions" and p.split_objects:
+            split_l = gap_column(masks.left.data, 0, p.split_gap_px)
+            split_r = gap_column(masks.right.data, 0, p.split_gap_px) if split_l is not None else None
+            if split_r is None:
+                split_l = None
+        left = _points(masks.left, stereo.left if stereo is not None else None, p, split_l)
+        right = _points(masks.right, stereo.right if stereo is not None else None, p, split_r)
         return {"points": StereoInterestPoints(header=masks.header, left=left, right=right)}

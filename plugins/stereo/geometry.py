@@ -69,7 +69,9 @@ def combine(
     ranges, lateral : (M,) float64
         ``single``: M = 1, the mean of all but the smallest and the largest Z (the mean of all
         when N <= 2); its lateral the mean of the same measurements'. ``edges``: M = 2 (left
-        edge, right edge; 1 if all points share one side), each the mean of that edge's values.
+        edge, right edge; 1 if all points share one side), each the mean of that edge's values;
+        a side with more than two (``features.moravec_stereo``'s ``split_objects`` gives each of
+        two obstacles its own four) gets the one-obstacle rule (its min and max dropped).
         ``auto``: ``edges`` when ``split_u`` is given, else ``single``.
 
     Examples
@@ -85,17 +87,23 @@ def combine(
     if z.size == 0:
         return np.zeros(0), np.zeros(0)
     if mode == "single" or (mode == "auto" and split_u is None):
-        if z.size <= 2:
-            return np.array([z.mean()]), np.array([y.mean()])
-        order = np.argsort(z, kind="stable")
-        mid = order[1:-1]
-        return np.array([z[mid].mean()]), np.array([y[mid].mean()])
+        zz, yy = _drop_extremes(z, y)
+        return np.array([zz]), np.array([yy])
     # at the gap between the two objects: the middle of the points' span put a wide obstacle's
     # points into both groups
     split = 0.5 * (u.min() + u.max()) if split_u is None else float(split_u)
     left = u < split
-    groups = [g for g in (left, ~left) if g.any()]
-    return np.array([z[g].mean() for g in groups]), np.array([y[g].mean() for g in groups])
+    groups = [_drop_extremes(z[g], y[g]) for g in (left, ~left) if g.any()]
+    return np.array([g[0] for g in groups]), np.array([g[1] for g in groups])
+
+
+def _drop_extremes(z: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """The one-obstacle rule: the mean of all but the smallest and the largest Z (of all when
+    there are two or fewer), with the same measurements' mean lateral offset."""
+    if z.size <= 2:
+        return float(z.mean()), float(y.mean())
+    mid = np.argsort(z, kind="stable")[1:-1]
+    return float(z[mid].mean()), float(y[mid].mean())
 
 
 @njit(cache=True)

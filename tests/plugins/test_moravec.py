@@ -138,3 +138,48 @@ def test_plugins():
     res = MoravecStereo({"on": "grey"}).process(
         masks=sm, stereo=StereoPair(left=Image(data=img), right=Image(data=img)))["points"]
     np.testing.assert_array_equal(res.left.points, res.right.points)
+
+
+def test_split_gives_each_side_its_own_quadrants():
+    """``split_u``: each object side by side gets the 2x2 quadrant maxima of its own box, exactly
+    the points it gives alone in the mask; regions ``4 * (2 * rank + side) + quadrant``."""
+    m = np.zeros((60, 120), np.uint8)
+    m[10:30, 10:40] = 100  # a low box on the left ...
+    m[25:55, 60:110] = 100  # ... a taller one on the right, its top below the left one's middle
+    alone = []
+    for cols in (slice(0, 50), slice(50, 120)):
+        one = np.zeros_like(m)
+        one[:, cols] = m[:, cols]
+        alone.append(interest_points(one, label_values=[255, 100]))
+    pts, scores, region = interest_points(m, label_values=[255, 100], split_u=49.5)
+    assert region.tolist() == [8, 9, 10, 11, 12, 13, 14, 15]  # rank 1 (100): objects 2 (left), 3 (right)
+    np.testing.assert_array_equal(pts, np.concatenate([alone[0][0], alone[1][0]]))
+    np.testing.assert_array_equal(scores, np.concatenate([alone[0][1], alone[1][1]]))
+    # one box around both (columns 10-109, rows 10-54) puts all four corners of the left box in its
+    # top-left quadrant, and its bottom-left point is the right box's corner: the "left edge" pair
+    # (quadrants 0 and 2) then spans both objects
+    pts, _, whole = interest_points(m, label_values=[255, 100])
+    assert whole.tolist() == [4, 5, 6, 7]
+    assert pts[0, 0] < 40 and pts[2, 0] >= 57  # quadrant 0 on the left box, 2 beside the right one
+
+
+def test_stereo_splits_only_when_both_masks_hold_two_objects():
+    from plugins.stereo.geometry import gap_column
+
+    two = np.zeros((60, 120), np.uint8)
+    two[10:30, 10:40] = 100
+    two[25:55, 60:110] = 100
+    one = np.zeros_like(two)
+    one[10:55, 10:110] = 100
+    labels = {100: "yellow"}
+
+    def regions(left, right, **params):
+        sm = StereoMasks(left=Mask(data=left, labels=labels), right=Mask(data=right, labels=labels))
+        out = MoravecStereo(params).process(masks=sm)["points"]
+        return out.left.region.tolist(), out.right.region.tolist()
+
+    assert gap_column(two) is not None and gap_column(one) is None
+    assert regions(two, two) == ([0, 1, 2, 3, 4, 5, 6, 7],) * 2
+    assert regions(two, one) == ([0, 1, 2, 3],) * 2 == regions(one, two)  # numbered alike or not at all
+    assert regions(two, two, split_objects=False) == ([0, 1, 2, 3],) * 2
+    assert regions(two, two, split_gap_px=25) == ([0, 1, 2, 3],) * 2  # the gap is 20 columns

@@ -191,18 +191,24 @@ def _box_masks(boxes, alpha=ALPHA, w=W, h=240):
         m = np.zeros((h, w), np.uint8)
         for z, y_right, y_left, hh in boxes:
             (u0, v0), (u1, v1) = project((z, y_left, hh), cam_y, yaw), project((z, y_right, -hh), cam_y, yaw)
+            assert 0 <= u0 <= u1 < w and 0 <= v0 <= v1 < h, "box outside the camera's view"  # a slice would wrap
             m[int(round(v0)):int(round(v1)) + 1, int(round(u0)):int(round(u1)) + 1] = 100
         masks.append(m)
     return masks
 
 
-def _chain_range(masks, mode):
-    """Moravec -> region correspondence -> toed-in range, the pipeline's stages on the masks."""
+def _chain_range(masks, mode, split_objects=False):
+    """Moravec -> region correspondence -> toed-in range, the pipeline's stages on the masks
+    (``split_objects``: features.moravec_stereo's split of two objects side by side)."""
     from plugins.features.moravec import interest_points
     from plugins.stereo.correspond import correspond_regions
+    from plugins.stereo.geometry import gap_column
 
-    pl, sl, rl = interest_points(masks[0], label_values=[100])
-    pr, sr, rr = interest_points(masks[1], label_values=[100])
+    gaps = [gap_column(m) for m in masks] if split_objects else [None, None]
+    if None in gaps:
+        gaps = [None, None]
+    pl, sl, rl = interest_points(masks[0], label_values=[100], split_u=gaps[0])
+    pr, sr, rr = interest_points(masks[1], label_values=[100], split_u=gaps[1])
     lp, rp, _, _ = correspond_regions(pl, sl, pr, sr, masks[0], masks[1], left_region=rl, right_region=rr)
     return estimate_range(lp, rp, rig="toed_in", baseline_m=B, hfov_rad=HFOV, width=W, toe_in_rad=ALPHA,
                           mode=mode, left_mask=masks[0], right_mask=masks[1])
@@ -230,6 +236,44 @@ def test_auto_splits_two_obstacles_at_the_gap_between_them():
     masks = _box_masks([(2.0, 0.4, 0.6, 0.1), (4.0, -1.0, 0.0, 0.2)])  # narrow near box left, wide far one right
     assert gap_column(masks[0], 100) is not None and gap_column(masks[1], 100) is not None
     np.testing.assert_allclose(_chain_range(masks, "auto")["ranges"], [2.0, 4.0], rtol=0.03)
+
+
+def _two_box_layouts(n, seed):
+    """``n`` random layouts of two boxes side by side, both wholly in both cameras' view."""
+    rng = np.random.default_rng(seed)
+    f = (W / 2) / math.tan(HFOV / 2)
+    out = []
+    while len(out) < n:
+        (z1, z2), (w1, w2), (h1, h2) = rng.uniform(1.0, 4.0, 2), rng.uniform(0.2, 0.6, 2), rng.uniform(0.05, 0.3, 2)
+        c1, c2 = rng.uniform(0.1, 0.8), -rng.uniform(0.1, 0.8)
+        boxes = [(z1, c1 - w1 / 2, c1 + w1 / 2, h1), (z2, c2 - w2 / 2, c2 + w2 / 2, h2)]
+        if boxes[0][1] < boxes[1][2] + 0.05:
+            continue
+        u = [(W - 1) / 2 - f * (-math.sin(yaw) * z + math.cos(yaw) * (y - cam_y)) / (math.cos(yaw) * z + math.sin(yaw) * (y - cam_y))
+             for cam_y, yaw in ((B / 2, -ALPHA), (-B / 2, ALPHA)) for z, y0, y1, _ in boxes for y in (y0, y1)]
+        if min(u) > 3 and max(u) < W - 4:
+            out.append(boxes)
+    return out
+
+
+def test_split_objects_ranges_each_of_two_obstacles_in_any_layout():
+    """Two boxes of random depths, widths and heights side by side: with features.moravec_stereo's
+    ``split_objects`` (each object's own quadrants) ``auto`` gives both ranges within 5 % in every
+    layout; with the paper's one box around both, the quadrants of one object take the other's
+    corners in some layouts and a value belongs to neither."""
+    from plugins.stereo.geometry import gap_column
+
+    def right(out, boxes):
+        r = np.asarray(out["ranges"])
+        return out["valid"] and r.size == 2 and np.allclose(r, [boxes[0][0], boxes[1][0]], rtol=0.05)
+
+    layouts = [b for b in _two_box_layouts(60, seed=3)
+               if None not in [gap_column(m) for m in _box_masks(b)]]
+    assert len(layouts) >= 50
+    split = [right(_chain_range(_box_masks(b), "auto", split_objects=True), b) for b in layouts]
+    whole = [right(_chain_range(_box_masks(b), "auto"), b) for b in layouts]
+    assert all(split), [layouts[i] for i, ok in enumerate(split) if not ok]
+    assert sum(whole) < len(layouts) - 3
 
 
 def test_auto_keeps_one_value_for_one_obstacle_square_on_or_at_an_angle():
@@ -264,6 +308,13 @@ def test_objects_apart_and_auto_rule():
     u = np.array([10.0, 100.0, 10.0, 100.0, 120.0, 125.0])
     z = np.array([1.0, 1.0, 1.0, 1.0, 3.0, 3.0])
     np.testing.assert_allclose(combine(z, np.zeros(6), u, "auto", split_u=110.0)[0], [1.0, 3.0])
+    # four measurements on a side (split_objects: an obstacle's own four corners): the one-obstacle
+    # rule on each side, its min and max dropped
+    u8 = np.array([10.0, 20.0, 10.0, 20.0, 80.0, 90.0, 80.0, 90.0])
+    z8 = np.array([1.0, 1.2, 1.4, 9.0, 2.0, 2.2, 0.1, 2.4])
+    ranges, lateral = combine(z8, np.arange(8.0), u8, "auto", split_u=50.0)
+    np.testing.assert_allclose(ranges, [1.3, 2.1])
+    np.testing.assert_allclose(lateral, [1.5, 4.5])
     assert combine(z, np.zeros(6), u, "edges")[0].tolist() == [1.0, 2.0]  # the middle (67.5) mixes them
     with pytest.raises(ValueError, match="'auto'"):
         combine(z, np.zeros(4), u, "nearest")
