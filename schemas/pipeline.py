@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 SCHEMA_PATH = Path(__file__).with_name("pipeline.schema.json")
 
@@ -60,6 +60,15 @@ class PipelineSpec(_Strict):
         None,
         description="robot profile: a path to a profile YAML, or a mapping with `profile: path` plus overrides",
     )
+
+    @field_validator("robot", mode="before")
+    @classmethod
+    def _robot_kind(cls, v: Any) -> Any:
+        # one line instead of pydantic's one per union member ("robot.dict[str,any]: ..., robot.str: ...")
+        if v is not None and not isinstance(v, (dict, str)):
+            raise ValueError(f"must be a profile file path or a mapping (profile: path plus overrides), "
+                             f"not {type(v).__name__}")
+        return v
     executor: Literal["lockstep", "realtime", "zenoh"] = Field(
         "lockstep", description="default executor (the CLI may override it)"
     )

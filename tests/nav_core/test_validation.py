@@ -805,6 +805,23 @@ def test_a_robot_profile_error_is_not_followed_by_the_nodes_complaints_about_it(
                                                            "robot.camera.baselin_m=0.3"], reg=default_registry())
     assert len(msgs) == 2 and "'worlds/nope.yaml' not found" in msgs[1], msgs
     # a wrong top-level value stands in as its default: the nodes' own checks do not judge it
-    for bad, want in (("robot=5", "robot."), ("clock.rate_hz=0", "clock.rate_hz")):
+    for bad, want in (("robot=5", "robot: must be a profile file path"), ("clock.rate_hz=0", "clock.rate_hz")):
         msgs = problems(repo / "pipelines/atrv_rotated.yaml", [bad], reg=default_registry())
         assert msgs and all(want in m for m in msgs), msgs
+
+
+@pytest.mark.parametrize("value, kind", [("5", "int (got 5)"), ("[a, b]", "list"), ("true", "bool (got True)")])
+def test_a_robot_that_is_neither_a_path_nor_a_mapping_is_one_line(write_yaml, value, kind):
+    # pydantic reported one line per member of the field's union: "robot.dict[str,any]: Input should be
+    # a valid dictionary" and "robot.str: Input should be a valid string", at the same mark
+    p = write_yaml("p.yaml", f"""
+        name: x
+        robot: {value}
+        nodes:
+          a: {{plugin: core.counter}}
+        """)
+    msg = one(p)
+    assert msg.endswith(f"robot: must be a profile file path or a mapping (profile: path plus overrides), not {kind}")
+    line = next(i for i, t in enumerate(p.read_text().splitlines(), 1) if t.startswith("robot:"))
+    assert msg.startswith(f"{p}:{line}:"), msg
+    assert problems(p, [f"robot={value}"])[0].startswith("--set:1:7: robot: must be")
