@@ -405,3 +405,156 @@ def test_non_positive_vision_ranges_are_no_sighting():
                         lateral=np.zeros(2), free_left_m=1.0, free_right_m=0.5, method="external")
     out = _node().process(odom=odom, goal=Goal(x=5.0, y=0.0), sonar=son, range=est)
     assert out["state"].active == "avoid_left" and "1.00 m" in out["state"].reason
+
+
+def _est(r, stamp_ns, free_left=1.0, free_right=0.5, bearing=0.0) -> RangeEstimate:
+    """A vision RangeEstimate with one obstacle at ``r`` m and the given Eq. 15-17 free lengths."""
+    return RangeEstimate(header=Header(stamp_ns=stamp_ns), ranges=np.array([r]), bearings=np.array([bearing]),
+                         lateral=np.zeros(1), free_left_m=free_left, free_right_m=free_right, method="external")
+
+
+def test_vision_is_the_cardinal_sensor_for_the_side():
+    """Spec: "when both see an obstacle, use vision's range and sides". Sonar's free side is left
+    (only the front-right sensor 23 echoes, Eq. 14), vision's is right (X_right > X_left): the robot
+    must turn right, toward vision's free side, and report vision's range."""
+    clock[0] = 10_000_000_000
+    odom = Odometry(header=Header(stamp_ns=clock[0]))
+    ranges = np.full(24, SONAR_MAX)
+    ranges[23] = 0.8  # at -7.5 deg, in the path: sonar alone would turn left
+    son = _scan(ranges, clock[0])
+    node = _node()
+    out = node.process(odom=odom, goal=Goal(x=5.0, y=0.0), sonar=son, range=_est(1.2, clock[0], 0.2, 1.0))
+    assert out["state"].active == "avoid_right" and out["cmd_vel"].omega < 0.0, out["state"].reason
+    assert out["state"].reason.startswith("vision sees an obstacle at 1.20 m"), out["state"].reason
+    # the same sonar with vision clear: sonar decides, left
+    out = _node().process(odom=odom, goal=Goal(x=5.0, y=0.0), sonar=son,
+                          range=vision_range((0.0, 0.0, 0.0), [], clock[0]))
+    assert out["state"].active == "avoid_left" and out["cmd_vel"].omega > 0.0
+
+
+def test_stop_m_applies_to_a_vision_obstacle():
+    """A low Type II box only vision sees, 0.2 m ahead (inside stop_m, 0.3 m by default): the robot
+    turns on the spot (v = 0) toward vision's free side instead of driving on at half speed, on entry
+    and while the avoidance lasts; with stop_m None (the paper's rule) it keeps half speed."""
+    clock[0] = 10_000_000_000
+    odom = Odometry(header=Header(stamp_ns=clock[0]))
+    clear = sonar_scan((0.0, 0.0, 0.0), [], clock[0])
+    node = _node()
+    for _ in range(2):  # entry, then the avoid phase's own step
+        out = node.process(odom=odom, goal=Goal(x=5.0, y=0.0), sonar=clear, range=_est(0.2, clock[0]))
+        assert out["state"].active == "avoid_left", out["state"].reason
+        assert out["cmd_vel"].v == 0.0 and out["cmd_vel"].omega == pytest.approx(ROBOT["drive"]["max_omega"])
+        assert "on the spot" in out["state"].reason
+    paper = _node(stop_m=None).process(odom=odom, goal=Goal(x=5.0, y=0.0), sonar=clear, range=_est(0.2, clock[0]))
+    assert paper["cmd_vel"].v == pytest.approx(0.5 * ROBOT["drive"]["max_v"])
+
+
+def test_range_timeout_is_separate_from_sonar_timeout():
+    """range_timeout_s governs RangeEstimates, sonar_timeout_s sonar scans: with 0.3 s and 1.0 s, a
+    range 0.5 s old is stale (the robot stops: no fresh vision) while a sonar 0.5 s old is fresh; a
+    range 0.2 s old is fresh. With stop_when_blind off the stale range's obstacle is ignored."""
+    clock[0] = 10_000_000_000
+    now = clock[0]
+    odom = Odometry(header=Header(stamp_ns=now))
+    g = Goal(x=5.0, y=0.0)
+    son = sonar_scan((0.0, 0.0, 0.0), [], now - 500_000_000)
+    node = _node(range_timeout_s=0.3, sonar_timeout_s=1.0)
+    out = node.process(odom=odom, goal=g, sonar=son, range=vision_range((0.0, 0.0, 0.0), [], now - 500_000_000))
+    assert out["state"].active == "stopped" and out["state"].reason == "no fresh vision data", out["state"].reason
+    assert (out["cmd_vel"].v, out["cmd_vel"].omega) == (0.0, 0.0)
+    out = node.process(odom=odom, goal=g, sonar=son, range=vision_range((0.0, 0.0, 0.0), [], now - 200_000_000))
+    assert out["state"].active == "go_to_goal" and out["cmd_vel"].v > 0.0, out["state"].reason
+    lax = _node(range_timeout_s=0.3, sonar_timeout_s=1.0, stop_when_blind=False)
+    out = lax.process(odom=odom, goal=g, sonar=son, range=_est(1.0, now - 500_000_000))
+    assert out["state"].active == "go_to_goal", out["state"].reason
+    out = lax.process(odom=odom, goal=g, sonar=son, range=_est(1.0, now - 200_000_000))
+    assert out["state"].active == "avoid_left", out["state"].reason
+
+
+def test_forward_leg_is_the_last_sighting_range():
+    """Z, the forward leg after avoidance, is the range at the *last* sighting (module docstring):
+    sightings at 1.4 m then 0.9 m give a 0.9 m leg, measured by odometry; a single sighting at 1.4 m
+    gives 1.4 m, and forward_extra_m is added to it."""
+    clock[0] = 10_000_000_000
+    g = Goal(x=5.0, y=0.0)
+
+    def step(node, x, r):
+        odom = Odometry(header=Header(stamp_ns=clock[0]), x=x)
+        rng = vision_range((x, 0.0, 0.0), [], clock[0]) if r is None else _est(r, clock[0])
+        return node.process(odom=odom, goal=g, sonar=sonar_scan((x, 0.0, 0.0), [], clock[0]), range=rng)["state"]
+
+    node = _node()
+    assert step(node, 0.0, 1.4).active == "avoid_left"
+    assert step(node, 0.0, 0.9).active == "avoid_left"
+    s = step(node, 0.0, None)
+    assert s.active == "forward" and s.reason == "forward 0.00 of 0.90 m", s.reason
+    assert step(node, 0.85, None).active == "forward"
+    assert step(node, 0.95, None).active == "go_to_goal"
+    node = _node(forward_extra_m=0.25)
+    assert step(node, 0.0, 1.4).active == "avoid_left"
+    s = step(node, 0.0, None)
+    assert s.active == "forward" and s.reason == "forward 0.00 of 1.65 m", s.reason
+
+
+def test_wrap_angle_matches_atan2_on_half_open_interval():
+    """wrap_angle documents [-pi, pi): it must agree with atan2(sin a, cos a) up to the -pi/+pi
+    endpoint, which it maps to -pi, for angles near +-pi and many turns away."""
+    from plugins.navigation.goal_controller import wrap_angle
+
+    assert wrap_angle(math.pi) == -math.pi and wrap_angle(-math.pi) == -math.pi
+    assert wrap_angle(0.0) == 0.0
+    assert wrap_angle(math.pi - 1e-6) == pytest.approx(math.pi - 1e-6)
+    assert wrap_angle(math.pi + 1e-6) == pytest.approx(-math.pi + 1e-6)
+    assert wrap_angle(-math.pi - 1e-6) == pytest.approx(math.pi - 1e-6)
+    assert wrap_angle(3.0 - 2 * math.pi) == pytest.approx(3.0)
+    for k in (-3, -1, 1, 2, 5):
+        assert wrap_angle(2 * math.pi * k) == pytest.approx(0.0, abs=1e-9)
+        assert wrap_angle(0.5 + 2 * math.pi * k) == pytest.approx(0.5)
+    for a in np.concatenate([np.linspace(-20.0, 20.0, 401), [math.pi * m + d for m in range(-7, 8, 2)
+                                                           for d in (-1e-3, 1e-3)]]):
+        w, e = wrap_angle(float(a)), math.atan2(math.sin(a), math.cos(a))
+        assert -math.pi <= w < math.pi, a
+        d = abs(w - e)
+        assert min(d, abs(d - 2 * math.pi)) < 1e-9, (a, w, e)
+
+
+def test_heading_error_takes_the_short_way_round():
+    """Heading 3.0 rad with the goal at bearing -153 deg: the goal is 0.61 rad to the left across
+    the +-pi cut (not 5.67 rad to the right), so the robot turns left (omega > 0), both in the fuzzy
+    goal plugin and in the ATRV motion algorithm's go_to_goal phase."""
+    from plugins.navigation.goal_controller import GoalController
+
+    b = math.radians(-153.0)
+    g = Goal(x=3.0 * math.cos(b), y=3.0 * math.sin(b))
+    _, w, _, err = GoalController.load(None).command(0.0, 0.0, 3.0, g.x, g.y, 0.6, 1.2)
+    assert err == pytest.approx(b + 2 * math.pi - 3.0) and w > 0.0
+    clock[0] = 10_000_000_000
+    odom = Odometry(header=Header(stamp_ns=clock[0]), theta=3.0)
+    fuzzy = FuzzyGoal({}, Context(robot=ROBOT))
+    fuzzy.setup()
+    assert fuzzy.process(odom=odom, goal=g)["cmd_vel"].omega > 0.0
+    pose = (0.0, 0.0, 3.0)
+    out = _node().process(odom=odom, goal=g, sonar=sonar_scan(pose, [], clock[0]), range=vision_range(pose, [], clock[0]))
+    assert out["state"].active == "go_to_goal" and out["cmd_vel"].omega > 0.0, out["state"].reason
+
+
+def test_goal_reached_only_within_arrive_fraction_of_tolerance():
+    """arrive_fraction (default 0.5) leaves part of the tolerance for odometry drift: with
+    tolerance 0.2 m the robot drives on at 0.15 m from the goal and stops, reporting goal_reached,
+    within 0.1 m; arrive_fraction 0.25 with tolerance 0.4 m stops within 0.1 m, not at 0.2 m."""
+    clock[0] = 10_000_000_000
+
+    def step(node, x, g):
+        odom = Odometry(header=Header(stamp_ns=clock[0]), x=x)
+        pose = (x, 0.0, 0.0)
+        return node.process(odom=odom, goal=g, sonar=sonar_scan(pose, [], clock[0]), range=vision_range(pose, [], clock[0]))
+
+    for params, tol, far, near in (({}, 0.2, 0.15, 0.08), ({"arrive_fraction": 0.25}, 0.4, 0.2, 0.09)):
+        node = _node(**params)
+        g = Goal(x=5.0, y=0.0, tolerance_m=tol)
+        out = step(node, 5.0 - far, g)
+        assert not out["state"].goal_reached and out["state"].active == "go_to_goal", (params, out["state"].reason)
+        assert out["cmd_vel"].v > 0.0
+        out = step(node, 5.0 - near, g)
+        assert out["state"].goal_reached and out["state"].active == "goal_reached", (params, out["state"].reason)
+        assert (out["cmd_vel"].v, out["cmd_vel"].omega) == (0.0, 0.0)
