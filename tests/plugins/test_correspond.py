@@ -107,6 +107,60 @@ def test_bbox_and_quadrant_maxima():
     np.testing.assert_array_equal(best, [0, 4, 6, 1])
 
 
+def region_maxima_ref(points, scores, bbox):
+    """``region_maxima`` without region indices, transcribed: a point's quadrant is that of
+    ``features.moravec`` (column ``(u0 + u1) // 2`` and row ``(v0 + v1) // 2`` in the left and top
+    quadrants), points outside the bbox are ignored, each quadrant keeps its first maximum (np.argmax)."""
+    u0, v0, u1, v1 = bbox
+    um, vm = (u0 + u1) // 2, (v0 + v1) // 2
+    best = np.full(4, -1, np.int64)
+    for q in range(4):
+        idx = [i for i, (u, v) in enumerate(points) if u0 <= u <= u1 and v0 <= v <= v1
+               and 2 * (v > vm) + (u > um) == q]
+        if idx:
+            best[q] = idx[int(np.argmax(np.asarray(scores)[idx]))]
+    return best
+
+
+def test_region_maxima_quadrants_are_moravecs_on_an_odd_width_bbox():
+    """Points without region indices (Moravec's top_k mode) get the quadrants Moravec's regions mode
+    numbers: on the bbox u 10..30, v 5..25 column 20 and row 15 belong to the left and top ones."""
+    from plugins.features.moravec import interest_points
+
+    m = _rect(40, 44, 10, 5, 30, 25)
+    pts = np.array([[20, 15], [21, 15], [20, 16], [21, 16]], np.float32)
+    np.testing.assert_array_equal(region_maxima(pts, np.ones(4, np.float32), m), [0, 1, 2, 3])
+    # a grey dot beside the split: Moravec's quadrant-0 point lies on column 20, its quadrant-1 point
+    # on column 21 with the same score; region_maxima must not move the first into quadrant 1
+    img = np.full((40, 44), 90, np.uint8)
+    img[9, 22] = 250
+    mp, ms, mr = interest_points(m, image=img)
+    assert mr.tolist() == [0, 1, 2, 3] and mp[0].tolist() == [20, 7] and mp[1].tolist() == [21, 7]
+    np.testing.assert_array_equal(region_maxima(mp, ms, m), [0, 1, 2, 3])
+    tp, ts, tr = interest_points(m, image=img, mode="top_k", top_k=40, nms_radius=0)
+    assert np.all(tr == -1)
+    np.testing.assert_array_equal(region_maxima(tp, ts, m, region=tr), region_maxima_ref(tp, ts, (10, 5, 30, 25)))
+
+
+@pytest.mark.parametrize("bbox", [(10, 5, 30, 25), (10, 5, 29, 24), (3, 4, 3, 9), (7, 2, 8, 3)])
+def test_region_maxima_equals_the_reference_with_ties(bbox):
+    """Random integer points in and around the bbox with scores from a few values (many ties):
+    each quadrant's first maximum, as np.argmax; with region indices given, the same per index."""
+    rng = np.random.default_rng(sum(bbox))
+    u0, v0, u1, v1 = bbox
+    m = _rect(40, 44, *bbox)
+    pts = np.stack([rng.integers(u0 - 2, u1 + 3, 60), rng.integers(v0 - 2, v1 + 3, 60)], 1).astype(np.float32)
+    scores = rng.integers(0, 4, 60).astype(np.float32)
+    np.testing.assert_array_equal(region_maxima(pts, scores, m), region_maxima_ref(pts, scores, bbox))
+    region = rng.integers(-1, 6, 60).astype(np.int32)
+    want = [int(np.flatnonzero(region == r)[np.argmax(scores[region == r])]) if (region == r).any() else -1
+            for r in range(6)]
+    np.testing.assert_array_equal(region_maxima(pts, scores, m, region=region), want)
+    tie = np.array([[u0, v0], [u0, v0], [u1, v1], [u1, v1]], np.float32)
+    best = region_maxima(tie, np.full(4, 7, np.float32), m)
+    assert best[0] == 0 and 2 in best and 1 not in best and 3 not in best  # equal scores: the first point
+
+
 def _stereo_messages(shift=12):
     lm = _rect(60, 100, 30 + shift, 10, 60 + shift, 40)
     rm = _rect(60, 100, 30, 10, 60, 40)
@@ -262,12 +316,34 @@ def test_match_epipolar_scores_equal_opencv_on_rows(zero_mean, mode):
 
 
 def test_plugin_regions_refine_epipolar_needs_geometry_and_stereo():
-    from plugins.stereo.correspond import Correspond
+    """``refine: epipolar`` on the grey images (and ``face_edge``, on the colour pair) without the
+    ``stereo`` input: no correspondences, and the method says why; on the masks it needs no pair.
+    Without a rig param or robot profile the epipolar geometry is missing: an error naming it."""
+    from nav_core.plugin import Context
 
     p = Correspond.Params(refine="epipolar", image="grey", subpixel=True)
     assert p.refine_radius == 8 and not p.zero_mean and p.rig is None
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="refine"):
         Correspond.Params(refine="sideways")
+    pts, masks = _stereo_messages()
+    geo = {"rig": "parallel", "hfov_rad": 1.0, "toe_in_rad": 0.0, "tilt_rad": 0.0}
+    for params in ({"refine": "epipolar", "image": "grey"}, {"refine": "face_edge"},
+                   {"refine": "face_edge", "image": "grey"}):
+        c = Correspond({**params, **geo}).process(points=pts, masks=masks)["correspondences"]
+        assert c.method == f"regions+{params['refine']}:no-stereo"
+        assert c.left.shape == (0, 2) and c.right.shape == (0, 2) and c.score.shape == (0,)
+        assert (c.image_width, c.image_height) == (100, 60)
+    c = Correspond({"refine": "epipolar", **geo}).process(points=pts, masks=masks)["correspondences"]
+    assert c.method == "regions+epipolar" and len(c.left) == 4
+    np.testing.assert_allclose(c.left - c.right, np.tile([12, 0], (4, 1)))
+    with pytest.raises(ValueError, match="camera.rig"):
+        Correspond({"refine": "epipolar"}).process(points=pts, masks=masks)
+    unwired = Context(connected_inputs=frozenset({"points", "masks"}))
+    found = Correspond.check_params(Correspond.Params(refine="epipolar", image="grey"), unwired)
+    assert [name for name, _ in found] == ["image"] and "stereo" in found[0][1]
+    assert Correspond.check_params(Correspond.Params(refine="epipolar"), unwired) == []
+    assert Correspond.check_params(Correspond.Params(refine="epipolar", image="grey"),
+                                   Context(connected_inputs=frozenset({"points", "masks", "stereo"}))) == []
 
 
 @pytest.mark.parametrize("bound,expect_u", [(None, 42.0), (1.0, 45.0)])

@@ -183,3 +183,123 @@ def test_stereo_splits_only_when_both_masks_hold_two_objects():
     assert regions(two, one) == ([0, 1, 2, 3],) * 2 == regions(one, two)  # numbered alike or not at all
     assert regions(two, two, split_objects=False) == ([0, 1, 2, 3],) * 2
     assert regions(two, two, split_gap_px=25) == ([0, 1, 2, 3],) * 2  # the gap is 20 columns
+
+
+def region_points_ref(mask, image=None, per_label=True, label_values=None, bbox_margin=2, min_score=0):
+    """The regions mode transcribed with numpy: each label's bbox from ``np.nonzero``, 2x2 quadrants
+    split at ``(u0 + u1) // 2`` and ``(v0 + v1) // 2`` (the middle row and column in the top and
+    left quadrants), the box grown by ``bbox_margin`` (clipped to the image), each quadrant's point the
+    first row-major pixel of its Eq. 4-5 maximum (``np.argmax``), ``region = 4 * rank + q`` with
+    ``rank`` the label's index among the declared and present labels sorted high to low."""
+    f = mask if image is None else grey_masked(image, mask)
+    interest = moravec_ref(f)
+    h, w = mask.shape
+    present = sorted({int(x) for x in np.unique(mask) if x})
+    if per_label:
+        objects = [(lab, mask == lab) for lab in sorted(present, reverse=True)]
+        order = sorted(set(present) | set(label_values or ()), reverse=True)
+    else:
+        objects, order = ([(1, mask > 0)] if present else []), [1]
+    pts, scores, region = [], [], []
+    for lab, obj in objects:
+        vs, us = np.nonzero(obj)
+        u0, u1, v0, v1 = us.min(), us.max(), vs.min(), vs.max()
+        um, vm = (u0 + u1) // 2, (v0 + v1) // 2
+        ra, rb = max(v0 - bbox_margin, 0), min(v1 + bbox_margin, h - 1)
+        ca, cb = max(u0 - bbox_margin, 0), min(u1 + bbox_margin, w - 1)
+        rows = [(ra, vm), (ra, vm), (vm + 1, rb), (vm + 1, rb)]
+        cols = [(ca, um), (um + 1, cb), (ca, um), (um + 1, cb)]
+        for q, ((qa, qb), (pa, pb)) in enumerate(zip(rows, cols)):
+            sub = interest[qa:qb + 1, pa:pb + 1]
+            if sub.size == 0 or sub.max() <= min_score:
+                continue
+            dv, du = np.unravel_index(np.argmax(sub), sub.shape)
+            pts.append((pa + du, qa + dv))
+            scores.append(sub.max())
+            region.append(4 * order.index(lab) + q)
+    return (np.array(pts, np.float32).reshape(-1, 2), np.array(scores, np.float32),
+            np.array(region, np.int32))
+
+
+def _assert_regions_equal_ref(m, **kw):
+    pts, scores, region = interest_points(m, **kw)
+    rp, rs, rr = region_points_ref(m, **kw)
+    np.testing.assert_array_equal(region, rr)
+    np.testing.assert_array_equal(pts, rp)  # exact pixel, not within +-2 px
+    np.testing.assert_array_equal(scores, rs)
+
+
+def test_region_points_of_touching_labels_equal_the_nonzero_reference():
+    """Two labels meeting on a row (a red face's run followed directly by a yellow one): each
+    label's bbox ends at its own last column, so both objects' quadrant points are those of the
+    ``np.nonzero`` boxes exactly."""
+    m = np.zeros((40, 40), np.uint8)
+    m[8:26, 10:16] = 255  # red, columns 10..15: split column (10 + 15) // 2 = 12
+    m[8:26, 16:21] = 100  # yellow right next to it on every row, columns 16..20
+    pts, scores, region = interest_points(m)
+    assert region.tolist() == [0, 1, 2, 3, 4, 5, 6, 7]
+    # red's right quadrants start at column 13, where the first of its two equal maxima lies
+    ref = moravec_ref(m)
+    assert pts[1].tolist() == [13, 9] and ref[9, 13] == ref[9, 14] == scores[1]
+    _assert_regions_equal_ref(m)
+    wide = np.zeros((40, 60), np.uint8)
+    wide[8:30, 10:25] = 255  # red, columns 10..24
+    wide[12:34, 25:47] = 100  # yellow right next to it, columns 25..46
+    wide[14:18, 47:50] = 255  # a red tab beyond the yellow face: the red box spans 10..49
+    wide[20:23, 5:9] = 100  # a second yellow run left of the red face, ended by background
+    for kw in ({}, {"label_values": [255, 200, 150, 100]}, {"per_label": False}, {"bbox_margin": 0}):
+        _assert_regions_equal_ref(m, **kw)
+        _assert_regions_equal_ref(wide, **kw)
+
+
+@pytest.mark.parametrize("height", [4, 5])
+@pytest.mark.parametrize("width", [4, 5, 9])
+def test_region_points_of_short_objects_equal_the_reference(height, width):
+    """Objects 4 and 5 rows tall: the split row ``(v0 + v1) // 2`` belongs to the top quadrants,
+    so every point and score equals the reference exactly."""
+    m = np.zeros((20, 24), np.uint8)
+    m[7:7 + height, 8:8 + width] = 255
+    _assert_regions_equal_ref(m)
+    two = m.copy()
+    two[4:4 + height, 15:15 + width] = 100
+    _assert_regions_equal_ref(two)
+    _assert_regions_equal_ref(two, per_label=False)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_region_points_of_random_small_masks_equal_the_reference(seed):
+    """Random blobs of up to three labels (touching, overlapping boxes, near the border), on the
+    mask and on a grey image: the points, scores and regions of the reference, exactly."""
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(12, 30, 2)
+    m = np.zeros((h, w), np.uint8)
+    for lab in rng.choice([255, 200, 150, 100], size=3, replace=False):
+        v0, u0 = rng.integers(0, h - 3), rng.integers(0, w - 3)
+        dv, du = rng.integers(2, 9, 2)
+        m[v0:v0 + dv, u0:u0 + du] = lab
+    m[rng.random((h, w)) < 0.05] = 0  # holes: runs of one label broken on a row
+    _assert_regions_equal_ref(m)
+    _assert_regions_equal_ref(m, per_label=False)
+    img = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    _assert_regions_equal_ref(m, image=img)
+    _assert_regions_equal_ref(m, image=img, label_values=[255, 200, 150, 100], min_score=5000)
+
+
+def test_region_point_ties_give_the_first_row_major_pixel():
+    """A quadrant whose maximum is reached by several pixels of one row gets the first of them,
+    as ``np.argmax`` over the quadrant does (here the top-right quadrant of a rectangle, whose
+    maximum row holds two equal values; then a grey image of constant rows, full of ties)."""
+    m = np.zeros((30, 30), np.uint8)
+    m[10:20, 8:22] = 255
+    interest = moravec_ref(m)
+    pts, scores, _ = interest_points(m)
+    quads = [(slice(8, 15), slice(6, 15)), (slice(8, 15), slice(15, 24)),  # bbox u 8..21, v 10..19, split 14 / 14
+             (slice(15, 22), slice(6, 15)), (slice(15, 22), slice(15, 24))]
+    for (u, v), s, (rv, ru) in zip(pts.astype(int), scores, quads):
+        sub = interest[rv, ru]
+        dv, du = np.unravel_index(np.argmax(sub), sub.shape)
+        assert (u, v) == (ru.start + du, rv.start + dv) and s == sub.max()
+    rng = np.random.default_rng(11)
+    img = np.repeat(rng.integers(0, 4, (30, 1, 1), dtype=np.uint8) * 60, 30, axis=1).repeat(3, axis=2)
+    img[:, 14:] = img[:, :16]  # rows of equal runs: many ties within a row
+    _assert_regions_equal_ref(m, image=img)

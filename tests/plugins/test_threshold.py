@@ -70,10 +70,9 @@ def ycbcr_ref(img, p: ThresholdParams):
     pcr, pcb = peaks_ref(hcr, p.h, p.peak_radius), peaks_ref(hcb, p.h, p.peak_radius)
     if "red" in p.colours and pcr and (band is None or pcr[-1] > 128 + band):
         t1 = pcr[-1]
-        conds.append((LABEL_VALUES["red"], (cr > t1 - tol * t1) & (cb >= p.ycbcr_red_cb_min) & (cb <= p.ycbcr_red_cb_max)))
+        conds.append((LABEL_VALUES["red"], (cr > t1 - tol * t1) & (cb >= 130) & (cb <= 160)))  # Eq. 3's bounds
     if "green" in p.colours:
-        conds.append((LABEL_VALUES["green"], (cb >= p.ycbcr_green_cb_min) & (cb <= p.ycbcr_green_cb_max)
-                      & (cr >= p.ycbcr_green_cr_min) & (cr <= p.ycbcr_green_cr_max)))
+        conds.append((LABEL_VALUES["green"], (cb >= 70) & (cb <= 100) & (cr >= 85) & (cr <= 120)))
     if "blue" in p.colours and pcb and pcr and (band is None or (pcb[-1] > 128 + band and pcr[0] < 128 - band)):
         t2, t3 = pcb[-1], pcr[0]
         conds.append((LABEL_VALUES["blue"], (cb > t2 - tol * t2) & (cr < t3 + tol * t3)))
@@ -326,6 +325,38 @@ def test_yellow_hue_check_rejects_a_green_or_red_t(band):
                                                                   yellow_hue_check=False))
 
 
+# BGR colours with Cr 131 (warm, yellow enough for the hue check at these T) and Cb = the key
+_CB_EDGE = {118: (113, 131, 134), 117: (111, 131, 134), 98: (77, 138, 134), 97: (75, 139, 134)}
+
+
+@pytest.mark.parametrize("width", [64, 61])
+@pytest.mark.parametrize("band", [10, 30])
+def test_yellow_t_at_the_neutral_band_edge(band, width):
+    """Eq. 1's T exactly at the neutral band's edge: ``T = 128 - band`` lies in the band ("colour
+    absent": T >= 128 - band is rejected, empty mask), ``T = 127 - band`` does not (its face is
+    labelled). The yellow-only fast path and the four-colour path agree with each other and with
+    the reference on both sides of the edge."""
+    bg = (154, 108, 115)  # Cb 150, Cr 128: no peak for red or blue, outside every yellow band here
+    face = np.zeros((30, width), bool)
+    face[10:20, 10:30] = True  # 200 px > h
+    for t in (128 - band, 127 - band):
+        img = np.full((30, width, 3), bg, np.uint8)
+        img[face] = _CB_EDGE[t]
+        ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb)
+        assert set(ycc[..., 2][face].tolist()) == {t} and set(ycc[..., 1][face].tolist()) == {131}
+        assert set(ycc[..., 2][~face].tolist()) == {150}
+        for hue in (True, False):
+            one = threshold_image(img, neutral_band=band, yellow_hue_check=hue)
+            four = threshold_image(img, colours=ALL, neutral_band=band, yellow_hue_check=hue)
+            np.testing.assert_array_equal(one, four)
+            np.testing.assert_array_equal(four, ycbcr_ref(img, ThresholdParams(colours=ALL, neutral_band=band,
+                                                                                yellow_hue_check=hue)))
+            if t == 128 - band:
+                assert not one.any()
+            else:
+                np.testing.assert_array_equal(one, np.where(face, LABEL_VALUES["yellow"], 0))
+
+
 def test_h_above_every_bin_gives_empty():
     img, _ = scene()
     assert not threshold_image(img, h=10**6, colours=("yellow", "red", "blue")).any()
@@ -340,13 +371,13 @@ def test_histogram_peaks():
 
 
 def test_params_validation():
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"colours repeated: \['yellow', 'yellow'\]"):
         ThresholdParams(colours=("yellow", "yellow"))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="Input should be 'red', 'green', 'blue' or 'yellow'"):
         ThresholdParams(colours=("purple",))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"bogus\s+Extra inputs are not permitted"):
         ThresholdParams(bogus=1)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"needs an \(H, W, 3\) uint8 BGR image, got uint8 \(4, 4\)"):
         threshold_image(np.zeros((4, 4), np.uint8))
 
 
