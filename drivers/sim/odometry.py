@@ -96,7 +96,7 @@ def unwrap_potentiometer(volts: np.ndarray, v_max: float, pulley_radius_m: float
 
     Examples
     --------
-    >>> unwrap_potentiometer(np.array([4.0, 4.8, 0.5, 1.5]), 5.0)[-1]
+    >>> float(unwrap_potentiometer(np.array([4.0, 4.8, 0.5, 1.5]), 5.0)[-1])
     0.5
     """
     v = np.asarray(volts, float)

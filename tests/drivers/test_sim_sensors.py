@@ -13,19 +13,36 @@ from tests.drivers.conftest import atrv_sonar, make_robot, make_world
 SOLO = [[i] for i in range(24)]
 
 
-def _expected_wall(sim, i, x_face):
-    """Nearest echo of sensor i's sampled rays on the plane x = x_face (closed form)."""
-    s = sim.robot.sonar
-    x, y, yaw = sim.sonar_world_poses()[i]
+def _sensor_pose(robot, i, pose):
+    """Sensor i's world x, y, yaw from the profile's sonar layout (base frame) and the robot's
+    world pose, by a closed-form 2-D rotation (independent of the simulator's own transform)."""
+    px, py, pyaw = robot.sonar.poses[i]
+    x, y, th = pose
+    return (x + math.cos(th) * px - math.sin(th) * py, y + math.sin(th) * px + math.cos(th) * py, th + pyaw)
+
+
+def _expected_echo(robot, i, pose, planes):
+    """Nearest echo of sensor i's sampled rays on walls given as planes ``(axis, coordinate)``
+    (``("x", 1.5)``: the plane x = 1.5), in closed form: each ray stops at the first plane ahead of
+    it and echoes if that is within range and at most ``max_incidence_rad`` from the normal."""
+    s = robot.sonar
+    x, y, yaw = _sensor_pose(robot, i, pose)
     best = math.inf
     for phi in np.linspace(-s.beam_width_rad / 2, s.beam_width_rad / 2, s.rays):
         a = yaw + phi
-        if math.cos(a) <= 0 or abs(a) > s.max_incidence_rad:
-            continue
-        r = (x_face - x) / math.cos(a)
-        if r <= s.max_range_m:
-            best = min(best, r)
+        first, cos_inc = math.inf, 0.0
+        for axis, face in planes:
+            d, start = (math.cos(a), x) if axis == "x" else (math.sin(a), y)
+            if (face - start) * d > 0 and (face - start) / d < first:
+                first, cos_inc = (face - start) / d, abs(d)
+        if first <= s.max_range_m and cos_inc >= math.cos(s.max_incidence_rad):
+            best = min(best, first)
     return best
+
+
+def _expected_wall(robot, i, x_face, pose=(0.0, 0.0, 0.0)):
+    """Nearest echo of sensor i's sampled rays on the plane x = x_face (closed form)."""
+    return _expected_echo(robot, i, pose, [("x", x_face)])
 
 
 def test_sonar_ranges_equal_analytic_distance_within_noise():
@@ -34,7 +51,7 @@ def test_sonar_ranges_equal_analytic_distance_within_noise():
     with Simulator(robot, world, seed=3, sonar_schedule=SOLO) as sim:
         scan = sim.sonar()
         for i in (0, 1, 2, 21, 22, 23):
-            exp = _expected_wall(sim, i, 1.5)
+            exp = _expected_wall(robot, i, 1.5)
             assert math.isfinite(exp)
             assert scan["ranges"][i] == pytest.approx(exp, abs=4 * 0.01), i
             assert scan["valid"][i]
@@ -48,8 +65,45 @@ def test_sonar_follows_robot_pose():
     with Simulator(robot, world, sonar_schedule=SOLO) as sim:
         sim.set_robot_pose(0.5, 0.0, 0.0)
         r = sim.sonar()["ranges"]
-        assert r[0] == pytest.approx(_expected_wall(sim, 0, 1.5), abs=1e-6)
+        assert r[0] == pytest.approx(_expected_wall(robot, 0, 1.5, (0.5, 0.0, 0.0)), abs=1e-6)
         assert r[0] < 1.0
+
+
+@pytest.mark.parametrize("yaw_deg", [45.0, 30.0, -60.0])
+def test_sonar_at_a_turned_pose_sees_the_wall_where_geometry_puts_it(yaw_deg):
+    """At a non-zero heading the ring turns with the robot: each sensor's range to a wall (x = 1.5,
+    and y = 1.4 on the left) is the closed-form distance from its pose rotated by hand, and the
+    sensors facing away see nothing. (At yaw 0 a wrong rotation of the sonar offsets is invisible.)"""
+    robot = make_robot(sonar=atrv_sonar())
+    pose = (0.2, -0.3, math.radians(yaw_deg))
+    walls = [{"name": "front", "size": [0.2, 8.0, 1.0], "pose": [1.6, 0.0, 0.0]},
+             {"name": "left", "size": [8.0, 0.2, 1.0], "pose": [0.0, 1.5, 0.0]}]
+    with Simulator(robot, make_world(walls), sonar_schedule=SOLO) as sim:
+        sim.set_robot_pose(*pose)
+        r = sim.sonar()["ranges"]
+    hits = 0
+    for i in range(24):
+        exp = _expected_echo(robot, i, pose, [("x", 1.5), ("y", 1.4)])
+        if math.isfinite(exp):
+            hits += 1
+            assert r[i] == pytest.approx(exp, abs=1e-6), i
+        else:
+            assert r[i] == 2.0, i
+    assert hits >= 6
+
+
+def test_sonar_world_poses_rotate_the_layout_with_the_robot():
+    robot = make_robot(sonar=atrv_sonar())
+    pose = (1.0, -2.0, math.radians(30.0))
+    with Simulator(robot, make_world([]), sonar_schedule=SOLO) as sim:
+        sim.set_robot_pose(*pose)
+        got = sim.sonar_world_poses()
+    for i in range(24):
+        # the ring's documented layout: radius 0.3 at (i + 0.5) * 15 deg CCW from the front
+        a = math.radians((i + 0.5) * 15.0)
+        want = (1.0 + 0.3 * math.cos(a + pose[2]), -2.0 + 0.3 * math.sin(a + pose[2]), a + pose[2])
+        assert got[i, :2] == pytest.approx(want[:2], abs=1e-12), i
+        assert math.cos(got[i, 2] - want[2]) == pytest.approx(1.0, abs=1e-12), i
 
 
 @pytest.mark.parametrize("preset,seen", [("type_i", True), ("type_ii", False)])

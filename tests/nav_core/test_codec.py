@@ -574,3 +574,65 @@ def test_array_fields_refuse_a_conversion_that_changes_values():
         ArraySpec("int32", ((None,),)).check(np.array([2**31 + 5], np.int64))
     with pytest.raises(ValueError, match="do not fit int64"):
         ArraySpec("int64", ((None,),)).check(np.array([2**63 + 1], np.uint64))
+
+
+@pytest.mark.parametrize("version", [1, None])
+def test_unaligned_array_offset_is_refused(version):
+    """Every array offset is a multiple of 8 (module docstring): a header naming offset 4, with a
+    valid CRC and enough bytes behind it, is refused by name, not mapped onto the unaligned bytes.
+    The same payload with the array moved to offset 8 decodes (only the alignment is wrong)."""
+    import json
+
+    msg = Image(header=Header(seq=2), data=np.arange(60, dtype=np.uint8).reshape(4, 5, 3))
+    buf = encode(msg, version=version)
+    assert buf[3] == (version or 2)
+
+    def with_offset(off: int) -> bytes:
+        if version == 1:
+            def mutate(m):
+                m["a"][0][3] = off
+
+            out = _reencode(buf, mutate)
+            return out + bytes(8)  # room for 60 bytes at any offset up to 8
+        head, block, data = _v2_parts(buf)
+        meta = json.loads(head)
+        meta["a"][0][3] = off
+        return _v2_build(json.dumps(meta, separators=(",", ":")).encode(), block, data + bytes(8))
+
+    def shifted(payload: bytes, off: int) -> bytes:  # the 60 array bytes really placed at ``off``
+        start = len(payload) - 68
+        return payload[:start] + bytes(off) + payload[start:start + 60] + bytes(8 - off)
+
+    ok = decode(shifted(with_offset(8), 8))
+    assert ok.header == msg.header and np.array_equal(ok.data, msg.data)
+    with pytest.raises(DecodeError, match=r"array 'data': bad offset 4 / nbytes 60"):
+        decode(shifted(with_offset(4), 4))
+
+
+def test_format2_truncation_under_a_known_header_is_named():
+    """Once a format-2 header is known (kept per length, or in the layout cache), a payload cut
+    inside its data section is refused by its own check, naming both sizes and 'truncated' — not
+    left to fail inside numpy and come out as the catch-all 'malformed payload (...)'."""
+    import re
+
+    import nav_core.codec as codec
+
+    msg = Image(header=Header(seq=3, frame_id="cam"), data=np.arange(60, dtype=np.uint8).reshape(4, 5, 3))
+    buf = encode(msg)
+    assert type(buf) is bytes and buf[3] == 2
+    hlen, blen = struct.unpack_from("<II", buf, 4)
+    need = ((16 + hlen + blen + 7) & ~7) + 60  # the documented layout: aligned data section, 60 bytes
+    assert need == len(buf)
+    for known in ("kept header", "layout cache"):
+        assert decode(buf).header == msg.header  # the header is known now
+        if known == "layout cache":
+            codec._HEAD2_BY_LEN.clear()  # only the layout cache knows it
+        for cut in (1, 31, 60):
+            for payload in (buf[:-cut], bytearray(buf[:-cut])):  # the bytes path and the memoryview path
+                words = f"{need - cut}-byte payload is shorter than its {need} bytes of header and arrays (truncated?)"
+                with pytest.raises(DecodeError, match=re.escape(words)):
+                    decode(payload)
+    codec._HEAD2_BY_LEN.clear()
+    codec._DECODE2_CACHE.clear()
+    with pytest.raises(DecodeError, match=r"lie beyond the \d+-byte payload \(truncated\?\)"):
+        decode(buf[:-1])  # a header never seen: its layout check names the truncation

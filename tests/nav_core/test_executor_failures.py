@@ -163,7 +163,7 @@ def test_a_corrupt_packet_from_another_host_is_dropped_counted_and_reported(writ
     """Issue 2: a malformed payload is counted and dropped and never stops a node. It used to be
     dropped silently: nothing read the transport's count, summary.json did not have it and nothing
     was printed, so a host sending garbage looked like a silent producer."""
-    pytest.importorskip("zenoh")
+    import zenoh  # noqa: F401  (a declared dependency: missing fails, never skips)
     import socket
 
     from nav_core.codec import encode

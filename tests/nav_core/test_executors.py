@@ -281,3 +281,91 @@ def test_a_hung_stage_does_not_hold_the_actuator_source(write_yaml):
         nav_helpers.HOLD["release"].set()
         th.join(30.0)
     assert result["res"].exit_code == 0, result["res"].reason
+
+
+def test_node_seeds_do_not_depend_on_the_interpreters_hash_seed(write_yaml, tmp_path):
+    """A node's seed is a pure function of the run seed and its id, so the same seeded run gives
+    bit-identical outputs in two processes. Every other determinism test compares two runs in one
+    process, where a seed taken from ``hash(node_id)`` (salted per process by PYTHONHASHSEED)
+    would look deterministic too: here two ``navflow run`` processes get different hash seeds."""
+    import os
+    import subprocess
+    import sys
+
+    p = write_yaml("seeds.yaml", """
+        name: seeds
+        nodes:
+          cam: {plugin: core.counter, params: {count: 4, width: 4, height: 4}}
+          cam_b: {plugin: core.counter, params: {count: 4, width: 4, height: 4}}
+          log: {plugin: core.recorder, inputs: {msg: cam/frame}}
+          log_b: {plugin: core.recorder, inputs: {msg: cam_b/frame}}
+        """)
+    procs = {}
+    for hs in ("1", "2"):
+        env = {**os.environ, "PYTHONHASHSEED": hs}
+        procs[hs] = subprocess.Popen([sys.executable, "-m", "nav_core.cli", "run", str(p), "--seed", "7",
+                                      "--report", str(tmp_path / f"rep{hs}")], env=env, cwd=tmp_path,
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for hs, proc in procs.items():
+        out, err = proc.communicate(timeout=60)
+        assert proc.returncode == 0, err
+    runs = {hs: {n: (tmp_path / f"rep{hs}" / f"{n}.jsonl").read_text() for n in ("log", "log_b")} for hs in procs}
+    frames = [json.loads(line)["data"] for line in runs["1"]["log"].splitlines()]
+    assert len(frames) == 4 and np.asarray(frames).shape == (4, 4, 4, 3)  # the pixels themselves are recorded
+    assert runs["1"] == runs["2"]  # bit-identical across processes with other hash seeds
+    assert runs["1"]["log"] != runs["1"]["log_b"]  # and the two nodes' seeds do differ
+
+
+def test_summary_counts_the_messages_each_input_dropped(write_yaml):
+    """A node held back by a required input that has no data yet: its bounded fifo input overruns
+    (oldest dropped) and its ``latest`` input is replaced unread, tick after tick. Under lockstep
+    the counts are exact, and the node's summary (what summary.json carries) reports them per input
+    and in total."""
+    from nav_core.plugin import Output, Plugin, PluginParams
+    from nav_core.registry import Registry
+
+    class From(Plugin):
+        """Passes on the messages with v >= at (a stage that starts emitting late)."""
+
+        class Params(PluginParams):
+            at: float = 5.0
+
+        twist_in = Input(Twist)
+        twist_out = Output(Twist)
+
+        def process(self, twist_in):
+            return {"twist_out": twist_in} if twist_in.v >= self.params.at else None
+
+    class Held(Plugin):
+        q = Input(Twist, policy="fifo", depth=2)
+        val = Input(Twist, policy="latest")
+        gate = Input(Twist, policy="latest")  # required: nothing runs before it has data
+
+        def setup(self):
+            self.got = []
+
+        def process(self, q, val, gate):
+            self.got.append((q.v, val.v, gate.v))
+
+    p = write_yaml("held.yaml", """
+        name: held
+        nodes:
+          a: {plugin: core.counter, params: {count: 9}}
+          b: {plugin: core.counter, params: {count: 9}}
+          late: {plugin: t.from, params: {at: 5}, inputs: {twist_in: a/twist}}
+          held: {plugin: t.held, inputs: {q: a/twist, val: b/twist, gate: late/twist_out}}
+        """)
+    reg = Registry(extra={"core.counter": nav_helpers.Counter, "t.from": From, "t.held": Held}, use_entry_points=False)
+    ex = LockstepExecutor(build_graph(load_document(p), reg))
+    res = ex.run()
+    assert res.exit_code == 0 and res.ticks == 9, res.reason
+    # gate has data from tick 5 on. q (depth 2) overruns at ticks 2..5: 0, 1, 2, 3 dropped, [4, 5]
+    # kept; val's 0..4 are each replaced unread (5 drops), 5..8 read. held runs twice at tick 5 (two
+    # queued), then once per tick.
+    assert ex.rts["held"].plugin.got == [(4.0, 5.0, 5.0), (5.0, 5.0, 5.0), (6.0, 6.0, 6.0), (7.0, 7.0, 7.0),
+                                         (8.0, 8.0, 8.0)]
+    m = res.metrics["held"]
+    assert m["dropped_per_input"] == {"q": 4, "val": 5, "gate": 0}
+    assert m["dropped"] == 9
+    assert m["calls"] == 5 and m["msgs_in"] == 15
+    assert res.metrics["late"]["dropped"] == 0 and res.metrics["late"]["dropped_per_input"] == {"twist_in": 0}

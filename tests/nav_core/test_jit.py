@@ -77,28 +77,63 @@ def test_blas_probe_wants_the_compiled_module_not_a_left_over_pxd(tmp_path, monk
     assert jit._scipy_has_cython_blas() is True
 
 
-def test_no_kernel_reads_a_module_constant():
-    """STYLE: kernels take every threshold as an argument and never read module globals (numba
-    freezes a global's value into the compiled, cached code: changing the module constant later
-    silently keeps the old value in every cached kernel). Functions, modules and types are fine."""
+def _all_kernels():
+    """Every kernel defined in navflow's packages, {"module.name": python function}, whatever its
+    state: a LazyKernel not called yet, or the numba dispatcher that replaced it in its module's
+    globals once some kernel of the module ran (earlier in the session: another test, a warmup)."""
     import importlib
     import pkgutil
 
-    import numpy as np
-
+    import drivers
+    import nav_core
     import plugins
-    from nav_core.jit import LazyKernel
+    import schemas
 
-    kernels, constants = 0, []
-    for info in pkgutil.walk_packages(plugins.__path__, "plugins."):
-        mod = importlib.import_module(info.name)
-        for name, k in vars(mod).items():
-            if not (isinstance(k, LazyKernel) and k.py_func.__module__ == mod.__name__):
-                continue
-            kernels += 1
-            g = k.py_func.__globals__
-            for ref in k.py_func.__code__.co_names:
-                v = g.get(ref)
-                if isinstance(v, (int, float, str, tuple, list, dict, np.ndarray, np.generic)):
-                    constants.append(f"{mod.__name__}.{name} reads {ref} = {v!r}")
-    assert kernels > 30 and constants == [], constants
+    numba = sys.modules.get("numba")  # no dispatcher can exist before numba is imported
+    dispatcher = numba.core.dispatcher.Dispatcher if numba is not None else ()
+    found = {}
+    for pkg in (plugins, drivers, nav_core, schemas):
+        for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
+            mod = importlib.import_module(info.name)
+            for name, k in vars(mod).items():
+                if isinstance(k, LazyKernel) or (dispatcher and isinstance(k, dispatcher)):
+                    if k.py_func.__module__ == mod.__name__:  # defined here, not imported from elsewhere
+                        found[f"{mod.__name__}.{name}"] = k.py_func
+    return found
+
+
+def _njit_defs_in_source():
+    """Independent count: every ``@njit``-decorated ``def`` in the packages' source files."""
+    import re
+
+    out = set()
+    for top in ("plugins", "drivers", "nav_core", "schemas"):
+        for f in sorted((REPO / top).rglob("*.py")):
+            mod = ".".join(f.relative_to(REPO).with_suffix("").parts)
+            for m in re.finditer(r"^@njit\b[^\n]*\n(?:@[^\n]*\n)*def (\w+)", f.read_text(), re.M):
+                out.add(f"{mod}.{m.group(1)}")
+    return out
+
+
+def test_no_kernel_reads_a_module_constant():
+    """STYLE: kernels take every threshold as an argument and never read module globals (numba
+    freezes a global's value into the compiled, cached code: changing the module constant later
+    silently keeps the old value in every cached kernel). Functions, modules and types are fine.
+
+    Every kernel is inspected, compiled or not: a kernel that ran earlier in the session is a
+    numba dispatcher in its module by now (it used to be skipped, so the check depended on the
+    order of the tests)."""
+    import plugins.fuzzy.mamdani as mamdani
+
+    mamdani.membership(np.linspace(0, 1, 5), (0.0, 0.2, 0.4, 0.6))  # some kernels are dispatchers now
+    assert not isinstance(vars(mamdani)["_trap"], LazyKernel)
+    kernels = _all_kernels()
+    assert set(kernels) == _njit_defs_in_source() and len(kernels) > 30
+    constants = []
+    for qual, fn in sorted(kernels.items()):
+        g = fn.__globals__
+        for ref in fn.__code__.co_names:
+            v = g.get(ref)
+            if isinstance(v, (int, float, str, tuple, list, dict, np.ndarray, np.generic)):
+                constants.append(f"{qual} reads {ref} = {v!r}")
+    assert constants == [], constants

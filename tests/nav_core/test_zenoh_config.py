@@ -40,7 +40,8 @@ def _known_subset(live, known, path=""):
 
 
 def test_known_keys_match_installed_zenoh():
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh
+
     live = json.loads(str(zenoh.Config()))
     assert _known_subset(live, KNOWN_KEYS) == []
     # and nothing in KNOWN_KEYS that zenoh does not accept: every dict section is accepted by from_json5
@@ -125,7 +126,7 @@ def test_navflow_settings_from_hosts():
 
 
 def test_build_config_sets_the_keys(tmp_path):
-    pytest.importorskip("zenoh")
+    import zenoh  # noqa: F401  (a declared dependency: missing fails, never skips)
     f = tmp_path / "z.json5"
     f.write_text("{ transport: { link: { tx: { lease: 3000 } } } }")
     cfg = build_config({"a": {"listen": ["tcp/127.0.0.1:7999"]}}, "a", f)
@@ -152,7 +153,7 @@ def _free_port() -> int:
 
 @pytest.fixture
 def pair():
-    pytest.importorskip("zenoh")
+    import zenoh  # noqa: F401  (a declared dependency: missing fails, never skips)
     port = _free_port()
     hosts = {"a": {"listen": [f"tcp/127.0.0.1:{port}"]}, "b": {"connect": [f"tcp/127.0.0.1:{port}"]}}
     a = ZenohTransport(hosts, match_timeout_s=5.0).open("t", "a")

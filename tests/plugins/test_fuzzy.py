@@ -19,7 +19,7 @@ from plugins.fuzzy.tables import (
 )
 from plugins.navigation.goal_controller import DEFAULT_RULES
 
-skfuzzy = pytest.importorskip("skfuzzy")
+import skfuzzy  # noqa: E402  (a declared test dependency: missing fails, never skips)
 from skfuzzy import control as ctrl  # noqa: E402
 
 
