@@ -141,7 +141,6 @@ def test_sigterm_while_a_zenoh_host_waits_for_its_peers_stops_it(tmp_path):
     SIGTERM during that wait ends it at once, with the report (its sources torn down)."""
     import signal
     import socket
-    import time
 
     with socket.socket() as sk:
         sk.bind(("127.0.0.1", 0))
@@ -162,14 +161,19 @@ def test_sigterm_while_a_zenoh_host_waits_for_its_peers_stops_it(tmp_path):
                           "--peer-timeout", "300", "--report", str(rep)], cwd=REPO, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
     try:
-        time.sleep(3.0)  # up and waiting for 'src' (host b is never started)
-        assert p.poll() is None, p.communicate()
+        # the host's note that it is waiting for 'src' (host b is never started; the note comes
+        # PEER_NOTE_S into the wait): a sleep instead could signal a slow start before the wait
+        first = ""
+        while "is waiting for 'src' of host 'b'" not in first:
+            line = p.stderr.readline()
+            assert line, (first, p.poll())  # ended, or closed stderr, before it waited
+            first += line
         p.send_signal(signal.SIGTERM)
         out, err = p.communicate(timeout=60)  # a hang guard: far below the 300 s it would wait for
     finally:
         if p.poll() is None:
             p.kill()
-    assert p.returncode == 143, (p.returncode, err)
+    assert p.returncode == 143, (p.returncode, first + err)
     s = json.loads((rep / "summary.json").read_text())
     assert s["exit_reason"] == "interrupted (SIGTERM)"
 

@@ -160,8 +160,11 @@ def test_a_realtime_source_that_falls_behind_its_rate_counts_the_ticks_it_skippe
         """)
     res = RealtimeExecutor(build_graph(load_document(p), reg)).run(duration_s=0.6)
     src = res.metrics["src"]
-    assert res.exit_code == 0 and 5 <= src["calls"] <= 25, src
-    assert src["ticks_skipped"] >= 2 * src["calls"], src  # 200 Hz asked, ~30 Hz possible
+    # each call sleeps >= 30 ms, so at most 0.6 / 0.03 + 1 calls fit, however fast the machine; a
+    # loaded one makes fewer, never more (no lower bound beyond one: no wall-clock assumption)
+    assert res.exit_code == 0 and 1 <= src["calls"] <= 21, src
+    # 6 ticks of 200 Hz pass during every 30 ms call: at least 5 of them are skipped per call
+    assert src["ticks_skipped"] >= 4 * src["calls"], src
     assert "ticks_skipped" not in res.metrics["rec"]
     lock = LockstepExecutor(build_graph(load_document(p), reg)).run(frames=3)
     assert lock.metrics["src"]["ticks_skipped"] == 0

@@ -157,9 +157,16 @@ def test_atrv_rotated_reaches_the_goal_without_collision(tmp_path):
 @pytest.mark.slow
 def test_atrv_rotated_drives_under_the_real_time_executor(tmp_path):
     """Wall-clock run: the simulator's stamps and the run clock start together, so the motion node's
-    staleness checks pass and the robot moves (it stood still when the clock started before setup)."""
-    res = run_graph(load_graph(REPO / "pipelines/atrv_rotated.yaml"), executor="realtime", duration_s=4.0,
-                    report_dir=tmp_path, progress=False)
+    staleness checks pass and the robot moves (it stood still when the clock started before setup).
+    The kernels are compiled first, as ``navflow warmup`` does: on an empty numba cache the first
+    frames would take seconds of compiling, the motion node would rightly stop on stale vision, and
+    whether the robot got 0.3 m in 4 s would depend on which tests ran before."""
+    from nav_core.warmup import modules_of, warm_one
+
+    graph = load_graph(REPO / "pipelines/atrv_rotated.yaml")
+    for mod in modules_of([graph]):
+        warm_one(mod)
+    res = run_graph(graph, executor="realtime", duration_s=4.0, report_dir=tmp_path, progress=False)
     assert res.exit_code == 0, res.summary["exit_reason"]
     assert res.summary["path_length_m"] > 0.3 and res.summary["collisions"] == 0  # it drove (0.6 m/s cruise)
 
