@@ -20,7 +20,11 @@ def quick(tmp_path_factory):
 @pytest.mark.slow
 def test_layout_and_figures(quick):
     out, res = quick
-    assert {"range", "colour", "nav", "seed", "quick"} <= set(res)
+    assert {"range", "two", "colour", "nav", "seed", "quick"} <= set(res)
+    for rig in ("rotated", "parallel"):
+        assert set(res["two"]["rigs"][rig]) == set(atrv.TWO_METHODS)
+        for r in res["two"]["rigs"][rig].values():
+            assert {"n_two", "n_total", "max_pct", "mean_pct", "points"} <= set(r) and r["n_total"] == 4
     for rig in ("rotated", "parallel", "monocular"):
         assert (out / f"range_{rig}.png").is_file()
         for method in ("integer", "subpixel"):
@@ -54,6 +58,10 @@ def test_sanity(quick):
         for p in r["points"]:
             assert math.isfinite(p["true_m"]) and p["true_m"] > 0.5
             assert math.isfinite(p["true_strict_m"]) and p["true_strict_m"] > 0.5
+    # two boxes side by side: one value per box, each near its front face, from each box's own corners
+    for rig in ("rotated", "parallel"):
+        r = res["two"]["rigs"][rig]["split"]
+        assert r["n_two"] == r["n_total"] and r["max_pct"] < 10.0, r
     # YCbCr finds the yellow face where it is in view, with little background
     y = res["colour"]["in_view"]["ycbcr"]["yellow"]
     assert y["detected"] > 0.9 and y["fp"] < 0.005
@@ -94,6 +102,16 @@ def test_poses_are_seeded_and_visible():
     near, far = atrv.visible_span(robot)
     assert len(a) >= 30 and a[0][0] == pytest.approx(near) and a[-1][0] == pytest.approx(far)
     assert all(abs(y) <= 0.6 * d for d, y, _ in a)
+
+
+def test_two_box_placements_are_seeded_and_wholly_in_view():
+    robot = atrv.load_graph(atrv.STUDIES / "atrv_range_rotated.yaml").robot
+    a = atrv.two_poses(robot, 6, 2)
+    assert a == atrv.two_poses(robot, 6, 2) and a != atrv.two_poses(robot, 6, 3) and len(a) == 6
+    lo, hi = atrv.TWO_DEPTH_M
+    ylo, yhi = atrv.TWO_LATERAL_M
+    assert all(lo <= d1 <= hi and lo <= d2 <= hi and ylo <= y1 <= yhi and ylo <= -y2 <= yhi for d1, y1, d2, y2 in a)
+    assert "two" in atrv.EXPERIMENTS
 
 
 def test_combine_single_is_the_paper_rule():

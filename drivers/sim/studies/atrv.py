@@ -1,4 +1,5 @@
-"""``navflow reproduce atrv``: the ATRV-mini paper's three experiments against the simulator.
+"""``navflow reproduce atrv``: the ATRV-mini paper's three experiments against the simulator, and a
+fourth on its two-obstacle rule.
 
 Tsalatsanis, Valavanis, Tsourveloudis (2007); spec ``shared/spec/atrv.md`` ("Reported range results",
 "Reported segmentation results", "Motion algorithm"). Every graph is built from a YAML pipeline in
@@ -99,6 +100,12 @@ imported: they are reached through the plugin registry only.
    only (``motion.params.use_sonar`` / ``use_vision``), each a full ``run_graph`` with a report dir
    (``trajectory.png``, ``summary.json``): goal reached, collisions, minimum clearance, path length.
 
+4. **Two obstacles** (§3.8: "in case of two obstacles ... two values"; not a table of the paper):
+   two yellow Type II boxes side by side (``atrv_range_two.yaml``) at :func:`two_poses`, both
+   stereo rigs with ``combine: auto``, each box's value against its front face, with each box's own
+   quadrants (``features.moravec_stereo`` ``split_objects``, the pipelines' default) and with the
+   paper's one box around both.
+
 ``results.json`` layout: see README "Reproducing the ATRV-mini paper".
 """
 
@@ -176,6 +183,8 @@ MIN_IN_VIEW_PX = 50
 PAPER_COLOUR = {"ycbcr": "> 92 %, no background", "hsi": "> 70 %, many background px",
                 "cmyk": "> 85 %, many background px"}
 
+#: the experiments of ``navflow reproduce atrv`` (``--only``), in the order they run
+EXPERIMENTS = ("range", "two", "colour", "nav")
 NAV_WORLDS = ("atrv_two_obstacles", "atrv_three_obstacles", "atrv_sonar_only", "atrv_vision_only")
 NAV_MODES = {"vision+sonar": [], "vision": ["motion.params.use_sonar=false"],
              "sonar": ["motion.params.use_vision=false"]}
@@ -532,6 +541,86 @@ def run_range(out: Path, n: int, seed: int, progress: Progress | None = None) ->
     return res
 
 
+#: the two-obstacle experiment's variants: each box's own quadrants (the pipelines' default) and the
+#: paper's one box around both (features.moravec_stereo split_objects: false)
+TWO_METHODS = {"split": [], "one_box": ["moravec.params.split_objects=false"]}
+#: its boxes' front faces from the rig (m) and lateral offsets of their centres (|y|, m)
+TWO_DEPTH_M, TWO_LATERAL_M = (1.5, 4.0), (0.25, 0.7)
+
+
+def two_poses(robot: dict[str, Any], n: int, seed: int) -> list[tuple[float, float, float, float]]:
+    """``n`` seeded ``(d_left, y_left, d_right, y_right)`` placements of the two boxes (front faces
+    ahead of the rig, m; centres' lateral offsets, y left), each box wholly inside both images and
+    clear of the other (its ground-truth mask at least 4 px from the borders in both cameras)."""
+    from drivers.sim.core import Simulator
+
+    rng = np.random.default_rng(seed)
+    out: list[tuple[float, float, float, float]] = []
+    with Simulator(robot, WORLDS / "atrv_range_two.yaml", seed=seed, distortion=False) as sim:
+        for _ in range(200 * n):
+            if len(out) == n:
+                break
+            d1, d2 = rng.uniform(*TWO_DEPTH_M, 2)
+            y1, y2 = rng.uniform(*TWO_LATERAL_M), -rng.uniform(*TWO_LATERAL_M)
+            _place_two(sim, robot, d1, y1, d2, y2)
+            seen = True
+            for cam in ("left", "right"):
+                mask, labels = sim.gt_mask(cam)
+                for name in ("left_box", "right_box"):
+                    cols = np.flatnonzero((mask == _label_of(labels, name)).any(0))
+                    seen = seen and cols.size > 0 and cols.min() > 3 and cols.max() < mask.shape[1] - 4
+            if seen:
+                out.append((float(d1), float(y1), float(d2), float(y2)))
+    return out
+
+
+def _place_two(sim: Any, robot: dict[str, Any], d1: float, y1: float, d2: float, y2: float) -> None:
+    bx = robot["camera"]["x_m"] + TARGET_SIZE[0] / 2
+    sim.set_object_pose("left_box", bx + d1, y1, 0.0)
+    sim.set_object_pose("right_box", bx + d2, y2, 0.0)
+
+
+def _two_stereo(rig: str, overrides: list[str], poses, seed: int, tick: Callable[[], None]) -> dict[str, Any]:
+    """One rig and variant over the placements: each pose's two values against the boxes' front faces."""
+    tap = _Tap()
+    graph = load_graph(STUDIES / f"atrv_range_{rig}.yaml",
+                       ["sim.params.world=../worlds/atrv_range_two.yaml", "range.params.combine=auto", *overrides])
+    robot = graph.robot
+    rows, errs = [], []
+    with LockstepExecutor(graph, seed=seed, on_output=tap) as ex:
+        sim = ex.plugin("sim").sim
+        for d1, y1, d2, y2 in poses:
+            _place_two(sim, robot, d1, y1, d2, y2)
+            tap.msgs.clear()
+            ex.step()
+            tick()
+            rng = tap.get("range", "range")
+            got = [float(r) for r in rng.ranges] if rng is not None and rng.valid else []
+            rows.append({"d_left_m": d1, "y_left_m": y1, "d_right_m": d2, "y_right_m": y2, "measured_m": got,
+                         "reason": "" if rng is None else rng.reason})
+            if len(got) == 2:  # the left edge's obstacle first
+                errs += [abs(got[0] / d1 - 1), abs(got[1] / d2 - 1)]
+    e = np.array(errs, float)
+    return {"n_two": len(e) // 2, "n_total": len(rows), "points": rows,
+            "max_pct": float(100 * e.max()) if e.size else None, "mean_pct": float(100 * e.mean()) if e.size else None}
+
+
+def run_two(n: int, seed: int, progress: Progress | None = None) -> dict[str, Any]:
+    """Two boxes side by side, both stereo rigs, each box's own quadrants against one box around both."""
+    robot = load_graph(STUDIES / "atrv_range_rotated.yaml").robot
+    poses = two_poses(robot, n, seed)
+    total, done = len(poses) * 2 * len(TWO_METHODS), [0]
+
+    def tick() -> None:
+        done[0] += 1
+        if progress is not None:
+            progress(done[0], total)
+
+    return {"depth_m": list(TWO_DEPTH_M), "lateral_m": list(TWO_LATERAL_M),
+            "rigs": {rig: {m: _two_stereo(rig, ov, poses, seed, tick) for m, ov in TWO_METHODS.items()}
+                     for rig in ("rotated", "parallel")}}
+
+
 def _plot_range(path: Path, rig: str, by_method: dict[str, Any]) -> None:
     import matplotlib
 
@@ -833,6 +922,19 @@ def range_table(res: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def two_table(res: dict[str, Any]) -> str:
+    lines = [f"Two obstacles side by side (§3.8: two values, one per vertical edge; boxes' front faces "
+             f"{res['depth_m'][0]:g}-{res['depth_m'][1]:g} m, |y| {res['lateral_m'][0]:g}-{res['lateral_m'][1]:g} m), "
+             f"error of each box's value against its front face",
+             "| rig | corners | poses with two values | max error | mean error |", "|---|---|---|---|---|"]
+    names = {"split": "each box's own quadrants (split_objects)", "one_box": "one box around both (paper)"}
+    for rig, by in res["rigs"].items():
+        for method, r in by.items():
+            lines.append(f"| {rig} | {names.get(method, method)} | {r['n_two']}/{r['n_total']} | "
+                         f"{_f(r['max_pct'], '.2f')} % | {_f(r['mean_pct'], '.2f')} % |")
+    return "\n".join(lines)
+
+
 def colour_table(res: dict[str, Any], stage: str = "raw") -> str:
     nd = len(res['distances_m'])
     lines = [f"Colour segmentation ({stage} masks; {nd} distance{'s' if nd != 1 else ''} x lights "
@@ -919,7 +1021,7 @@ def nav_table(res: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``navflow reproduce atrv [--out DIR] [--seed N] [--quick] [--only range,colour,nav]``."""
+    """``navflow reproduce atrv [--out DIR] [--seed N] [--quick] [--only range,two,colour,nav]``."""
     from nav_core.cli import ArgumentParser, non_negative_int, positive
 
     ap = ArgumentParser(prog="navflow reproduce atrv",
@@ -928,14 +1030,15 @@ def main(argv: list[str] | None = None) -> int:
                     help="output directory for results.json and the PNGs (default: runs/reproduce_atrv, under the current directory)")
     ap.add_argument("--seed", type=non_negative_int, default=0, help="seed of the poses, world variation and sensor noise")
     ap.add_argument("--quick", action="store_true", help="a few points per experiment (for tests)")
-    ap.add_argument("--only", default="range,colour,nav", help="comma-separated subset of range,colour,nav")
+    ap.add_argument("--only", default=",".join(EXPERIMENTS),
+                    help=f"comma-separated subset of {','.join(EXPERIMENTS)}")
     ap.add_argument("--range-points", type=positive(int), default=None, help="range poses (default 32; quick 4)")
     args = ap.parse_args(argv)
     only = [s.strip() for s in args.only.split(",") if s.strip()]
-    bad = [s for s in only if s not in ("range", "colour", "nav")]
+    bad = [s for s in only if s not in EXPERIMENTS]
     if bad:
-        print(f"{ap.prog}: error: argument --only: unknown experiment(s) {', '.join(bad)} (expected range, colour, "
-              f"nav)", file=sys.stderr)
+        print(f"{ap.prog}: error: argument --only: unknown experiment(s) {', '.join(bad)} (expected "
+              f"{', '.join(EXPERIMENTS)})", file=sys.stderr)
         return 2
     out = Path(args.out)
     try:
@@ -955,6 +1058,13 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             bar.close()
         print(range_table(results["range"]), end="\n\n")
+    if "two" in only:
+        bar = Progress("two")
+        try:
+            results["two"] = run_two(4 if args.quick else 16, args.seed, bar)
+        finally:
+            bar.close()
+        print(two_table(results["two"]), end="\n\n")
     if "colour" in only:
         bar = Progress("colour")
         dists = [2.0] if args.quick else [1.5, 2.25, 3.0]
