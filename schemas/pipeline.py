@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -65,6 +66,8 @@ class PipelineSpec(_Strict):
     @classmethod
     def _robot_kind(cls, v: Any) -> Any:
         # one line instead of pydantic's one per union member ("robot.dict[str,any]: ..., robot.str: ...")
+        if isinstance(v, Mapping) and not isinstance(v, dict):
+            return dict(v)
         if v is not None and not isinstance(v, (dict, str)):
             raise ValueError(f"must be a profile file path or a mapping (profile: path plus overrides), "
                              f"not {type(v).__name__}")

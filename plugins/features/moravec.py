@@ -16,8 +16,10 @@ object (each label of the mask, or all non-zero pixels) is split into 2x2 quadra
 quadrant's point is its pixel of maximum interest. ``region = 4 * label_rank + quadrant`` with
 quadrants 0 top-left, 1 top-right, 2 bottom-left, 3 bottom-right and ``label_rank`` the label's
 index in the mask's label values sorted high to low (red 0, green 1, blue 2, yellow 3 when all
-four are declared), so left and right images number their regions alike. Alternatively the
-``top_k`` global maxima with greedy non-max suppression (``region = -1``).
+four are declared), so left and right images number their regions alike. Split at a column
+between two objects side by side (``split_u``; ``features.moravec_stereo``'s ``split_objects``),
+each side is an object of its own: ``region = 4 * (2 * label_rank + side) + quadrant``, side 0
+left. Alternatively the ``top_k`` global maxima with greedy non-max suppression (``region = -1``).
 
 Examples
 --------
@@ -38,7 +40,7 @@ from nav_core.jit import njit
 from pydantic import Field
 
 from nav_core.plugin import Input, Output, Plugin, PluginParams
-from plugins.stereo.geometry import gap_column
+from plugins.stereo.geometry import two_objects_gap
 from schemas.messages import Image, InterestPoints, Mask, StereoInterestPoints, StereoMasks, StereoPair
 
 MARGIN = 3  # window radius 2 + shift 1: pixels nearer the border have no full Eq. 4 window
@@ -376,6 +378,8 @@ def interest_points(
         args = (bool(per_label), declared, extra, int(bbox_margin), math.floor(min_score))
         if split_u is None:
             return _region_points(m, f, *args)
+        if not (math.isfinite(split_u) and 0 <= split_u < m.shape[1] - 1):
+            raise ValueError(f"moravec: split_u must be a column inside the image (0 .. {m.shape[1] - 1}), got {split_u!r}")
         return _split_region_points(m, f, int(math.floor(split_u)), args)
     if mode != "top_k":
         raise ValueError(f"moravec: mode {mode!r} unknown; expected 'regions' or 'top_k'")
@@ -438,6 +442,7 @@ def warmup() -> None:
     interest_points(m)
     interest_points(m, mode="top_k")
     interest_points(m, split_u=4.0)
+    two_objects_gap(m)  # moravec_stereo's split decision
 
 
 class MoravecParams(PluginParams):
@@ -462,8 +467,8 @@ class MoravecStereoParams(MoravecParams):
     """:class:`MoravecParams` plus the split of two objects side by side (regions mode)."""
 
     split_objects: bool = Field(
-        True, description="regions mode: when both masks hold objects side by side (split_gap_px object-free "
-        "columns between them), give each side its own 2x2 quadrants (4 points per obstacle) instead of splitting "
+        True, description="regions mode: when both masks hold exactly two objects side by side (split_gap_px "
+        "object-free columns between them), give each its own 2x2 quadrants (4 points per obstacle) instead of splitting "
         "one box around both. Interpretation (the paper segments 'the area that contains the object of interest' "
         "and handles the two closest obstacles); false: one box around all pixels of a label"
     )
@@ -500,10 +505,13 @@ class Moravec(Plugin):
 class MoravecStereo(Plugin):
     """Moravec interest points of both filtered masks of a stereo pair.
 
-    In regions mode, two objects side by side in both masks (``split_objects``) get 4 points each,
-    the quadrant maxima of each one's own bounding box, so each obstacle's pairs are its own corners
-    whatever the two objects' heights and widths (one box split around both pairs the corners of
-    different objects in about 1 layout of 6).
+    In regions mode, exactly two objects side by side in both masks (``split_objects``) get 4 points
+    each, the quadrant maxima of each one's own bounding box, so each obstacle's pairs are its own
+    corners whatever the two objects' heights and widths (one box split around both pairs the
+    corners of different objects in some layouts). Three objects keep one box: the two images'
+    widest gaps may then lie between different objects, and pairing by region would mix them. (Two
+    of three objects that overlap in one camera's view are one blob there, and the images can then
+    split between different objects: the paper's limit of "the two closest obstacles".)
     """
 
     Params = MoravecStereoParams
@@ -516,8 +524,8 @@ class MoravecStereo(Plugin):
         p = self.params
         split_l = split_r = None
         if p.mode == "regions" and p.split_objects:
-            split_l = gap_column(masks.left.data, 0, p.split_gap_px)
-            split_r = gap_column(masks.right.data, 0, p.split_gap_px) if split_l is not None else None
+            split_l = two_objects_gap(masks.left.data, 0, p.split_gap_px)
+            split_r = two_objects_gap(masks.right.data, 0, p.split_gap_px) if split_l is not None else None
             if split_r is None:
                 split_l = None
         left = _points(masks.left, stereo.left if stereo is not None else None, p, split_l)

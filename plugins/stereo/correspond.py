@@ -861,7 +861,7 @@ def face_edges(
     left, right : (N, 2) float
         Region pairs (pixels), e.g. from :func:`correspond_regions`.
     region : (N,) int
-        Their region indices (``4 * object + quadrant``).
+        Their region indices (``4 * object + quadrant``; see :mod:`plugins.features.moravec`).
     right_corners : (R, 2) float
         The right image's region maximum of every region index (NaN where none).
     geo : (13,) float64

@@ -70,7 +70,7 @@ def combine(
         ``single``: M = 1, the mean of all but the smallest and the largest Z (the mean of all
         when N <= 2); its lateral the mean of the same measurements'. ``edges``: M = 2 (left
         edge, right edge; 1 if all points share one side), each the mean of that edge's values;
-        a side with more than two (``features.moravec_stereo``'s ``split_objects`` gives each of
+        a side with three or more (``features.moravec_stereo``'s ``split_objects`` gives each of
         two obstacles its own four) gets the one-obstacle rule (its min and max dropped).
         ``auto``: ``edges`` when ``split_u`` is given, else ``single``.
 
@@ -99,7 +99,10 @@ def combine(
 
 def _drop_extremes(z: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     """The one-obstacle rule: the mean of all but the smallest and the largest Z (of all when
-    there are two or fewer), with the same measurements' mean lateral offset."""
+    there are two or fewer), with the same measurements' mean lateral offset. A side of ``edges``
+    with three (one pair dropped by the epipolar check, or three quadrants of one box around both
+    on one side of the gap) takes their median: measured on the two-obstacle study, the mean of
+    three gave max 7.6 % / mean 2.8 % against 4.5 % / 1.4 % (rotated rig, seed 0)."""
     if z.size <= 2:
         return float(z.mean()), float(y.mean())
     mid = np.argsort(z, kind="stable")[1:-1]
@@ -107,9 +110,10 @@ def _drop_extremes(z: np.ndarray, y: np.ndarray) -> tuple[float, float]:
 
 
 @njit(cache=True)
-def _column_gap(mask, label):
-    """``(width, centre)`` of the widest run of object-free columns between the first and the last
-    object column (px); ``(-1, -1.0)`` without object pixels (``label == 0``: any non-zero pixel)."""
+def _column_gap(mask, label, min_gap):
+    """``(width, centre, count)`` of the object-free column runs between the first and the last
+    object column: the widest run's width and middle (px), and how many runs are ``min_gap`` or
+    wider; ``(-1, -1.0, 0)`` without object pixels (``label == 0``: any non-zero pixel)."""
     h, w = mask.shape
     colany = np.zeros(w, np.uint8)
     for v in range(h):
@@ -123,9 +127,12 @@ def _column_gap(mask, label):
     first = -1
     widest = 0
     centre = -1.0
+    count = 0
     run = 0
     for u in range(w):
         if colany[u]:
+            if first >= 0 and run > 0 and run >= min_gap:
+                count += 1
             if first >= 0 and run > widest:
                 widest = run
                 centre = u - 0.5 * (run + 1)  # the middle of columns u - run .. u - 1
@@ -135,8 +142,8 @@ def _column_gap(mask, label):
         elif first >= 0:
             run += 1
     if first < 0:
-        return -1, -1.0
-    return widest, centre
+        return -1, -1.0, 0
+    return widest, centre, count
 
 
 def objects_apart(mask: np.ndarray, label: int = 0, min_gap_px: int = 3) -> bool:
@@ -162,8 +169,24 @@ def gap_column(mask: np.ndarray, label: int = 0, min_gap_px: int = 3) -> float |
     >>> gap_column(m)
     14.5
     """
-    width, centre = _column_gap(_as_u8(mask, "mask"), int(label))
+    width, centre, _ = _column_gap(_as_u8(mask, "mask"), int(label), max(int(min_gap_px), 1))
     return float(centre) if width >= int(min_gap_px) else None
+
+
+def two_objects_gap(mask: np.ndarray, label: int = 0, min_gap_px: int = 3) -> float | None:
+    """:func:`gap_column` when the mask holds exactly two objects side by side (one object-free gap
+    of at least ``min_gap_px`` columns), else None: three objects, or one, or none.
+
+    Examples
+    --------
+    >>> m = np.zeros((10, 40), np.uint8); m[2:6, 3:10] = 100; m[4:8, 20:30] = 100
+    >>> two_objects_gap(m)
+    14.5
+    >>> m[2:6, 34:38] = 100; two_objects_gap(m) is None
+    True
+    """
+    width, centre, count = _column_gap(_as_u8(mask, "mask"), int(label), max(int(min_gap_px), 1))
+    return float(centre) if count == 1 and width >= int(min_gap_px) else None
 
 
 # --- object regions -------------------------------------------------------------------------
@@ -288,7 +311,8 @@ def region_maxima(
     mask : (H, W) uint8
         Thresholded image whose object bounding box defines the quadrants.
     region : (N,) int or None
-        Region indices already assigned by the feature stage (``4 * object_rank + quadrant``,
+        Region indices already assigned by the feature stage (``4 * object + quadrant``, object the
+        label rank, or ``2 * rank + side`` when features.moravec_stereo split two objects,
         quadrants 0..3 row-major, -1 none; ``features.moravec``'s numbering); used when given and
         any is >= 0, otherwise the 2x2 quadrants of the mask's object bbox are computed here.
     label : int

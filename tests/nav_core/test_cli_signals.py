@@ -163,6 +163,10 @@ def test_sigterm_while_a_zenoh_host_waits_for_its_peers_stops_it(tmp_path):
     try:
         # the host's note that it is waiting for 'src' (host b is never started; the note comes
         # PEER_NOTE_S into the wait): a sleep instead could signal a slow start before the wait
+        import threading
+
+        guard = threading.Timer(60.0, p.kill)  # the note never coming must not hang the test 300 s
+        guard.start()
         first = ""
         while "is waiting for 'src' of host 'b'" not in first:
             line = p.stderr.readline()
@@ -171,6 +175,7 @@ def test_sigterm_while_a_zenoh_host_waits_for_its_peers_stops_it(tmp_path):
         p.send_signal(signal.SIGTERM)
         out, err = p.communicate(timeout=60)  # a hang guard: far below the 300 s it would wait for
     finally:
+        guard.cancel()
         if p.poll() is None:
             p.kill()
     assert p.returncode == 143, (p.returncode, first + err)

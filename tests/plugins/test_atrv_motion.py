@@ -503,9 +503,9 @@ def test_wrap_angle_matches_atan2_on_half_open_interval():
 
     assert wrap_angle(math.pi) == -math.pi and wrap_angle(-math.pi) == -math.pi
     assert wrap_angle(0.0) == 0.0
-    assert wrap_angle(math.pi - 1e-6) == pytest.approx(math.pi - 1e-6)
-    assert wrap_angle(math.pi + 1e-6) == pytest.approx(-math.pi + 1e-6)
-    assert wrap_angle(-math.pi - 1e-6) == pytest.approx(math.pi - 1e-6)
+    assert wrap_angle(math.pi - 1e-6) == pytest.approx(math.pi - 1e-6, abs=1e-12)
+    assert wrap_angle(math.pi + 1e-6) == pytest.approx(-math.pi + 1e-6, abs=1e-12)
+    assert wrap_angle(-math.pi - 1e-6) == pytest.approx(math.pi - 1e-6, abs=1e-12)
     assert wrap_angle(3.0 - 2 * math.pi) == pytest.approx(3.0)
     for k in (-3, -1, 1, 2, 5):
         assert wrap_angle(2 * math.pi * k) == pytest.approx(0.0, abs=1e-9)

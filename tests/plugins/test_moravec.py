@@ -183,6 +183,21 @@ def test_stereo_splits_only_when_both_masks_hold_two_objects():
     assert regions(two, one) == ([0, 1, 2, 3],) * 2 == regions(one, two)  # numbered alike or not at all
     assert regions(two, two, split_objects=False) == ([0, 1, 2, 3],) * 2
     assert regions(two, two, split_gap_px=25) == ([0, 1, 2, 3],) * 2  # the gap is 20 columns
+    # three objects keep one box: the images' widest gaps can lie between different objects (the
+    # left image split A | B C, the right A B | C), and pairing regions by index would mix them
+    three = two.copy()
+    three[20:40, 113:118] = 100
+    assert gap_column(three) is not None
+    assert regions(three, three) == ([0, 1, 2, 3],) * 2 == regions(three, two)
+
+
+def test_split_u_must_be_a_column_inside_the_image():
+    m = np.zeros((20, 60), np.uint8)
+    m[5:15, 44:57] = 100
+    for bad in (-5.0, -1.0, 59.0, 80.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="split_u must be a column inside the image"):
+            interest_points(m, split_u=bad)
+    assert interest_points(m, split_u=0.0)[2].tolist() == [4, 5, 6, 7]  # all on the right side
 
 
 def region_points_ref(mask, image=None, per_label=True, label_values=None, bbox_margin=2, min_score=0):

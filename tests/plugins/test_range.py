@@ -198,17 +198,15 @@ def _box_masks(boxes, alpha=ALPHA, w=W, h=240):
 
 
 def _chain_range(masks, mode, split_objects=False):
-    """Moravec -> region correspondence -> toed-in range, the pipeline's stages on the masks
-    (``split_objects``: features.moravec_stereo's split of two objects side by side)."""
-    from plugins.features.moravec import interest_points
+    """features.moravec_stereo -> region correspondence -> toed-in range, the pipeline's stages on
+    the masks (``split_objects``: the Moravec stage's split of two objects side by side)."""
+    from plugins.features.moravec import MoravecStereo
     from plugins.stereo.correspond import correspond_regions
-    from plugins.stereo.geometry import gap_column
 
-    gaps = [gap_column(m) for m in masks] if split_objects else [None, None]
-    if None in gaps:
-        gaps = [None, None]
-    pl, sl, rl = interest_points(masks[0], label_values=[100], split_u=gaps[0])
-    pr, sr, rr = interest_points(masks[1], label_values=[100], split_u=gaps[1])
+    sm = StereoMasks(left=Mask(data=masks[0], labels={100: "yellow"}), right=Mask(data=masks[1], labels={100: "yellow"}))
+    pts = MoravecStereo({"split_objects": split_objects}).process(masks=sm)["points"]
+    pl, sl, rl = pts.left.points, pts.left.scores, pts.left.region
+    pr, sr, rr = pts.right.points, pts.right.scores, pts.right.region
     lp, rp, _, _ = correspond_regions(pl, sl, pr, sr, masks[0], masks[1], left_region=rl, right_region=rr)
     return estimate_range(lp, rp, rig="toed_in", baseline_m=B, hfov_rad=HFOV, width=W, toe_in_rad=ALPHA,
                           mode=mode, left_mask=masks[0], right_mask=masks[1])
@@ -276,6 +274,35 @@ def test_split_objects_ranges_each_of_two_obstacles_in_any_layout():
     assert sum(whole) < len(layouts) - 3
 
 
+def test_three_obstacles_keep_the_papers_one_box():
+    """Three boxes: the left image's widest gap can lie between other boxes than the right one's
+    (the boxes' disparities differ, so their gaps shift differently), and splitting each image at
+    its own gap paired corners of different boxes (13.9 m for boxes at 4.6-7.9 m; a phantom at
+    3.3 m in the review's case). features.moravec_stereo keeps one box for three objects, so
+    split_objects changes nothing there."""
+    from plugins.stereo.geometry import gap_column
+
+    from plugins.stereo.geometry import _column_gap
+
+    for boxes in ([(6.54, 0.48, 0.74, 0.1), (4.61, -0.23, -0.02, 0.28), (7.9, -0.99, -0.76, 0.1)],
+                  [(5.6, 0.59, 0.82, 0.16), (7.91, 0.07, 0.29, 0.21), (6.24, -0.67, -0.41, 0.05)]):
+        masks = _box_masks(boxes)
+        assert all(_column_gap(m, 0, 3)[2] == 2 for m in masks)  # three blobs in both images
+        split, whole = _chain_range(masks, "auto", split_objects=True), _chain_range(masks, "auto")
+        np.testing.assert_array_equal(split["ranges"], whole["ranges"])
+        # each image split at its own widest gap (what the stage did before it counted the gaps)
+        from plugins.features.moravec import interest_points
+        from plugins.stereo.correspond import correspond_regions
+
+        g = [gap_column(m) for m in masks]
+        pl, sl, rl = interest_points(masks[0], label_values=[100], split_u=g[0])
+        pr, sr, rr = interest_points(masks[1], label_values=[100], split_u=g[1])
+        lp, rp, _, _ = correspond_regions(pl, sl, pr, sr, masks[0], masks[1], left_region=rl, right_region=rr)
+        mixed = estimate_range(lp, rp, rig="toed_in", baseline_m=B, hfov_rad=HFOV, width=W, toe_in_rad=ALPHA,
+                               mode="auto", left_mask=masks[0], right_mask=masks[1])
+        assert not np.allclose(mixed["ranges"], whole["ranges"], rtol=0.1)
+
+
 def test_auto_keeps_one_value_for_one_obstacle_square_on_or_at_an_angle():
     """One box: ``auto`` is ``single``, also when its edges differ in depth (seen at an angle), where
     the two edges' values are one obstacle's near and far end, not two obstacles."""
@@ -315,6 +342,12 @@ def test_objects_apart_and_auto_rule():
     ranges, lateral = combine(z8, np.arange(8.0), u8, "auto", split_u=50.0)
     np.testing.assert_allclose(ranges, [1.3, 2.1])
     np.testing.assert_allclose(lateral, [1.5, 4.5])
+    # three on a side (one pair of an obstacle's four dropped, or three quadrants of one box around
+    # both): their median; two: their mean (the paper's pair per edge)
+    ranges, _ = combine(z8[:6], np.zeros(6), np.array([10.0, 20.0, 10.0, 80.0, 90.0, 80.0]), "auto", split_u=50.0)
+    np.testing.assert_allclose(ranges, [1.2, 2.2])
+    ranges, _ = combine(z8[:4], np.zeros(4), np.array([10.0, 20.0, 80.0, 90.0]), "auto", split_u=50.0)
+    np.testing.assert_allclose(ranges, [1.1, 5.2])
     assert combine(z, np.zeros(6), u, "edges")[0].tolist() == [1.0, 2.0]  # the middle (67.5) mixes them
     with pytest.raises(ValueError, match="'auto'"):
         combine(z, np.zeros(4), u, "nearest")
