@@ -89,7 +89,7 @@ def chain(repeats: int = 300, rounds: int = 5) -> float:
         from plugins.colour.threshold import threshold_image
         from plugins.features.gauss import gauss_filter_mask
         from plugins.features.moravec import interest_points
-        from plugins.stereo.geometry import gap_column
+        from plugins.stereo.geometry import two_objects_gap
     except ImportError as exc:
         print(f"atrv_stereo.chain: the colour/feature stages are not importable yet ({exc}); skipped")
         return float("nan")
@@ -101,9 +101,9 @@ def chain(repeats: int = 300, rounds: int = 5) -> float:
     def once():
         ml = gauss_filter_mask(threshold_image(left), labels=labels)
         mr = gauss_filter_mask(threshold_image(right), labels=labels)
-        # features.moravec_stereo's split_objects: each side its own quadrants when both masks hold two
-        gl = gap_column(ml, 0, 3)
-        gr = gap_column(mr, 0, 3) if gl is not None else None
+        # features.moravec_stereo's split_objects: each its own quadrants when both masks hold exactly two
+        gl = two_objects_gap(ml, 0, 3)
+        gr = two_objects_gap(mr, 0, 3) if gl is not None else None
         gl, gr = (gl, gr) if gr is not None else (None, None)
         pl, sl, rl = interest_points(ml, split_u=gl)
         pr, sr, rr = interest_points(mr, split_u=gr)
