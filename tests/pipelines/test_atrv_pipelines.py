@@ -67,37 +67,25 @@ def test_photo_folder_overlay_writes_per_frame_ranges(tmp_path):
 
 
 def test_two_obstacles_side_by_side_each_get_their_range(tmp_path):
-    """Two yellow boxes side by side at random depths (1.5-3.5 m) and offsets, rendered by the
-    simulator and ranged by the shipped rotated pipeline from the photo folder: one value per box
-    (combine: auto), each box's own four corners (features.moravec_stereo split_objects). One
-    box around both paired corners of different boxes: errors of 14-78 % on these layouts."""
+    """Two yellow boxes side by side at the two-obstacle study's seeded placements (front faces
+    1.5-4 m, both wholly in view), rendered by the simulator and ranged by the shipped rotated
+    pipeline from the photo folder: one value per box (combine: auto), each box's own four corners
+    (features.moravec_stereo split_objects). One box around both paired corners of different boxes
+    (`navflow reproduce atrv --only two`: up to 159 %)."""
     import numpy as np
 
     from drivers.sim.core import Simulator
+    from drivers.sim.studies import atrv
 
-    world = tmp_path / "two.yaml"
-    world.write_text("name: two_boxes\narena: {length_m: 14.0, width_m: 8.0, centre: [5.0, 0.0], walls: true}\n"
-                     "lighting: {preset: diffuse}\nstart: [0.0, 0.0, 0.0]\nboxes:\n"
-                     "  - {name: a, preset: type_ii, pose: [2.0, 0.5, 0.0], vary: false}\n"
-                     "  - {name: b, preset: type_ii, pose: [3.0, -0.5, 0.0], vary: false}\n")
-    rng, truth = np.random.default_rng(0), []
-    with Simulator(REPO / "pipelines/robots/atrv_mini.yaml", world, seed=1, distortion=False) as sim:
-        cam_x, half = sim.robot.camera.x_m, sim.world.boxes[0].size[0] / 2
-        while len(truth) < 8:
-            d = rng.uniform(1.5, 3.5, 2)
-            sim.set_object_pose("a", cam_x + d[0] + half, rng.uniform(0.25, 0.7), 0.0)
-            sim.set_object_pose("b", cam_x + d[1] + half, -rng.uniform(0.25, 0.7), 0.0)
-            seen = True  # both boxes wholly inside both images
-            for cam in ("left", "right"):
-                m, labels = sim.gt_mask(cam)
-                for name in ("a", "b"):
-                    cols = np.flatnonzero((m == {v: k for k, v in labels.items()}[name]).any(0))
-                    seen &= cols.size > 0 and cols.min() > 3 and cols.max() < m.shape[1] - 4
-            if seen:
-                left, right = sim.render_stereo()
-                cv2.imwrite(str(tmp_path / f"left{len(truth)}.png"), left)
-                cv2.imwrite(str(tmp_path / f"right{len(truth)}.png"), right)
-                truth.append(d)  # front faces from the rig, the left box first
+    robot = load_graph(REPO / "pipelines/atrv_rotated.yaml", ["robot.camera.k1=0.0"]).robot
+    poses = atrv.two_poses(robot, 8, seed=0)
+    with Simulator(robot, atrv.WORLDS / "atrv_range_two.yaml", seed=0, distortion=False) as sim:
+        for i, pose in enumerate(poses):
+            atrv._place_two(sim, robot, *pose)
+            left, right = sim.render_stereo()
+            cv2.imwrite(str(tmp_path / f"left{i}.png"), left)
+            cv2.imwrite(str(tmp_path / f"right{i}.png"), right)
+    truth = [(d1, d2) for d1, _, d2, _ in poses]  # front faces from the rig, the left box first
     lines = _ranges_from_folder(tmp_path, "atrv_rotated", "image_folder", f"pattern={tmp_path}/left*.png",
                                 f"right_pattern={tmp_path}/right*.png")
     assert [len(rec["ranges"]) for rec in lines] == [2] * 8, [rec["reason"] for rec in lines]

@@ -282,6 +282,8 @@ def test_three_obstacles_keep_the_papers_one_box():
     split_objects changes nothing there."""
     from plugins.stereo.geometry import gap_column
 
+    from plugins.features.moravec import interest_points
+    from plugins.stereo.correspond import correspond_regions
     from plugins.stereo.geometry import _column_gap
 
     for boxes in ([(6.54, 0.48, 0.74, 0.1), (4.61, -0.23, -0.02, 0.28), (7.9, -0.99, -0.76, 0.1)],
@@ -291,9 +293,6 @@ def test_three_obstacles_keep_the_papers_one_box():
         split, whole = _chain_range(masks, "auto", split_objects=True), _chain_range(masks, "auto")
         np.testing.assert_array_equal(split["ranges"], whole["ranges"])
         # each image split at its own widest gap (what the stage did before it counted the gaps)
-        from plugins.features.moravec import interest_points
-        from plugins.stereo.correspond import correspond_regions
-
         g = [gap_column(m) for m in masks]
         pl, sl, rl = interest_points(masks[0], label_values=[100], split_u=g[0])
         pr, sr, rr = interest_points(masks[1], label_values=[100], split_u=g[1])
