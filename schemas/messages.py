@@ -99,16 +99,21 @@ class StereoMasks(Message):
 class InterestPoints(Message):
     """Interest points in pixel coordinates (u, v), with their interest values."""
 
+    schema_version: ClassVar[int] = 2  # 2: split_u
     points: NDArray["float32", (None, 2)]
     scores: NDArray["float32", (None,)]
     region: NDArray["int32", (None,)] = Field(
         default_factory=lambda: np.zeros(0, np.int32), description="region index per point (-1 none)"
     )
+    split_u: float | None = Field(
+        None, description="regions mode: the column (px) between two objects side by side that got their own "
+        "regions (region = 4 * (2 * label rank + side) + quadrant); None: one box per label")
 
 
 class StereoInterestPoints(Message):
     """Interest points of the left and right image of one pair."""
 
+    schema_version: ClassVar[int] = 2  # 2: InterestPoints.split_u
     left: InterestPoints
     right: InterestPoints
 
@@ -116,12 +121,17 @@ class StereoInterestPoints(Message):
 class Correspondences(Message):
     """Matched pixel pairs: ``left[i]`` in the left image corresponds to ``right[i]``."""
 
+    schema_version: ClassVar[int] = 2  # 2: split_u
     left: NDArray["float32", (None, 2)]
     right: NDArray["float32", (None, 2)]
     score: NDArray["float32", (None,)]
     method: str = ""
     image_width: int = 0
     image_height: int = 0
+    split_u: float | None = Field(
+        None, description="the right-image column (px) between two objects side by side at which the interest "
+        "points were split (the right InterestPoints' split_u): the pairs left of it belong to one object, right "
+        "of it to the other; None: no split upstream")
 
 
 class Disparity(Message):

@@ -473,8 +473,9 @@ class MoravecStereoParams(MoravecParams):
         "and handles the two closest obstacles); false: one box around all pixels of a label"
     )
     split_gap_px: int = Field(
-        3, ge=1, description="object-free columns between two objects for split_objects; keep it equal to "
-        "stereo.range's split_gap_px, which decides the two values from the same gap"
+        3, ge=1, description="object-free columns between two objects for split_objects. The split travels "
+        "with the points (split_u) through stereo.correspond to stereo.range, which gives one value per "
+        "object at that column whatever its own split_gap_px"
     )
 
 
@@ -486,7 +487,7 @@ def _points(mask: Mask, image: Image | None, p: MoravecParams, split_u: float | 
         label_values=list(mask.labels), bbox_margin=p.bbox_margin, top_k=p.top_k,
         nms_radius=p.nms_radius, min_score=p.min_score, split_u=split_u,
     )
-    return InterestPoints(header=mask.header, points=pts, scores=scores, region=region)
+    return InterestPoints(header=mask.header, points=pts, scores=scores, region=region, split_u=split_u)
 
 
 class Moravec(Plugin):

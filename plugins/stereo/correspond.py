@@ -1025,6 +1025,7 @@ class Correspond(Plugin):
         lm, rm = masks.left.data, masks.right.data
         h, w = rm.shape
         header = Header(seq=masks.header.seq, stamp_ns=masks.header.stamp_ns, frame_id=masks.header.frame_id)
+        split = points.right.split_u  # two objects' split (features.moravec_stereo): stereo.range combines by it
         if p.method == "regions":
             lp, rp, score, reg = correspond_regions(
                 points.left.points, points.left.scores, points.right.points, points.right.scores, lm, rm,
@@ -1036,13 +1037,13 @@ class Correspond(Plugin):
                 if not len(rp):
                     return {"correspondences": Correspondences(
                         header=header, left=lp, right=rp, score=score, method="regions:epipolar-check-rejected-all",
-                        image_width=w, image_height=h)}
+                        image_width=w, image_height=h, split_u=split)}
             if p.refine != "none" and len(rp):
                 if stereo is None and (p.image == "grey" or p.refine == "face_edge"):
                     empty = np.zeros((0, 2), np.float32)
                     return {"correspondences": Correspondences(
                         header=header, left=empty, right=empty, score=np.zeros(0, np.float32),
-                        method=f"regions+{p.refine}:no-stereo", image_width=w, image_height=h)}
+                        method=f"regions+{p.refine}:no-stereo", image_width=w, image_height=h, split_u=split)}
                 lp, rp, score = self._refine(points, lm, rm, stereo, lp, rp, score, reg, w, h)
         else:
             if p.image == "grey":
@@ -1050,7 +1051,7 @@ class Correspond(Plugin):
                     empty = np.zeros((0, 2), np.float32)
                     return {"correspondences": Correspondences(
                         header=header, left=empty, right=empty, score=np.zeros(0, np.float32),
-                        method="correlation:no-stereo", image_width=w, image_height=h)}
+                        method="correlation:no-stereo", image_width=w, image_height=h, split_u=split)}
                 fl, fr = to_grey(stereo.left.data), to_grey(stereo.right.data)
             else:
                 fl, fr = lm, rm
@@ -1063,7 +1064,7 @@ class Correspond(Plugin):
             lp, rp, score = uv[keep], rp[keep], score[keep]
         method = f"regions+{p.refine}" if p.method == "regions" and p.refine != "none" else p.method
         return {"correspondences": Correspondences(
-            header=header, left=lp, right=rp, score=score, method=method, image_width=w, image_height=h)}
+            header=header, left=lp, right=rp, score=score, method=method, image_width=w, image_height=h, split_u=split)}
 
     def _refine(self, points, lm, rm, stereo, lp, rp, score, reg, w, h):
         """``refine: epipolar`` / ``face_edge`` of the region pairs; returns the kept ``left, right, score``."""

@@ -201,11 +201,16 @@ def estimate_range(
     right_mask: np.ndarray | None = None,
     label: int = 0,
     split_gap_px: int = 3,
+    split_u: float | None = None,
 ) -> dict[str, Any]:
     """The whole range stage as a pure function: the fields of a :class:`RangeEstimate`.
 
     Invalid input (no pairs, NaN, non-positive disparity, rays not meeting) never raises: it gives
     ``valid=False`` with a ``reason``. See :func:`triangulate`, :func:`combine`, :func:`free_space`.
+
+    ``split_u``: the right-image column at which the interest points were split between two objects
+    (``Correspondences.split_u``). Given, ``edges`` and ``auto`` split there; otherwise ``auto`` looks
+    for two objects in the masks itself (``split_gap_px``).
 
     References
     ----------
@@ -223,9 +228,11 @@ def estimate_range(
     if not ok.any():
         return {"valid": False, "reason": f"no valid depth among {z.size} pairs (NaN or non-positive disparity)"}
     # auto: two values when both cameras see two objects side by side (§3.8: "two obstacles"),
-    # split at the gap in the right image (whose columns rp holds)
-    split_u = None
-    if mode in ("auto", "edges") and left_mask is not None and right_mask is not None \
+    # split at the gap in the right image (whose columns rp holds): where the interest points were
+    # split if they were (each object's pairs are then its own), else where the masks show one
+    if split_u is not None and not math.isfinite(split_u):
+        split_u = None
+    if split_u is None and mode in ("auto", "edges") and left_mask is not None and right_mask is not None \
             and objects_apart(left_mask, label, split_gap_px):
         split_u = gap_column(right_mask, label, split_gap_px)
     ranges, lateral = combine(z[ok], y[ok], rp[ok, 0], mode, split_u)
@@ -284,7 +291,9 @@ class Range(Plugin):
             "it tells the cases apart; auto keeps one obstacle at an angle as single (its near and far edge averaged)"
         )
         split_gap_px: int = Field(
-            3, ge=1, description="combine: auto: object-free columns (px) between two objects for them to count as two"
+            3, ge=1, description="combine: auto: object-free columns (px) between two objects for them to count as two, "
+            "when the correspondences carry no split (features.moravec_stereo's split_objects made none); a split "
+            "they carry (split_u) is used as it is"
         )
         label: int = Field(0, ge=0, le=255, description="object label in the masks for free space; 0 = any non-zero")
 
@@ -327,7 +336,7 @@ class Range(Plugin):
         fields = estimate_range(
             c.left, c.right, rig=self._rig, baseline_m=self._baseline, hfov_rad=self._hfov, width=int(width),
             toe_in_rad=self._alpha, tilt_rad=self._tilt, height=int(c.image_height or self._height or 0),
-            mode=self.params.combine, split_gap_px=self.params.split_gap_px,
+            mode=self.params.combine, split_gap_px=self.params.split_gap_px, split_u=c.split_u,
             left_mask=None if masks is None else masks.left.data,
             right_mask=None if masks is None else masks.right.data, label=self.params.label,
         )

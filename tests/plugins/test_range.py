@@ -197,19 +197,25 @@ def _box_masks(boxes, alpha=ALPHA, w=W, h=240):
     return masks
 
 
-def _chain_range(masks, mode, split_objects=False):
-    """features.moravec_stereo -> region correspondence -> toed-in range, the pipeline's stages on
-    the masks (``split_objects``: the Moravec stage's split of two objects side by side)."""
+def _chain_range(masks, mode, split_objects=False, split_gap_px=3, range_gap_px=3, trace=None):
+    """features.moravec_stereo -> stereo.correspond (regions) -> stereo.range (toed-in), the
+    pipeline's three plugins on the masks (``split_objects``: the Moravec stage's split of two
+    objects side by side, ``split_gap_px`` its gap; ``range_gap_px`` the range stage's own). The
+    range's fields as a dict; ``trace`` (a dict) receives the messages between the stages."""
     from plugins.features.moravec import MoravecStereo
-    from plugins.stereo.correspond import correspond_regions
+    from plugins.stereo.correspond import Correspond
 
     sm = StereoMasks(left=Mask(data=masks[0], labels={100: "yellow"}), right=Mask(data=masks[1], labels={100: "yellow"}))
-    pts = MoravecStereo({"split_objects": split_objects}).process(masks=sm)["points"]
-    pl, sl, rl = pts.left.points, pts.left.scores, pts.left.region
-    pr, sr, rr = pts.right.points, pts.right.scores, pts.right.region
-    lp, rp, _, _ = correspond_regions(pl, sl, pr, sr, masks[0], masks[1], left_region=rl, right_region=rr)
-    return estimate_range(lp, rp, rig="toed_in", baseline_m=B, hfov_rad=HFOV, width=W, toe_in_rad=ALPHA,
-                          mode=mode, left_mask=masks[0], right_mask=masks[1])
+    pts = MoravecStereo({"split_objects": split_objects, "split_gap_px": split_gap_px}).process(masks=sm)["points"]
+    corr = Correspond({"method": "regions"}).process(points=pts, masks=sm)["correspondences"]
+    robot = {"camera": {"rig": "toed_in", "baseline_m": B, "toe_in_rad": ALPHA, "hfov_rad": HFOV, "width": W}}
+    node = Range({"combine": mode, "split_gap_px": range_gap_px}, Context(robot=robot))
+    node.setup()
+    est = node.process(correspondences=corr, masks=sm)["range"]
+    if trace is not None:
+        trace.update(points=pts, correspondences=corr, range=est)
+    return {"valid": est.valid, "ranges": est.ranges, "lateral": est.lateral, "bearings": est.bearings,
+            "reason": est.reason}
 
 
 def test_two_obstacles_give_one_range_each_under_auto():
@@ -272,6 +278,50 @@ def test_split_objects_ranges_each_of_two_obstacles_in_any_layout():
     whole = [right(_chain_range(_box_masks(b), "auto"), b) for b in layouts]
     assert all(split), [layouts[i] for i, ok in enumerate(split) if not ok]
     assert sum(whole) < len(layouts) - 3
+
+
+def test_range_splits_where_the_interest_points_were_split():
+    """The two-object split is decided once, by features.moravec_stereo, and travels with the data
+    (InterestPoints.split_u -> Correspondences.split_u): stereo.range gives one value per object at
+    that column whatever its own split_gap_px, which applies only when the pairs carry no split."""
+    boxes = [(1.5, 0.1, 0.4, 0.1), (2.5, -0.6, -0.2, 0.2)]
+    masks = _box_masks(boxes)
+    trace: dict = {}
+    same = _chain_range(masks, "auto", split_objects=True, trace=trace)
+    pts, corr = trace["points"], trace["correspondences"]
+    assert pts.left.split_u is not None and pts.right.split_u is not None
+    assert corr.split_u == pts.right.split_u
+    assert pts.right.points[:, 0].min() < corr.split_u < pts.right.points[:, 0].max()
+    np.testing.assert_allclose(same["ranges"], [1.5, 2.5], rtol=0.05)
+    # the range stage's own gap would not see two objects (200 px): the carried split still decides
+    apart = _chain_range(masks, "auto", split_objects=True, range_gap_px=200)
+    np.testing.assert_array_equal(apart["ranges"], same["ranges"])
+    np.testing.assert_array_equal(apart["lateral"], same["lateral"])
+    # no split upstream: the range stage decides alone, with its own gap
+    whole = _chain_range(masks, "auto", split_objects=False, range_gap_px=200, trace=trace)
+    assert trace["points"].right.split_u is None and trace["correspondences"].split_u is None
+    assert whole["valid"] and whole["ranges"].size == 1
+    assert _chain_range(masks, "auto", split_objects=False)["ranges"].size == 2
+    # the split column is not the range's to re-decide: a wide moravec gap that finds no split leaves
+    # the range's own (3 px) decision, as before
+    wide = _chain_range(masks, "auto", split_objects=True, split_gap_px=200, trace=trace)
+    assert trace["points"].right.split_u is None
+    assert wide["ranges"].size == 2
+
+
+def test_range_single_ignores_a_carried_split():
+    """``combine: single`` is the one-obstacle rule whatever the pairs carry; a non-finite split is
+    no split."""
+    z = np.array([2.0, 2.1, 2.2, 2.3])
+    f = (W / 2) / math.tan(HFOV / 2)
+    x = np.array([-0.1, 0.1, -0.1, 0.1])
+    lp = np.stack([(W - 1) / 2 - f * (x - B / 2) / z, np.full(4, 120.0)], 1)
+    rp = np.stack([(W - 1) / 2 - f * (x + B / 2) / z, np.full(4, 120.0)], 1)
+    kw = dict(rig="parallel", baseline_m=B, hfov_rad=HFOV, width=W)
+    one = estimate_range(lp, rp, mode="single", split_u=float(rp[:, 0].mean()), **kw)
+    assert one["ranges"].size == 1 and one["ranges"][0] == pytest.approx(2.15)
+    assert estimate_range(lp, rp, mode="auto", split_u=float("nan"), **kw)["ranges"].size == 1
+    assert estimate_range(lp, rp, mode="auto", split_u=float(rp[:, 0].mean()), **kw)["ranges"].size == 2
 
 
 def test_three_obstacles_keep_the_papers_one_box():
