@@ -240,7 +240,11 @@ def _clear_earlier_report(rdir: Path) -> None:
     """Remove the files the previous run into ``rdir`` wrote (``files`` of its summary.json), so its
     trajectory.png cannot sit beside a run that wrote none (an image-folder run after a simulator
     run). Only files navflow wrote through ``report_file`` are listed, and one changed after that
-    run's summary.json (someone edited or replaced it) is kept, as is everything else."""
+    run's summary.json (someone edited or replaced it) is kept, as is everything else.
+
+    The previous summary.json goes too (when it is navflow's: it parses and lists itself): a run
+    killed before it wrote its own (SIGKILL, power loss) left the earlier run's beside this run's
+    partial files, a finished, successful run to anyone reading the directory."""
     summary = rdir / "summary.json"
     try:
         previous = json.loads(summary.read_text(encoding="utf-8")).get("files", [])
@@ -248,12 +252,18 @@ def _clear_earlier_report(rdir: Path) -> None:
     except (OSError, ValueError, AttributeError):
         return
     root = rdir.resolve()
-    for name in previous if isinstance(previous, list) else []:
-        p = rdir / str(name)
+    names = [str(n) for n in previous] if isinstance(previous, list) else []
+    for name in names:
+        p = rdir / name
         try:
             if p.name != "summary.json" and p.resolve().is_relative_to(root) and p.is_file() \
                     and p.stat().st_mtime_ns <= written_by:
                 p.unlink()
+        except OSError:
+            pass
+    if "summary.json" in names:
+        try:
+            summary.unlink()
         except OSError:
             pass
 

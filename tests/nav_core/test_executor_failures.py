@@ -757,3 +757,37 @@ def test_a_report_dir_is_one_runs_and_an_earlier_runs_files_do_not_linger(write_
     assert (rep / LOCK_NAME).exists()
     assert run_graph(bare, report_dir=rep, progress=False).exit_code == 0
     assert not (rep / LOCK_NAME).exists()
+
+
+def test_a_run_killed_before_its_summary_leaves_no_earlier_summary(write_yaml, tmp_path):
+    """An audit: a run SIGKILLed into a report directory left the previous run's summary.json (goal
+    reached, its files listed) beside this run's partial files, which it had already cleared: the
+    directory read as a finished, successful run. The earlier summary goes when the new run starts."""
+    import os
+    import signal
+    import subprocess
+
+    path = write_yaml("slow.yaml", """
+        name: slow
+        nodes:
+          a: {plugin: core.counter, params: {count: 100000, rate_hz: 50}}
+          rec: {plugin: core.recorder, inputs: {msg: a/twist}}
+        """)
+    rep = tmp_path / "rep"
+    first = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", str(path), "--executor", "realtime",
+                            "--frames", "3", "--report", str(rep)], capture_output=True, text=True)
+    assert first.returncode == 0, first.stderr
+    assert json.loads((rep / "summary.json").read_text())["exit_code"] == 0
+    (rep / "notes.txt").write_text("mine")
+    run = subprocess.Popen([sys.executable, "-m", "nav_core.cli", "run", str(path), "--executor", "realtime",
+                            "--report", str(rep)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        t0 = time.monotonic()
+        while (rep / "summary.json").exists() and time.monotonic() - t0 < 60:  # cleared at its start
+            time.sleep(0.02)
+        assert not (rep / "summary.json").exists(), "the new run did not clear the earlier summary"
+    finally:
+        os.kill(run.pid, signal.SIGKILL)
+        run.wait()
+    assert run.returncode == -signal.SIGKILL
+    assert not (rep / "summary.json").exists() and (rep / "notes.txt").read_text() == "mine"
