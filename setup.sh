@@ -9,10 +9,11 @@ set -euo pipefail
 cd "$(dirname "$0")"
 extra=""
 pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1)
-if [ "${1:-}" = "--test" ]; then
-  extra="[test]"
-  pkgs+=(opencv-doc)
-fi
+case "$#:${1:-}" in
+  0:) ;;
+  1:--test) extra="[test]"; pkgs+=(opencv-doc) ;;
+  *) echo "setup: unknown arguments: $* (usage: ./setup.sh [--test])" >&2; exit 2 ;;
+esac
 PY=${PYTHON:-python3}
 "$PY" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else 1)' \
   || { echo "setup: navflow needs Python >= 3.11 (found $("$PY" --version 2>&1)); set PYTHON=..." >&2; exit 1; }
@@ -38,3 +39,5 @@ fi
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --disable-pip-version-check -e ".${extra}"
 echo "setup: navflow installed in $(pwd)/.venv" >&2
+# compile every numba kernel into the cache once (10-15 s), so the first run starts warm
+MUJOCO_GL="${MUJOCO_GL:-egl}" .venv/bin/navflow warmup >&2

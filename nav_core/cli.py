@@ -41,6 +41,13 @@ def non_negative_int(text: str) -> int:
     return v
 
 
+def path_arg(text: str) -> str:
+    """An argparse type: a path that is not empty (``--report ""`` silently wrote no report)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path")
+    return text
+
+
 def positive(kind, most: float | None = None, unset: str = ""):
     """An argparse type: a number > 0 (``--frames -3`` or ``--duration 0`` would end the run at once,
     exit 0), and with ``most`` at most that (``--duration inf`` overflowed the lockstep tick count);
@@ -70,7 +77,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("pipeline")
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a value, e.g. threshold.params.space=hsi (repeatable)")
-    r.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE",
+    r.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE", type=path_arg,
                    help="a YAML file merged on top of the pipeline, e.g. pipelines/overlays/image_folder.yaml")
     r.add_argument("--host", help="run only the nodes placed on this host, over zenoh")
     r.add_argument("--executor", choices=["lockstep", "realtime", "zenoh"], help="override the pipeline's executor")
@@ -81,7 +88,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="stop after S seconds (sim time under lockstep)")
     r.add_argument("--seed", type=non_negative_int, default=0,
                    help="random seed of the run (simulator noise, each node's seed); lockstep reruns are bit-identical")
-    r.add_argument("--report", metavar="DIR", help="write summary.json and node reports here")
+    r.add_argument("--report", metavar="DIR", type=path_arg, help="write summary.json and node reports here")
     r.add_argument("--peer-timeout", type=positive(float), default=30.0, metavar="S",
                    help="seconds to wait for remote producers")
     r.add_argument("--stall-timeout", type=positive(float), default=None, metavar="S",
@@ -93,7 +100,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("pipelines", nargs="+")
     c.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="check with this override, as navflow run --set (repeatable)")
-    c.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE",
+    c.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE", type=path_arg,
                    help="check with this YAML merged on top, as navflow run --overlay")
 
     sub.add_parser("plugins", help="list registered plugins and load errors")
@@ -108,14 +115,14 @@ def _parser() -> argparse.ArgumentParser:
     gr.add_argument("--format", choices=["mermaid", "dot"], default="mermaid")
     gr.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="draw with this override, as navflow run --set (repeatable)")
-    gr.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE",
+    gr.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE", type=path_arg,
                     help="draw with this YAML merged on top, as navflow run --overlay")
     wu = sub.add_parser("warmup", help="compile (and cache) every numba kernel and navflow's byte code once")
     wu.add_argument("pipelines", nargs="*", metavar="PIPELINE",
                     help="compile only the kernels of these pipelines' plugins (default: every plugin's)")
     wu.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="as navflow run --set: the kernels of the pipeline as overridden (repeatable)")
-    wu.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE",
+    wu.add_argument("--overlay", dest="overlays", action="append", default=[], metavar="FILE", type=path_arg,
                     help="as navflow run --overlay")
     wu.add_argument("--jobs", type=positive(int), default=None, metavar="N",
                     help="worker processes compiling at once (default: one per available core)")
@@ -241,8 +248,11 @@ def _cmd_run(args) -> int:
         return 2
     try:
         if args.host is not None and args.host not in graph.spec.hosts:
+            from nav_core.errors import nearest
+
+            near = nearest(args.host, graph.spec.hosts)
             _err(f"host {args.host!r} is not declared in {args.pipeline} "
-                 f"(hosts: {', '.join(graph.spec.hosts) or 'none'})")
+                 f"(hosts: {', '.join(graph.spec.hosts) or 'none'}){f'; did you mean {near!r}?' if near else ''}")
             return 2
         if args.host is not None and args.executor not in (None, "zenoh"):
             _err(f"--host {args.host} runs that host's share of the pipeline over zenoh; --executor "
@@ -349,7 +359,8 @@ def cmd_describe(args) -> int:
         print("\n" + "\n".join("  " + ln.strip() for ln in cls.__doc__.strip().splitlines()))
     print("\ninputs:")
     for n, p in cls.inputs.items():
-        extra = f"{p.policy}" + (f"[{p.depth}]" if p.policy == "fifo" else "")
+        # fifo[1]: each arriving message replaces a waiting one (the oldest is dropped and counted)
+        extra = f"{p.policy}" + (f"[{p.depth}], oldest dropped" if p.policy == "fifo" else "")
         extra += ", required" if p.required else ", optional"
         extra += f", sync={p.sync}" if p.sync else ""
         print(f"  {n}: {p.type.__name__} ({extra})  {p.description}")
@@ -541,7 +552,10 @@ COMMANDS = {"run": cmd_run, "check": cmd_check, "plugins": cmd_plugins, "describ
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     parser = _parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # named by the command's own parser: "see 'navflow run --help'", not the top level's
+        subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        (subs.choices.get(args.cmd) or parser).error(f"unrecognized arguments: {' '.join(extra)}")
     if not args.cmd:
         parser.print_help()
         return 2

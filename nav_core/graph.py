@@ -233,20 +233,50 @@ def build_graph(doc: Document, registry: Registry | None = None, host: str | Non
     return graph
 
 
+def _other_kind(data: Any) -> str | None:
+    """What a file that is not a pipeline is, for the one line that says so (None: a pipeline, or
+    something that is nothing else either, whose own field errors then say what is wrong)."""
+    if not isinstance(data, dict) or "nodes" in data and "name" in data:
+        return None
+    keys = set(data)
+    if "nodes" not in keys and keys & {"camera", "drive", "sonar", "footprint"}:
+        return "this is a robot profile, not a pipeline: a pipeline names it with robot: <path>"
+    if "nodes" not in keys and keys & {"arena", "boxes", "balls", "chessboards", "start", "lighting"}:
+        return "this is a simulator world, not a pipeline: a sim.mujoco node takes it as params.world"
+    nodes = data.get("nodes")
+    if "name" not in keys and "include" not in keys and isinstance(nodes, dict) and None in nodes.values():
+        return ("this is an overlay (no name:, nodes removed with null), not a pipeline: give it to a pipeline with "
+                "--overlay, e.g. navflow check PIPELINE --overlay FILE")
+    return None
+
+
 def _build_graph(doc: Document, registry: Registry | None, host: str | None, executor: str | None) -> Graph:
     registry = registry or default_registry()
     problems: list[Problem] = []
     defaulted = False  # a wrong top-level value replaced by its default: node checks would judge that
+    top = doc.data
+    kind = _other_kind(top)
+    if kind:  # a robot profile, a world or an overlay checked (or run) as a pipeline
+        raise PipelineError([Problem(doc.mark(), kind)])
+    if isinstance(top, dict) and isinstance(top.get("nodes"), dict) and None in top["nodes"].values():
+        # `node: null` removes a node of an included file; one left over removed nothing (a typo, or
+        # a file checked on its own that is an overlay): pydantic said "should be a valid dictionary"
+        real = [k for k, v in top["nodes"].items() if v is not None]
+        for k in [k for k, v in top["nodes"].items() if v is None]:
+            near = nearest(str(k), real)
+            problems.append(Problem(doc.mark("nodes", k), f"null removes a node of an included file, but there is no "
+                                    f"node {k!r} to remove{f'; did you mean {near!r}?' if near else ''}", None, f"nodes.{k}"))
+        top = {**top, "nodes": {k: v for k, v in top["nodes"].items() if v is not None}}
     try:
-        spec = PipelineSpec.model_validate(doc.data)
+        spec = PipelineSpec.model_validate(top)
     except ValidationError as e:
         problems.extend(_pydantic_problems(e, doc, (), None, model=PipelineSpec))
         # a wrong top-level value (name, executor, clock, ...) need not hide the nodes' problems: go
         # on with those keys at their defaults; a malformed node or nodes map stops here
         bad = {err["loc"][0] for err in e.errors() if err["loc"]}
-        if not bad or bad & {"nodes", "hosts"} or not isinstance(doc.data, dict):
+        if not bad or bad & {"nodes", "hosts"} or not isinstance(top, dict):
             raise PipelineError(problems) from None
-        data = {k: v for k, v in doc.data.items() if k not in bad}
+        data = {k: v for k, v in top.items() if k not in bad}
         if "name" in bad:
             data["name"] = "pipeline"
         try:
@@ -263,6 +293,19 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
     robot_ok = len(problems) == before and not defaulted
     _check_hosts(spec, doc, base, problems)
 
+    if not spec.nodes:
+        problems.append(Problem(doc.mark("nodes") or doc.mark(), "a pipeline needs at least one node (nodes: is empty)",
+                                None, "nodes"))
+    # a declared host without nodes is a typo (a misspelt name in --set hosts.<name>... made a new,
+    # empty host and left the real one's endpoints as they were) or a leftover: nothing would run there
+    used = {placed_on(spec, ns.host) for ns in spec.nodes.values()}
+    for name in spec.hosts if used <= set(spec.hosts) else ():  # (a node's undeclared host is the error then)
+        if name not in used:
+            near = nearest(name, [h for h in spec.hosts if h != name])
+            problems.append(Problem(doc.mark("hosts", name) or doc.mark("hosts"),
+                                    f"host {name!r} has no nodes: a node names its host with host:, and nodes "
+                                    f"without one run on the first host ({next(iter(spec.hosts))!r})"
+                                    f"{f'; a typo of {near!r}?' if near else ''}", None, "hosts"))
     nodes: dict[str, Node] = {}
     for nid, ns in spec.nodes.items():
         m = doc.mark("nodes", nid)
@@ -271,8 +314,10 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
                                        "and not starting with '@'", nid))
         if ns.host is not None and ns.host not in spec.hosts:
             declared = ", ".join(sorted(spec.hosts)) or "none declared"
+            near = nearest(ns.host, spec.hosts)
             problems.append(Problem(doc.mark("nodes", nid, "host"),
-                                    f"host {ns.host!r} is not declared under hosts: ({declared})", nid, "host"))
+                                    f"host {ns.host!r} is not declared under hosts: ({declared})"
+                                    f"{f'; did you mean {near!r}?' if near else ''}", nid, "host"))
         if ns.plugin not in registry:
             near = nearest(ns.plugin, registry.names())
             hint = f"; did you mean {near!r}?" if near else "; see `navflow plugins`"

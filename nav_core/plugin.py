@@ -65,10 +65,17 @@ def missing_path(value: str, kind: str, base: Path) -> str | None:
 
     p = Path(value).expanduser()
     full = p if p.is_absolute() else base / p
+    # a relative path given on the command line (--set) is the pipeline folder's, not the shell's:
+    # say so when it names something from the current directory
+    here = Path.cwd() / p
+    cwd_hint = "" if p.is_absolute() or Path.cwd().resolve() == Path(base).resolve() or \
+        not (glob.glob(str(here)) if kind == "glob" else here.is_file()) else \
+        f"; it does name {'files' if kind == 'glob' else 'a file'} from the current directory, but relative paths " \
+        f"are the pipeline's folder's: give {str(here.resolve())!r}"
     if kind == "glob":
         if glob.glob(str(full)):
             return None
-        return f"no file matches {value!r}" + ("" if p.is_absolute() else f" (relative to {base})")
+        return f"no file matches {value!r}" + ("" if p.is_absolute() else f" (relative to {base})") + cwd_hint
     if full.is_file():
         return None
     what = "is a directory, not a file" if full.is_dir() else "not found"
@@ -79,7 +86,8 @@ def missing_path(value: str, kind: str, base: Path) -> str | None:
         near = nearest(full.name, [q.name for q in full.parent.iterdir() if q.is_file()])
         if near:
             hint = f"; did you mean {str(Path(value).with_name(near))!r}?"
-    return f"file {value!r} {what}" + ("" if p.is_absolute() and p == full else f" (looked for {full})") + hint
+    return f"file {value!r} {what}" + ("" if p.is_absolute() and p == full else f" (looked for {full})") + \
+        (cwd_hint or hint)
 
 
 class PluginParams(BaseModel):

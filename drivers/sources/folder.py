@@ -279,14 +279,20 @@ class ImageFolder(Plugin):
         for name, pat in (("pattern", params.pattern), ("right_pattern", params.right_pattern)):
             odd = non_files(pat, ctx.base_for(pat)) if pat and name not in bad else []
             if odd:
-                kind = "a directory" if odd[0].is_dir() else "not a file (a broken link?)"
-                found.append((name, f"{len(odd)} of the entries matching {pat!r} are not image files: {odd[0]} is "
-                                    f"{kind}"))
+                first = odd[0]
+                kind = ("a directory" if first.is_dir() else "a broken link" if first.is_symlink() and not first.exists()
+                        else "not a regular file")
+                many = f"{len(odd)} of the entries matching {pat!r} are not image files" if len(odd) > 1 else \
+                    f"an entry matching {pat!r} is not an image file"
+                found.append((name, f"{many}: {first} is {kind}"))
         if params.right_pattern and "right_pattern" not in bad:
             right = list_images(params.right_pattern, ctx.base_for(params.right_pattern))
             if len(right) != len(left):
-                found.append(("right_pattern", f"{len(right)} files match {params.right_pattern!r} but {len(left)} "
-                                               f"match pattern {params.pattern!r}: a pair needs one of each"))
+                def files(n: int) -> str:
+                    return f"{n} file{'' if n == 1 else 's'} match{'es' if n == 1 else ''}"
+
+                found.append(("right_pattern", f"{files(len(right))} {params.right_pattern!r} but {files(len(left))} "
+                                               f"pattern {params.pattern!r}: a pair needs one of each"))
             elif why := pair_mismatch(left, right):
                 found.append(("right_pattern", why))
         if params.poses and params.loop:

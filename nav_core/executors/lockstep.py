@@ -149,7 +149,8 @@ class LockstepExecutor:
                     reason, code = STOP.reason, STOP.code
                     break
                 if limit is not None and self.tick >= limit:
-                    reason = f"{'duration' if duration_s is not None else 'frames'} limit reached ({self.tick} ticks)"
+                    # the tick count is the run's own line (and summary.json's ticks)
+                    reason = f"duration limit reached ({duration_s:g} s)" if duration_s is not None else "frames limit reached"
                     break
                 if not self.step():
                     reason = "end of stream"

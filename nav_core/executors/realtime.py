@@ -593,7 +593,7 @@ class RealtimeExecutor:
                     if self._idle():
                         ended = frames is not None and all(v >= frames for v in self._emitted.values())
                         if ended:
-                            self.stop(f"frames limit reached ({frames})")
+                            self.stop("frames limit reached")  # the count is the run's line (and summary.json's ticks)
                         elif self.remote_ended:
                             why = "; ".join(f"{n}: {r}" for n, r in sorted(self.remote_ended.items()))
                             self.stop(f"end of stream (remote producers ended: {why})")
@@ -646,7 +646,9 @@ class RealtimeExecutor:
             if self.transport is not None:
                 stats = getattr(self.transport, "stats", None)
                 transport_stats = stats() if stats is not None else None
-                if self._code == 0:  # a normal end: peers consuming our outputs finish instead of failing
+                # a normal end, or this host stopped by its operator (SIGINT / SIGTERM: the reason
+                # says which): peers consuming our outputs finish instead of reporting a lost producer
+                if self._code in (0, 130, 143):
                     for nid in [n for n in self.rts if n not in self._announced]:
                         try:
                             self.transport.finish(nid, self._reason or "stopped")

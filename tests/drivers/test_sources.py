@@ -348,7 +348,7 @@ def test_folder_left_and_right_counts_are_checked_before_the_run(tmp_path):
     probs = _folder_problems(tmp_path, f"pattern: '{DATA}/left0[1-3].jpg', right_pattern: '{DATA}/right0[12].jpg'",
                              "stereo")
     assert "node 'cam' params.right_pattern: 2 files match" in str(probs[0])
-    assert "but 3 match pattern" in str(probs[0])
+    assert "but 3 files match pattern" in str(probs[0])
 
 
 @needs_data

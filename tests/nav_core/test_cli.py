@@ -44,7 +44,7 @@ def test_plugins_and_describe(capsys):
     assert "core.counter" in out and "core.recorder" in out
     assert main(["describe", "core.relay"]) == 0
     out = capsys.readouterr().out
-    assert "twist_in: Twist (fifo[16], required)" in out and "gain: float = 1.0" in out
+    assert "twist_in: Twist (fifo[16], oldest dropped, required)" in out and "gain: float = 1.0" in out
     assert main(["describe", "core.nope"]) == 2
 
 
@@ -98,7 +98,7 @@ def test_a_run_without_report_still_says_how_the_robot_did():
     r = navflow("run", "pipelines/atrv_rotated.yaml", "--frames", "20")
     assert r.returncode == 0, r.stderr
     (line,) = r.stdout.splitlines()
-    assert line.startswith("atrv_rotated: frames limit reached (20 ticks) (20 ticks, ") and \
+    assert line.startswith("atrv_rotated: frames limit reached (20 ticks, ") and \
         "| goal_reached=False, collisions=0, path_length_m=" in line and "sim_time_s=1" in line, line
 
 
@@ -365,3 +365,31 @@ def test_params_must_be_plugin_params():
             max_v: float = 1.0
 
     assert check_plugin_class(Forbidding) == []
+
+
+def test_command_line_slips_are_named_by_the_command_that_has_them(tmp_path):
+    """An audit: `navflow run x.yaml --bogus` pointed at 'navflow --help' (the top level's parser saw
+    the argument), `--report ""` silently wrote no report, and a relative pattern in --set that names
+    files from the shell's directory said only "no file matches ... (relative to <pipeline folder>)"."""
+    import os
+
+    import cv2
+    import numpy as np
+
+    def err_of(*argv):
+        r = subprocess.run([sys.executable, "-m", "nav_core.cli", *argv], cwd=tmp_path, capture_output=True,
+                           text=True, env={**os.environ, "PYTHONPATH": str(REPO)})
+        return r.returncode, r.stderr.strip()
+
+    pipe = str(REPO / "pipelines" / "atrv_rotated.yaml")
+    assert err_of("run", pipe, "--bogus") == (
+        2, "navflow run: error: unrecognized arguments: --bogus (see 'navflow run --help')")
+    assert err_of("run", pipe, "--report", "") == (
+        2, "navflow run: error: argument --report: an empty path (see 'navflow run --help')")
+    (tmp_path / "photos").mkdir()
+    cv2.imwrite(str(tmp_path / "photos" / "left1.png"), np.zeros((240, 320, 3), np.uint8))
+    code, err = err_of("check", pipe, "--overlay", str(REPO / "pipelines" / "overlays" / "image_folder.yaml"),
+                       "--set", "camera.params.pattern=photos/left*.png")
+    assert code == 2 and err.splitlines()[0].endswith(
+        "it does name files from the current directory, but relative paths are the pipeline's folder's: "
+        f"give '{tmp_path.resolve() / 'photos' / 'left*.png'}'"), err

@@ -183,6 +183,72 @@ def test_sigterm_while_a_zenoh_host_waits_for_its_peers_stops_it(tmp_path):
     assert s["exit_reason"] == "interrupted (SIGTERM)"
 
 
+PROBE_SCRIPT = textwrap.dedent('''
+    import os, sys
+    import nav_core.graph
+    from nav_core.cli import main
+    from nav_core.registry import Registry
+    from plugins.core.basic import Counter, Recorder
+
+    class Probe(Recorder):  # a recorder that says when its first message came
+        def process(self, msg):
+            if not self.received:
+                open(os.environ["GOT"], "w").close()
+            return super().process(msg)
+
+    nav_core.graph.default_registry = lambda: Registry(
+        extra={"core.counter": Counter, "t.probe": Probe}, use_entry_points=False)
+    sys.exit(main(sys.argv[1:]))
+''')
+
+
+def test_a_host_stopped_by_its_operator_ends_its_peers_normally(tmp_path):
+    """An audit: Ctrl-C on the robot host of a split pipeline (exit 130, correct) made the laptop
+    report "producer 'src' (host b) was lost", exit 1, as if the robot had crashed. An interrupted
+    host now announces its end with the signal as the reason; its peers end with exit 0 and say why."""
+    import signal
+    import socket
+    import time
+
+    with socket.socket() as sk:
+        sk.bind(("127.0.0.1", 0))
+        port = sk.getsockname()[1]
+    pipeline = tmp_path / "split.yaml"
+    pipeline.write_text(textwrap.dedent(f"""
+        name: split
+        executor: zenoh
+        hosts:
+          a: {{listen: ["tcp/127.0.0.1:{port}"]}}
+          b: {{connect: ["tcp/127.0.0.1:{port}"]}}
+        nodes:
+          src: {{plugin: core.counter, host: b, params: {{count: 1000000, rate_hz: 50}}}}
+          sink: {{plugin: t.probe, host: a, inputs: {{msg: src/twist}}}}
+        """))
+    script = tmp_path / "navflow_with_probe.py"
+    script.write_text(PROBE_SCRIPT)
+    got = tmp_path / "got"
+    kw = dict(cwd=REPO, env={**os.environ, "GOT": str(got)}, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+              text=True, preexec_fn=_default_sigint)
+    a = subprocess.Popen([sys.executable, str(script), "run", str(pipeline), "--host", "a"], **kw)
+    b = subprocess.Popen([sys.executable, str(script), "run", str(pipeline), "--host", "b"], **kw)
+    try:
+        t0 = time.monotonic()  # until host a has received a message: the pair is up and running
+        while not got.exists():
+            assert a.poll() is None and b.poll() is None and time.monotonic() - t0 < 60, (a.poll(), b.poll())
+            time.sleep(0.05)
+        b.send_signal(signal.SIGINT)
+        b_out, b_err = b.communicate(timeout=60)
+        a_out, a_err = a.communicate(timeout=60)
+    finally:
+        for p in (a, b):
+            if p.poll() is None:
+                p.kill()
+    assert b.returncode == 130, b_err
+    assert a.returncode == 0, a_out + a_err
+    assert "end of stream (remote producers ended: src: interrupted (SIGINT))" in a_out, a_out + a_err
+    assert "lost" not in a_err, a_err
+
+
 def _default_sigint():
     """A child started from a shell job may inherit SIGINT ignored; this test needs it delivered."""
     import signal

@@ -142,7 +142,7 @@ def test_a_misspelt_field_names_the_nearest_one_at_its_own_level(write_yaml):
     p = write_yaml("spec.yaml", """
         name: x
         clock: {rate: 20}
-        nodes: {}
+        nodes: {a: {plugin: core.counter}}
         """)
     assert problems(p) == [f"{p}:2:15: clock.rate: unknown field (not in the model); did you mean 'rate_hz'?"]
     p = write_yaml("p.yaml", """
@@ -825,3 +825,60 @@ def test_a_robot_that_is_neither_a_path_nor_a_mapping_is_one_line(write_yaml, va
     line = next(i for i, t in enumerate(p.read_text().splitlines(), 1) if t.startswith("robot:"))
     assert msg.startswith(f"{p}:{line}:"), msg
     assert problems(p, [f"robot={value}"])[0].startswith("--set:1:7: robot: must be")
+
+
+def test_an_empty_pipeline_and_a_host_without_nodes_are_errors(write_yaml):
+    """An audit: `nodes: {}` passed check and ran ("empty pipeline", exit 0), and a misspelt host in
+    `--set hosts.robto.listen=...` made a new, empty host (the real one kept its endpoints)."""
+    p = write_yaml("p.yaml", """
+        name: x
+        nodes: {}
+        """)
+    assert one(p) == f"{p}:2:1: nodes: a pipeline needs at least one node (nodes: is empty)"
+    p = write_yaml("h.yaml", """
+        name: h
+        executor: zenoh
+        hosts:
+          robot: {listen: ["tcp/127.0.0.1:7447"]}
+          laptop: {connect: ["tcp/127.0.0.1:7447"]}
+        nodes:
+          a: {plugin: core.counter, params: {count: 3}}
+          b: {plugin: core.recorder, host: laptop, inputs: {msg: a/twist}}
+        """)
+    build_graph(load_document(p), registry())  # a: on the first host; b: laptop
+    msg = one(p, ['hosts.robto.listen=["tcp/127.0.0.1:1"]'])
+    assert msg.startswith("--set:1:1: hosts: host 'robto' has no nodes") and msg.endswith("a typo of 'robot'?"), msg
+    msg = one(p, ["b.host=laptp"])
+    assert "host 'laptp' is not declared under hosts: (laptop, robot); did you mean 'laptop'?" in msg, msg
+
+
+def test_a_null_that_removes_nothing_names_the_node(write_yaml):
+    """`nodes: {rangs: null}` in an overlay (a typo of a node to remove) gave pydantic's "should be
+    a valid dictionary or instance of NodeSpec (got None)"."""
+    write_yaml("base.yaml", """
+        name: b
+        nodes:
+          ticks: {plugin: core.counter, params: {count: 3}}
+          ranges: {plugin: core.recorder, inputs: {msg: ticks/twist}}
+        """)
+    p = write_yaml("p.yaml", """
+        include: [base.yaml]
+        name: p
+        nodes:
+          rangs: null
+        """)
+    assert one(p) == (f"{p}:4:10: nodes.rangs: null removes a node of an included file, but there is no node "
+                      "'rangs' to remove; did you mean 'ranges'?")
+
+
+@pytest.mark.parametrize("text, kind", [
+    ("name: bot\ncamera: {rig: mono}\ndrive: {max_v: 1.0}\n", "this is a robot profile, not a pipeline"),
+    ("name: w\narena: {length_m: 5}\nboxes: []\n", "this is a simulator world, not a pipeline"),
+    ("nodes:\n  sim: null\n  cam: {plugin: core.counter}\n", "this is an overlay (no name:, nodes removed with null)"),
+])
+def test_a_file_that_is_not_a_pipeline_says_what_it_is(write_yaml, text, kind):
+    """`navflow check` of a robot profile listed `nodes: field required`, `camera: unknown field (did you
+    mean 'name'?)`, ...; of an overlay, `name: field required` and one line per removal."""
+    p = write_yaml("f.yaml", text)
+    msg = one(p)
+    assert msg.startswith(f"{p}:1:1: {kind}"), msg

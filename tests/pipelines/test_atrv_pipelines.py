@@ -201,7 +201,7 @@ def test_split_pipeline_ends_on_both_hosts_when_the_robot_runs_a_frame_count(tmp
     laptop = _split("laptop", port, "--report", str(tmp_path / "laptop"))
     robot = _split("robot", port, "--frames", "40", "--report", str(tmp_path / "robot"))
     (r_out, r_err), (l_out, l_err) = _finish(robot, laptop, robot_timeout_s=120)
-    assert robot.returncode == 0 and "frames limit reached (40)" in r_out, (r_out, r_err)
+    assert robot.returncode == 0 and "frames limit reached (40 ticks, " in r_out, (r_out, r_err)
     assert laptop.returncode == 0 and "sim: frames limit reached (40)" in l_out, (l_out, l_err)
     rows = (tmp_path / "robot" / "trajectory.csv").read_text().strip().splitlines()
     assert rows[-1].endswith(",0.000000,0.000000")  # the robot's last command: stop
