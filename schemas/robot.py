@@ -20,9 +20,11 @@ from __future__ import annotations
 import math
 import re
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Callable, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, \
+    model_validator
+from pydantic_core import InitErrorDetails
 
 _LENGTH_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "km": 1000.0}
 _ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0, "°": math.pi / 180.0}
@@ -32,25 +34,50 @@ _QTY = re.compile(r"^\s*([-+]?\d*\.?\d+(?:[eE][-+]?\d+)?)\s*([a-zA-Z°]+)\s*$")
 def _parse(value: Any, units: dict[str, float], kind: str) -> Any:
     if isinstance(value, str):
         m = _QTY.match(value)
-        if not m or m.group(2) not in units:
-            raise ValueError(f"expected a {kind} such as '0.45', '45 cm' or '12 deg'; got {value!r} "
-                             f"(units: {', '.join(units)})")
+        if not m or m.group(2) not in units:  # (the value itself: the error's "(got ...)")
+            raise ValueError(f"expected {kind} (units: {', '.join(units)})")
         return float(m.group(1)) * units[m.group(2)]
     return value
 
 
 def parse_length(value: Any) -> Any:
     """``"45 cm"`` -> 0.45 (m); numbers pass through (already metres)."""
-    return _parse(value, _LENGTH_UNITS, "length")
+    return _parse(value, _LENGTH_UNITS, "a length such as 0.45 (m), '45 cm' or '450 mm'")
 
 
 def parse_angle(value: Any) -> Any:
     """``"12 deg"`` -> 0.2094 (rad); numbers pass through (already radians)."""
-    return _parse(value, _ANGLE_UNITS, "angle")
+    return _parse(value, _ANGLE_UNITS, "an angle such as 0.21 (rad), '12 deg' or '0.21 rad'")
 
 
 Length = Annotated[float, BeforeValidator(parse_length)]
 Angle = Annotated[float, BeforeValidator(parse_angle)]
+#: a length that must be positive (a size, a radius): MuJoCo refuses a geom of size 0 or less
+PositiveLength = Annotated[float, BeforeValidator(parse_length), Field(gt=0)]
+
+#: largest camera image side (px). MuJoCo renders each camera into an offscreen framebuffer of the
+#: image's size: GL drivers cap its side (Mesa llvmpipe and most GPUs at 16384, older ones at 8192,
+#: and beyond it MuJoCo fails with "framebuffer is not complete"), and every pixel is processed by
+#: the per-pixel vision kernels each frame (a 4096 x 4096 BGR frame is 48 MB, per camera and tick).
+#: 4096 covers real cameras (DCI 4K is 4096 x 2160) with room under every driver's cap; the papers'
+#: cameras are 320 x 240 (atrv.md, robotank.md) and 640 x 480 (patrolbot.md).
+MAX_IMAGE_PX = 4096
+
+
+def located_error(title: str, problems: list[tuple[tuple[str | int, ...], str, Any]]) -> ValidationError:
+    """A pydantic ``ValidationError`` of ``(loc, message, value)`` problems, each at its own ``loc``.
+
+    Raised inside a model validator, pydantic prefixes the locs with the model's own place
+    (pydantic-core "support for raising ValidationError directly"), so a check that needs several
+    fields (a duplicate name, a pose outside the room) names the one item at fault, and reaches
+    ``file:line:col`` through the same path as a field's own error."""
+    return ValidationError.from_exception_data(title, [
+        InitErrorDetails(type="value_error", loc=loc, input=value, ctx={"error": ValueError(msg)})
+        for loc, msg, value in problems])
+
+
+def _deg(rad: float) -> str:
+    return f"{math.degrees(rad):.1f} deg"
 
 
 class _Model(BaseModel):
@@ -86,23 +113,78 @@ class Drive(_Model):
     pot_v_max: float = Field(5.0, gt=0, description="potentiometer voltage at the end of a ramp (V)")
     pot_noise_v: float = Field(0.02, ge=0, description="std of potentiometer noise (V)")
 
+    @field_validator("volt_saturation")
+    @classmethod
+    def _saturation(cls, v: float, info: ValidationInfo) -> float:
+        dead = info.data.get("volt_deadband")
+        if dead is not None and v <= dead:
+            raise ValueError(f"volt_saturation must be above volt_deadband = {dead:g} V: a track's speed grows "
+                             f"from the deadband to the saturation (robotank.md 'Kinematics'), so below it the "
+                             f"track would run backwards")
+        return v
+
 
 class Camera(_Model):
     """Camera rig on the robot: pinhole, square pixels, principal point at the image centre."""
 
     rig: Literal["mono", "parallel", "toed_in"] = "mono"
-    baseline_m: Length = Field(0.0, ge=0, description="B, distance between the optical centres (m)")
-    toe_in_rad: Angle = Field(0.0, ge=0, description="alpha, inward rotation of each camera (rad)")
+    baseline_m: Length = Field(0.0, ge=0, validate_default=True,
+                               description="B, distance between the optical centres (m); > 0 for a stereo rig")
+    toe_in_rad: Angle = Field(0.0, description="alpha, inward rotation of each camera (rad), in [0, pi/2)")
     hfov_rad: Angle = Field(math.radians(48.8), gt=0, lt=math.pi, description="horizontal field of view")
-    width: int = Field(320, ge=8, description="image width (px)")
-    height: int = Field(240, ge=8, description="image height (px)")
+    width: int = Field(320, ge=8, description=f"image width (px), at most {MAX_IMAGE_PX}")
+    height: int = Field(240, ge=8, description=f"image height (px), at most {MAX_IMAGE_PX}")
     x_m: Length = Field(0.0, description="rig centre, x in the base frame (m)")
     y_m: Length = Field(0.0, description="rig centre, y in the base frame (m)")
-    z_m: Length = Field(0.5, description="rig centre, z above the floor (m)")
-    tilt_rad: Angle = Field(0.0, description="downward pitch of the optical axes (rad, positive down)")
+    z_m: Length = Field(0.5, description="rig centre, z above the floor (m), > 0")
+    tilt_rad: Angle = Field(0.0, description="downward pitch of the optical axes (rad, positive down), in (-pi/2, pi/2)")
     k1: float = Field(0.0, description="radial distortion coefficient k1 (OpenCV model)")
     k2: float = Field(0.0, description="radial distortion coefficient k2 (OpenCV model)")
     fps: float = Field(14.0, gt=0, description="frame rate (Hz)")
+
+    @field_validator("baseline_m")
+    @classmethod
+    def _baseline(cls, v: float, info: ValidationInfo) -> float:
+        rig = info.data.get("rig")
+        if rig in ("parallel", "toed_in") and v <= 0:
+            raise ValueError(f"a {rig} stereo rig needs baseline_m > 0, the distance between its two optical "
+                             f"centres (the ATRV-mini's is '45 cm'): at 0 both cameras see the same image and "
+                             f"no range can be measured; for one camera use rig: mono")
+        return v
+
+    @field_validator("toe_in_rad")
+    @classmethod
+    def _toe_in(cls, v: float) -> float:
+        if not 0 <= v < math.pi / 2:
+            raise ValueError(f"toe_in_rad must be in [0, 90) deg, i.e. [0, pi/2) rad: each camera turns inward "
+                             f"by it (the ATRV-mini's '12 deg'), and at 90 deg it looks along the baseline; "
+                             f"this is {_deg(v)}")
+        return v
+
+    @field_validator("tilt_rad")
+    @classmethod
+    def _tilt(cls, v: float) -> float:
+        if not -math.pi / 2 < v < math.pi / 2:
+            raise ValueError(f"tilt_rad must be in (-90, 90) deg, i.e. (-pi/2, pi/2) rad, positive looking down: "
+                             f"at +-90 deg the optical axes are vertical and beyond they look backwards; "
+                             f"this is {_deg(v)}")
+        return v
+
+    @field_validator("z_m")
+    @classmethod
+    def _above_floor(cls, v: float) -> float:
+        if v <= 0:
+            raise ValueError("the rig must be above the floor: z_m > 0 (m, e.g. '60 cm')")
+        return v
+
+    @field_validator("width", "height")
+    @classmethod
+    def _image_size(cls, v: int, info: ValidationInfo) -> int:
+        if v > MAX_IMAGE_PX:
+            raise ValueError(f"{info.field_name} may be at most {MAX_IMAGE_PX} px: the simulator renders each "
+                             f"camera into a GL framebuffer of the image's size, which GL drivers cap, and the "
+                             f"vision stages process every pixel of every frame")
+        return v
 
 
 class Sonar(_Model):
@@ -115,20 +197,39 @@ class Sonar(_Model):
 
     count: int = Field(ge=1)
     max_range_m: Length = Field(5.0, gt=0)
-    min_range_m: Length = Field(0.0, ge=0)
-    beam_width_rad: Angle = Field(math.radians(30.0), gt=0, description="full cone angle (rad)")
+    min_range_m: Length = Field(0.0, ge=0, description="ranges below this are invalid (m); < max_range_m")
+    beam_width_rad: Angle = Field(math.radians(30.0), gt=0, lt=math.pi, description="full cone angle (rad)")
     poses: list[tuple[float, float, float]] = Field(default_factory=list, description="[x, y, yaw] (m, m, rad)")
     front_left: list[int] = Field(default_factory=list)
     front_right: list[int] = Field(default_factory=list)
-    z_m: Length = Field(0.25, description="height of the sonar plane above the floor (m)")
+    z_m: Length = Field(0.25, gt=0, description="height of the sonar plane above the floor (m)")
     ring_radius_m: Length | None = Field(None, description="generate a ring of poses of this radius")
     noise_std_m: float = Field(0.01, ge=0, description="Gaussian range noise std (m)")
-    max_incidence_rad: Angle = Field(math.radians(60.0), gt=0, description="no echo beyond this incidence")
+    max_incidence_rad: Angle = Field(math.radians(60.0), gt=0, le=math.pi / 2,
+                                     description="no echo beyond this incidence (rad, at most pi/2)")
     rays: int = Field(7, ge=1, description="rays sampling the beam cone")
     slot_s: float = Field(0.04, gt=0, description="duration of one firing slot (s)")
     schedule: list[list[int]] | None = Field(None, description="firing slots of indices; None = all at once")
     crosstalk: float = Field(1.0, ge=0, le=1, description="probability that a sensor hears the earlier echo "
                              "of a ring neighbour fired in the same slot (patrolbot.md 'Sonar obstacle avoidance')")
+
+    @field_validator("min_range_m")
+    @classmethod
+    def _min_below_max(cls, v: float, info: ValidationInfo) -> float:
+        top = info.data.get("max_range_m")
+        if top is not None and v >= top:
+            raise ValueError(f"min_range_m must be less than max_range_m = {top:g} m: every echo would be "
+                             f"invalid (below the minimum or beyond the maximum)")
+        return v
+
+    @field_validator("schedule")
+    @classmethod
+    def _schedule(cls, v: list[list[int]] | None, info: ValidationInfo) -> list[list[int]] | None:
+        count = info.data.get("count")
+        why = schedule_problem(v, count) if count is not None else None
+        if why:
+            raise ValueError(why)
+        return v
 
     @model_validator(mode="after")
     def _ring(self) -> "Sonar":
@@ -148,6 +249,20 @@ class Sonar(_Model):
             if bad:
                 raise ValueError(f"sonar.{name}: indices {bad} outside 0..{self.count - 1}")
         return self
+
+
+def schedule_problem(schedule: list[list[int]] | None, count: int) -> str | None:
+    """Why a sonar firing ``schedule`` (slots of indices) cannot fire a ring of ``count``, or None
+    (as :func:`drivers.sim.sonar.slots_of` would refuse it, but before the run)."""
+    seen: dict[int, int] = {}
+    for k, group in enumerate(schedule or ()):
+        for i in group:
+            if not 0 <= i < count:
+                return f"slot {k} fires sensor {i}, outside 0..{count - 1} (count = {count})"
+            if i in seen:
+                return f"sensor {i} is in slots {seen[i]} and {k}: each sensor fires once a scan"
+            seen[i] = k
+    return None
 
 
 class RobotProfile(_Model):
@@ -179,7 +294,8 @@ class Box(_Model):
 
     name: str
     preset: Literal["type_i", "type_ii", "four_colour"] | None = None
-    size: tuple[Length, Length, Length] = Field((0.4, 0.4, 0.4), description="full extents x, y, z (m)")
+    size: tuple[PositiveLength, PositiveLength, PositiveLength] = Field(
+        (0.4, 0.4, 0.4), description="full extents x, y, z (m), each > 0")
     pose: tuple[Length, Length, Angle] = (0.0, 0.0, 0.0)
     z_m: Length = Field(0.0, description="height of the bottom face above the floor (m)")
     rgba: RGBA = (0.6, 0.6, 0.6, 1.0)
@@ -201,7 +317,7 @@ class Ball(_Model):
     """A sphere (the PatrolBot's pink target), optionally moving along waypoints (loops)."""
 
     name: str = "ball"
-    radius_m: Length = 0.1
+    radius_m: Length = Field(0.1, gt=0, description="radius (m)")
     position: tuple[Length, Length] = (2.0, 0.0)
     z_m: Length | None = Field(None, description="centre height; None = resting on the floor")
     rgba: RGBA = (1.0, 0.4, 0.7, 1.0)
@@ -217,8 +333,9 @@ class Chessboard(_Model):
     """
 
     name: str = "chessboard"
-    squares: tuple[int, int] = Field((10, 7), description="squares along width and height")
-    square_m: Length = 0.06
+    squares: tuple[Annotated[int, Field(ge=1)], Annotated[int, Field(ge=1)]] = Field(
+        (10, 7), description="squares along width and height")
+    square_m: Length = Field(0.06, gt=0, description="side of one square (m)")
     pose: tuple[Length, Length, Length, Angle] = (1.0, 0.0, 0.5, math.pi)
     border_squares: float = Field(1.0, ge=0, description="white margin, in squares")
 
@@ -226,16 +343,25 @@ class Chessboard(_Model):
 class Arena(_Model):
     """Rectangular room centred at ``centre``, with textured floor and walls."""
 
-    length_m: Length = 10.0
-    width_m: Length = 6.0
+    length_m: Length = Field(10.0, gt=0, description="inner extent along x (m)")
+    width_m: Length = Field(6.0, gt=0, description="inner extent along y (m)")
     centre: tuple[Length, Length] = (0.0, 0.0)
-    wall_height_m: Length = 1.0
-    wall_thickness_m: Length = 0.1
+    wall_height_m: Length = Field(1.0, gt=0, description="(m)")
+    wall_thickness_m: Length = Field(0.1, gt=0, description="(m)")
     walls: bool = True
     floor_texture: Literal["checker", "noise", "plain"] = "noise"
     wall_texture: Literal["checker", "noise", "plain"] = "noise"
     floor_rgb: tuple[float, float, float] = (0.45, 0.45, 0.42)
     wall_rgb: tuple[float, float, float] = (0.75, 0.75, 0.7)
+
+    def outside(self, x: float, y: float) -> str | None:
+        """Why the point ``(x, y)`` is not strictly inside the room (walls are at its edges), or None."""
+        (cx, cy), hx, hy = self.centre, self.length_m / 2, self.width_m / 2
+        if cx - hx < x < cx + hx and cy - hy < y < cy + hy:
+            return None
+        return (f"({x:g}, {y:g}) is not inside the arena, x in ({cx - hx:g}, {cx + hx:g}) and y in "
+                f"({cy - hy:g}, {cy + hy:g}) m (arena centre ({cx:g}, {cy:g}), length_m {self.length_m:g}, "
+                f"width_m {self.width_m:g})")
 
 
 class Lighting(_Model):
@@ -275,22 +401,56 @@ class World(_Model):
     texture_seed: int = Field(7, description="seed of the procedural floor/wall textures")
 
     @model_validator(mode="after")
-    def _unique(self) -> "World":
-        names = [b.name for b in self.boxes] + [b.name for b in self.balls] + [c.name for c in self.chessboards]
-        dup = sorted({n for n in names if names.count(n) > 1})
-        if dup:
-            raise ValueError(f"world {self.name!r}: duplicate object names {dup}")
+    def _placed(self) -> "World":
+        """Every problem at the item at fault: start and goal inside the room, no two objects of one
+        name (a name labels gt_mask and set_object_pose): the later of two at its ``name``."""
+        found: list[tuple[tuple[str | int, ...], str, Any]] = []
+        why = self.arena.outside(self.start[0], self.start[1])
+        if why:
+            found.append((("start",), f"the robot's start {why}", list(self.start)))
+        if self.goal is not None and (why := self.arena.outside(self.goal.x, self.goal.y)):
+            found.append((("goal",), f"the goal {why}: it cannot be reached", {"x": self.goal.x, "y": self.goal.y}))
+        first: dict[str, str] = {}
+        for kind in ("boxes", "balls", "chessboards"):
+            for i, obj in enumerate(getattr(self, kind)):
+                if obj.name in first:
+                    found.append(((kind, i, "name"), f"{first[obj.name]} has this name too: a name labels its object "
+                                  f"in gt_mask and Simulator.set_object_pose, so each must be unique", obj.name))
+                else:
+                    first[obj.name] = f"{kind}.{i}"
+        if found:
+            raise located_error("World", found)
         return self
 
 
-def load_model_file(path: str | Path, model: type[BaseModel], what: str) -> Any:
-    """Read a YAML file and validate it as ``model``; every error is one line naming the file and the
-    line (``what FILE:LINE:COL: field: message``, several joined by ``; ``). ``what`` names the kind of
-    file in messages ("world", "robot profile"). The YAML is read as pipelines are
-    (:func:`nav_core.loader.parse_yaml`: marks kept, a duplicate key is an error)."""
-    from pydantic import ValidationError
+class ModelFileError(ValueError):
+    """The problems of one YAML file validated against a model, each a
+    :class:`nav_core.errors.Problem` at its ``file:line:col``, in line order; as text,
+    ``what FILE:LINE:COL: field: message``, several joined by ``; `` (an exception is one line)."""
 
-    from nav_core.errors import PipelineError, validation_message
+    def __init__(self, what: str, problems: list[Any]):
+        self.what = what
+        self.problems = list(problems)
+        super().__init__(f"{what} " + "; ".join(str(p) for p in self.problems))
+
+    def lines(self) -> list[str]:
+        """One ``what FILE:LINE:COL: field: message`` per problem (a check reports each on its own line)."""
+        return [f"{self.what} {p}" for p in self.problems]
+
+
+def load_model_file(path: str | Path, model: type[BaseModel], what: str,
+                    check: Callable[[Any], list[tuple[tuple[str | int, ...], str, Any]]] | None = None) -> Any:
+    """Read a YAML file and validate it as ``model``; raises :class:`ModelFileError` (a ValueError)
+    with every problem at its line (``what FILE:LINE:COL: field: message``). ``what`` names the kind
+    of file in messages ("world", "robot profile"). The YAML is read as pipelines are
+    (:func:`nav_core.loader.parse_yaml`: marks kept, a duplicate key is an error), and pydantic's
+    errors become problems as the pipeline's robot profile's do (:func:`nav_core.graph._pydantic_problems`).
+
+    ``check``: a further check of the validated model that needs what the file does not hold (the
+    simulator's robot footprint against the world's start), returning ``(loc, message, value)``
+    problems; they are reported at their ``loc`` in this file, with the model's own."""
+    from nav_core.errors import PipelineError
+    from nav_core.graph import _pydantic_problems
     from nav_core.loader import Document, parse_yaml
 
     path = Path(path)
@@ -303,17 +463,23 @@ def load_model_file(path: str | Path, model: type[BaseModel], what: str) -> Any:
     try:
         data, marks = parse_yaml(text, str(path))
     except PipelineError as e:
-        raise ValueError(f"{what} " + "; ".join(str(p) for p in e.problems)) from None
+        raise ModelFileError(what, e.problems) from None
     try:
-        return model.model_validate(data)
+        obj = model.model_validate(data)
+        extra = check(obj) if check is not None else []
+        if extra:
+            raise located_error(model.__name__, extra)
+        return obj
     except ValidationError as e:  # pydantic's text is a multi-line block with a URL and no line numbers
         doc = Document(data if isinstance(data, dict) else {}, marks, path)
-        parts = []
-        for err in e.errors():
-            m = doc.mark(*(str(x) for x in err["loc"]))
-            fld = ".".join(str(x) for x in err["loc"])
-            parts.append(f"{m if m is not None else path}: {fld + ': ' if fld else ''}{validation_message(err, model)}")
-        raise ValueError(f"{what} " + "; ".join(parts)) from None
+        problems = _pydantic_problems(e, doc, (), None, model=model)
+
+        def order(p: Any) -> tuple:  # values in line order; then fields the file lacks (their mark is a parent's)
+            at_value = p.mark is not None and tuple((p.field or "").split(".")) in marks
+            return (0, p.mark.line, p.mark.col) if at_value else (1, 0, 0)
+
+        problems.sort(key=order)  # (stable: pydantic's order among the missing ones)
+        raise ModelFileError(what, problems) from None
 
 
 def load_robot_profile(path: str | Path) -> RobotProfile:

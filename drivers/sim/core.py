@@ -40,7 +40,8 @@ except (ImportError, OSError, AttributeError, RuntimeError) as _e:  # PyOpenGL r
 
 from drivers.sim import odometry as odo  # noqa: E402
 from drivers.sim import sonar as sonar_model  # noqa: E402
-from drivers.sim.world import ROBOT_GROUP, ball_position, build_mjcf, camera_frames, load_world  # noqa: E402
+from drivers.sim.world import (ROBOT_GROUP, ball_position, build_mjcf, camera_frames, load_world,  # noqa: E402
+                               polygon_distance, rect_corners)
 from schemas.robot import RobotProfile, World, load_robot_profile  # noqa: E402
 
 
@@ -55,41 +56,6 @@ def _as_robot(robot: RobotProfile | dict | str | Path) -> RobotProfile:
 
 def _as_world(world: World | str | Path, seed: int) -> World:
     return world if isinstance(world, World) else load_world(world, seed)
-
-
-def rect_corners(x: float, y: float, yaw: float, lx: float, ly: float) -> np.ndarray:
-    """(4, 2) corners of a rectangle of extents ``lx, ly`` centred at ``(x, y)``, rotated by ``yaw``."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    local = np.array([[lx, ly], [-lx, ly], [-lx, -ly], [lx, -ly]]) / 2
-    return local @ np.array([[c, s], [-s, c]]) + np.array([x, y])
-
-
-def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    ab = b - a
-    t = float(np.clip(np.dot(p - a, ab) / max(np.dot(ab, ab), 1e-18), 0.0, 1.0))
-    return float(np.hypot(*(p - (a + t * ab))))
-
-
-def polygon_distance(p: np.ndarray, q: np.ndarray) -> float:
-    """Distance between two convex polygons (0 when they overlap; separating-axis test)."""
-    for poly in (p, q):
-        for i in range(len(poly)):
-            e = poly[(i + 1) % len(poly)] - poly[i]
-            n = np.array([-e[1], e[0]])
-            a, b = p @ n, q @ n
-            if a.max() < b.min() or b.max() < a.min():
-                break
-        else:
-            continue
-        break
-    else:
-        return 0.0
-    d = math.inf
-    for P, Q in ((p, q), (q, p)):
-        for pt in P:
-            for i in range(len(Q)):
-                d = min(d, _seg_dist(pt, Q[i], Q[(i + 1) % len(Q)]))
-    return d
 
 
 class Simulator:

@@ -22,6 +22,13 @@ from schemas.messages import (Collision, DepthImage, Goal, Header, Image, Mask, 
                               PotentiometerReading, SonarScan, StereoPair, TrackCommand, Twist)
 
 
+def _lines(e: Exception) -> list[str]:
+    """A model file's problems one line each (:class:`schemas.robot.ModelFileError`), else the error's text."""
+    from schemas.robot import ModelFileError
+
+    return e.lines() if isinstance(e, ModelFileError) else [str(e)]
+
+
 class MujocoSim(Plugin):
     """Simulated robot (kinematic base, cameras, sonar ring, odometry) in a MuJoCo world."""
 
@@ -31,8 +38,10 @@ class MujocoSim(Plugin):
         robot: str | None = path_param(None, description="robot profile YAML (None: the pipeline's robot profile)")
         world: str = path_param(description="world YAML, relative to the YAML file that sets it")
         dt: float = Field(0.05, gt=0, le=1.0, description="control period: sim time advanced per tick (s)")
-        camera_rate_hz: float | None = Field(None, gt=0, description="camera rate (Hz); None = the profile's fps")
-        sonar_rate_hz: float = Field(10.0, gt=0, description="sonar scan rate (Hz)")
+        camera_rate_hz: float | None = Field(
+            None, gt=0, description="camera rate (Hz); None = the profile's fps. The sim's tick rate 1 / dt divided "
+            "by a whole number (a frame every n ticks): 20, 10, 6.66667, 5, ... on a 20 Hz clock")
+        sonar_rate_hz: float = Field(10.0, gt=0, description="sonar scan rate (Hz), 1 / dt over a whole number")
         seed: int | None = Field(None, description="seed of world variation and sensor noise (None: the run's seed)")
         goal: tuple[float, float] | None = Field(None, description="goal (x, y) in m overriding the world's")
         goal_tolerance_m: float | None = Field(None, gt=0, description="arrival tolerance (m); None = the world's")
@@ -69,23 +78,77 @@ class MujocoSim(Plugin):
 
     @classmethod
     def check_params(cls, params: PluginParams, ctx: Context) -> list[tuple[str, str]]:
-        """Besides the files existing: the world file and a node-level robot profile validate
-        (as the run would load them, so `navflow check` finds a broken world at its line)."""
+        """Besides the files existing: the world file and a node-level robot profile validate (as
+        the run would load them, so `navflow check` finds a broken world at its line, one line per
+        problem), the robot fits where the world starts it, and dt and the sensor rates run on the
+        clock (:meth:`_rate_problem`)."""
         found = super().check_params(params, ctx)
-        from schemas.robot import World, load_model_file, load_robot_profile
+        from drivers.sim.world import start_problems
+        from schemas.robot import RobotProfile, World, load_model_file, load_robot_profile, schedule_problem
 
         missing = {name for name, _ in found}
-        for name, load in (("world", lambda f: load_model_file(f, World, "world")), ("robot", load_robot_profile)):
-            value = getattr(params, name)
-            if value is None or name in missing:
-                continue
+        robot: RobotProfile | None = None
+        if params.robot is not None:
+            if "robot" not in missing:
+                try:
+                    robot = load_robot_profile(ctx.resolve(params.robot))
+                except (OSError, ValueError) as e:
+                    found.extend(("robot", line) for line in _lines(e))
+        elif ctx.robot:
             try:
-                load(ctx.resolve(value))
+                robot = RobotProfile.model_validate(ctx.robot)
+            except ValueError:  # the pipeline's profile is validated (and reported) by the graph
+                robot = None
+        else:
+            found.append(("robot", "no robot profile: set params.robot or the pipeline's robot"))
+        if "world" not in missing:
+            check = (lambda w: start_problems(w, robot)) if robot is not None else None
+            try:
+                load_model_file(ctx.resolve(params.world), World, "world", check=check)
             except (OSError, ValueError) as e:
-                found.append((name, str(e)))
+                found.extend(("world", line) for line in _lines(e))
         if (why := cls._clock_mismatch(params, ctx)) is not None:
             found.append(("dt", why.removeprefix("params.dt = ")))
+        if robot is not None:
+            fps = params.camera_rate_hz is None
+            hz = robot.camera.fps if fps else params.camera_rate_hz
+            what = (f"the robot profile's camera.fps = {hz:g} Hz (params.camera_rate_hz is not set)" if fps
+                    else f"params.camera_rate_hz = {hz:g} Hz")
+            if (why := cls._rate_problem(what, hz, params.dt, ctx, "frame")) is not None:
+                found.append(("camera_rate_hz", why + ("; set params.camera_rate_hz" if fps else "")))
+            if robot.sonar is not None:
+                why = cls._rate_problem(f"params.sonar_rate_hz = {params.sonar_rate_hz:g} Hz", params.sonar_rate_hz,
+                                        params.dt, ctx, "scan")
+                if why is not None:
+                    found.append(("sonar_rate_hz", why))
+                if (why := schedule_problem(params.sonar_schedule, robot.sonar.count)) is not None:
+                    found.append(("sonar_schedule", why))
         return found
+
+    @staticmethod
+    def _rate_problem(what: str, hz: float, dt: float, ctx: Context, each: str) -> str | None:
+        """Why a sensor rate ``hz`` is not the sim's tick rate ``1 / dt`` over a whole number, or None.
+
+        The simulator emits a sensor every ``n`` ticks (lockstep: sim time is the clock, ``dt`` its
+        period), so only ``(1 / dt) / n`` Hz can be given; any other rate was rounded to the nearest
+        such one without a word (7 Hz on a 20 Hz clock ran at 6.67 Hz, 40 Hz at 20 Hz)."""
+        tick_hz = 1.0 / dt
+        ticks = tick_hz / hz
+        n = round(ticks)
+        if n >= 1 and abs(ticks - n) <= 1e-6 * ticks:
+            return None
+        on_clock = ctx.tick_s is not None and abs(ctx.tick_s - dt) <= 1e-9 * max(ctx.tick_s, dt)
+        clock = " = clock.rate_hz" if on_clock else ""  # (lockstep; a dt off the clock is its own error)
+        options = ", ".join(f"{tick_hz / k:.6g}" for k in range(1, 6))
+        if n < 1:
+            got = f"is faster than the simulator's {tick_hz:g} Hz tick (1 / params.dt{clock}), which gives at most one"
+            near = f"{tick_hz:.6g} (n = 1)"
+            return f"{what} {got} {each} a tick; use {tick_hz:g} Hz / n: {options}, ... (nearest: {near})"
+        lo, hi = int(ticks), int(ticks) + 1
+        near = f"{tick_hz / hi:.6g} (n = {hi})" + (f" or {tick_hz / lo:.6g} (n = {lo})" if lo >= 1 else "")
+        return (f"{what} is not the simulator's {tick_hz:g} Hz tick (1 / params.dt{clock}) over a whole number: "
+                f"a {each} every {ticks:.4g} ticks, which the run would round to {n} ({tick_hz / n:.6g} Hz); use "
+                f"{tick_hz:g} Hz / n: {options}, ... (nearest: {near})")
 
     @staticmethod
     def _clock_mismatch(params: PluginParams, ctx: Context) -> str | None:

@@ -38,6 +38,74 @@ _LIGHT_PRESETS: dict[str, tuple[float, float, list[tuple[tuple[float, float, flo
 }
 
 
+def rect_corners(x: float, y: float, yaw: float, lx: float, ly: float) -> np.ndarray:
+    """(4, 2) corners of a rectangle of extents ``lx, ly`` centred at ``(x, y)``, rotated by ``yaw``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    local = np.array([[lx, ly], [-lx, ly], [-lx, -ly], [lx, -ly]]) / 2
+    return local @ np.array([[c, s], [-s, c]]) + np.array([x, y])
+
+
+def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    t = float(np.clip(np.dot(p - a, ab) / max(np.dot(ab, ab), 1e-18), 0.0, 1.0))
+    return float(np.hypot(*(p - (a + t * ab))))
+
+
+def polygon_distance(p: np.ndarray, q: np.ndarray) -> float:
+    """Distance between two convex polygons (0 when they overlap; separating-axis test)."""
+    for poly in (p, q):
+        for i in range(len(poly)):
+            e = poly[(i + 1) % len(poly)] - poly[i]
+            n = np.array([-e[1], e[0]])
+            a, b = p @ n, q @ n
+            if a.max() < b.min() or b.max() < a.min():
+                break
+        else:
+            continue
+        break
+    else:
+        return 0.0
+    d = math.inf
+    for P, Q in ((p, q), (q, p)):
+        for pt in P:
+            for i in range(len(Q)):
+                d = min(d, _seg_dist(pt, Q[i], Q[(i + 1) % len(Q)]))
+    return d
+
+
+def start_problems(world: World, robot: RobotProfile) -> list[tuple[tuple[str | int, ...], str, Any]]:
+    """Why the robot cannot start where ``world.start`` puts it, as ``(loc, message, value)`` in the
+    world (:func:`schemas.robot.load_model_file`'s ``check``): its footprint at the start pose
+    reaching into a wall or overlapping a box that stands in its height. Either is a contact from
+    the first tick, and the simulator refuses every move that ends in contact, so the run would
+    last to its time limit without moving (one collision, path length 0). The nominal box poses
+    are checked; a world's ``variation.position_m`` may still move a box into the footprint.
+    """
+    fp = robot.footprint
+    x, y, yaw = world.start
+    foot = rect_corners(x, y, yaw, fp.length_m, fp.width_m)
+    where = (f"the robot's footprint at the start ({fp.length_m:g} x {fp.width_m:g} m centred on "
+             f"({x:g}, {y:g}), yaw {math.degrees(yaw):g} deg)")
+    stuck = "the robot would touch it from the first tick and could not move"
+    found: list[tuple[tuple[str | int, ...], str, Any]] = []
+    a = world.arena
+    if a.walls:
+        (cx, cy), hx, hy = a.centre, a.length_m / 2, a.width_m / 2
+        depth = {f"x = {cx + hx:g}": foot[:, 0].max() - (cx + hx), f"x = {cx - hx:g}": (cx - hx) - foot[:, 0].min(),
+                 f"y = {cy + hy:g}": foot[:, 1].max() - (cy + hy), f"y = {cy - hy:g}": (cy - hy) - foot[:, 1].min()}
+        wall, d = max(depth.items(), key=lambda kv: kv[1])
+        if d >= 0:
+            found.append((("start",), f"{where} reaches {d:.3g} m into the wall at {wall}: {stuck}; move the start "
+                                      f"inside the arena by at least that", list(world.start)))
+    for i, b in enumerate(world.boxes):
+        if b.z_m >= fp.height_m:  # above the robot (as Simulator.clearance)
+            continue
+        if polygon_distance(foot, rect_corners(b.pose[0], b.pose[1], b.pose[2], b.size[0], b.size[1])) <= 0.0:
+            found.append((("boxes", i, "pose"), f"box {b.name!r} overlaps {where}: {stuck}; move the box or the "
+                                                f"world's start", list(b.pose)))
+    return found
+
+
 def load_world(path: str | Path, seed: int = 0) -> World:
     """Read a world YAML file and apply its seeded variation.
 

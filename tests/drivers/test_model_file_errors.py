@@ -25,8 +25,11 @@ def test_a_world_value_error_is_one_line_with_the_file_and_line(tmp_path):
         load_model_file(p, World, "world")
     msg = str(ei.value)
     assert "\n" not in msg and "errors.pydantic.dev" not in msg, msg
-    assert f"world {p}:{_line(p, 'type_x')}:" in msg and "boxes.0.preset" in msg and "'type_x'" in msg, msg
-    assert f"{p}:{_line(p, '3 degg')}:" in msg and "variation.yaw_rad" in msg, msg
+    # in line order (variation: comes before boxes: in the file), each at its own line
+    yaw, preset = _line(p, '3 degg'), _line(p, 'type_x')
+    assert yaw < preset
+    assert msg.startswith(f"world {p}:{yaw}:") and "variation.yaw_rad" in msg, msg
+    assert f"; {p}:{preset}:" in msg and "boxes.0.preset" in msg and "'type_x'" in msg, msg
 
 
 def test_a_model_file_that_is_not_utf8_names_the_file(tmp_path):

@@ -134,7 +134,8 @@ def test_ground_truth_is_rendered_only_when_something_reads_it(tmp_path):
 
     p = tmp_path / "gt.yaml"
     p.write_text(f"name: gt\nclock: {{rate_hz: 20}}\nrobot: {ROOT}/pipelines/robots/atrv_mini.yaml\nnodes:\n"
-                 f"  sim: {{plugin: sim.mujoco, params: {{world: {ROOT}/pipelines/worlds/atrv_two_obstacles.yaml}}}}\n"
+                 f"  sim: {{plugin: sim.mujoco, params: {{world: {ROOT}/pipelines/worlds/atrv_two_obstacles.yaml, "
+                 f"camera_rate_hz: 10}}}}\n"
                  f"  img: {{plugin: core.recorder, inputs: {{msg: sim/image}}}}\n"
                  f"  gt: {{plugin: core.recorder, inputs: {{msg: sim/gt_depth}}}}\n")
     g = load_graph(p)

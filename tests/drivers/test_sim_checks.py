@@ -1,0 +1,277 @@
+"""`navflow check` finds what would make a simulated run blind, stuck or fail in MuJoCo: impossible
+robot-profile values, world geometry, a robot that starts in a box or a wall, sensor rates the
+lockstep clock cannot tick. Each is one line at its file:line:col (the profile, the world file or
+the --set), exit 2 from `check` and from `run`; before, `check` said ok and the run went to its time
+limit blind (exit 0) or failed in MuJoCo naming the generated model (exit 1)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from nav_core.errors import PipelineError
+from nav_core.graph import load_graph
+
+REPO = Path(__file__).resolve().parents[2]
+ROTATED = REPO / "pipelines" / "atrv_rotated.yaml"
+SHIPPED = sorted([*(REPO / "pipelines").glob("*.yaml"), *(REPO / "pipelines" / "studies").glob("*.yaml"),
+                  *(REPO / "pipelines" / "examples").glob("*.yaml")])
+
+
+def problems(path: Path, overrides: list[str] | None = None) -> list[str]:
+    with pytest.raises(PipelineError) as ei:
+        load_graph(path, overrides)
+    return [str(p) for p in ei.value.problems]
+
+
+def at(path: Path, needle: str, nth: int = 0, shift: int = 0) -> str:
+    """``path:line:col`` of the ``nth`` line holding ``needle``, at its start plus ``shift`` (1-based, as marks)."""
+    hits = [(i, line.index(needle) + 1) for i, line in enumerate(path.read_text().splitlines(), 1) if needle in line]
+    line, col = hits[nth]
+    return f"{path}:{line}:{col + shift}"
+
+
+def write(path: Path, text: str) -> Path:
+    path.write_text(textwrap.dedent(text).lstrip("\n"))
+    return path
+
+
+def navflow(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "nav_core.cli", *args], cwd=REPO, capture_output=True, text=True)
+
+
+def sim_pipeline(tmp_path: Path, world: str = "w.yaml", robot: str | None = None) -> Path:
+    """The shipped rotated-rig pipeline with the world (and optionally the profile) replaced."""
+    return write(tmp_path / "p.yaml", f"""
+        include: [{ROTATED}]
+        {f'robot: {robot}' if robot else ''}
+        nodes:
+          sim:
+            params: {{world: {world}}}
+        """)
+
+
+# --- 1. robot profile ---------------------------------------------------------------------------------------
+STEREO = ("the distance between its two optical centres (the ATRV-mini's is '45 cm'): at 0 both cameras see the "
+          "same image and no range can be measured; for one camera use rig: mono")
+TOO_BIG = ("px: the simulator renders each camera into a GL framebuffer of the image's size, which GL drivers cap, "
+           "and the vision stages process every pixel of every frame")
+
+
+@pytest.mark.parametrize("item, line", [
+    ("robot.camera.baseline_m=0",
+     f"--set:1:25: robot.camera.baseline_m: a toed_in stereo rig needs baseline_m > 0, {STEREO} (got 0)"),
+    ("robot.camera.toe_in_rad=2",
+     "--set:1:25: robot.camera.toe_in_rad: toe_in_rad must be in [0, 90) deg, i.e. [0, pi/2) rad: each camera turns "
+     "inward by it (the ATRV-mini's '12 deg'), and at 90 deg it looks along the baseline; this is 114.6 deg (got 2)"),
+    ("robot.camera.tilt_rad=-3",
+     "--set:1:23: robot.camera.tilt_rad: tilt_rad must be in (-90, 90) deg, i.e. (-pi/2, pi/2) rad, positive "
+     "looking down: at +-90 deg the optical axes are vertical and beyond they look backwards; this is -171.9 deg "
+     "(got -3)"),
+    ("robot.camera.z_m=-1",
+     "--set:1:18: robot.camera.z_m: the rig must be above the floor: z_m > 0 (m, e.g. '60 cm') (got -1)"),
+    ("robot.sonar.min_range_m=3",
+     "--set:1:25: robot.sonar.min_range_m: min_range_m must be less than max_range_m = 2 m: every echo would be "
+     "invalid (below the minimum or beyond the maximum) (got 3)"),
+    ("robot.camera.width=20000", f"--set:1:20: robot.camera.width: width may be at most 4096 {TOO_BIG} (got 20000)"),
+    ("robot.camera.height=100000",
+     f"--set:1:21: robot.camera.height: height may be at most 4096 {TOO_BIG} (got 100000)"),
+])
+def test_an_impossible_profile_value_is_one_line_at_its_set(item, line):
+    assert problems(ROTATED, [item]) == [line]
+
+
+def test_a_parallel_rig_needs_a_baseline_too_and_a_mono_one_does_not():
+    assert problems(REPO / "pipelines" / "atrv_parallel.yaml", ["robot.camera.baseline_m=0"]) == [
+        f"--set:1:25: robot.camera.baseline_m: a parallel stereo rig needs baseline_m > 0, {STEREO} (got 0)"]
+    load_graph(REPO / "pipelines" / "atrv_monocular.yaml", ["robot.camera.baseline_m=0"])
+
+
+def test_impossible_values_in_a_profile_file_are_reported_at_their_lines(tmp_path):
+    good = (REPO / "pipelines" / "robots" / "atrv_mini.yaml").read_text()
+    bad = good
+    for old, new in (('baseline_m: "45 cm"', 'baseline_m: "0 cm"'), ('toe_in_rad: "12 deg"', 'toe_in_rad: "95 deg"'),
+                     ('z_m: "60 cm"', 'z_m: "-5 cm"'), ('min_range_m: "10 cm"', 'min_range_m: "2.5 m"'),
+                     ("width: 320", "width: 5000")):
+        assert old in bad
+        bad = bad.replace(old, new)
+    prof = tmp_path / "r.yaml"
+    prof.write_text(bad)
+    p = sim_pipeline(tmp_path, world=str(REPO / "pipelines" / "worlds" / "atrv_two_obstacles.yaml"), robot=str(prof))
+    q = {v: at(prof, f'"{v}"') for v in ("0 cm", "95 deg", "-5 cm", "2.5 m")}  # a quoted value's mark: its quote
+    assert problems(p) == [
+        f"{q['0 cm']}: robot.camera.baseline_m: a toed_in stereo rig needs baseline_m > 0, {STEREO} (got '0 cm')",
+        f"{q['95 deg']}: robot.camera.toe_in_rad: toe_in_rad must be in [0, 90) deg, i.e. [0, pi/2) rad: each "
+        "camera turns inward by it (the ATRV-mini's '12 deg'), and at 90 deg it looks along the baseline; this is "
+        "95.0 deg (got '95 deg')",
+        f"{at(prof, '5000')}: robot.camera.width: width may be at most 4096 {TOO_BIG} (got 5000)",
+        f"{q['-5 cm']}: robot.camera.z_m: the rig must be above the floor: z_m > 0 (m, e.g. '60 cm') "
+        "(got '-5 cm')",
+        f"{q['2.5 m']}: robot.sonar.min_range_m: min_range_m must be less than max_range_m = 2 m: every echo "
+        "would be invalid (below the minimum or beyond the maximum) (got '2.5 m')"]
+
+
+def test_a_track_saturation_below_its_deadband_is_an_error_at_its_line(tmp_path):
+    from schemas.robot import ModelFileError, load_robot_profile
+
+    prof = tmp_path / "tank.yaml"
+    prof.write_text((REPO / "pipelines" / "robots" / "robotank.yaml").read_text().replace(
+        "volt_saturation: 9.0", "volt_saturation: 0.5"))
+    with pytest.raises(ModelFileError) as ei:
+        load_robot_profile(prof)
+    assert ei.value.lines() == [
+        f"robot profile {at(prof, 'volt_saturation: 0.5', shift=17)}: drive.volt_saturation: volt_saturation must be above volt_deadband = 1 V: "
+        "a track's speed grows from the deadband to the saturation (robotank.md 'Kinematics'), so below it the "
+        "track would run backwards (got 0.5)"]
+
+
+def test_check_and_run_exit_2_on_an_impossible_profile_value():
+    # the toed-in rig with baseline 0 ran to its time limit with 3 collisions, every range invalid, exit 0
+    want = f"--set:1:25: robot.camera.baseline_m: a toed_in stereo rig needs baseline_m > 0, {STEREO} (got 0)\n"
+    for cmd in (["check"], ["run", "--frames", "1"]):
+        r = navflow(*cmd, str(ROTATED), "--set", "robot.camera.baseline_m=0")
+        assert (r.returncode, r.stderr) == (2, want), (cmd, r.stderr)
+
+
+# --- 2, 3. world geometry, one line per problem ---------------------------------------------------------------
+def test_world_sizes_must_be_positive_each_at_its_line_in_line_order(tmp_path):
+    # `check` said ok; `run` failed in MuJoCo: "size 0 must be positive in geom / Element name 'wall_py', id 3,
+    # line 26" (the generated model's line), exit 1
+    w = write(tmp_path / "w.yaml", """
+        name: bad_sizes
+        arena: {length_m: -10.0, width_m: 0, wall_thickness_m: 0}
+        balls:
+          - {name: ball, radius_m: 0}
+        boxes:
+          - {name: a, size: [0, -1, 0.2], pose: [1, 0, 0]}
+        chessboards:
+          - {name: board, squares: [0, 7], square_m: "0 cm"}
+        """)
+    p = sim_pipeline(tmp_path)
+    head = f"{at(p, 'w.yaml')}: node 'sim' params.world: world"
+    gt0 = "Input should be greater than 0"
+    want = [f"{head} {at(w, '-10.0')}: arena.length_m: {gt0} (got -10.0)",
+            f"{head} {at(w, 'width_m: 0', shift=9)}: arena.width_m: {gt0} (got 0)",
+            f"{head} {at(w, 'wall_thickness_m: 0', shift=18)}: arena.wall_thickness_m: {gt0} (got 0)",
+            f"{head} {at(w, 'radius_m: 0', shift=10)}: balls.0.radius_m: {gt0} (got 0)",
+            f"{head} {at(w, '[0, -1', shift=1)}: boxes.0.size.0: {gt0} (got 0)",
+            f"{head} {at(w, '-1,')}: boxes.0.size.1: {gt0} (got -1)",
+            f"{head} {at(w, '[0, 7', shift=1)}: chessboards.0.squares.0: Input should be greater than or equal to 1 "
+            "(got 0)",
+            f"{head} {at(w, 'square_m: ', shift=10)}: chessboards.0.square_m: {gt0} (got 0.0)"]
+    assert problems(p) == want
+    r = navflow("run", str(p), "--frames", "1")
+    assert (r.returncode, r.stderr) == (2, "\n".join(want) + "\n"), r.stderr
+
+
+def test_start_and_goal_outside_the_arena_and_duplicate_names_at_the_later_entry(tmp_path):
+    # the start outside passed check and failed nothing; the goal outside ran to the time limit; a duplicate
+    # name was reported at w.yaml:1:1, all problems joined on one line after the pipeline's position
+    w = write(tmp_path / "w.yaml", """
+        name: misplaced
+        arena: {length_m: 10.0, width_m: 6.0, centre: [3.5, 0.0]}
+        start: [-2.0, 0.0, 0.0]
+        goal: {x: 7.0, y: 3.5}
+        boxes:
+          - {name: a, preset: type_i, pose: [2.5, 0.2, 0.0]}
+          - {name: b, preset: type_ii, pose: [5.0, -0.3, 0.0]}
+          - {name: a, preset: type_ii, pose: [4.0, 1.0, 0.0]}
+        balls:
+          - {name: b, position: [6.0, 0.0]}
+        """)
+    p = sim_pipeline(tmp_path)
+    head = f"{at(p, 'w.yaml')}: node 'sim' params.world: world"
+    room = "x in (-1.5, 8.5) and y in (-3, 3) m (arena centre (3.5, 0), length_m 10, width_m 6)"
+    unique = "a name labels its object in gt_mask and Simulator.set_object_pose, so each must be unique"
+    want = [f"{head} {at(w, 'start:')}: start: the robot's start (-2, 0) is not inside the arena, {room}",
+            f"{head} {at(w, 'goal:')}: goal: the goal (7, 3.5) is not inside the arena, {room}: it cannot be reached",
+            f"{head} {at(w, 'a,', 1)}: boxes.2.name: boxes.0 has this name too: {unique} (got 'a')",
+            f"{head} {at(w, 'b,', 1)}: balls.0.name: boxes.1 has this name too: {unique} (got 'b')"]
+    assert problems(p) == want
+    r = navflow("check", str(p))
+    assert (r.returncode, r.stderr) == (2, "\n".join(want) + "\n"), r.stderr
+
+
+def test_a_robot_that_starts_in_a_box_or_a_wall_is_found_where_the_footprint_is_known(tmp_path):
+    # the footprint is in the robot profile, so the simulator's check_params (which has both) checks it; the
+    # run went 90 s with path_length_m=0, collisions=1, exit 0. A box above the robot is no obstacle.
+    w = write(tmp_path / "w.yaml", """
+        name: stuck
+        arena: {length_m: 10.0, width_m: 6.0, centre: [3.5, 0.0]}
+        start: [0.0, 2.9, 0.0]
+        boxes:
+          - {name: on_start, preset: type_i, pose: [0.3, 2.5, 0.0]}
+          - {name: clear, preset: type_i, pose: [3.0, 0.0, 0.0]}
+          - {name: overhead, preset: type_i, pose: [0.0, 2.5, 0.0], z_m: 0.5}
+        """)
+    p = sim_pipeline(tmp_path)
+    head = f"{at(p, 'w.yaml')}: node 'sim' params.world: world"
+    where = "the robot's footprint at the start (0.78 x 0.54 m centred on (0, 2.9), yaw 0 deg)"
+    stuck = "the robot would touch it from the first tick and could not move"
+    assert problems(p) == [
+        f"{head} {at(w, 'start:')}: start: {where} reaches 0.17 m into the wall at y = 3: {stuck}; move the start "
+        "inside the arena by at least that",
+        f"{head} {at(w, 'pose: [0.3')}: boxes.0.pose: box 'on_start' overlaps {where}: {stuck}; move the box or "
+        "the world's start"]
+    # the same world with the robot clear of both: no problem
+    w.write_text(w.read_text().replace("start: [0.0, 2.9, 0.0]", "start: [0.0, 0.0, 0.0]").replace("[0.3, 2.5", "[0.3, 1.5"))
+    load_graph(p)
+
+
+def test_a_world_file_that_does_not_parse_is_reported_in_the_world_file(tmp_path):
+    write(tmp_path / "w.yaml", "name: x\nstart: [0, 0\n")
+    (line,) = problems(sim_pipeline(tmp_path))
+    assert line.startswith(f"{at(tmp_path / 'p.yaml', 'w.yaml')}: node 'sim' params.world: world "
+                           f"{tmp_path / 'w.yaml'}:3:1: YAML syntax error"), line
+
+
+# --- 5. sensor rates on the lockstep clock --------------------------------------------------------------------
+TICKS = "20 Hz tick (1 / params.dt = clock.rate_hz)"
+RATES = "use 20 Hz / n: 20, 10, 6.66667, 5, 4, ..."
+
+
+@pytest.mark.parametrize("item, line", [
+    ("sim.params.camera_rate_hz=7",
+     f"--set:1:27: node 'sim' params.camera_rate_hz: params.camera_rate_hz = 7 Hz is not the simulator's {TICKS} "
+     f"over a whole number: a frame every 2.857 ticks, which the run would round to 3 (6.66667 Hz); {RATES} "
+     "(nearest: 6.66667 (n = 3) or 10 (n = 2))"),
+    ("sim.params.camera_rate_hz=40",
+     f"--set:1:27: node 'sim' params.camera_rate_hz: params.camera_rate_hz = 40 Hz is faster than the simulator's "
+     f"{TICKS}, which gives at most one frame a tick; {RATES} (nearest: 20 (n = 1))"),
+    ("sim.params.sonar_rate_hz=3",
+     f"--set:1:26: node 'sim' params.sonar_rate_hz: params.sonar_rate_hz = 3 Hz is not the simulator's {TICKS} over "
+     f"a whole number: a scan every 6.667 ticks, which the run would round to 7 (2.85714 Hz); {RATES} "
+     "(nearest: 2.85714 (n = 7) or 3.33333 (n = 6))"),
+    ("sim.params.camera_rate_hz=null",  # the profile's 14 fps: it ran at 20 Hz
+     "--set:1:27: node 'sim' params.camera_rate_hz: the robot profile's camera.fps = 14 Hz (params.camera_rate_hz "
+     f"is not set) is not the simulator's {TICKS} over a whole number: a frame every 1.429 ticks, which the run "
+     f"would round to 1 (20 Hz); {RATES} (nearest: 10 (n = 2) or 20 (n = 1)); set params.camera_rate_hz"),
+])
+def test_a_sensor_rate_the_clock_cannot_tick_is_one_line_at_its_param(item, line):
+    # camera_rate_hz=7 on the 20 Hz clock passed check and the camera ran at 6.67 Hz; 40 gave 20 Hz
+    assert problems(ROTATED, [item]) == [line]
+
+
+def test_rates_that_divide_the_tick_pass_and_the_check_follows_dt_and_the_clock():
+    for item in ("sim.params.camera_rate_hz=20", "sim.params.camera_rate_hz=6.66667", "sim.params.sonar_rate_hz=2.5"):
+        load_graph(ROTATED, [item])
+    load_graph(ROTATED, ["clock.rate_hz=40", "sim.params.dt=0.025", "sim.params.camera_rate_hz=40"])
+    # under the real-time executors there is no lockstep clock, but the sim still counts its own ticks
+    (line,) = problems(ROTATED, ["executor=realtime", "sim.params.camera_rate_hz=7"])
+    assert "is not the simulator's 20 Hz tick (1 / params.dt) over a whole number" in line, line
+
+
+def test_every_shipped_pipeline_still_checks():
+    assert len(SHIPPED) >= 10
+    r = navflow("check", *map(str, SHIPPED))
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+
+
+def test_a_sonar_schedule_param_with_an_index_outside_the_ring_is_found_by_check():
+    # it failed in the first scan of the run (drivers.sim.sonar.slots_of), after every node had started
+    assert problems(ROTATED, ["sim.params.sonar_schedule=[[0, 1], [30]]"]) == [
+        "--set:1:27: node 'sim' params.sonar_schedule: slot 1 fires sensor 30, outside 0..23 (count = 24)"]
