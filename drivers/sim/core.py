@@ -24,19 +24,16 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-GL_HELP = {
-    "egl": "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1",
-    "osmesa": "apt-get install libosmesa6",
-    "glfw": "apt-get install libglfw3 (and a display)",
-}
+from drivers.sim import gl  # noqa: E402
+from drivers.sim.gl import GL_HELP  # noqa: E402,F401  (the install commands, as before)
 
+if (_why := gl.backend_problem(os.environ["MUJOCO_GL"]) or gl.platform_problem(gl.backend())) is not None:
+    # before mujoco tries it (an empty value tried glfw, with GLFW warnings over several lines)
+    raise ImportError(_why)
 try:
     import mujoco  # noqa: E402  (with MUJOCO_GL set, this loads the GL backend's library)
 except (ImportError, OSError, AttributeError, RuntimeError) as _e:  # PyOpenGL reports a missing lib as AttributeError
-    _gl = os.environ.get("MUJOCO_GL", "egl")
-    raise ImportError(f"MuJoCo could not load its headless GL backend (MUJOCO_GL={_gl}): {type(_e).__name__}: {_e}. "
-                      f"Install it: {GL_HELP.get(_gl, GL_HELP['egl'])} (or use MUJOCO_GL=egl with "
-                      f"{GL_HELP['egl'].split('install ')[1]})") from None
+    raise ImportError(gl.import_failure(_e)) from None
 
 from drivers.sim import odometry as odo  # noqa: E402
 from drivers.sim import sonar as sonar_model  # noqa: E402
@@ -56,6 +53,21 @@ def _as_robot(robot: RobotProfile | dict | str | Path) -> RobotProfile:
 
 def _as_world(world: World | str | Path, seed: int) -> World:
     return world if isinstance(world, World) else load_world(world, seed)
+
+
+def _gl_max_px() -> int | None:
+    """The GL driver's largest renderbuffer side (px), asked of a small context; None if it cannot be."""
+    try:
+        from OpenGL import GL
+
+        ctx = mujoco.GLContext(64, 64)
+        try:
+            ctx.make_current()
+            return int(GL.glGetIntegerv(GL.GL_MAX_RENDERBUFFER_SIZE))
+        finally:
+            ctx.free()
+    except Exception:  # only to word an error: no answer is no number in the message
+        return None
 
 
 class Simulator:
@@ -335,13 +347,16 @@ class Simulator:
         key = (height, width)
         r = self._renderers.get(key)
         if r is None:
-            backend = os.environ.get("MUJOCO_GL", "egl")
+            if (why := gl.display_problem(gl.backend())) is not None:
+                raise RuntimeError(why)
             try:
                 r = mujoco.Renderer(self.model, height, width)
-            except Exception as e:  # any backend failure becomes one actionable line
-                raise RuntimeError(f"MuJoCo could not open an offscreen GL context (MUJOCO_GL={backend}): {e}. "
-                                   f"Install the backend: {GL_HELP.get(backend, GL_HELP['egl'])} "
-                                   f"(or MUJOCO_GL=osmesa with {GL_HELP['osmesa']})") from None
+            except Exception as e:  # any backend failure becomes one line naming its cause
+                from schemas.robot import MAX_IMAGE_PX
+
+                g = self.model.vis.global_
+                raise RuntimeError(gl.renderer_failure(e, width, height, (int(g.offwidth), int(g.offheight)),
+                                                       self.msaa_samples, _gl_max_px(), MAX_IMAGE_PX)) from None
             self._renderers[key] = r
         return r
 
