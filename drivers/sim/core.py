@@ -127,7 +127,8 @@ class Simulator:
                 self.geom_label[g] = by_name["wall"]
         self.box_pose = {b.name: tuple(b.pose) for b in self.world.boxes}
         # state ---------------------------------------------------------------------------------
-        self.t = 0.0
+        self.t = 0.0  # sim time (s): whole ns (``_t_ns``), so 1800 ticks of 0.05 s are 90.0 s, not 89.99999999999703
+        self._t_ns = 0
         self.v = self.omega = 0.0
         self.collisions = 0
         self.collision_xy: list[tuple[float, float]] = []  # where each collision began (world frame, m)
@@ -242,7 +243,8 @@ class Simulator:
     def _advance(self, v: float, omega: float, dt: float) -> bool:
         x, y, th = self._pose
         nx, ny, nth = odo.integrate_arc(x, y, th, v, omega, dt)
-        self.t += dt
+        self._t_ns += int(round(dt * 1e9))
+        self.t = self._t_ns / 1e9
         self._move_balls()
         self.set_robot_pose(nx, ny, nth)
         other = self._contacts()
@@ -252,6 +254,7 @@ class Simulator:
                 self.collisions += 1
                 self.collision_xy.append((float(x), float(y)))
             self.last_contact = other
+            self.min_clearance = 0.0  # in contact: the pose logged below is the one before it, still clear
             self.set_robot_pose(x, y, th)
             v = omega = 0.0
         self.colliding = blocked
@@ -272,7 +275,8 @@ class Simulator:
                 self.data.mocap_pos[self.model.body_mocapid[b], :2] = (bx, by)
 
     def clearance(self) -> float:
-        """Distance (m) from the robot footprint to the nearest box obstacle (2-D, from geometry)."""
+        """Distance (m) from the robot footprint to the nearest box obstacle (2-D, from geometry).
+        ``min_clearance``, its minimum over the run, is 0 once the robot touched a box or a wall."""
         fp = self.robot.footprint
         robot = rect_corners(*self._pose, fp.length_m, fp.width_m)
         d = math.inf

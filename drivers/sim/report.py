@@ -30,7 +30,7 @@ def write_report(sim: Any, report_dir: str | Path, goal: tuple[float, float, flo
     -------
     dict
         ``goal_reached``, ``collisions``, ``path_length_m``, ``min_clearance_m`` (closest approach
-        of the footprint to any box, from geometry), ``sim_time_s``.
+        of the footprint to any box, from geometry; 0 after a collision), ``sim_time_s``.
     """
     import matplotlib
 
@@ -103,9 +103,10 @@ def write_report(sim: Any, report_dir: str | Path, goal: tuple[float, float, flo
 
 def outcome(sim: Any, goal_reached: bool) -> dict[str, Any]:
     """``goal_reached``, ``collisions``, ``path_length_m``, ``min_clearance_m`` (closest approach of
-    the footprint to any box, from geometry; None before any), ``sim_time_s`` of a simulation."""
+    the footprint to any box, from geometry; 0 once the robot touched a box or a wall; None with
+    neither), ``sim_time_s`` (to the ns, as the stamps) of a simulation."""
     traj = np.asarray(sim.trajectory, float).reshape(-1, 6)
     path_len = float(np.hypot(*np.diff(traj[:, 1:3], axis=0).T).sum()) if len(traj) > 1 else 0.0
     clear = sim.min_clearance
     return {"goal_reached": bool(goal_reached), "collisions": int(sim.collisions), "path_length_m": path_len,
-            "min_clearance_m": float(clear) if math.isfinite(clear) else None, "sim_time_s": float(sim.t)}
+            "min_clearance_m": float(clear) if math.isfinite(clear) else None, "sim_time_s": round(float(sim.t), 9)}

@@ -1,0 +1,40 @@
+"""summary.json's simulator keys: a run with collisions reports 0 clearance (it said 0.000396 m after 3
+collisions: the pose logged at a contact is the one before it), and sim time without float noise
+(89.99999999999703 for 1800 ticks of 0.05 s)."""
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_a_run_into_a_box_reports_zero_clearance_and_whole_sim_time(tmp_path):
+    (tmp_path / "w.yaml").write_text(textwrap.dedent("""
+        name: bump
+        arena: {length_m: 6.0, width_m: 4.0, centre: [1.0, 0.0]}
+        start: [0.0, 0.0, 0.0]
+        boxes:
+          - {name: ahead, size: [0.5, 2.0, 0.5], pose: [1.0, 0.0, 0.0]}
+        """))
+    p = tmp_path / "p.yaml"
+    p.write_text(textwrap.dedent(f"""
+        name: bump
+        clock: {{rate_hz: 20}}
+        robot: {REPO / "pipelines" / "robots" / "atrv_mini.yaml"}
+        nodes:
+          drive: {{plugin: core.counter}}   # v = tick index: full speed ahead (clamped to max_v)
+          sim:
+            plugin: sim.mujoco
+            params: {{world: w.yaml, camera_rate_hz: 1, sonar_rate_hz: 1, max_time_s: 3, ground_truth: false}}
+            inputs: {{cmd_vel: drive/twist}}
+        """))
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "run", str(p), "--report", str(tmp_path / "r")],
+                       cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert s["exit_reason"] == "stopped: time limit" and s["collisions"] >= 1, s
+    assert s["min_clearance_m"] == 0.0 and s["sim_time_s"] == 3.0, s
+    assert "min_clearance_m=0," in r.stdout and "sim_time_s=3\n" in r.stdout, r.stdout
