@@ -42,7 +42,14 @@ class PipelineError(Exception):
     exit_code = 2
 
     def __init__(self, problems: list[Problem]):
-        self.problems = list(problems)
+        # in the order an editor shows them: per file (in the order the files first come up), by
+        # line and column; problems without a place keep their order, after the placed ones
+        files: dict[str, int] = {}
+        for p in problems:
+            if p.mark is not None:
+                files.setdefault(p.mark.file, len(files))
+        self.problems = sorted(problems, key=lambda p: (1, 0, 0, 0) if p.mark is None
+                               else (0, files[p.mark.file], p.mark.line, p.mark.col))
         n = len(self.problems)
         head = f"{n} problem{'s' if n != 1 else ''} in pipeline"
         super().__init__(head + "\n" + "\n".join(str(p) for p in self.problems))

@@ -92,7 +92,7 @@ def _given_len(value: Any) -> int:
         return -1
 
 
-def _pydantic_problems(err: ValidationError, doc: Document, prefix: tuple[str, ...], node: str | None,
+def pydantic_problems(err: ValidationError, doc: Document, prefix: tuple[str, ...], node: str | None,
                        field_prefix: str = "", model: type[BaseModel] | None = None) -> list[Problem]:
     out = []
     errors = err.errors()
@@ -160,7 +160,7 @@ def _resolve_robot(spec_robot: Any, doc: Document, base: Path, problems: list[Pr
     try:
         return RobotProfile.model_validate(data).model_dump()
     except ValidationError as e:
-        problems.extend(_pydantic_problems(e, where, ("robot",), None, "robot.", RobotProfile))
+        problems.extend(pydantic_problems(e, where, ("robot",), None, "robot.", RobotProfile))
         return {}
 
 
@@ -270,7 +270,7 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
     try:
         spec = PipelineSpec.model_validate(top)
     except ValidationError as e:
-        problems.extend(_pydantic_problems(e, doc, (), None, model=PipelineSpec))
+        problems.extend(pydantic_problems(e, doc, (), None, model=PipelineSpec))
         # a wrong top-level value (name, executor, clock, ...) need not hide the nodes' problems: go
         # on with those keys at their defaults; a malformed node or nodes map stops here
         bad = {err["loc"][0] for err in e.errors() if err["loc"]}
@@ -333,7 +333,7 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
         try:
             params = cls.Params.model_validate(ns.params)
         except ValidationError as e:
-            problems.extend(_pydantic_problems(e, doc, ("nodes", nid, "params"), nid, "params.", cls.Params))
+            problems.extend(pydantic_problems(e, doc, ("nodes", nid, "params"), nid, "params.", cls.Params))
             params = None
         pdirs = {k: d for k, v in ns.params.items() if isinstance(v, str)
                  and (d := doc.dir_of("nodes", nid, "params", k)) is not None}
@@ -412,6 +412,14 @@ def _check_params(node: Node, spec: PipelineSpec, robot: dict, base: Path, doc: 
     except Exception as e:  # a plugin's check is third-party code: its bug is a problem, not a crash
         found = [("", f"plugin {node.plugin!r} check_params failed: {type(e).__name__}: {e}")]
     for name, msg in found:
+        if isinstance(msg, Problem):  # a problem in a file the param names (a world): at its own line there
+            where = msg.mark or (doc.mark("nodes", node.id, "params", name) if name else None) or doc.mark("nodes", node.id)
+            text = f"{msg.field}: {msg.message}" if msg.field else msg.message
+            problems.append(Problem(where, text, node.id, f"params.{name}" if name else None))
+            continue
+        if name.startswith("robot."):  # a value of the robot profile: where the pipeline (or --set) gives it
+            problems.append(Problem(doc.mark(*name.split(".")), msg, node.id, name))
+            continue
         m = doc.mark("nodes", node.id, "params", name) if name else None
         problems.append(Problem(m or doc.mark("nodes", node.id), msg, node.id, f"params.{name}" if name else None))
 

@@ -372,7 +372,12 @@ class Plugin:
     def check_params(cls, params: PluginParams, ctx: Context) -> list[tuple[str, str]]:
         """Problems a run would meet, found before anything runs (``navflow check``), as
         ``(param, message)`` pairs. The default checks every :func:`path_param` field; a plugin may
-        extend it (the simulator validates its world file). Must be cheap and touch no hardware."""
+        extend it (the simulator validates its world file). Must be cheap and touch no hardware.
+        A problem with a robot-profile value the plugin reads names it ``"robot.<section>.<key>"``
+        (e.g. ``"robot.camera.rig"``): it is then reported where the pipeline, or a ``--set``, gives
+        the profile, not at the node. A message may be a :class:`nav_core.errors.Problem` with its own
+        mark: a problem inside a file the param names (the simulator's world), reported at its line
+        in that file."""
         found = []
         for name, f in type(params).model_fields.items():
             extra = f.json_schema_extra if isinstance(f.json_schema_extra, dict) else {}

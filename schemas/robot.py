@@ -444,13 +444,13 @@ def load_model_file(path: str | Path, model: type[BaseModel], what: str,
     with every problem at its line (``what FILE:LINE:COL: field: message``). ``what`` names the kind
     of file in messages ("world", "robot profile"). The YAML is read as pipelines are
     (:func:`nav_core.loader.parse_yaml`: marks kept, a duplicate key is an error), and pydantic's
-    errors become problems as the pipeline's robot profile's do (:func:`nav_core.graph._pydantic_problems`).
+    errors become problems as the pipeline's robot profile's do (:func:`nav_core.graph.pydantic_problems`).
 
     ``check``: a further check of the validated model that needs what the file does not hold (the
     simulator's robot footprint against the world's start), returning ``(loc, message, value)``
     problems; they are reported at their ``loc`` in this file, with the model's own."""
     from nav_core.errors import PipelineError
-    from nav_core.graph import _pydantic_problems
+    from nav_core.graph import pydantic_problems
     from nav_core.loader import Document, parse_yaml
 
     path = Path(path)
@@ -472,7 +472,7 @@ def load_model_file(path: str | Path, model: type[BaseModel], what: str,
         return obj
     except ValidationError as e:  # pydantic's text is a multi-line block with a URL and no line numbers
         doc = Document(data if isinstance(data, dict) else {}, marks, path)
-        problems = _pydantic_problems(e, doc, (), None, model=model)
+        problems = pydantic_problems(e, doc, (), None, model=model)
 
         def order(p: Any) -> tuple:  # values in line order; then fields the file lacks (their mark is a parent's)
             at_value = p.mark is not None and tuple((p.field or "").split(".")) in marks

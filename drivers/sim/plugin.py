@@ -22,11 +22,13 @@ from schemas.messages import (Collision, DepthImage, Goal, Header, Image, Mask, 
                               PotentiometerReading, SonarScan, StereoPair, TrackCommand, Twist)
 
 
-def _lines(e: Exception) -> list[str]:
-    """A model file's problems one line each (:class:`schemas.robot.ModelFileError`), else the error's text."""
+def _lines(e: Exception) -> list:
+    """A model file's problems one each, as :class:`nav_core.errors.Problem` at their own line in that
+    file (:class:`schemas.robot.ModelFileError`; the graph reports them there, naming the param), else
+    the error's text."""
     from schemas.robot import ModelFileError
 
-    return e.lines() if isinstance(e, ModelFileError) else [str(e)]
+    return list(e.problems) if isinstance(e, ModelFileError) else [str(e)]
 
 
 class MujocoSim(Plugin):

@@ -308,8 +308,9 @@ class Range(Plugin):
         rig = params.rig if params.rig is not None else ctx.profile("camera", "rig")
         if rig is not None and rig not in ("parallel", "toed_in"):
             where = "params.rig" if params.rig is not None else "the robot profile's camera.rig"
-            found.append(("rig", f"camera rig {rig!r} ({where}) has no stereo range; expected parallel or toed_in "
-                                 f"(use stereo.monocular for a single camera)"))
+            found.append(("rig" if params.rig is not None else "robot.camera.rig",
+                          f"camera rig {rig!r} ({where}) has no stereo range; expected parallel or toed_in "
+                          f"(use stereo.monocular for a single camera)"))
         return found
 
     def setup(self) -> None:

@@ -152,17 +152,16 @@ def test_world_sizes_must_be_positive_each_at_its_line_in_line_order(tmp_path):
           - {name: board, squares: [0, 7], square_m: "0 cm"}
         """)
     p = sim_pipeline(tmp_path)
-    head = f"{at(p, 'w.yaml')}: node 'sim' params.world: world"
     gt0 = "Input should be greater than 0"
-    want = [f"{head} {at(w, '-10.0')}: arena.length_m: {gt0} (got -10.0)",
-            f"{head} {at(w, 'width_m: 0', shift=9)}: arena.width_m: {gt0} (got 0)",
-            f"{head} {at(w, 'wall_thickness_m: 0', shift=18)}: arena.wall_thickness_m: {gt0} (got 0)",
-            f"{head} {at(w, 'radius_m: 0', shift=10)}: balls.0.radius_m: {gt0} (got 0)",
-            f"{head} {at(w, '[0, -1', shift=1)}: boxes.0.size.0: {gt0} (got 0)",
-            f"{head} {at(w, '-1,')}: boxes.0.size.1: {gt0} (got -1)",
-            f"{head} {at(w, '[0, 7', shift=1)}: chessboards.0.squares.0: Input should be greater than or equal to 1 "
+    want = [f"{at(w, '-10.0')}: node \'sim\' params.world: arena.length_m: {gt0} (got -10.0)",
+            f"{at(w, 'width_m: 0', shift=9)}: node \'sim\' params.world: arena.width_m: {gt0} (got 0)",
+            f"{at(w, 'wall_thickness_m: 0', shift=18)}: node \'sim\' params.world: arena.wall_thickness_m: {gt0} (got 0)",
+            f"{at(w, 'radius_m: 0', shift=10)}: node \'sim\' params.world: balls.0.radius_m: {gt0} (got 0)",
+            f"{at(w, '[0, -1', shift=1)}: node \'sim\' params.world: boxes.0.size.0: {gt0} (got 0)",
+            f"{at(w, '-1,')}: node \'sim\' params.world: boxes.0.size.1: {gt0} (got -1)",
+            f"{at(w, '[0, 7', shift=1)}: node \'sim\' params.world: chessboards.0.squares.0: Input should be greater than or equal to 1 "
             "(got 0)",
-            f"{head} {at(w, 'square_m: ', shift=10)}: chessboards.0.square_m: {gt0} (got 0.0)"]
+            f"{at(w, 'square_m: ', shift=10)}: node \'sim\' params.world: chessboards.0.square_m: {gt0} (got 0.0)"]
     assert problems(p) == want
     r = navflow("run", str(p), "--frames", "1")
     assert (r.returncode, r.stderr) == (2, "\n".join(want) + "\n"), r.stderr
@@ -184,13 +183,12 @@ def test_start_and_goal_outside_the_arena_and_duplicate_names_at_the_later_entry
           - {name: b, position: [6.0, 0.0]}
         """)
     p = sim_pipeline(tmp_path)
-    head = f"{at(p, 'w.yaml')}: node 'sim' params.world: world"
     room = "x in (-1.5, 8.5) and y in (-3, 3) m (arena centre (3.5, 0), length_m 10, width_m 6)"
     unique = "a name labels its object in gt_mask and Simulator.set_object_pose, so each must be unique"
-    want = [f"{head} {at(w, 'start:')}: start: the robot's start (-2, 0) is not inside the arena, {room}",
-            f"{head} {at(w, 'goal:')}: goal: the goal (7, 3.5) is not inside the arena, {room}: it cannot be reached",
-            f"{head} {at(w, 'a,', 1)}: boxes.2.name: boxes.0 has this name too: {unique} (got 'a')",
-            f"{head} {at(w, 'b,', 1)}: balls.0.name: boxes.1 has this name too: {unique} (got 'b')"]
+    want = [f"{at(w, 'start:')}: node \'sim\' params.world: start: the robot's start (-2, 0) is not inside the arena, {room}",
+            f"{at(w, 'goal:')}: node \'sim\' params.world: goal: the goal (7, 3.5) is not inside the arena, {room}: it cannot be reached",
+            f"{at(w, 'a,', 1)}: node \'sim\' params.world: boxes.2.name: boxes.0 has this name too: {unique} (got 'a')",
+            f"{at(w, 'b,', 1)}: node \'sim\' params.world: balls.0.name: boxes.1 has this name too: {unique} (got 'b')"]
     assert problems(p) == want
     r = navflow("check", str(p))
     assert (r.returncode, r.stderr) == (2, "\n".join(want) + "\n"), r.stderr
@@ -209,13 +207,12 @@ def test_a_robot_that_starts_in_a_box_or_a_wall_is_found_where_the_footprint_is_
           - {name: overhead, preset: type_i, pose: [0.0, 2.5, 0.0], z_m: 0.5}
         """)
     p = sim_pipeline(tmp_path)
-    head = f"{at(p, 'w.yaml')}: node 'sim' params.world: world"
     where = "the robot's footprint at the start (0.78 x 0.54 m centred on (0, 2.9), yaw 0 deg)"
     stuck = "the robot would touch it from the first tick and could not move"
     assert problems(p) == [
-        f"{head} {at(w, 'start:')}: start: {where} reaches 0.17 m into the wall at y = 3: {stuck}; move the start "
+        f"{at(w, 'start:')}: node \'sim\' params.world: start: {where} reaches 0.17 m into the wall at y = 3: {stuck}; move the start "
         "inside the arena by at least that",
-        f"{head} {at(w, 'pose: [0.3')}: boxes.0.pose: box 'on_start' overlaps {where}: {stuck}; move the box or "
+        f"{at(w, 'pose: [0.3')}: node \'sim\' params.world: boxes.0.pose: box 'on_start' overlaps {where}: {stuck}; move the box or "
         "the world's start"]
     # the same world with the robot clear of both: no problem
     w.write_text(w.read_text().replace("start: [0.0, 2.9, 0.0]", "start: [0.0, 0.0, 0.0]").replace("[0.3, 2.5", "[0.3, 1.5"))
@@ -225,8 +222,7 @@ def test_a_robot_that_starts_in_a_box_or_a_wall_is_found_where_the_footprint_is_
 def test_a_world_file_that_does_not_parse_is_reported_in_the_world_file(tmp_path):
     write(tmp_path / "w.yaml", "name: x\nstart: [0, 0\n")
     (line,) = problems(sim_pipeline(tmp_path))
-    assert line.startswith(f"{at(tmp_path / 'p.yaml', 'w.yaml')}: node 'sim' params.world: world "
-                           f"{tmp_path / 'w.yaml'}:3:1: YAML syntax error"), line
+    assert line.startswith(f"{tmp_path / 'w.yaml'}:3:1: node 'sim' params.world: YAML syntax error"), line
 
 
 # --- 5. sensor rates on the lockstep clock --------------------------------------------------------------------

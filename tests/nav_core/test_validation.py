@@ -523,11 +523,12 @@ def test_check_finds_a_hosts_bad_endpoint_and_zenoh_config_file(write_yaml, tmp_
         """)
     msgs = problems(p)
     assert len(msgs) == 3, msgs
-    assert msgs[0] == (f"{tmp_path / 'bad.json5'}:2: unknown zenoh config key 'scouting/multicas' (known under "
-                       "scouting: delay, gossip, multicast, timeout); did you mean 'multicast'? (hosts.a.zenoh_config)")
-    assert msgs[1].startswith(f"{p}:5:5: hosts.b.connect: ['tcp127.0.0.1:7711'] are not zenoh endpoints"), msgs[1]
-    assert msgs[2] == (f"{p}:6:19: hosts.b.zenoh_config: zenoh config file 'missing.json5' not found "
+    # the pipeline's own lines in line order, then the config file's line (its place is in its text)
+    assert msgs[0].startswith(f"{p}:5:5: hosts.b.connect: ['tcp127.0.0.1:7711'] are not zenoh endpoints"), msgs[0]
+    assert msgs[1] == (f"{p}:6:19: hosts.b.zenoh_config: zenoh config file 'missing.json5' not found "
                        f"(looked for {tmp_path / 'missing.json5'})")
+    assert msgs[2] == (f"{tmp_path / 'bad.json5'}:2: unknown zenoh config key 'scouting/multicas' (known under "
+                       "scouting: delay, gossip, multicast, timeout); did you mean 'multicast'? (hosts.a.zenoh_config)")
 
 
 @pytest.mark.parametrize("endpoint, why", [
@@ -628,8 +629,7 @@ def test_check_finds_files_a_node_names_that_are_missing_or_broken(write_yaml, t
                             "dictionary"), ps
     assert len(ps) == 2 and all("\n" not in m for m in ps)
     ps = problems(p, ["sim.params.world=w.yaml"], default_registry())  # exists but is not a world: its own file:line
-    assert ps[0].startswith(f"--set:1:18: node 'sim' params.world: world {tmp_path / 'w.yaml'}:2:15: "
-                            "boxes.0.size.2: field required"), ps
+    assert ps[0].startswith(f"{tmp_path / 'w.yaml'}:2:15: node 'sim' params.world: boxes.0.size.2: field required"), ps
     (tmp_path / "worlds").mkdir()
     (tmp_path / "worlds" / "room_two.yaml").write_text((REPO / "pipelines/worlds/atrv_two_obstacles.yaml").read_text())
     ps = problems(p, ["sim.params.world=worlds/room_tow.yaml"], default_registry())  # a typo: the nearest name
@@ -772,9 +772,9 @@ def test_every_mistake_of_one_command_line_is_named_at_once(write_yaml):
     p = write_yaml("p.yaml", ONE_COUNTER)
     ps = problems(p, ["a.params.count=abc", "ghost.params.x=1", "badformat"])
     assert len(ps) == 3, ps
-    assert ps[0].startswith("--set:2:1: override 'ghost.params.x=1': 'ghost' is neither a node"), ps
-    assert ps[1] == "--set:3:1: override 'badformat' must look like key.path=value", ps
-    assert ps[2].startswith("--set:1:16: node 'a' params.count: Input should be a valid integer"), ps
+    assert ps[0].startswith("--set:1:16: node 'a' params.count: Input should be a valid integer"), ps
+    assert ps[1].startswith("--set:2:1: override 'ghost.params.x=1': 'ghost' is neither a node"), ps
+    assert ps[2] == "--set:3:1: override 'badformat' must look like key.path=value", ps
 
 
 def test_a_wrong_top_level_value_does_not_hide_the_nodes_problems(write_yaml):
@@ -803,7 +803,7 @@ def test_a_robot_profile_error_is_not_followed_by_the_nodes_complaints_about_it(
     # the nodes' file checks still run (a review: they were skipped too, hiding a missing world file)
     msgs = problems(repo / "pipelines/atrv_rotated.yaml", ["sim.params.world=worlds/nope.yaml",
                                                            "robot.camera.baselin_m=0.3"], reg=default_registry())
-    assert len(msgs) == 2 and "'worlds/nope.yaml' not found" in msgs[1], msgs
+    assert len(msgs) == 2 and "'worlds/nope.yaml' not found" in msgs[0], msgs
     # a wrong top-level value stands in as its default: the nodes' own checks do not judge it
     for bad, want in (("robot=5", "robot: must be a profile file path"), ("clock.rate_hz=0", "clock.rate_hz")):
         msgs = problems(repo / "pipelines/atrv_rotated.yaml", [bad], reg=default_registry())
@@ -882,3 +882,27 @@ def test_a_file_that_is_not_a_pipeline_says_what_it_is(write_yaml, text, kind):
     p = write_yaml("f.yaml", text)
     msg = one(p)
     assert msg.startswith(f"{p}:1:1: {kind}"), msg
+
+
+def test_problems_come_in_line_order_and_a_profile_value_where_it_is_set(write_yaml):
+    """An audit: check listed 6:11, 5:18, 3:65 (pydantic's order, then the graph's), and a range node's
+    refusal of `--set robot.camera.rig=mono` was reported at the node in the shipped base file."""
+    p = write_yaml("misc.yaml", """
+        name: misc
+        bogus_field: 1
+        executor: fast
+        clock: {rate_hz: -5}
+        nodes:
+          ticks: {plugin: core.counter, params: {count: 3, width: 32, height: 24}}
+          relay: {plugin: core.relay, inputs: {twist_in: ticks/frame}}
+        """)
+    lines = [(int(m.group(1)), int(m.group(2))) for m in
+             (re.match(rf"{re.escape(str(p))}:(\d+):(\d+): ", x) for x in problems(p)) if m]
+    assert len(lines) == 4 and lines == sorted(lines), problems(p)
+    from nav_core.graph import load_graph
+
+    with pytest.raises(PipelineError) as ei:
+        load_graph("pipelines/atrv_rotated.yaml", ["robot.camera.rig=mono"])
+    assert [str(x) for x in ei.value.problems] == [
+        "--set:1:18: node 'range' robot.camera.rig: camera rig 'mono' (the robot profile's camera.rig) has no "
+        "stereo range; expected parallel or toed_in (use stereo.monocular for a single camera)"]

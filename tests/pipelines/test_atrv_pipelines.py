@@ -255,7 +255,7 @@ def test_split_pipeline_over_zenoh_and_the_robot_stops_when_the_laptop_dies(tmp_
     (["correspond.params.refine=epipolar", "correspond.params.image=grey"], "--set:2:", "params.image",
      "image: grey refines on the grey images of input 'stereo'"),
     # failed the run in the range node's setup (exit 1)
-    (["robot.camera.rig=mono"], "atrv_base.yaml:", "params.rig",
+    (["robot.camera.rig=mono"], "--set:1:18:", "robot.camera.rig",  # where the profile value is set
      "camera rig 'mono' (the robot profile's camera.rig) has no stereo range"),
 ])
 def test_settings_the_wiring_cannot_serve_are_found_before_the_run(overrides, where, field, text):

@@ -207,3 +207,49 @@ def test_vision_and_sonar_reach_the_goal_in_every_world_and_sonar_alone_misses_t
     sonar = atrv.run_nav(tmp_path, ("atrv_vision_only",), {"sonar": atrv.NAV_MODES["sonar"]}, 0)
     r = sonar["atrv_vision_only"]["sonar"]
     assert r["collisions"] >= 1 and all(c.startswith("type_ii") for c in r["collided_with"]), r
+
+
+def test_only_keeps_what_matches_and_an_interrupt_keeps_what_finished(tmp_path, monkeypatch, capsys):
+    """An audit: `--only two` over an earlier `--quick` run rewrote results.json (only `two`, quick:
+    false) beside the quick run's PNGs, and Ctrl-C 4 s in left a range PNG and no results.json."""
+    out = tmp_path / "out"
+    out.mkdir()
+
+    def fake(name):
+        def run(*args, **kw):
+            if name == "range":
+                (out / "range_rotated.png").write_bytes(b"png")
+            return {"fake": name}
+        return run
+
+    for name in ("run_range", "run_colour", "run_nav"):
+        monkeypatch.setattr(atrv, name, fake(name.split("_")[1]))
+    for name in ("range_table", "colour_table", "colour_light_table", "colour_channel_table", "nav_table"):
+        monkeypatch.setattr(atrv, name, lambda *a: "")
+    monkeypatch.setattr(atrv, "run_two", lambda *a, **k: {"fake": "two"})
+    monkeypatch.setattr(atrv, "two_table", lambda *a: "")
+
+    def results():
+        return json.loads((out / "results.json").read_text())
+
+    assert atrv.main(["--quick", "--out", str(out), "--only", "range,two"]) == 0
+    assert results()["experiments"] == ["range", "two"] and results()["complete"] is True
+    # the same settings: --only two keeps range
+    assert atrv.main(["--quick", "--out", str(out), "--only", "two"]) == 0
+    r = results()
+    assert r["experiments"] == ["range", "two"] and r["ran"] == ["two"] and (out / "range_rotated.png").exists()
+    # other settings (not quick): the quick range result and its PNG go
+    assert atrv.main(["--out", str(out), "--only", "two"]) == 0
+    r = results()
+    assert r["experiments"] == ["two"] and r["quick"] is False and not (out / "range_rotated.png").exists()
+
+    # Ctrl-C during the colour experiment: range and two are saved, exit 130
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(atrv, "run_colour", interrupted)
+    assert atrv.main(["--out", str(out), "--seed", "5"]) == 130
+    r = results()
+    assert r["ran"] == ["range", "two"] and r["interrupted"] is True and r["complete"] is False
+    assert r["seed"] == 5 and "colour" not in r
+    assert "interrupted: finished experiments (range, two)" in capsys.readouterr().err

@@ -111,6 +111,7 @@ imported: they are reached through the plugin registry only.
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -1020,8 +1021,44 @@ def nav_table(res: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+#: what each experiment writes into --out besides its key of results.json (globs, relative to --out)
+EXPERIMENT_FILES = {"range": ("range_rotated.png", "range_parallel.png", "range_monocular.png"), "two": (),
+                    "colour": ("colour_grid.png", "worlds"), "nav": ("nav",)}
+
+
+def _earlier_results(out: Path, settings: dict[str, Any], only: list[str]) -> dict[str, Any]:
+    """The experiments of an earlier ``results.json`` in ``out`` that this run keeps: with the same
+    seed and size (``--quick``, ``--range-points``), those it does not run again. An earlier run's
+    experiments made with other settings are removed with their files (``EXPERIMENT_FILES``), so
+    results.json and the PNGs beside it always describe one set of settings."""
+    import shutil
+
+    try:
+        prev = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(prev, dict) or prev.get("study") != "atrv":
+        return {}
+    same = all(prev.get(k) == v for k, v in settings.items())
+    kept = {k: prev[k] for k in EXPERIMENTS if k in prev and k not in only and same}
+    for exp in EXPERIMENTS:
+        if exp in prev and exp not in kept and exp not in only:
+            for name in EXPERIMENT_FILES[exp]:
+                p = out / name
+                if p.is_dir() and not p.is_symlink():
+                    shutil.rmtree(p, ignore_errors=True)
+                elif p.is_file():
+                    p.unlink(missing_ok=True)
+    return kept
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``navflow reproduce atrv [--out DIR] [--seed N] [--quick] [--only range,two,colour,nav]``."""
+    """``navflow reproduce atrv [--out DIR] [--seed N] [--quick] [--only range,two,colour,nav]``.
+
+    results.json is written after each experiment (``complete`` false until the last one), so an
+    interrupted run (Ctrl-C: exit 130) keeps what it finished. With ``--only``, an earlier
+    results.json in the same ``--out`` made with the same seed and size keeps its other experiments
+    (``experiments`` lists every one present, ``ran`` this run's)."""
     from nav_core.cli import ArgumentParser, non_negative_int, positive
 
     ap = ArgumentParser(prog="navflow reproduce atrv",
@@ -1048,16 +1085,42 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as e:  # before anything runs: nothing half-written
         print(f"{ap.prog}: error: argument --out: {out}: {e.strerror or e}", file=sys.stderr)
         return 2
-    results: dict[str, Any] = {"study": "atrv", "seed": args.seed, "quick": bool(args.quick)}
+    settings = {"seed": args.seed, "quick": bool(args.quick), "range_points": args.range_points or (4 if args.quick else 32)}
+    results: dict[str, Any] = {"study": "atrv", **settings, **_earlier_results(out, settings, only),
+                               "ran": [], "complete": False}
     t0 = time.perf_counter()
+
+    def save(done: str | None) -> None:
+        if done is not None:
+            results["ran"].append(done)
+        results["experiments"] = [k for k in EXPERIMENTS if k in results]
+        results["wall_s"] = time.perf_counter() - t0
+        write_json(out / "results.json", results)
+
+    try:
+        _experiments(args, only, out, results, save)
+    except KeyboardInterrupt:
+        results["interrupted"] = True
+        save(None)
+        done = ", ".join(results["ran"]) or "none"
+        print(f"interrupted: finished experiments ({done}) are in {out / 'results.json'}", file=sys.stderr)
+        return 130
+    results["complete"] = True
+    save(None)
+    print(f"results: {out / 'results.json'} ({results['wall_s']:.0f} s)")
+    return 0
+
+
+def _experiments(args, only: list[str], out: Path, results: dict[str, Any], save: Callable[[str], None]) -> None:
+    """Run the chosen experiments in order, printing each table and saving results.json after each."""
     if "range" in only:
         bar = Progress("range")
-        n = args.range_points or (4 if args.quick else 32)
         try:
-            results["range"] = run_range(out, n, args.seed, bar)
+            results["range"] = run_range(out, results["range_points"], args.seed, bar)
         finally:
             bar.close()
         print(range_table(results["range"]), end="\n\n")
+        save("range")
     if "two" in only:
         bar = Progress("two")
         try:
@@ -1065,6 +1128,7 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             bar.close()
         print(two_table(results["two"]), end="\n\n")
+        save("two")
     if "colour" in only:
         bar = Progress("colour")
         dists = [2.0] if args.quick else [1.5, 2.25, 3.0]
@@ -1078,6 +1142,7 @@ def main(argv: list[str] | None = None) -> int:
         print(colour_table(results["colour"], "in_view"), end="\n\n")
         print(colour_light_table(results["colour"]), end="\n\n")
         print(colour_channel_table(results["colour"]), end="\n\n")
+        save("colour")
     if "nav" in only:
         bar = Progress("nav")
         worlds = ("atrv_two_obstacles",) if args.quick else NAV_WORLDS
@@ -1087,10 +1152,7 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             bar.close()
         print(nav_table(results["nav"]), end="\n\n")
-    results["wall_s"] = time.perf_counter() - t0
-    write_json(out / "results.json", results)
-    print(f"results: {out / 'results.json'} ({results['wall_s']:.0f} s)")
-    return 0
+        save("nav")
 
 
 if __name__ == "__main__":
