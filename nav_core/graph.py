@@ -109,8 +109,24 @@ def pydantic_problems(err: ValidationError, doc: Document, prefix: tuple[str, ..
             nodes = doc.data.get("nodes") if isinstance(doc.data.get("nodes"), dict) else {}
             near = nearest(loc[1], [n for n, v in nodes.items() if isinstance(v, dict) and "plugin" in v])
             msg = f"field required (a new node needs a plugin{f'; did you mean node {near!r}?' if near else ''})"
+        raw = _raw_value(doc.data, (*prefix, *loc))
+        if isinstance(raw, str) and isinstance(e.get("input"), float) and msg.endswith(f"(got {e['input']!r})"):
+            # a value given with a unit ("190 deg"): the text as written beside what it converted to
+            msg = msg[: -len(f"(got {e['input']!r})")] + f"(got {raw!r} = {e['input']:.6g})"
         out.append(Problem(doc.mark(*prefix, *loc), msg, node, fld))
     return out
+
+
+def _raw_value(data: Any, path: tuple[str, ...]) -> Any:
+    """The value at ``path`` in the YAML data as written (None where the path does not lead)."""
+    for key in path:
+        if isinstance(data, dict):
+            data = data.get(key)
+        elif isinstance(data, (list, tuple)) and key.isdigit() and int(key) < len(data):
+            data = data[int(key)]
+        else:
+            return None
+    return data
 
 
 def _resolve_robot(spec_robot: Any, doc: Document, base: Path, problems: list[Problem]) -> dict[str, Any]:
@@ -255,6 +271,8 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
     problems: list[Problem] = []
     defaulted = False  # a wrong top-level value replaced by its default: node checks would judge that
     top = doc.data
+    if isinstance(top, dict) and any(isinstance(k, str) and k.startswith("x-") for k in top):
+        top = {k: v for k, v in top.items() if not (isinstance(k, str) and k.startswith("x-"))}  # anchors' holders
     kind = _other_kind(top)
     if kind:  # a robot profile, a world or an overlay checked (or run) as a pipeline
         raise PipelineError([Problem(doc.mark(), kind)])

@@ -68,7 +68,16 @@ def _construct(node: yaml.Node, file: str, path: KeyPath, marks: dict, problems:
     marks[path] = _mark(file, node.start_mark)
     if isinstance(node, yaml.MappingNode):
         out: dict[str, Any] = {}
+        merged: list[yaml.MappingNode] = []  # YAML merge keys (`<<: *anchor`): keys this mapping lacks
         for knode, vnode in node.value:
+            if knode.tag == "tag:yaml.org,2002:merge":
+                subs = vnode.value if isinstance(vnode, yaml.SequenceNode) else [vnode]
+                if not all(isinstance(v, yaml.MappingNode) for v in subs):
+                    problems.append(Problem(_mark(file, knode.start_mark), "a merge key (<<) takes a mapping "
+                                            "(an anchored one, *name) or a list of them"))
+                else:
+                    merged.extend(subs)
+                continue
             key = _Loader.construct_scalar(_Loader(""), knode) if isinstance(knode, yaml.ScalarNode) else None
             if key is None or not isinstance(knode, yaml.ScalarNode):
                 problems.append(Problem(_mark(file, knode.start_mark), "mapping keys must be plain scalars"))
@@ -81,6 +90,11 @@ def _construct(node: yaml.Node, file: str, path: KeyPath, marks: dict, problems:
             # point a mapping value's errors at its key, which is where the user looks
             if isinstance(vnode, (yaml.MappingNode, yaml.SequenceNode)):
                 marks[path + (key,)] = _mark(file, knode.start_mark)
+        for sub in merged:  # the mapping's own keys win, then the first merged mapping's (YAML 1.1)
+            for key, value in _construct(sub, file, path, {}, problems).items():
+                if key not in out:
+                    out[key] = value
+                    marks.setdefault(path + (key,), _mark(file, sub.start_mark))
         return out
     if isinstance(node, yaml.SequenceNode):
         return [_construct(v, file, path + (str(i),), marks, problems) for i, v in enumerate(node.value)]

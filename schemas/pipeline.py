@@ -53,7 +53,13 @@ class ClockSpec(_Strict):
 
 
 class PipelineSpec(_Strict):
-    """A navflow pipeline: nodes wired by typed ports, a robot profile, optional host placement."""
+    """A navflow pipeline: nodes wired by typed ports, a robot profile, optional host placement.
+
+    Top-level keys starting with ``x-`` are ignored (as in Docker Compose): a place for YAML anchors
+    that nodes merge, e.g. ``x-gap: &gap {split_gap_px: 3}`` and ``params: {<<: *gap}``."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"patternProperties": {"^x-": {
+        "description": "ignored: a place for YAML anchors (&name) that nodes merge with <<: *name"}}})
 
     name: str = Field(pattern=r"^[A-Za-z0-9_\-]+$", description="pipeline name (used in zenoh keys)")
     description: str = ""

@@ -134,6 +134,7 @@ class Simulator:
         self.collision_xy: list[tuple[float, float]] = []  # where each collision began (world frame, m)
         self.colliding = False
         self.last_contact = ""
+        self.collided_with: list[str] = []  # what each collision touched, in order (a name per collision)
         self.travel_left = self.travel_right = 0.0
         x0, y0, th0 = self.world.start
         self.odom = odo.EncoderOdometry(self.robot.drive.track_width_m, self.robot.drive.encoder_noise,
@@ -253,6 +254,7 @@ class Simulator:
             if not self.colliding:
                 self.collisions += 1
                 self.collision_xy.append((float(x), float(y)))
+                self.collided_with.append(other)
             self.last_contact = other
             self.min_clearance = 0.0  # in contact: the pose logged below is the one before it, still clear
             self.set_robot_pose(x, y, th)

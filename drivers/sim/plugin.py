@@ -290,7 +290,7 @@ class MujocoSim(Plugin):
         """Goal reached, collisions, path length, minimum clearance, sim time (no files written)."""
         from drivers.sim.report import outcome
 
-        return outcome(self.sim, self.goal_reached)
+        return outcome(self.sim, self.goal_reached, self._goal)
 
     def report(self, report_dir: Path) -> dict[str, Any]:
         from drivers.sim.report import write_report

@@ -43,7 +43,7 @@ def write_report(sim: Any, report_dir: str | Path, goal: tuple[float, float, flo
     out = Path(report_dir)
     out.mkdir(parents=True, exist_ok=True)
     traj = np.asarray(sim.trajectory, float).reshape(-1, 6)
-    result = outcome(sim, goal_reached)
+    result = outcome(sim, goal_reached, goal)
     with report_file(out / "trajectory.csv", newline="") as f:
         w = csv.writer(f)
         w.writerow(["t", "x", "y", "theta", "v", "omega"])
@@ -101,12 +101,17 @@ def write_report(sim: Any, report_dir: str | Path, goal: tuple[float, float, flo
     return result
 
 
-def outcome(sim: Any, goal_reached: bool) -> dict[str, Any]:
-    """``goal_reached``, ``collisions``, ``path_length_m``, ``min_clearance_m`` (closest approach of
-    the footprint to any box, from geometry; 0 once the robot touched a box or a wall; None with
-    neither), ``sim_time_s`` (to the ns, as the stamps) of a simulation."""
+def outcome(sim: Any, goal_reached: bool, goal: tuple[float, ...] | None = None) -> dict[str, Any]:
+    """``goal_reached``, ``final_goal_distance_m`` (from the last pose to ``goal``'s x, y; None without
+    a goal), ``collisions`` and ``collided_with`` (the objects touched, sorted, each once),
+    ``path_length_m`` (to the µm), ``min_clearance_m`` (closest approach of the footprint to any box,
+    from geometry; 0 once the robot touched a box or a wall; None with neither), ``sim_time_s`` (to the
+    ns, as the stamps) of a simulation."""
     traj = np.asarray(sim.trajectory, float).reshape(-1, 6)
     path_len = float(np.hypot(*np.diff(traj[:, 1:3], axis=0).T).sum()) if len(traj) > 1 else 0.0
     clear = sim.min_clearance
-    return {"goal_reached": bool(goal_reached), "collisions": int(sim.collisions), "path_length_m": path_len,
+    x, y, _ = sim.pose()
+    final = round(math.hypot(x - goal[0], y - goal[1]), 6) if goal is not None else None
+    return {"goal_reached": bool(goal_reached), "final_goal_distance_m": final, "collisions": int(sim.collisions),
+            "collided_with": sorted(set(sim.collided_with)), "path_length_m": round(path_len, 6),
             "min_clearance_m": float(clear) if math.isfinite(clear) else None, "sim_time_s": round(float(sim.t), 9)}

@@ -161,7 +161,7 @@ def test_world_sizes_must_be_positive_each_at_its_line_in_line_order(tmp_path):
             f"{at(w, '-1,')}: node \'sim\' params.world: boxes.0.size.1: {gt0} (got -1)",
             f"{at(w, '[0, 7', shift=1)}: node \'sim\' params.world: chessboards.0.squares.0: Input should be greater than or equal to 1 "
             "(got 0)",
-            f"{at(w, 'square_m: ', shift=10)}: node \'sim\' params.world: chessboards.0.square_m: {gt0} (got 0.0)"]
+            f"{at(w, 'square_m: ', shift=10)}: node \'sim\' params.world: chessboards.0.square_m: {gt0} (got '0 cm' = 0)"]
     assert problems(p) == want
     r = navflow("run", str(p), "--frames", "1")
     assert (r.returncode, r.stderr) == (2, "\n".join(want) + "\n"), r.stderr

@@ -16,6 +16,7 @@ def test_a_run_into_a_box_reports_zero_clearance_and_whole_sim_time(tmp_path):
         name: bump
         arena: {length_m: 6.0, width_m: 4.0, centre: [1.0, 0.0]}
         start: [0.0, 0.0, 0.0]
+        goal: {x: 3.0, y: 0.0}
         boxes:
           - {name: ahead, size: [0.5, 2.0, 0.5], pose: [1.0, 0.0, 0.0]}
         """))
@@ -37,4 +38,9 @@ def test_a_run_into_a_box_reports_zero_clearance_and_whole_sim_time(tmp_path):
     s = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert s["exit_reason"] == "stopped: time limit" and s["collisions"] >= 1, s
     assert s["min_clearance_m"] == 0.0 and s["sim_time_s"] == 3.0, s
+    # what was hit and how far from the goal the robot ended (the study's results had them, summary.json not)
+    assert s["collided_with"] == ["ahead"], s
+    last = (tmp_path / "r" / "trajectory.csv").read_text().strip().splitlines()[-1].split(",")
+    assert abs(s["final_goal_distance_m"] - ((3.0 - float(last[1])) ** 2 + float(last[2]) ** 2) ** 0.5) < 1e-5, s
+    assert s["path_length_m"] == round(s["path_length_m"], 6)
     assert "min_clearance_m=0," in r.stdout and "sim_time_s=3\n" in r.stdout, r.stdout

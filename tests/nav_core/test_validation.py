@@ -906,3 +906,35 @@ def test_problems_come_in_line_order_and_a_profile_value_where_it_is_set(write_y
     assert [str(x) for x in ei.value.problems] == [
         "--set:1:18: node 'range' robot.camera.rig: camera rig 'mono' (the robot profile's camera.rig) has no "
         "stereo range; expected parallel or toed_in (use stereo.monocular for a single camera)"]
+
+
+def test_yaml_merge_keys_and_x_anchors(write_yaml):
+    """An audit: a YAML merge key (`<<: *defaults`) was reported as an unknown field '<<'. Merge keys
+    work as in YAML 1.1 (the mapping's own keys win), and top-level `x-` keys hold the anchors."""
+    p = write_yaml("m.yaml", """
+        name: m
+        x-slow: &slow {count: 3, rate_hz: 5, width: 0}
+        nodes:
+          a: {plugin: core.counter, params: {<<: *slow, count: 4}}
+          b: {plugin: core.counter, params: {<<: [*slow], rate_hz: 7}}
+        """)
+    g = build_graph(load_document(p), registry())
+    assert (g.nodes["a"].params.count, g.nodes["a"].params.rate_hz) == (4, 5)
+    assert (g.nodes["b"].params.count, g.nodes["b"].params.rate_hz) == (3, 7)
+    p = write_yaml("bad.yaml", """
+        name: m
+        x-n: &n 3
+        nodes:
+          a: {plugin: core.counter, params: {<<: *n}}
+        """)
+    assert one(p) == (f"{p}:4:38: a merge key (<<) takes a mapping (an anchored one, *name) or a list of them")
+    p = write_yaml("unit.yaml", """
+        name: u
+        robot: {profile: robots/atrv_mini.yaml, camera: {hfov_rad: "190 deg"}}
+        nodes:
+          a: {plugin: core.counter}
+        """)
+    (p.parent / "robots").mkdir()
+    (p.parent / "robots" / "atrv_mini.yaml").write_text(Path("pipelines/robots/atrv_mini.yaml").read_text())
+    assert one(p).endswith("robot.camera.hfov_rad: Input should be less than 3.141592653589793 "
+                           "(got '190 deg' = 3.31613)"), one(p)

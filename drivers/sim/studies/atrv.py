@@ -842,13 +842,6 @@ def _plot_colour_grid(path: Path, grid: dict[str, dict[str, np.ndarray]], d: flo
     plt.close(fig)
 
 
-def _world_goal(graph: Any) -> tuple[float, float] | None:
-    from drivers.sim.world import load_world
-
-    w = load_world(graph.base_dir / graph.nodes["sim"].params.world)
-    return (w.goal.x, w.goal.y) if w.goal is not None else None
-
-
 # --- 3. navigation ----------------------------------------------------------------------------------
 def run_nav(out: Path, worlds: tuple[str, ...], modes: dict[str, list[str]], seed: int,
             progress: Progress | None = None) -> dict[str, Any]:
@@ -858,25 +851,16 @@ def run_nav(out: Path, worlds: tuple[str, ...], modes: dict[str, list[str]], see
     for world in worlds:
         res[world] = {}
         for mode, ov in modes.items():
-            hits: list[str] = []
-
-            def on_output(node: str, port: str, msg: Any) -> None:
-                if node == "sim" and port == "collision" and (not hits or hits[-1] != msg.other):
-                    hits.append(msg.other)
-
             rdir = out / "nav" / world / mode.replace("+", "_")
             graph = load_graph(STUDIES / "atrv_nav.yaml", [f"sim.params.world=../worlds/{world}.yaml",
                                                            f"sim.params.report_title={mode}", *ov])
-            r = run_graph(graph, seed=seed, report_dir=rdir, progress=False, on_output=on_output)
-            s = r.summary
-            with open(rdir / "trajectory.csv") as f:
-                last = f.read().strip().splitlines()[-1].split(",")
-            goal = graph.nodes["sim"].params.goal or _world_goal(graph)
-            final = math.hypot(float(last[1]) - goal[0], float(last[2]) - goal[1]) if goal else None
+            r = run_graph(graph, seed=seed, report_dir=rdir, progress=False)
+            s = r.summary  # the simulator's outcome (drivers.sim.report.outcome), as navflow run reports it
             res[world][mode] = {"goal_reached": bool(s.get("goal_reached")), "collisions": int(s.get("collisions", 0)),
-                                "collided_with": sorted(set(hits)), "min_clearance_m": s.get("min_clearance_m"),
+                                "collided_with": s.get("collided_with", []), "min_clearance_m": s.get("min_clearance_m"),
                                 "path_length_m": s.get("path_length_m"), "sim_time_s": s.get("sim_time_s"),
-                                "final_goal_distance_m": final, "exit_reason": r.reason, "trajectory_png": str(rdir / "trajectory.png")}
+                                "final_goal_distance_m": s.get("final_goal_distance_m"), "exit_reason": r.reason,
+                                "trajectory_png": str(rdir / "trajectory.png")}
             done += 1
             if progress is not None:
                 progress(done, total)
