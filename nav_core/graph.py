@@ -421,8 +421,11 @@ def _check_params(node: Node, spec: PipelineSpec, robot: dict, base: Path, doc: 
     ``files_only``: just the base class's checks of the path params (the profile or the clock is
     wrong, and a plugin's own checks would judge a stand-in)."""
     wired = frozenset(port for port, ref in spec.nodes[node.id].inputs.items() if ref)
+    # the outputs something reads (on any host): a check may skip what only an unread output needs
+    read = frozenset(ref.split("/", 1)[1] for ns in spec.nodes.values() for ref in ns.inputs.values()
+                     if isinstance(ref, str) and "/" in ref and ref.split("/", 1)[0] == node.id)
     ctx = Context(pipeline=spec.name, node_id=node.id, robot=robot, base_dir=base, param_dirs=node.value_dirs(),
-                  connected_inputs=wired, executor=executor,
+                  connected_inputs=wired, consumed_outputs=read, executor=executor,
                   tick_s=1.0 / spec.clock.rate_hz if executor == "lockstep" else None)
     try:
         found = Plugin.check_params.__func__(node.cls, node.params, ctx) if files_only else \

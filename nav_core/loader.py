@@ -68,7 +68,8 @@ def _construct(node: yaml.Node, file: str, path: KeyPath, marks: dict, problems:
     marks[path] = _mark(file, node.start_mark)
     if isinstance(node, yaml.MappingNode):
         out: dict[str, Any] = {}
-        merged: list[yaml.MappingNode] = []  # YAML merge keys (`<<: *anchor`): keys this mapping lacks
+        merged: list[yaml.MappingNode] = []  # YAML merge keys (`<<: *anchor`)
+        own = []
         for knode, vnode in node.value:
             if knode.tag == "tag:yaml.org,2002:merge":
                 subs = vnode.value if isinstance(vnode, yaml.SequenceNode) else [vnode]
@@ -77,24 +78,39 @@ def _construct(node: yaml.Node, file: str, path: KeyPath, marks: dict, problems:
                                             "(an anchored one, *name) or a list of them"))
                 else:
                     merged.extend(subs)
-                continue
+            else:
+                own.append((knode, vnode))
+        # merged keys first, in order, the first mapping's value of a key winning (YAML 1.1, as
+        # PyYAML): key order matters (the first host takes the nodes without one). Their marks are
+        # the anchor's own lines (relative paths then resolve from the file that wrote them); the
+        # anchor's problems are reported where it is defined, not once per merge
+        for sub in merged:
+            sub_marks: dict[KeyPath, Mark] = {}
+            for key, value in _construct(sub, file, path, sub_marks, []).items():
+                if key in out:
+                    continue
+                out[key] = value
+                for p, m in sub_marks.items():
+                    if p[:len(path) + 1] == path + (key,):
+                        marks[p] = m
+        seen: set[str] = set()
+        for knode, vnode in own:
             key = _Loader.construct_scalar(_Loader(""), knode) if isinstance(knode, yaml.ScalarNode) else None
             if key is None or not isinstance(knode, yaml.ScalarNode):
                 problems.append(Problem(_mark(file, knode.start_mark), "mapping keys must be plain scalars"))
                 continue
             key = str(key)
-            if key in out:
+            if key in seen:
                 problems.append(Problem(_mark(file, knode.start_mark), f"duplicate key {key!r}"))
                 continue
+            seen.add(key)
+            out.pop(key, None)  # a key of its own replaces a merged one (and takes its place in the order)
+            for p in [p for p in marks if p[:len(path) + 1] == path + (key,)]:
+                del marks[p]  # the merged value's marks: not this value's
             out[key] = _construct(vnode, file, path + (key,), marks, problems)
             # point a mapping value's errors at its key, which is where the user looks
             if isinstance(vnode, (yaml.MappingNode, yaml.SequenceNode)):
                 marks[path + (key,)] = _mark(file, knode.start_mark)
-        for sub in merged:  # the mapping's own keys win, then the first merged mapping's (YAML 1.1)
-            for key, value in _construct(sub, file, path, {}, problems).items():
-                if key not in out:
-                    out[key] = value
-                    marks.setdefault(path + (key,), _mark(file, sub.start_mark))
         return out
     if isinstance(node, yaml.SequenceNode):
         return [_construct(v, file, path + (str(i),), marks, problems) for i, v in enumerate(node.value)]

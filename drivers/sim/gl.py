@@ -13,12 +13,14 @@ from __future__ import annotations
 import ctypes.util
 import os
 
-#: the backends navflow renders with, and what provides each (Debian/Ubuntu packages)
-GL_BACKENDS = ("egl", "osmesa", "glfw")
+#: the backends navflow renders with, and what provides each (Debian/Ubuntu packages); MuJoCo also
+#: takes ``glx`` (its glfw context on an X display, as dm_control setups export it): a glfw alias here
+GL_BACKENDS = ("egl", "osmesa", "glfw", "glx")
 GL_HELP = {
     "egl": "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1",
     "osmesa": "apt-get install libosmesa6",
     "glfw": "apt-get install libglfw3 (and a display)",
+    "glx": "apt-get install libglfw3 (and a display)",
 }
 
 
@@ -30,13 +32,13 @@ def backend() -> str:
 def backend_problem(value: str | None) -> str | None:
     """Why ``value`` of ``MUJOCO_GL`` is no backend navflow can render with, or None.
 
-    MuJoCo itself takes more (``''`` meaning glfw, ``glx``, ``disable``, ...), but an empty value
-    tried glfw and printed GLFW warnings over several lines before failing without a display.
+    MuJoCo itself takes more (``''`` meaning glfw, ``disable``, ...), but an empty value tried glfw
+    and printed GLFW warnings over several lines before failing without a display.
     """
     if value is None or value.strip().lower() in GL_BACKENDS:
         return None
     what = "MUJOCO_GL is set but empty" if not value.strip() else f"MUJOCO_GL={value} is not a GL backend"
-    return (f"{what}: the valid values are egl, osmesa and glfw, and navflow renders with egl (headless, no "
+    return (f"{what}: the valid values are egl, osmesa, glfw and glx, and navflow renders with egl (headless, no "
             f"display needed): export MUJOCO_GL=egl or unset it")
 
 
@@ -61,7 +63,7 @@ def missing_library(name: str) -> str | None:
         return None
     if name == "osmesa":
         return "libOSMesa" if ctypes.util.find_library("OSMesa") is None else None
-    if name == "glfw":
+    if name in ("glfw", "glx"):
         try:
             import glfw  # noqa: F401  (the pip package carries its own libglfw, or finds the system's)
         except (ImportError, OSError):
@@ -90,8 +92,8 @@ def import_failure(e: BaseException) -> str:
 def display_problem(name: str) -> str | None:
     """Why ``glfw`` cannot open a window here (no display), or None; checked before GLFW tries,
     whose failure is a GLFWError warning over several lines per attempt."""
-    if name == "glfw" and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        return ("MUJOCO_GL=glfw needs a display and neither DISPLAY nor WAYLAND_DISPLAY is set: navflow renders "
+    if name in ("glfw", "glx") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return (f"MUJOCO_GL={name} needs a display and neither DISPLAY nor WAYLAND_DISPLAY is set: navflow renders "
                 "headless with MUJOCO_GL=egl")
     return None
 

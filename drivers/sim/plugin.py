@@ -106,9 +106,12 @@ class MujocoSim(Plugin):
         if "world" not in missing:
             check = (lambda w: start_problems(w, robot)) if robot is not None else None
             try:
-                load_model_file(ctx.resolve(params.world), World, "world", check=check)
+                world = load_model_file(ctx.resolve(params.world), World, "world", check=check)
             except (OSError, ValueError) as e:
                 found.extend(("world", line) for line in _lines(e))
+            else:  # a goal given in the params replaces the world's: the same check, at the param
+                if params.goal is not None and (why := world.arena.outside(*params.goal)) is not None:
+                    found.append(("goal", f"the goal {why}: it cannot be reached"))
         if (why := cls._clock_mismatch(params, ctx)) is not None:
             found.append(("dt", why.removeprefix("params.dt = ")))
         if robot is not None:
@@ -116,7 +119,10 @@ class MujocoSim(Plugin):
             hz = robot.camera.fps if fps else params.camera_rate_hz
             what = (f"the robot profile's camera.fps = {hz:g} Hz (params.camera_rate_hz is not set)" if fps
                     else f"params.camera_rate_hz = {hz:g} Hz")
-            if (why := cls._rate_problem(what, hz, params.dt, ctx, "frame")) is not None:
+            # the profile's rate matters only to a pipeline that reads a camera (a sonar-only one need
+            # not set camera_rate_hz); a rate set in the params is always checked
+            cameras = any(ctx.consumes(port) for port in ("stereo", "image", "gt_mask", "gt_depth"))
+            if (cameras or not fps) and (why := cls._rate_problem(what, hz, params.dt, ctx, "frame")) is not None:
                 found.append(("camera_rate_hz", why + ("; set params.camera_rate_hz" if fps else "")))
             if robot.sonar is not None:
                 why = cls._rate_problem(f"params.sonar_rate_hz = {params.sonar_rate_hz:g} Hz", params.sonar_rate_hz,

@@ -13,7 +13,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 from nav_core.executors.base import (NODE_ERRORS, STOP, NodeRuntime, RunResult, format_traceback, instantiate,
                                      metrics_of, setup_node)
@@ -51,6 +51,18 @@ PEER_NOTE_S = 5.0
 FIRST_CALL_STALL_S = 60.0
 
 
+def _thread_in_process(plugin: Any) -> int | None:
+    """The ident of the thread whose stack is inside ``plugin.process`` (looked up once, after a
+    stall: the per-call path records no thread), or None."""
+    for tid, frame in sys._current_frames().items():
+        f = frame
+        while f is not None:
+            if f.f_code.co_name == "process" and f.f_locals.get("self") is plugin:
+                return tid
+            f = f.f_back
+    return None
+
+
 class RealtimeExecutor:
     """Threads per node; with ``inline=True`` (the default) a producer runs an idle consumer's work
     on its own thread (run-to-completion, no thread wake-up on the hop); a busy consumer gets the
@@ -70,6 +82,7 @@ class RealtimeExecutor:
         self.stall_warn_s = stall_warn_s
         self._stall_warned: dict[str, float] = {}  # node -> busy_since of the call warned about
         self._stalled: str | None = None  # the node whose stuck call stopped the run
+        self._stalled_thread: int | None = None  # the ident of the thread inside that call
         self.inline = graph.spec.dispatch == "inline" if inline is None else inline
         self.host = host
         self.transport = transport
@@ -401,8 +414,12 @@ class RealtimeExecutor:
                 limit = max(limit, FIRST_CALL_STALL_S)
             if limit is not None and stuck > limit:
                 self._stalled = nid
-                self.stop(f"node '{nid}' stalled: {'its first' if first else 'one'} process() call has run "
-                          f"{stuck:.1f} s (stall timeout {limit:g} s)", 1, nid)
+                self._stalled_thread = _thread_in_process(rt.plugin)
+                why = (f"node '{nid}' stalled: {'its first' if first else 'one'} process() call has run "
+                       f"{stuck:.1f} s (stall timeout {limit:g} s)")
+                # said now, not only in the run's last line after the teardown budget
+                print(f"navflow: {why}: stopping the run (every other node is torn down)", file=sys.stderr, flush=True)
+                self.stop(why, 1, nid)
                 return True
             if (self.stall_warn_s is not None and stuck > self.stall_warn_s and not first
                     and self._stall_warned.get(nid) != since):
@@ -638,9 +655,21 @@ class RealtimeExecutor:
                     if held:
                         lock.release()
             if self._stalled and not gave_up:  # the motion sink is stopped; the other threads end now
+                # wait for every thread but the one still inside the stuck call (waiting for that one
+                # waited out the whole budget every time); if the call returns, for it too (a source
+                # that ran it inline still has its teardown to do)
+                # (the stuck node's own thread, when the call runs inline elsewhere, only waits for
+                # that call's lock: it is held by the same call). Its teardown may just have released
+                # the call (a driver's close ends a blocked read): 0.25 s for it to return first
+                stuck_rt, own = self.rts[self._stalled], f"navflow:{self._stalled}"
+                grace_end = time.monotonic() + 0.25
                 try:
-                    for th in threads:
-                        th.join(timeout=max(0.0, budget_end - time.monotonic()))
+                    while time.monotonic() < budget_end:
+                        alive = [th for th in threads if th.is_alive()]
+                        if not alive or (time.monotonic() >= grace_end and stuck_rt.busy_since is not None and
+                                         all(th.ident == self._stalled_thread or th.name == own for th in alive)):
+                            break
+                        time.sleep(0.02)
                 except KeyboardInterrupt:  # the third signal: stop waiting
                     pass
             if self.transport is not None:

@@ -14,7 +14,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 EGL_INSTALL = "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1"
-NOT_A_BACKEND = ("the valid values are egl, osmesa and glfw, and navflow renders with egl (headless, no display "
+NOT_A_BACKEND = ("the valid values are egl, osmesa, glfw and glx, and navflow renders with egl (headless, no display "
                  "needed): export MUJOCO_GL=egl or unset it")
 
 
@@ -44,11 +44,12 @@ def test_an_unknown_gl_backend_names_the_valid_values_in_one_line(backend, want)
     assert reason(lines[0]) == want
 
 
-def test_glfw_without_a_display_says_so_in_one_line():
-    code, lines = run_with("glfw")
+@pytest.mark.parametrize("backend", ["glfw", "glx"])  # glx: MuJoCo's glfw context (a review: it was refused)
+def test_glfw_without_a_display_says_so_in_one_line(backend):
+    code, lines = run_with(backend)
     assert code == 1 and len(lines) == 1, lines
-    assert reason(lines[0]) == ("RuntimeError: MUJOCO_GL=glfw needs a display and neither DISPLAY nor WAYLAND_DISPLAY "
-                                "is set: navflow renders headless with MUJOCO_GL=egl")
+    assert reason(lines[0]) == (f"RuntimeError: MUJOCO_GL={backend} needs a display and neither DISPLAY nor "
+                                "WAYLAND_DISPLAY is set: navflow renders headless with MUJOCO_GL=egl")
 
 
 @pytest.mark.skipif(ctypes.util.find_library("OSMesa") is not None, reason="libOSMesa is installed here")

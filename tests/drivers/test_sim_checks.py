@@ -271,3 +271,31 @@ def test_a_sonar_schedule_param_with_an_index_outside_the_ring_is_found_by_check
     # it failed in the first scan of the run (drivers.sim.sonar.slots_of), after every node had started
     assert problems(ROTATED, ["sim.params.sonar_schedule=[[0, 1], [30]]"]) == [
         "--set:1:27: node 'sim' params.sonar_schedule: slot 1 fires sensor 30, outside 0..23 (count = 24)"]
+
+
+def test_a_profile_camera_rate_matters_only_when_a_camera_is_read(tmp_path):
+    """A review: the PatrolBot profile's 25 fps on the default 20 Hz tick was an error in a pipeline
+    that reads only the sonar (its camera never renders); it is one where a camera output is read."""
+    def pipe(wire: str) -> Path:
+        return write(tmp_path / "s.yaml", f"""
+            name: s
+            clock: {{rate_hz: 20}}
+            robot: {REPO / "pipelines" / "robots" / "patrolbot.yaml"}
+            nodes:
+              sim: {{plugin: sim.mujoco, params: {{world: {REPO / "pipelines" / "worlds" / "patrolbot_clutter.yaml"}}}}}
+              rec: {{plugin: core.recorder, inputs: {{msg: sim/{wire}}}}}
+            """)
+
+    load_graph(pipe("sonar"))
+    (line,) = problems(pipe("image"))
+    assert "node 'sim' params.camera_rate_hz: the robot profile's camera.fps = 25 Hz" in line, line
+
+
+def test_a_deadband_alone_and_a_params_goal_outside_are_found():
+    """A review: Drive's saturation check did not run with volt_saturation left at its default (a
+    deadband of 12 V passed), and sim.params.goal (which replaces the world's) was not checked."""
+    (line,) = problems(ROTATED, ["robot.drive.volt_deadband=12"])
+    assert "robot.drive.volt_saturation: volt_saturation must be above volt_deadband = 12 V" in line, line
+    (line,) = problems(ROTATED, ["sim.params.goal=[50, 0]"])
+    assert line.startswith("--set:1:17: node 'sim' params.goal: the goal (50, 0) is not inside the arena"), line
+    load_graph(ROTATED, ["sim.params.goal=[3, 0]"])

@@ -363,6 +363,44 @@ def test_a_stall_timeout_fails_the_run_naming_the_stuck_node_and_stops_the_motor
     assert "sink-stopped" in nav_helpers.TEARDOWNS and ex.rts["motor"].plugin.last == 0.0
 
 
+class DeafRelay(Relay):
+    """A relay whose third call blocks for 4 s and ignores teardown (a driver call that never returns)."""
+
+    def setup(self):
+        super().setup()
+        self.n, self.inside = 0, False
+
+    def process(self, twist_in):
+        self.n += 1
+        if self.n == 3:
+            self.inside = True
+            time.sleep(4.0)
+            self.inside = False
+        return super().process(twist_in)
+
+
+@pytest.mark.parametrize("inline", [True, False])
+def test_after_a_stall_the_run_ends_without_waiting_for_the_stuck_call(write_yaml, inline, capsys):
+    """An audit: with --stall-timeout 1 the stall was declared at ~1.3 s but the process ended at
+    ~6.2 s, waiting out the whole 5 s teardown budget for a call that ignores teardown, and the
+    stall was said only in the run's last line. It is said when found, and the run ends once every
+    other thread has (the call is still inside when run() returns)."""
+    reg = Registry(extra={"core.counter": Counter, "t.deaf": DeafRelay, "t.sink": MotionSink}, use_entry_points=False)
+    g = build_graph(load_document(write_yaml("d.yaml", """
+        name: d
+        nodes:
+          a: {plugin: core.counter, params: {rate_hz: 100}}
+          r: {plugin: t.deaf, inputs: {twist_in: a/twist}}
+          motor: {plugin: t.sink, inputs: {cmd: r/twist_out}}
+        """)), reg)
+    ex = RealtimeExecutor(g, inline=inline, stall_timeout_s=0.3)
+    res = _run_bounded(ex)
+    assert res.exit_code == 1 and res.error_node == "r", res.reason
+    assert ex.rts["r"].plugin.inside, "run() waited for the stuck call to return"
+    assert ex.rts["motor"].plugin.last == 0.0  # the motor was stopped all the same
+    assert "navflow: node 'r' stalled: one process() call has run " in capsys.readouterr().err
+
+
 class _Watch:
     """A stderr that sets ``seen`` once a line containing ``text`` is written (from any thread)."""
 

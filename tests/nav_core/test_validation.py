@@ -938,3 +938,50 @@ def test_yaml_merge_keys_and_x_anchors(write_yaml):
     (p.parent / "robots" / "atrv_mini.yaml").write_text(Path("pipelines/robots/atrv_mini.yaml").read_text())
     assert one(p).endswith("robot.camera.hfov_rad: Input should be less than 3.141592653589793 "
                            "(got '190 deg' = 3.31613)"), one(p)
+
+
+def test_merged_keys_come_first_and_keep_their_own_lines(write_yaml):
+    """A review: merged keys were appended after the mapping's own (PyYAML and YAML 1.1 put them
+    first), which moved the nodes without a host to another machine (the first declared host takes
+    them); and they lost their marks, so an error pointed at the anchor's `&` and a relative path
+    merged in an included file resolved from the including file's folder."""
+    p = write_yaml("h.yaml", """
+        name: h
+        x-lab: &lab
+          robot: {listen: ["tcp/127.0.0.1:7447"]}
+        executor: zenoh
+        hosts:
+          <<: *lab
+          laptop: {connect: ["tcp/127.0.0.1:7447"]}
+        nodes:
+          ticks: {plugin: core.counter, params: {count: 3}}
+          rec: {plugin: core.recorder, host: laptop, inputs: {msg: ticks/twist}}
+        """)
+    g = build_graph(load_document(p), registry())
+    assert list(g.spec.hosts) == ["robot", "laptop"]
+    p = write_yaml("e.yaml", """
+        name: e
+        x-p: &p
+          count: -5
+        nodes:
+          a: {plugin: core.counter, params: {<<: *p}}
+        """)
+    assert one(p).startswith(f"{p}:3:10: node 'a' params.count: ")
+    # a path merged in an included file is relative to that file, as one written out there
+    write_yaml("base/worlds/w.yaml", "name: w\n")
+    write_yaml("base/b.yaml", """
+        name: b
+        clock: {rate_hz: 20}
+        x-sim: &sim {world: worlds/w.yaml, max_time_s: 1}
+        nodes:
+          sim: {plugin: sim.mujoco, params: {<<: *sim}}
+        """)
+    top = write_yaml("top/t.yaml", """
+        include: [../base/b.yaml]
+        name: t
+        robot: ../robots/atrv_mini.yaml
+        """)
+    write_yaml("robots/atrv_mini.yaml", Path("pipelines/robots/atrv_mini.yaml").read_text())
+    from nav_core.registry import default_registry
+
+    build_graph(load_document(top), default_registry())

@@ -211,37 +211,48 @@ def test_vision_and_sonar_reach_the_goal_in_every_world_and_sonar_alone_misses_t
 
 def test_only_keeps_what_matches_and_an_interrupt_keeps_what_finished(tmp_path, monkeypatch, capsys):
     """An audit: `--only two` over an earlier `--quick` run rewrote results.json (only `two`, quick:
-    false) beside the quick run's PNGs, and Ctrl-C 4 s in left a range PNG and no results.json."""
+    false) beside the quick run's PNGs, and Ctrl-C 4 s in left a range PNG and no results.json. A
+    review: a first fix dropped every experiment when only range's --range-points differed, dropped
+    everything an older results.json held, and rmtree'd nav/ and worlds/ with files navflow never wrote."""
     out = tmp_path / "out"
     out.mkdir()
 
-    def fake(name):
-        def run(*args, **kw):
-            if name == "range":
-                (out / "range_rotated.png").write_bytes(b"png")
-            return {"fake": name}
-        return run
+    def fake_range(o, n, seed, bar=None):
+        (o / "range_rotated.png").write_bytes(b"png")
+        return {"n": n}
 
-    for name in ("run_range", "run_colour", "run_nav"):
-        monkeypatch.setattr(atrv, name, fake(name.split("_")[1]))
-    for name in ("range_table", "colour_table", "colour_light_table", "colour_channel_table", "nav_table"):
-        monkeypatch.setattr(atrv, name, lambda *a: "")
+    monkeypatch.setattr(atrv, "run_range", fake_range)
+    monkeypatch.setattr(atrv, "run_colour", lambda *a, **k: {"fake": "colour"})
+    monkeypatch.setattr(atrv, "run_nav", lambda *a, **k: {})
     monkeypatch.setattr(atrv, "run_two", lambda *a, **k: {"fake": "two"})
-    monkeypatch.setattr(atrv, "two_table", lambda *a: "")
+    for name in ("range_table", "colour_table", "colour_light_table", "colour_channel_table", "nav_table", "two_table"):
+        monkeypatch.setattr(atrv, name, lambda *a: "")
 
     def results():
         return json.loads((out / "results.json").read_text())
 
     assert atrv.main(["--quick", "--out", str(out), "--only", "range,two"]) == 0
-    assert results()["experiments"] == ["range", "two"] and results()["complete"] is True
-    # the same settings: --only two keeps range
+    r = results()
+    assert r["experiments"] == ["range", "two"] and r["complete"] is True and r["files"]["range"] == ["range_rotated.png"]
+    # the same settings: --only two keeps range and its PNG
     assert atrv.main(["--quick", "--out", str(out), "--only", "two"]) == 0
     r = results()
     assert r["experiments"] == ["range", "two"] and r["ran"] == ["two"] and (out / "range_rotated.png").exists()
-    # other settings (not quick): the quick range result and its PNG go
+    # another --range-points concerns range only: two is kept when range runs again
+    assert atrv.main(["--quick", "--out", str(out), "--only", "range", "--range-points", "8"]) == 0
+    assert results()["experiments"] == ["range", "two"] and results()["range"] == {"n": 8}
+    # other settings (not quick): the quick results and the files they listed go, a user's file stays
+    (out / "worlds").mkdir()
+    (out / "worlds" / "my_world.yaml").write_text("mine")
     assert atrv.main(["--out", str(out), "--only", "two"]) == 0
     r = results()
     assert r["experiments"] == ["two"] and r["quick"] is False and not (out / "range_rotated.png").exists()
+    assert (out / "worlds" / "my_world.yaml").read_text() == "mine"
+    # an older results.json (no settings, no files): its experiments are kept, nothing is deleted
+    (out / "results.json").write_text(json.dumps({"study": "atrv", "seed": 0, "quick": False, "colour": {"x": 1}}))
+    (out / "colour_grid.png").write_bytes(b"png")
+    assert atrv.main(["--out", str(out), "--only", "two"]) == 0
+    assert results()["experiments"] == ["two", "colour"] and (out / "colour_grid.png").exists()
 
     # Ctrl-C during the colour experiment: range and two are saved, exit 130
     def interrupted(*a, **k):
@@ -253,3 +264,22 @@ def test_only_keeps_what_matches_and_an_interrupt_keeps_what_finished(tmp_path, 
     assert r["ran"] == ["range", "two"] and r["interrupted"] is True and r["complete"] is False
     assert r["seed"] == 5 and "colour" not in r
     assert "interrupted: finished experiments (range, two)" in capsys.readouterr().err
+
+
+def test_an_interrupted_navigation_run_stops_the_study(tmp_path, monkeypatch):
+    """A review: the lockstep executor returns Ctrl-C as a result (exit 130), so run_nav went on with
+    the next world and saved the cut-short run as a result (goal not reached, 3.5 s): the study now
+    stops there, exit 130, without a nav result."""
+    from nav_core.executors.base import RunResult
+
+    calls = []
+
+    def fake_run_graph(graph, **kw):
+        calls.append(graph.name)
+        return RunResult("interrupted (SIGINT)", 130, 10, 0.1, {})
+
+    monkeypatch.setattr(atrv, "run_graph", fake_run_graph)
+    out = tmp_path / "o"
+    assert atrv.main(["--quick", "--out", str(out), "--only", "nav"]) == 130
+    r = json.loads((out / "results.json").read_text())
+    assert "nav" not in r and r["interrupted"] is True and len(calls) == 1

@@ -855,6 +855,8 @@ def run_nav(out: Path, worlds: tuple[str, ...], modes: dict[str, list[str]], see
             graph = load_graph(STUDIES / "atrv_nav.yaml", [f"sim.params.world=../worlds/{world}.yaml",
                                                            f"sim.params.report_title={mode}", *ov])
             r = run_graph(graph, seed=seed, report_dir=rdir, progress=False)
+            if r.exit_code in (130, 143):  # Ctrl-C / SIGTERM stopped this run: it is no result, and the study stops
+                raise KeyboardInterrupt(r.reason)
             s = r.summary  # the simulator's outcome (drivers.sim.report.outcome), as navflow run reports it
             res[world][mode] = {"goal_reached": bool(s.get("goal_reached")), "collisions": int(s.get("collisions", 0)),
                                 "collided_with": s.get("collided_with", []), "min_clearance_m": s.get("min_clearance_m"),
@@ -1005,34 +1007,74 @@ def nav_table(res: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-#: what each experiment writes into --out besides its key of results.json (globs, relative to --out)
-EXPERIMENT_FILES = {"range": ("range_rotated.png", "range_parallel.png", "range_monocular.png"), "two": (),
-                    "colour": ("colour_grid.png", "worlds"), "nav": ("nav",)}
+#: the settings each experiment's results depend on (results.json ``settings``, per experiment)
+EXPERIMENT_SETTINGS = {"range": ("seed", "quick", "range_points"), "two": ("seed", "quick"),
+                       "colour": ("seed", "quick"), "nav": ("seed", "quick")}
+
+
+def _written(out: Path, exp: str, res: dict[str, Any]) -> list[str]:
+    """The files experiment ``exp`` wrote into ``out`` (relative, POSIX), for results.json ``files``:
+    the only ones a later run into ``out`` removes."""
+    names: list[str] = []
+    if exp == "range":
+        names = [f"range_{rig}.png" for rig in ("rotated", "parallel", "monocular")]
+    elif exp == "colour":
+        names = ["colour_grid.png"] + sorted(p.relative_to(out).as_posix()
+                                             for p in (out / "worlds").glob("atrv_colours_*.yaml"))
+    elif exp == "nav":
+        for world, by in res.items():
+            for mode in by:
+                rdir = Path("nav") / world / mode.replace("+", "_")
+                try:
+                    listed = json.loads((out / rdir / "summary.json").read_text(encoding="utf-8")).get("files", [])
+                except (OSError, ValueError):
+                    listed = []
+                names += [(rdir / str(n)).as_posix() for n in listed]
+    return [n for n in names if (out / n).is_file()]
+
+
+def _remove_written(out: Path, names: Any) -> None:
+    """Remove files an earlier run listed (only files under ``out``), then the folders they leave empty."""
+    root = out.resolve()
+    for name in names if isinstance(names, list) else []:
+        p = out / str(name)
+        try:
+            if p.resolve().is_relative_to(root) and p.is_file():
+                p.unlink()
+                for d in p.parents:  # nav/<world>/<mode>, then nav/<world>, ...: only if empty
+                    if d == out or not d.resolve().is_relative_to(root):
+                        break
+                    d.rmdir()
+        except OSError:
+            continue
 
 
 def _earlier_results(out: Path, settings: dict[str, Any], only: list[str]) -> dict[str, Any]:
-    """The experiments of an earlier ``results.json`` in ``out`` that this run keeps: with the same
-    seed and size (``--quick``, ``--range-points``), those it does not run again. An earlier run's
-    experiments made with other settings are removed with their files (``EXPERIMENT_FILES``), so
-    results.json and the PNGs beside it always describe one set of settings."""
-    import shutil
-
+    """What this run keeps of an earlier ``results.json`` in ``out``: the experiments it does not run
+    again whose settings (:data:`EXPERIMENT_SETTINGS`) match this run's, with their ``settings`` and
+    ``files``. The files of an earlier experiment that this run makes again, or that was made with
+    other settings, are removed (only those its ``files`` lists), so results.json and the files beside
+    it always agree. A setting an older results.json does not record counts as matching."""
     try:
         prev = json.loads((out / "results.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return {}
     if not isinstance(prev, dict) or prev.get("study") != "atrv":
         return {}
-    same = all(prev.get(k) == v for k, v in settings.items())
-    kept = {k: prev[k] for k in EXPERIMENTS if k in prev and k not in only and same}
+    kept: dict[str, Any] = {"settings": {}, "files": {}}
+    prev_settings = prev.get("settings") if isinstance(prev.get("settings"), dict) else {}
+    prev_files = prev.get("files") if isinstance(prev.get("files"), dict) else {}
     for exp in EXPERIMENTS:
-        if exp in prev and exp not in kept and exp not in only:
-            for name in EXPERIMENT_FILES[exp]:
-                p = out / name
-                if p.is_dir() and not p.is_symlink():
-                    shutil.rmtree(p, ignore_errors=True)
-                elif p.is_file():
-                    p.unlink(missing_ok=True)
+        if exp not in prev:
+            continue
+        had = prev_settings.get(exp) if isinstance(prev_settings.get(exp), dict) else prev
+        same = all(k not in had or had[k] == settings[k] for k in EXPERIMENT_SETTINGS[exp])
+        if exp not in only and same:
+            kept[exp] = prev[exp]
+            kept["settings"][exp] = {k: settings[k] for k in EXPERIMENT_SETTINGS[exp]}
+            kept["files"][exp] = prev_files.get(exp, [])
+        else:
+            _remove_written(out, prev_files.get(exp))
     return kept
 
 
@@ -1070,13 +1112,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{ap.prog}: error: argument --out: {out}: {e.strerror or e}", file=sys.stderr)
         return 2
     settings = {"seed": args.seed, "quick": bool(args.quick), "range_points": args.range_points or (4 if args.quick else 32)}
-    results: dict[str, Any] = {"study": "atrv", **settings, **_earlier_results(out, settings, only),
-                               "ran": [], "complete": False}
+    results: dict[str, Any] = {"study": "atrv", **settings, "settings": {}, "files": {},
+                               **_earlier_results(out, settings, only), "ran": [], "complete": False}
     t0 = time.perf_counter()
 
     def save(done: str | None) -> None:
         if done is not None:
             results["ran"].append(done)
+            results["settings"][done] = {k: settings[k] for k in EXPERIMENT_SETTINGS[done]}
+            results["files"][done] = _written(out, done, results[done])
         results["experiments"] = [k for k in EXPERIMENTS if k in results]
         results["wall_s"] = time.perf_counter() - t0
         write_json(out / "results.json", results)
