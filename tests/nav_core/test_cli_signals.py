@@ -136,10 +136,8 @@ def test_a_signal_during_a_normal_ends_teardown_does_not_cut_it_short(tmp_path, 
     assert "Traceback" not in r.stderr
 
 
-def test_sigterm_while_a_zenoh_host_waits_for_its_peers_stops_it(tmp_path):
-    """A host whose peers never come up waits up to --peer-timeout (here 300 s) before it fails;
-    SIGTERM during that wait ends it at once, with the report (its sources torn down)."""
-    import signal
+def _split_pipeline(tmp_path, src_params: str, sink_plugin: str):
+    """A two-host pipeline on a free local port: ``src`` (core.counter) on host b, ``sink`` on host a."""
     import socket
 
     with socket.socket() as sk:
@@ -153,9 +151,18 @@ def test_sigterm_while_a_zenoh_host_waits_for_its_peers_stops_it(tmp_path):
           a: {{listen: ["tcp/127.0.0.1:{port}"]}}
           b: {{connect: ["tcp/127.0.0.1:{port}"]}}
         nodes:
-          src: {{plugin: core.counter, host: b, params: {{rate_hz: 50}}}}
-          sink: {{plugin: core.recorder, host: a, inputs: {{msg: src/twist}}}}
+          src: {{plugin: core.counter, host: b, params: {src_params}}}
+          sink: {{plugin: {sink_plugin}, host: a, inputs: {{msg: src/twist}}}}
         """))
+    return pipeline
+
+
+def test_sigterm_while_a_zenoh_host_waits_for_its_peers_stops_it(tmp_path):
+    """A host whose peers never come up waits up to --peer-timeout (here 300 s) before it fails;
+    SIGTERM during that wait ends it at once, with the report (its sources torn down)."""
+    import signal
+
+    pipeline = _split_pipeline(tmp_path, "{rate_hz: 50}", "core.recorder")
     rep = tmp_path / "rep"
     p = subprocess.Popen([sys.executable, "-m", "nav_core.cli", "run", str(pipeline), "--host", "a",
                           "--peer-timeout", "300", "--report", str(rep)], cwd=REPO, stdout=subprocess.PIPE,
@@ -207,23 +214,9 @@ def test_a_host_stopped_by_its_operator_ends_its_peers_normally(tmp_path):
     report "producer 'src' (host b) was lost", exit 1, as if the robot had crashed. An interrupted
     host now announces its end with the signal as the reason; its peers end with exit 0 and say why."""
     import signal
-    import socket
     import time
 
-    with socket.socket() as sk:
-        sk.bind(("127.0.0.1", 0))
-        port = sk.getsockname()[1]
-    pipeline = tmp_path / "split.yaml"
-    pipeline.write_text(textwrap.dedent(f"""
-        name: split
-        executor: zenoh
-        hosts:
-          a: {{listen: ["tcp/127.0.0.1:{port}"]}}
-          b: {{connect: ["tcp/127.0.0.1:{port}"]}}
-        nodes:
-          src: {{plugin: core.counter, host: b, params: {{count: 1000000, rate_hz: 50}}}}
-          sink: {{plugin: t.probe, host: a, inputs: {{msg: src/twist}}}}
-        """))
+    pipeline = _split_pipeline(tmp_path, "{count: 1000000, rate_hz: 50}", "t.probe")
     script = tmp_path / "navflow_with_probe.py"
     script.write_text(PROBE_SCRIPT)
     got = tmp_path / "got"
