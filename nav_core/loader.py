@@ -64,9 +64,14 @@ def _mark(file: str, m: yaml.Mark) -> Mark:
     return Mark(file, m.line + 1, m.column + 1)
 
 
-def _construct(node: yaml.Node, file: str, path: KeyPath, marks: dict, problems: list) -> Any:
+def _construct(node: yaml.Node, file: str, path: KeyPath, marks: dict, problems: list,
+               built: set[int] | None = None) -> Any:
+    """``node`` as data, its marks under ``path`` and its problems; ``built``: the mapping nodes
+    constructed so far in this file (an anchor merged again reports its problems only once)."""
+    built = set() if built is None else built
     marks[path] = _mark(file, node.start_mark)
     if isinstance(node, yaml.MappingNode):
+        built.add(id(node))
         out: dict[str, Any] = {}
         merged: list[yaml.MappingNode] = []  # YAML merge keys (`<<: *anchor`)
         own = []
@@ -84,12 +89,16 @@ def _construct(node: yaml.Node, file: str, path: KeyPath, marks: dict, problems:
         # PyYAML): key order matters (the first host takes the nodes without one). Their marks are
         # the anchor's own lines (relative paths then resolve from the file that wrote them); the
         # anchor's problems are reported where it is defined, not once per merge
+        from_merge: set[str] = set()
         for sub in merged:
             sub_marks: dict[KeyPath, Mark] = {}
-            for key, value in _construct(sub, file, path, sub_marks, []).items():
+            # an inline mapping (`<<: {k: 1}`) is defined here: its problems are this mapping's
+            sub_problems = [] if id(sub) in built else problems
+            for key, value in _construct(sub, file, path, sub_marks, sub_problems, built).items():
                 if key in out:
                     continue
                 out[key] = value
+                from_merge.add(key)
                 for p, m in sub_marks.items():
                     if p[:len(path) + 1] == path + (key,):
                         marks[p] = m
@@ -104,16 +113,16 @@ def _construct(node: yaml.Node, file: str, path: KeyPath, marks: dict, problems:
                 problems.append(Problem(_mark(file, knode.start_mark), f"duplicate key {key!r}"))
                 continue
             seen.add(key)
-            out.pop(key, None)  # a key of its own replaces a merged one (and takes its place in the order)
-            for p in [p for p in marks if p[:len(path) + 1] == path + (key,)]:
-                del marks[p]  # the merged value's marks: not this value's
-            out[key] = _construct(vnode, file, path + (key,), marks, problems)
+            if key in from_merge:  # a key of its own replaces a merged one, in its place (as PyYAML)
+                for p in [p for p in marks if p[:len(path) + 1] == path + (key,)]:
+                    del marks[p]  # the merged value's marks: not this value's
+            out[key] = _construct(vnode, file, path + (key,), marks, problems, built)
             # point a mapping value's errors at its key, which is where the user looks
             if isinstance(vnode, (yaml.MappingNode, yaml.SequenceNode)):
                 marks[path + (key,)] = _mark(file, knode.start_mark)
         return out
     if isinstance(node, yaml.SequenceNode):
-        return [_construct(v, file, path + (str(i),), marks, problems) for i, v in enumerate(node.value)]
+        return [_construct(v, file, path + (str(i),), marks, problems, built) for i, v in enumerate(node.value)]
     loader = _Loader("")
     return loader.construct_object(node, deep=True)
 

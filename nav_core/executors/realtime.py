@@ -655,21 +655,22 @@ class RealtimeExecutor:
                     if held:
                         lock.release()
             if self._stalled and not gave_up:  # the motion sink is stopped; the other threads end now
-                # wait for every thread but the one still inside the stuck call (waiting for that one
-                # waited out the whole budget every time); if the call returns, for it too (a source
-                # that ran it inline still has its teardown to do)
-                # (the stuck node's own thread, when the call runs inline elsewhere, only waits for
-                # that call's lock: it is held by the same call). Its teardown may just have released
-                # the call (a driver's close ends a blocked read): 0.25 s for it to return first
+                # wait for every thread but those the stuck call holds (the one inside it and, when it
+                # runs inline elsewhere, the node's own, which waits for its lock): waiting for them
+                # waited out the whole budget every time. The node's teardown may just have released
+                # the call (a driver's close ends a blocked read): 0.25 s for it to return, and then
+                # for its threads too (a source that ran it inline still has its teardown to do)
                 stuck_rt, own = self.rts[self._stalled], f"navflow:{self._stalled}"
-                grace_end = time.monotonic() + 0.25
+                held = [th for th in threads if th.ident == self._stalled_thread or th.name == own]
                 try:
-                    while time.monotonic() < budget_end:
-                        alive = [th for th in threads if th.is_alive()]
-                        if not alive or (time.monotonic() >= grace_end and stuck_rt.busy_since is not None and
-                                         all(th.ident == self._stalled_thread or th.name == own for th in alive)):
-                            break
-                        time.sleep(0.02)
+                    for th in threads:
+                        if th not in held:
+                            th.join(timeout=max(0.0, budget_end - time.monotonic()))
+                    for th in held:
+                        th.join(timeout=max(0.0, min(0.25, budget_end - time.monotonic())))
+                    if stuck_rt.busy_since is None:  # the call returned: its thread's own teardown may follow
+                        for th in held:
+                            th.join(timeout=max(0.0, budget_end - time.monotonic()))
                 except KeyboardInterrupt:  # the third signal: stop waiting
                     pass
             if self.transport is not None:

@@ -985,3 +985,24 @@ def test_merged_keys_come_first_and_keep_their_own_lines(write_yaml):
     from nav_core.registry import default_registry
 
     build_graph(load_document(top), default_registry())
+
+
+def test_merge_keys_match_pyyaml_and_report_each_problem_once():
+    """A second review: a key of its own that overrides a merged one moved to the end (PyYAML keeps
+    its place: with hosts, the first host changed), problems of an inline merged mapping were dropped,
+    and an anchor merged twice would report its problems once per merge."""
+    import yaml
+
+    from nav_core.loader import parse_yaml
+
+    for text in ("a: &l {robot: 1, laptop: 2}\nh: {<<: *l, robot: 9}\n", "x: {<<: {a: 1, b: 2, c: 3}, a: 9}\n",
+                 "x:\n  <<: [{a: 1}, {a: 2, b: 3}]\n  c: 4\n"):
+        data, _ = parse_yaml(text, "f")
+        want = yaml.safe_load(text)
+        assert data == want and [list(v) for v in data.values()] == [list(v) for v in want.values()], text
+    with pytest.raises(PipelineError) as ei:
+        parse_yaml("x:\n  <<: {k: 1, k: 2}\n  y: 1\n", "f")
+    assert [str(p) for p in ei.value.problems] == ["f:2:14: duplicate key 'k'"]
+    with pytest.raises(PipelineError) as ei:
+        parse_yaml("a: &p {k: 1, k: 2}\nb: {<<: *p}\nc: {<<: *p}\n", "f")
+    assert [str(p) for p in ei.value.problems] == ["f:1:14: duplicate key 'k'"]

@@ -283,3 +283,51 @@ def test_an_interrupted_navigation_run_stops_the_study(tmp_path, monkeypatch):
     assert atrv.main(["--quick", "--out", str(out), "--only", "nav"]) == 130
     r = json.loads((out / "results.json").read_text())
     assert "nav" not in r and r["interrupted"] is True and len(calls) == 1
+
+
+def test_files_a_run_removes_are_only_its_own_and_unchanged(tmp_path, monkeypatch):
+    """A second review: every worlds/atrv_colours_*.yaml was listed as the colour experiment's (a
+    user's atrv_colours_mine.yaml was then deleted), an interrupted navigation's report folders were
+    never listed (so never removed), and a listed file the user had edited since was deleted."""
+    import os
+
+    from nav_core.executors.base import RunResult
+
+    out = tmp_path / "o"
+    (out / "worlds").mkdir(parents=True)
+    (out / "worlds" / "atrv_colours_mine.yaml").write_text("mine")
+
+    def fake_colour(o, dists, lights, seed, bar=None):
+        for light in lights:
+            (o / "worlds" / f"atrv_colours_{light}.yaml").write_text(light)
+        (o / "colour_grid.png").write_bytes(b"png")
+        return {"lights": list(lights)}
+
+    n = [0]
+
+    def fake_run_graph(graph, report_dir=None, **kw):  # the second navigation run is interrupted
+        n[0] += 1
+        report_dir.mkdir(parents=True, exist_ok=True)
+        (report_dir / "trajectory.png").write_bytes(b"png")
+        (report_dir / "summary.json").write_text(json.dumps({"files": ["summary.json", "trajectory.png"]}))
+        if n[0] == 2:
+            return RunResult("interrupted (SIGINT)", 130, 1, 0.1, {})
+        return RunResult("stopped: goal reached", 0, 1, 0.1, {}, summary={"goal_reached": True})
+
+    monkeypatch.setattr(atrv, "run_colour", fake_colour)
+    monkeypatch.setattr(atrv, "run_graph", fake_run_graph)
+    for name in ("colour_table", "colour_light_table", "colour_channel_table", "nav_table"):
+        monkeypatch.setattr(atrv, name, lambda *a: "")
+    assert atrv.main(["--quick", "--out", str(out), "--only", "colour,nav"]) == 130
+    r = json.loads((out / "results.json").read_text())
+    assert "worlds/atrv_colours_mine.yaml" not in r["files"]["colour"] and "worlds/atrv_colours_lab.yaml" in r["files"]["colour"]
+    assert "nav" not in r and len(r["files"]["nav"]) == 4  # two report folders, two files each
+    (out / "worlds" / "atrv_colours_lab.yaml").write_text("edited")  # changed since: kept
+    later = (out / "results.json").stat().st_mtime_ns + 10**9
+    os.utime(out / "worlds" / "atrv_colours_lab.yaml", ns=(later, later))
+    monkeypatch.setattr(atrv, "run_two", lambda *a, **k: {})
+    monkeypatch.setattr(atrv, "two_table", lambda *a: "")
+    assert atrv.main(["--out", str(out), "--only", "two"]) == 0  # other settings: the quick files go
+    assert not (out / "nav").exists() and not (out / "colour_grid.png").exists()
+    assert (out / "worlds" / "atrv_colours_mine.yaml").read_text() == "mine"
+    assert (out / "worlds" / "atrv_colours_lab.yaml").read_text() == "edited"

@@ -1012,34 +1012,41 @@ EXPERIMENT_SETTINGS = {"range": ("seed", "quick", "range_points"), "two": ("seed
                        "colour": ("seed", "quick"), "nav": ("seed", "quick")}
 
 
-def _written(out: Path, exp: str, res: dict[str, Any]) -> list[str]:
+def _written(out: Path, exp: str, res: dict[str, Any] | None) -> list[str]:
     """The files experiment ``exp`` wrote into ``out`` (relative, POSIX), for results.json ``files``:
-    the only ones a later run into ``out`` removes."""
+    the only ones a later run into ``out`` removes. ``res`` is the experiment's result, or None when
+    it was interrupted (what it wrote so far is listed all the same)."""
     names: list[str] = []
     if exp == "range":
         names = [f"range_{rig}.png" for rig in ("rotated", "parallel", "monocular")]
-    elif exp == "colour":
-        names = ["colour_grid.png"] + sorted(p.relative_to(out).as_posix()
-                                             for p in (out / "worlds").glob("atrv_colours_*.yaml"))
+    elif exp == "colour":  # the worlds of the lights it used, not every atrv_colours_* file there
+        names = ["colour_grid.png"] + [f"worlds/atrv_colours_{light}.yaml" for light in (res or {}).get("lights", LIGHTS)]
     elif exp == "nav":
-        for world, by in res.items():
-            for mode in by:
+        for world in NAV_WORLDS:
+            for mode in NAV_MODES:
                 rdir = Path("nav") / world / mode.replace("+", "_")
                 try:
                     listed = json.loads((out / rdir / "summary.json").read_text(encoding="utf-8")).get("files", [])
                 except (OSError, ValueError):
-                    listed = []
+                    continue
                 names += [(rdir / str(n)).as_posix() for n in listed]
     return [n for n in names if (out / n).is_file()]
 
 
-def _remove_written(out: Path, names: Any) -> None:
-    """Remove files an earlier run listed (only files under ``out``), then the folders they leave empty."""
+#: an older results.json lists no files: these fixed names of its experiments are removed instead
+FIXED_FILES = {"range": [f"range_{rig}.png" for rig in ("rotated", "parallel", "monocular")],
+               "colour": ["colour_grid.png"]}
+
+
+def _remove_written(out: Path, names: Any, written_by: int) -> None:
+    """Remove files an earlier run listed (only files under ``out`` not changed since its
+    results.json was written, ``written_by`` ns: one a user edited stays), then the folders they
+    leave empty."""
     root = out.resolve()
     for name in names if isinstance(names, list) else []:
         p = out / str(name)
         try:
-            if p.resolve().is_relative_to(root) and p.is_file():
+            if p.resolve().is_relative_to(root) and p.is_file() and p.stat().st_mtime_ns <= written_by:
                 p.unlink()
                 for d in p.parents:  # nav/<world>/<mode>, then nav/<world>, ...: only if empty
                     if d == out or not d.resolve().is_relative_to(root):
@@ -1052,29 +1059,34 @@ def _remove_written(out: Path, names: Any) -> None:
 def _earlier_results(out: Path, settings: dict[str, Any], only: list[str]) -> dict[str, Any]:
     """What this run keeps of an earlier ``results.json`` in ``out``: the experiments it does not run
     again whose settings (:data:`EXPERIMENT_SETTINGS`) match this run's, with their ``settings`` and
-    ``files``. The files of an earlier experiment that this run makes again, or that was made with
-    other settings, are removed (only those its ``files`` lists), so results.json and the files beside
-    it always agree. A setting an older results.json does not record counts as matching."""
+    ``files``. The files of an earlier experiment that this run makes again, that was made with other
+    settings, or that was interrupted, are removed (only those its ``files`` lists, or for an older
+    results.json that lists none, :data:`FIXED_FILES`; none changed since), so results.json and the
+    files beside it always agree. A setting an older results.json does not record counts as matching."""
+    path = out / "results.json"
     try:
-        prev = json.loads((out / "results.json").read_text(encoding="utf-8"))
+        prev = json.loads(path.read_text(encoding="utf-8"))
+        written_by = path.stat().st_mtime_ns
     except (OSError, ValueError):
         return {}
     if not isinstance(prev, dict) or prev.get("study") != "atrv":
         return {}
     kept: dict[str, Any] = {"settings": {}, "files": {}}
     prev_settings = prev.get("settings") if isinstance(prev.get("settings"), dict) else {}
-    prev_files = prev.get("files") if isinstance(prev.get("files"), dict) else {}
+    prev_files = prev.get("files") if isinstance(prev.get("files"), dict) else None
     for exp in EXPERIMENTS:
-        if exp not in prev:
+        listed = prev_files.get(exp, []) if prev_files is not None else FIXED_FILES.get(exp, [])
+        if exp not in prev:  # interrupted: its files are listed, its result is not
+            _remove_written(out, listed, written_by)
             continue
         had = prev_settings.get(exp) if isinstance(prev_settings.get(exp), dict) else prev
         same = all(k not in had or had[k] == settings[k] for k in EXPERIMENT_SETTINGS[exp])
         if exp not in only and same:
             kept[exp] = prev[exp]
             kept["settings"][exp] = {k: settings[k] for k in EXPERIMENT_SETTINGS[exp]}
-            kept["files"][exp] = prev_files.get(exp, [])
+            kept["files"][exp] = listed
         else:
-            _remove_written(out, prev_files.get(exp))
+            _remove_written(out, listed, written_by)
     return kept
 
 
@@ -1129,6 +1141,10 @@ def main(argv: list[str] | None = None) -> int:
         _experiments(args, only, out, results, save)
     except KeyboardInterrupt:
         results["interrupted"] = True
+        for exp in [e for e in EXPERIMENTS if e in only]:  # what the one running wrote so far: a later run removes it
+            if exp not in results["ran"]:
+                results["files"][exp] = _written(out, exp, None)
+                break
         save(None)
         done = ", ".join(results["ran"]) or "none"
         print(f"interrupted: finished experiments ({done}) are in {out / 'results.json'}", file=sys.stderr)
