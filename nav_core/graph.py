@@ -397,8 +397,10 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
             edges.append(Edge(src, sport, nid, port, otype.__name__, inp.policy))
         for port, inp in node.cls.inputs.items():
             if inp.required and port not in ns.inputs:
-                problems.append(Problem(doc.mark("nodes", nid), f"required input {port!r} "
-                                        f"({inp.type.__name__}) is not connected", nid, f"inputs.{port}"))
+                gone = doc.removed.get(("nodes", nid, "inputs", port))  # a --set ...=null removed the wire
+                problems.append(Problem(gone or doc.mark("nodes", nid), f"required input {port!r} "
+                                        f"({inp.type.__name__}) is not connected"
+                                        f"{' (removed by this --set)' if gone else ''}", nid, f"inputs.{port}"))
 
     order, cycle = _toposort(list(nodes), edges)
     if cycle:

@@ -35,6 +35,9 @@ class Document:
     #: problems found while loading that validation reports with its own (malformed ``--set`` items:
     #: the other overrides still apply, so every mistake of one command line is named at once)
     pending: list[Problem] = field(default_factory=list)
+    #: where a ``--set ...=null`` removed a node or a wire: a problem the removal causes (a required
+    #: input left unconnected) is reported there, not where the node was written
+    removed: dict[KeyPath, Mark] = field(default_factory=dict)
 
     def dir_of(self, *path: str) -> Path | None:
         """The folder of the file that set the value at ``path`` (an included file, an overlay), so a
@@ -312,6 +315,8 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
             why = _remove(doc, parts)  # as `sim: null` in an overlay: the node (or the wire) goes
             if why:
                 problems.append(Problem(where, f"override {item!r}: {why}"))
+            else:
+                doc.removed[tuple(parts)] = Mark("--set", i + 1, len(key) - len(key.lstrip()) + 1)
             continue
         cur: Any = doc.data
         blocked = None

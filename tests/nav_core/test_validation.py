@@ -1006,3 +1006,15 @@ def test_merge_keys_match_pyyaml_and_report_each_problem_once():
     with pytest.raises(PipelineError) as ei:
         parse_yaml("a: &p {k: 1, k: 2}\nb: {<<: *p}\nc: {<<: *p}\n", "f")
     assert [str(p) for p in ei.value.problems] == ["f:1:14: duplicate key 'k'"]
+
+
+def test_a_required_input_removed_by_set_is_reported_at_the_set():
+    """An audit: `--set threshold.inputs.stereo=null` was reported at the threshold node in the
+    shipped base file, which the user never touched."""
+    from nav_core.graph import load_graph
+
+    with pytest.raises(PipelineError) as ei:
+        load_graph("pipelines/atrv_rotated.yaml", ["threshold.params.h=100", "threshold.inputs.stereo=null"])
+    assert [str(p) for p in ei.value.problems] == [
+        "--set:2:1: node 'threshold' inputs.stereo: required input 'stereo' (StereoPair) is not connected "
+        "(removed by this --set)"]
