@@ -553,9 +553,12 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     parser = _parser()
     args, extra = parser.parse_known_args(argv)
-    if extra:  # named by the command's own parser: "see 'navflow run --help'", not the top level's
+    if extra:  # named by the command's own parser ("see 'navflow run --help'"), unless before the command
+        words = list(sys.argv[1:] if argv is None else argv)
+        first = words.index(extra[0]) if extra[0] in words else len(words)
+        after = args.cmd is not None and args.cmd in words and words.index(args.cmd) < first
         subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-        (subs.choices.get(args.cmd) or parser).error(f"unrecognized arguments: {' '.join(extra)}")
+        (subs.choices.get(args.cmd) if after else parser).error(f"unrecognized arguments: {' '.join(extra)}")
     if not args.cmd:
         parser.print_help()
         return 2

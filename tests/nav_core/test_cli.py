@@ -384,6 +384,8 @@ def test_command_line_slips_are_named_by_the_command_that_has_them(tmp_path):
     pipe = str(REPO / "pipelines" / "atrv_rotated.yaml")
     assert err_of("run", pipe, "--bogus") == (
         2, "navflow run: error: unrecognized arguments: --bogus (see 'navflow run --help')")
+    assert err_of("--bogus", "check", pipe) == (  # before the command: the top level's
+        2, "navflow: error: unrecognized arguments: --bogus (see 'navflow --help')")
     assert err_of("run", pipe, "--report", "") == (
         2, "navflow run: error: argument --report: an empty path (see 'navflow run --help')")
     (tmp_path / "photos").mkdir()
