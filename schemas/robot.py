@@ -355,13 +355,19 @@ class Arena(_Model):
     floor_rgb: tuple[float, float, float] = (0.45, 0.45, 0.42)
     wall_rgb: tuple[float, float, float] = (0.75, 0.75, 0.7)
 
+    def bounds(self) -> tuple[float, float, float, float]:
+        """``(x_min, x_max, y_min, y_max)`` of the room (m): the inner faces of its walls."""
+        (cx, cy), hx, hy = self.centre, self.length_m / 2, self.width_m / 2
+        return cx - hx, cx + hx, cy - hy, cy + hy
+
     def outside(self, x: float, y: float) -> str | None:
         """Why the point ``(x, y)`` is not strictly inside the room (walls are at its edges), or None."""
-        (cx, cy), hx, hy = self.centre, self.length_m / 2, self.width_m / 2
-        if cx - hx < x < cx + hx and cy - hy < y < cy + hy:
+        x0, x1, y0, y1 = self.bounds()
+        if x0 < x < x1 and y0 < y < y1:
             return None
-        return (f"({x:g}, {y:g}) is not inside the arena, x in ({cx - hx:g}, {cx + hx:g}) and y in "
-                f"({cy - hy:g}, {cy + hy:g}) m (arena centre ({cx:g}, {cy:g}), length_m {self.length_m:g}, "
+        cx, cy = self.centre
+        return (f"({x:g}, {y:g}) is not inside the arena, x in ({x0:g}, {x1:g}) and y in "
+                f"({y0:g}, {y1:g}) m (arena centre ({cx:g}, {cy:g}), length_m {self.length_m:g}, "
                 f"width_m {self.width_m:g})")
 
 

@@ -32,13 +32,12 @@ def slots_of(count: int, schedule: list[list[int]] | None) -> np.ndarray:
     if schedule is None:
         slot[:] = 0
         return slot
+    from schemas.robot import schedule_problem  # the check navflow check runs, with its words
+
+    if (why := schedule_problem(schedule, count)) is not None:
+        raise ValueError(f"sonar schedule: {why}")
     for k, group in enumerate(schedule):
-        for i in group:
-            if not 0 <= i < count:
-                raise ValueError(f"sonar schedule: index {i} outside 0..{count - 1}")
-            if slot[i] >= 0:
-                raise ValueError(f"sonar schedule: sensor {i} appears in slots {slot[i]} and {k}")
-            slot[i] = k
+        slot[list(group)] = k
     return slot
 
 

@@ -90,9 +90,9 @@ def start_problems(world: World, robot: RobotProfile) -> list[tuple[tuple[str | 
     found: list[tuple[tuple[str | int, ...], str, Any]] = []
     a = world.arena
     if a.walls:
-        (cx, cy), hx, hy = a.centre, a.length_m / 2, a.width_m / 2
-        depth = {f"x = {cx + hx:g}": foot[:, 0].max() - (cx + hx), f"x = {cx - hx:g}": (cx - hx) - foot[:, 0].min(),
-                 f"y = {cy + hy:g}": foot[:, 1].max() - (cy + hy), f"y = {cy - hy:g}": (cy - hy) - foot[:, 1].min()}
+        x0, x1, y0, y1 = a.bounds()
+        depth = {f"x = {x1:g}": foot[:, 0].max() - x1, f"x = {x0:g}": x0 - foot[:, 0].min(),
+                 f"y = {y1:g}": foot[:, 1].max() - y1, f"y = {y0:g}": y0 - foot[:, 1].min()}
         wall, d = max(depth.items(), key=lambda kv: kv[1])
         if d >= 0:
             found.append((("start",), f"{where} reaches {d:.3g} m into the wall at {wall}: {stuck}; move the start "
