@@ -397,11 +397,6 @@ def zenoh_value_problems(data: Mapping[str, Any], source: str = "<config>",
     Imports zenoh (only for a host that has a config file)."""
     import zenoh
 
-    try:
-        zenoh.Config.from_json5(json.dumps(data))
-        return []
-    except zenoh.ZError as e:
-        whole = str(e)
     lines = lines or {}
 
     def leaves(value: Any, path: tuple[str, ...]):
@@ -411,6 +406,12 @@ def zenoh_value_problems(data: Mapping[str, Any], source: str = "<config>",
         elif path:
             yield path, value
 
+    try:
+        cfg = zenoh.Config.from_json5(json.dumps(data))
+    except zenoh.ZError as e:
+        whole = str(e)
+    else:
+        return _read_back_problems(cfg, leaves(data, ()), source, lines)
     out = []
     for path, value in leaves(data, ()):
         one: Any = value
@@ -422,6 +423,39 @@ def zenoh_value_problems(data: Mapping[str, Any], source: str = "<config>",
             key = "/".join(path)
             out.append(f"{source}:{lines.get(key, 1)}: zenoh refuses {key} = {json.dumps(value)}: {zenoh_error_text(e)}")
     return out or [f"{source}:1: zenoh rejected the config: {zenoh_error_text(RuntimeError(whole))}"]
+
+
+#: numbers zenoh accepts as 0 but that cannot work: a 0 ms lease expires every link at once (the
+#: peers see each other "lost" within seconds), 0 keep-alives per lease divide it by zero, a 0-byte
+#: batch carries nothing
+POSITIVE_KEYS = {
+    "transport/link/tx/lease": "the link lease (ms)",
+    "transport/link/tx/keep_alive": "the keep-alives per lease",
+    "transport/link/tx/batch_size": "the batch size (bytes)",
+}
+
+
+def _read_back_problems(cfg: Any, leaves: Any, source: str, lines: dict[str, int]) -> list[str]:
+    """The numbers of a config zenoh accepted but reads otherwise than written: zenoh 1.10 clamps
+    an out-of-range number to its type's range without a word (``lease: -5`` is read as 0,
+    ``batch_size: 70000`` as 65535, ``lease: 1.5`` as 1), and takes 0 where it cannot work
+    (:data:`POSITIVE_KEYS`). One ``file:line: ...`` each."""
+    out = []
+    for path, value in leaves:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            continue
+        key = "/".join(path)
+        try:
+            got = json.loads(cfg.get_json(key))
+        except Exception:  # noqa: BLE001 - a per-mode map's leaf, a plugin's key: not readable by path
+            continue
+        at = f"{source}:{lines.get(key, 1)}"
+        if isinstance(got, (int, float)) and not isinstance(got, bool) and got != value:
+            out.append(f"{at}: zenoh would read {key} = {json.dumps(value)} as {json.dumps(got)} (it clamps a "
+                       f"number outside the key's range silently): write a value zenoh keeps")
+        elif key in POSITIVE_KEYS and value <= 0:
+            out.append(f"{at}: {key} = {json.dumps(value)}: {POSITIVE_KEYS[key]} must be > 0")
+    return out
 
 
 # --- what navflow sets -------------------------------------------------------------------------

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import socket
 import threading
 import time
@@ -96,6 +97,27 @@ def test_values_zenoh_refuses_are_named_at_their_line(tmp_path):
     assert lines[1].startswith(f'{f}:3: zenoh refuses scouting/multicast/enabled = "yes": '), lines
     f.write_text('{ transport: { link: { tx: { lease: 3000 } } } }')
     assert read_zenoh_config(f) == {"transport": {"link": {"tx": {"lease": 3000}}}}
+
+
+def test_numbers_zenoh_would_read_otherwise_are_refused_at_their_line(tmp_path):
+    # zenoh 1.10 read lease: -5 as 0 without a word: `navflow check` passed and the split run's
+    # hosts each reported the other "lost" within seconds, pointing at a dead host, not the file
+    f = tmp_path / "zenoh.json5"
+    f.write_text("{\n  transport: {\n    link: {\n      tx: { lease: -5,\n            batch_size: 70000 },\n"
+                 "    },\n  },\n  scouting: { timeout: 2.5 },\n}\n")
+    with pytest.raises(ZenohConfigError) as info:
+        read_zenoh_config(f)
+    lines = str(info.value).splitlines()
+    assert len(lines) == 3, lines
+    assert lines[0].startswith(f"{f}:4: zenoh would read transport/link/tx/lease = -5 as 0 "), lines
+    assert lines[1].startswith(f"{f}:5: zenoh would read transport/link/tx/batch_size = 70000 as 65535 "), lines
+    assert lines[2].startswith(f"{f}:8: zenoh would read scouting/timeout = 2.5 as 2 "), lines
+    for key, line in (("lease", 1), ("keep_alive", 1), ("batch_size", 1)):
+        f.write_text(f"{{ transport: {{ link: {{ tx: {{ {key}: 0 }} }} }} }}")
+        with pytest.raises(ZenohConfigError, match=rf"^{re.escape(str(f))}:{line}: transport/link/tx/{key} = 0: .* must be > 0$"):
+            read_zenoh_config(f)
+    f.write_text("{ transport: { link: { tx: { lease: 2000, keep_alive: 4 } } }, scouting: { timeout: 3000 } }")
+    assert read_zenoh_config(f)["transport"]["link"]["tx"] == {"lease": 2000, "keep_alive": 4}
 
 
 def test_lowlatency_is_refused():
