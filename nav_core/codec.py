@@ -58,6 +58,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ValidationError
 
+from nav_core.errors import validation_errors_text
 from schemas.messages import MESSAGE_TYPES, Message
 from schemas.ndarray import TRUSTED_ARRAYS, ArraySpec
 
@@ -401,7 +402,7 @@ def _decode(buf: bytes | bytearray | memoryview) -> Message:
     try:
         msg = cls.model_validate(fields)
     except ValidationError as e:
-        raise _fail(f"{name} fields do not validate: {e}") from e
+        raise _fail(f"{name} fields do not validate: {validation_errors_text(e)}") from e
     _remember(head, cls, layout)
     return msg
 
@@ -479,7 +480,7 @@ def _decode_known(mv: memoryview, scalars_json: bytes, data_start: int, known: t
     try:  # the scalars are validated; the arrays' dtype and shape were when the layout was cached
         return cls.model_validate(fields, context=TRUSTED_ARRAYS)
     except ValidationError as e:
-        raise _fail(f"{cls.__name__} fields do not validate: {e}") from e
+        raise _fail(f"{cls.__name__} fields do not validate: {validation_errors_text(e)}") from e
 
 
 # --- format 2: binary scalars ---------------------------------------------------------------------
@@ -882,6 +883,10 @@ def _learn2(head: bytes, data_len_avail: int) -> tuple[_Plan2, tuple, int]:
         if not any(len(shape) == len(s) and all(d is None or d == k for d, k in zip(s, shape)) for s in spec.shapes):
             raise _fail(f"array {path!r} has shape {shape}, {name} needs {spec.describe()}")
         entries.append((dtype, shape, off, nbytes))
+    shapes = dict(zip(plan.array_paths, (e[1] for e in entries)))
+    problem = cls.shape_problem(shapes.__getitem__)  # the arrays together: once per header, not per message
+    if problem:
+        raise _fail(problem)
     known = (plan, tuple(entries), max((off + nb for _, _, off, nb in entries), default=0))
     if len(_DECODE2_CACHE) >= _CACHE_MAX:
         _DECODE2_CACHE.clear()

@@ -87,6 +87,30 @@ def validation_message(err: dict[str, Any], model: type | None = None) -> str:
     return msg
 
 
+def validation_errors_text(exc: Any) -> str:
+    """A pydantic ``ValidationError`` as one line, ``field.path: message`` per error joined by
+    ``; `` (a model validator's own words without pydantic's "Value error, " prefix)."""
+    parts = []
+    for err in exc.errors():
+        msg = err["msg"].removeprefix("Value error, ") if err["type"] == "value_error" else err["msg"]
+        loc = ".".join(str(x) for x in err["loc"])
+        parts.append(f"{loc}: {msg}" if loc else msg)
+    return "; ".join(parts)
+
+
+def exception_text(exc: BaseException) -> str:
+    """An exception as one line, ``Type: message``, for the run's last line and every failure it
+    names: a node's code may raise anything, and a pydantic ``ValidationError`` (a message built
+    with a wrong field) is four lines of pydantic's by itself; its errors are given as
+    :func:`validation_errors_text` words, and any other message's line breaks are folded."""
+    from pydantic import ValidationError
+
+    if isinstance(exc, ValidationError):
+        text = validation_errors_text(exc)
+        return f"ValidationError: {text}" if text.startswith(f"{exc.title}: ") else f"ValidationError: {exc.title}: {text}"
+    return " ".join(f"{type(exc).__name__}: {exc}".split())
+
+
 def fields_at(model: type, loc: tuple[str, ...]) -> list[str]:
     """The field names of the pydantic model reached from ``model`` along ``loc`` (through
     optional fields, lists and dicts of models; ``[]`` where the path cannot be followed)."""

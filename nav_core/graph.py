@@ -16,7 +16,7 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from nav_core.errors import PipelineError, Problem, nearest, validation_message
+from nav_core.errors import PipelineError, Problem, exception_text, nearest, validation_message
 from nav_core.loader import Document, _display, _merge, load_document, parse_yaml
 from nav_core.plugin import Context, Input, Plugin, PluginParams
 from nav_core.registry import Registry, default_registry
@@ -433,7 +433,7 @@ def _check_params(node: Node, spec: PipelineSpec, robot: dict, base: Path, doc: 
         found = Plugin.check_params.__func__(node.cls, node.params, ctx) if files_only else \
             node.cls.check_params(node.params, ctx)
     except Exception as e:  # a plugin's check is third-party code: its bug is a problem, not a crash
-        found = [("", f"plugin {node.plugin!r} check_params failed: {type(e).__name__}: {e}")]
+        found = [("", f"plugin {node.plugin!r} check_params failed: {exception_text(e)}")]
     for name, msg in found:
         if isinstance(msg, Problem):  # a problem in a file the param names (a world): at its own line there
             where = msg.mark or (doc.mark("nodes", node.id, "params", name) if name else None) or doc.mark("nodes", node.id)

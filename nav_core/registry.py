@@ -20,6 +20,7 @@ import traceback
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
 
+from nav_core.errors import exception_text
 from nav_core.plugin import Plugin, check_plugin_class
 
 GROUP = "navflow.plugins"
@@ -82,7 +83,7 @@ class Registry:
             try:
                 rec.cls = ep.load()
             except Exception as e:  # any import failure of third-party code becomes a record
-                rec.error = f"failed to load {ep.value}: {type(e).__name__}: {e}"
+                rec.error = f"failed to load {ep.value}: {exception_text(e)}"
                 rec.detail = traceback.format_exc()
             else:
                 self._check(rec)

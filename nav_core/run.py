@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from nav_core import gcpolicy
+from nav_core.errors import exception_text
 from nav_core.executors.base import NodeFailed, RunResult, format_traceback
 from nav_core.graph import Graph, executor_of
 from nav_core.plugin import REPORT_LOG, ReportLog, report_file
@@ -124,7 +125,7 @@ def _collect_reports(ex, rdir: Path | None, summary: dict[str, Any], result: Run
                 called = True
                 json.dumps(_jsonable(got))  # a value JSON cannot take is this node's report error
             except Exception as e:  # a failing report must not hide the run's outcome
-                text = f"{type(e).__name__}: {e}"
+                text = f"{exception_text(e)}"
                 _report_failed(summary, result, nid, what, f"a value JSON cannot hold: {text}" if called else text, e)
                 continue
             extra.update(got)

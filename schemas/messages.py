@@ -10,10 +10,10 @@ A message type is registered by name in :data:`MESSAGE_TYPES` (the wire codec lo
 
 from __future__ import annotations
 
-from typing import ClassVar, Literal
+from typing import Callable, ClassVar, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from schemas.ndarray import NDArray
 
@@ -40,6 +40,25 @@ class Message(BaseModel):
         super().__init_subclass__(**kw)
         MESSAGE_TYPES[cls.__name__] = cls
 
+    @classmethod
+    def shape_problem(cls, shape: Callable[[str], tuple[int, ...]]) -> str | None:
+        """What is wrong with the shapes of this type's arrays taken together, or None.
+
+        Each array's own dtype and shape are its field's to check; this is for what relates them
+        (a stereo pair's two images of one size, one score per point). ``shape(path)`` gives the
+        shape of the array at a dotted field path (``"left.data"``). The wire codec calls it once
+        per header it learns (the shapes are in the header), so a remote producer's malformed
+        message is a ``DecodeError``, counted and dropped; the types that override it also run it
+        as a model validator, so a local producer's is a ``ValueError`` where it is built.
+        """
+        return None
+
+    def _check_shapes(self):
+        problem = type(self).shape_problem(lambda path: _shape_at(self, path))
+        if problem:
+            raise ValueError(problem)
+        return self
+
     @property
     def seq(self) -> int:
         return self.header.seq
@@ -47,6 +66,29 @@ class Message(BaseModel):
     @property
     def stamp_ns(self) -> int:
         return self.header.stamp_ns
+
+
+def _shape_at(msg: BaseModel, path: str) -> tuple[int, ...]:
+    obj = msg
+    for name in path.split("."):
+        obj = getattr(obj, name)
+    return tuple(obj.shape)
+
+
+def _wh(shape: tuple[int, ...]) -> str:
+    return f"{shape[1]}x{shape[0]}" + ("" if len(shape) == 2 else f"x{shape[2]}")
+
+
+def _lengths_problem(shape: Callable[[str], tuple[int, ...]], what: str, paths: tuple[str, ...],
+                     optional: tuple[str, ...] = ()) -> str | None:
+    """The first array of ``paths`` (and of ``optional``, which may also be empty) whose length is
+    not that of ``paths[0]``, as a sentence, or None."""
+    n = shape(paths[0])[0]
+    for p in paths[1:] + optional:
+        k = shape(p)[0]
+        if k != n and not (p in optional and k == 0):
+            return f"{what}: {p} has {k} entries but {paths[0]} has {n}: they must be of one length"
+    return None
 
 
 # --- images ---------------------------------------------------------------------------------
@@ -74,6 +116,16 @@ class StereoPair(Message):
     left: Image
     right: Image
 
+    @classmethod
+    def shape_problem(cls, shape):
+        left, right = shape("left.data"), shape("right.data")
+        if left != right:
+            return (f"StereoPair: the right image is {_wh(right)} but the left image is {_wh(left)}: the two "
+                    f"cameras of a pair must give images of one size and encoding")
+        return None
+
+    _shapes = model_validator(mode="after")(Message._check_shapes)
+
 
 class DepthImage(Message):
     """Per-pixel depth along the optical axis, metres, float32 (NaN = no return)."""
@@ -94,6 +146,15 @@ class StereoMasks(Message):
     left: Mask
     right: Mask
 
+    @classmethod
+    def shape_problem(cls, shape):
+        left, right = shape("left.data"), shape("right.data")
+        if left != right:
+            return f"StereoMasks: the right mask is {_wh(right)} but the left mask is {_wh(left)}: they must be of one size"
+        return None
+
+    _shapes = model_validator(mode="after")(Message._check_shapes)
+
 
 # --- features -------------------------------------------------------------------------------
 class InterestPoints(Message):
@@ -109,6 +170,12 @@ class InterestPoints(Message):
         None, description="regions mode: the column (px) between two objects side by side that got their own "
         "regions (region = 4 * (2 * label rank + side) + quadrant); None: one box per label")
 
+    @classmethod
+    def shape_problem(cls, shape):
+        return _lengths_problem(shape, "InterestPoints", ("points", "scores"), ("region",))
+
+    _shapes = model_validator(mode="after")(Message._check_shapes)
+
 
 class StereoInterestPoints(Message):
     """Interest points of the left and right image of one pair."""
@@ -116,6 +183,11 @@ class StereoInterestPoints(Message):
     schema_version: ClassVar[int] = 2  # 2: InterestPoints.split_u
     left: InterestPoints
     right: InterestPoints
+
+    @classmethod
+    def shape_problem(cls, shape):
+        return (_lengths_problem(shape, "StereoInterestPoints", ("left.points", "left.scores"), ("left.region",))
+                or _lengths_problem(shape, "StereoInterestPoints", ("right.points", "right.scores"), ("right.region",)))
 
 
 class Correspondences(Message):
@@ -132,6 +204,12 @@ class Correspondences(Message):
         None, description="the right-image column (px) between two objects side by side at which the interest "
         "points were split (the right InterestPoints' split_u): the pairs left of it belong to one object, right "
         "of it to the other; None: no split upstream")
+
+    @classmethod
+    def shape_problem(cls, shape):
+        return _lengths_problem(shape, "Correspondences", ("left", "right", "score"))
+
+    _shapes = model_validator(mode="after")(Message._check_shapes)
 
 
 class Disparity(Message):
@@ -206,6 +284,12 @@ class SonarScan(Message):
     max_range_m: float = 5.0
     min_range_m: float = 0.0
     beam_width_rad: float = float(np.deg2rad(30.0))
+
+    @classmethod
+    def shape_problem(cls, shape):
+        return _lengths_problem(shape, "SonarScan", ("ranges", "poses", "valid", "fire_time_ns"))
+
+    _shapes = model_validator(mode="after")(Message._check_shapes)
 
 
 # --- motion ---------------------------------------------------------------------------------

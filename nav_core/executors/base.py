@@ -25,6 +25,7 @@ import numpy as np
 
 import nav_core
 from nav_core import gcpolicy
+from nav_core.errors import exception_text
 from nav_core.graph import Graph, Node
 from nav_core.plugin import Context, Input, Plugin
 from schemas.messages import Message
@@ -109,7 +110,7 @@ class NodeFailed(Exception):
 
     def __init__(self, node: str, exc: BaseException, what: str = "failed"):
         self.node, self.exc = node, exc
-        super().__init__(f"node '{node}' {what}: {type(exc).__name__}: {exc}")
+        super().__init__(f"node '{node}' {what}: {exception_text(exc)}")
 
 
 # the stop request lives in a module with no imports, so the CLI installs its signal handlers

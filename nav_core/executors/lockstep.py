@@ -15,6 +15,7 @@ from typing import Callable
 
 from nav_core.executors.base import (NODE_ERRORS, STOP, NodeFailed, NodeRuntime, RunResult, format_traceback,
                                      instantiate, metrics_of, setup_node)
+from nav_core.errors import exception_text
 from nav_core.graph import Graph
 from nav_core.plugin import EndOfStream, StopPipeline
 from schemas.messages import Message
@@ -117,7 +118,7 @@ class LockstepExecutor:
                 rt.plugin.teardown()
             except NODE_ERRORS as e:  # keep tearing the others down
                 if failure is None:
-                    failure = f"node '{rt.node.id}' teardown failed: {type(e).__name__}: {e}"
+                    failure = f"node '{rt.node.id}' teardown failed: {exception_text(e)}"
                     self.teardown_failed_node = rt.node.id
                     self.teardown_traceback = format_traceback(e)
         self._started = []

@@ -17,6 +17,7 @@ from typing import Any, Callable
 
 from nav_core.executors.base import (NODE_ERRORS, STOP, NodeRuntime, RunResult, format_traceback, instantiate,
                                      metrics_of, setup_node)
+from nav_core.errors import exception_text
 from nav_core.graph import Graph, placed_on
 from nav_core.plugin import EndOfStream, StopPipeline
 from nav_core.transport import Transport, zenoh_error_text
@@ -161,7 +162,7 @@ class RealtimeExecutor:
         through its last messages (a full test run once failed that way)."""
         with self._lock:
             if self._code == 0:
-                self._reason, self._code, self._err_node = f"node '{nid}' teardown failed: {type(e).__name__}: {e}", 1, nid
+                self._reason, self._code, self._err_node = f"node '{nid}' teardown failed: {exception_text(e)}", 1, nid
                 self._tb = format_traceback(e)
 
     # delivery -------------------------------------------------------------------------------
@@ -206,7 +207,7 @@ class RealtimeExecutor:
                 self.stop(f"stopped: {e}" if str(e) else "stopped")
             except NODE_ERRORS as e:
                 rt.stats.errors += 1
-                self.stop(f"node '{dst}' failed: {type(e).__name__}: {e}", 1, dst, exc=e)
+                self.stop(f"node '{dst}' failed: {exception_text(e)}", 1, dst, exc=e)
             finally:
                 release()
 
@@ -230,7 +231,7 @@ class RealtimeExecutor:
                 rt.ended = True
             except NODE_ERRORS as e:
                 rt.stats.errors += 1
-                self.stop(f"node '{dst}' failed: {type(e).__name__}: {e}", 1, dst, exc=e)
+                self.stop(f"node '{dst}' failed: {exception_text(e)}", 1, dst, exc=e)
                 raise _Unwind() from e
             finally:
                 self._running[dst].release()
@@ -304,7 +305,7 @@ class RealtimeExecutor:
         try:
             setup_node(rt)
         except NODE_ERRORS as e:
-            self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid, exc=e)
+            self.stop(f"node '{nid}' failed in setup: {exception_text(e)}", 1, nid, exc=e)
             _quiet_teardown(rt)  # release what a half-done setup opened (teardown is idempotent)
             ready.set()
             return
@@ -357,7 +358,7 @@ class RealtimeExecutor:
             self.stop(f"stopped: {e}" if str(e) else "stopped")
         except NODE_ERRORS as e:
             self.rts[nid].stats.errors += 1
-            self.stop(f"node '{nid}' failed: {type(e).__name__}: {e}", 1, nid, exc=e)
+            self.stop(f"node '{nid}' failed: {exception_text(e)}", 1, nid, exc=e)
 
     def _idle(self) -> bool:
         """All local sources ended and nothing left to process."""
@@ -541,7 +542,7 @@ class RealtimeExecutor:
                 try:
                     setup_node(rt)
                 except NODE_ERRORS as e:
-                    self.stop(f"node '{nid}' failed in setup: {type(e).__name__}: {e}", 1, nid, exc=e)
+                    self.stop(f"node '{nid}' failed in setup: {exception_text(e)}", 1, nid, exc=e)
                     _quiet_teardown(rt)  # release what a half-done setup opened
                     break
                 except KeyboardInterrupt:  # a setup given up on (a third signal): torn down like a failed one

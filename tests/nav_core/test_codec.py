@@ -12,10 +12,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
-from pydantic import BaseModel
+from pydantic import BaseModel, ValidationError
 
 from nav_core.codec import FORMAT_VERSION, FORMAT_VERSIONS, MAGIC, DecodeError, _plan2, decode, encode, encode_into
-from schemas.messages import MESSAGE_TYPES, Header, Image, Mask, StereoPair, Twist
+from schemas.messages import MESSAGE_TYPES, Header, Image, Mask, Message, StereoPair, Twist
 from schemas.ndarray import ArraySpec
 
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -34,26 +34,44 @@ def _scalar_strategy(field) -> st.SearchStrategy:
     return st.from_type(ann)
 
 
-def _array_strategy(spec: ArraySpec) -> st.SearchStrategy:
+def _array_strategy(spec: ArraySpec, n: int | None = None) -> st.SearchStrategy:
+    """Arrays of ``spec``; every free dimension ``n`` long when given, else 0-6 each."""
     def shape_for(s):
-        return st.tuples(*[st.integers(0, 6) if d is None else st.just(d) for d in s])
+        return st.tuples(*[(st.integers(0, 6) if n is None else st.just(n)) if d is None else st.just(d) for d in s])
 
     shapes = st.one_of(*[shape_for(s) for s in spec.shapes])
     dtype = np.dtype(spec.dtype)
     return shapes.flatmap(lambda shp: hnp.arrays(dtype, shp))
 
 
-def model_strategy(cls: type[BaseModel]) -> st.SearchStrategy:
+def _relates_shapes(cls: type[BaseModel]) -> bool:
+    """Whether ``cls`` checks its arrays' shapes together (``Message.shape_problem``)."""
+    return getattr(cls, "shape_problem", None) is not None and cls.shape_problem.__func__ is not Message.shape_problem.__func__
+
+
+def _validated(cls: type[BaseModel], d: dict):
+    try:
+        return cls.model_validate(d)
+    except ValidationError:  # arrays whose shapes do not go together (a pair of a mono and a BGR image)
+        return None
+
+
+def model_strategy(cls: type[BaseModel], n: int | None = None) -> st.SearchStrategy:
+    """Valid instances of ``cls``. A type whose arrays' shapes go together (one score per point, a
+    stereo pair's images of one size) gets one length for every free dimension of its arrays and
+    nested models', drawn once per instance, and the combinations it refuses are filtered out."""
+    if n is None and _relates_shapes(cls):
+        return st.integers(0, 6).flatmap(lambda k: model_strategy(cls, k))
     fields = {}
     for name, field in cls.model_fields.items():
         spec = next((m for m in field.metadata if isinstance(m, ArraySpec)), None)
         if spec is not None:
-            fields[name] = _array_strategy(spec)
+            fields[name] = _array_strategy(spec, n)
         elif isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel):
-            fields[name] = model_strategy(field.annotation)
+            fields[name] = model_strategy(field.annotation, n)
         else:
             fields[name] = _scalar_strategy(field)
-    return st.fixed_dictionaries(fields).map(lambda d: cls.model_validate(d))
+    return st.fixed_dictionaries(fields).map(lambda d: _validated(cls, d)).filter(lambda m: m is not None)
 
 
 def assert_same(a, b, path="msg"):
@@ -126,11 +144,13 @@ def test_non_contiguous_and_nested_arrays():
     pair = StereoPair(
         header=Header(seq=5, stamp_ns=-7, frame_id="rig"),
         left=Image(header=Header(seq=1), data=base[:, ::2]),
-        right=Image(data=base[::2, :, 1]),
+        right=Image(data=base[:, 1::2]),
     )
     out = decode(encode(pair))
     assert_same(pair, out)
-    assert out.left.data.flags.c_contiguous
+    assert out.left.data.flags.c_contiguous and out.right.data.flags.c_contiguous
+    mono = Mask(data=base[::2, ::2, 1])  # a strided 2-D view
+    assert_same(mono, decode(encode(mono)))
 
 
 def test_mask_labels_keep_int_keys():
@@ -302,7 +322,7 @@ def test_cached_header_is_byte_identical_to_one_json_dump():
     msg = StereoPair(
         header=Header(seq=3, frame_id="rig"),
         left=Image(header=Header(seq=1), data=np.zeros((4, 5, 3), np.uint8)),
-        right=Image(header=Header(seq=2), data=np.ones((4, 5), np.uint8)),
+        right=Image(header=Header(seq=2), data=np.ones((4, 5, 3), np.uint8)),
     )
     for _ in range(2):  # first call builds the template, the second uses it
         buf = encode(msg, version=1)
@@ -636,3 +656,40 @@ def test_format2_truncation_under_a_known_header_is_named():
     codec._DECODE2_CACHE.clear()
     with pytest.raises(DecodeError, match=r"lie beyond the \d+-byte payload \(truncated\?\)"):
         decode(buf[:-1])  # a header never seen: its layout check names the truncation
+
+
+def _pair_of(left: np.ndarray, right: np.ndarray, build=StereoPair) -> StereoPair:
+    return build(left=Image(data=left), right=Image(data=right))
+
+
+@pytest.mark.parametrize("version", [None, 1])  # format 2 (the default) and 1
+def test_arrays_that_do_not_go_together_are_refused_locally_and_on_the_wire(version):
+    # a user's driver (or another program on the key) sent a 320x240 left and 160x120 right
+    # image: the stereo chain measured a confident range from it ("valid": true)
+    big, small = np.zeros((240, 320, 3), np.uint8), np.zeros((120, 160, 3), np.uint8)
+    with pytest.raises(ValueError, match=r"StereoPair: the right image is 160x120x3 but the left image is 320x240x3"):
+        _pair_of(big, small)
+    with pytest.raises(ValueError, match=r"the right image is 320x240 but the left image is 320x240x3"):
+        _pair_of(big, big[..., 0])  # a mono right camera beside a colour left one
+    foreign = StereoPair.model_construct(left=Image(data=big), right=Image(data=small))  # built without checks
+    for _ in range(2):  # the first decode learns the header, the second takes the cached path
+        with pytest.raises(DecodeError, match=r"StereoPair: the right image is 160x120x3 but the left image is 320x240x3"):
+            decode(encode(foreign, version=version))
+    good = _pair_of(big, big)
+    assert_same(good, decode(encode(good, version=version)))
+    from schemas.messages import Correspondences, InterestPoints, SonarScan, StereoInterestPoints
+
+    f32 = np.float32
+    with pytest.raises(ValueError, match="Correspondences: right has 2 entries but left has 3"):
+        Correspondences(left=np.zeros((3, 2), f32), right=np.zeros((2, 2), f32), score=np.zeros(3, f32))
+    with pytest.raises(ValueError, match="InterestPoints: region has 2 entries but points has 3"):
+        InterestPoints(points=np.zeros((3, 2), f32), scores=np.zeros(3, f32), region=np.zeros(2, np.int32))
+    InterestPoints(points=np.zeros((3, 2), f32), scores=np.zeros(3, f32))  # no regions: fine
+    with pytest.raises(ValueError, match="SonarScan: valid has 23 entries but ranges has 24"):
+        SonarScan(ranges=np.zeros(24), poses=np.zeros((24, 3)), valid=np.ones(23, bool), fire_time_ns=np.zeros(24, np.int64))
+    bad_left = InterestPoints.model_construct(points=np.zeros((3, 2), f32), scores=np.zeros(1, f32),
+                                              region=np.zeros(0, np.int32), split_u=None)
+    ok = InterestPoints(points=np.zeros((1, 2), f32), scores=np.zeros(1, f32))
+    foreign_pts = StereoInterestPoints.model_construct(left=bad_left, right=ok)
+    with pytest.raises(DecodeError, match=r"^[^\n]*left: InterestPoints: scores has 1 entries but points has 3[^\n]*$"):
+        decode(encode(foreign_pts, version=version))  # one line, naming the side

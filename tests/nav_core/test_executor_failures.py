@@ -17,7 +17,9 @@ from nav_core.graph import build_graph
 from nav_core.loader import load_document
 from nav_core.registry import Registry
 from nav_helpers import MotionSink
+from nav_core.plugin import Output
 from plugins.core.basic import Counter, Recorder, Relay
+from schemas.messages import Image, StereoPair
 
 
 class BadTeardownRelay(Relay):
@@ -829,3 +831,34 @@ def test_a_run_killed_before_its_summary_leaves_no_earlier_summary(write_yaml, t
         run.wait()
     assert run.returncode == -signal.SIGKILL
     assert not (rep / "summary.json").exists() and (rep / "notes.txt").read_text() == "mine"
+
+class MismatchedStereo(Counter):
+    """A stereo driver whose right camera gives half-size frames (a user's driver plugin)."""
+
+    stereo = Output(StereoPair)
+
+    def process(self):
+        out = super().process()
+        img = np.zeros((240, 320, 3), np.uint8)
+        out["stereo"] = StereoPair(left=Image(data=img), right=Image(data=img[::2, ::2]))
+        return out
+
+
+@pytest.mark.parametrize("executor", ["lockstep", "inline", "threads"])
+def test_a_message_built_with_fields_that_do_not_go_together_fails_its_node_in_one_line(write_yaml, executor):
+    """A driver building a stereo pair of a 320x240 and a 160x120 image: the stereo chain measured a
+    confident range from it ("valid": true). The pair is refused where it is built, and the run's
+    reason is one line (pydantic's ValidationError text is four)."""
+    g = build_graph(load_document(write_yaml("s.yaml", """
+        name: s
+        nodes:
+          cam: {plugin: t.mismatched_stereo, params: {rate_hz: 200}}
+          log: {plugin: core.recorder, inputs: {msg: cam/stereo}}
+        """)), Registry(extra={"t.mismatched_stereo": MismatchedStereo, "core.recorder": Recorder},
+                        use_entry_points=False))
+    ex = LockstepExecutor(g) if executor == "lockstep" else RealtimeExecutor(g, inline=executor == "inline")
+    res = _run_bounded(ex, frames=50)
+    assert res.exit_code == 1 and res.error_node == "cam", res.reason
+    assert "\n" not in res.reason, res.reason
+    assert res.reason == ("node 'cam' failed: ValidationError: StereoPair: the right image is 160x120x3 but the left "
+                          "image is 320x240x3: the two cameras of a pair must give images of one size and encoding")
