@@ -18,7 +18,11 @@ Correspondence between the captures:
   the point in the first capture, and Eq. 8 is applied to the radial distance from the focus of
   expansion (``r1 = s r2``, ``Z2 = r1 B / (r2 - r1)``; on the x axis this is Eq. 8 itself). Region
   maxima of the two captures are not generally the same physical corner (a quadrant's strongest
-  Moravec corner changes with scale and with the box's top face), which this avoids.
+  Moravec corner changes with scale and with the box's top face), which this avoids. A window
+  should hold one depth: seen from above, the silhouette's top edge at a top corner is the top
+  face's far edge, behind the face the point shows, so the points in the upper half of the
+  object's bbox are matched on the horizontal gradient (``top_edges: vertical``: only vertical
+  edges set their scale).
 - ``subtraction`` (Fig. 24): the two thresholded images are XOR-ed; each row of the difference is
   line-scanned for runs, and a run bounded on one side by the old object and on the other by the
   new one gives one edge's old and new position (pixel boundaries, ``u -/+ 0.5``).
@@ -283,6 +287,12 @@ class Monocular(Plugin):
         subpixel: bool = Field(False, description="refine=radial: parabolic sub-pixel peak of the correlation over the scale")
         window: int = Field(9, ge=3, description="refine=radial: correlation window side, px (paper Eq. 6: 9)")
         min_scale: float = Field(0.2, gt=0, lt=1, description="refine=radial: smallest Z2 / Z1 searched (B <= 4 Z2)")
+        top_edges: Literal["vertical", "all"] = Field(
+            "vertical", description="refine=radial: what sets the scale of a point in the upper half of its object's "
+            "bbox: vertical = the vertical edges only (Eq. 6 on the plane's horizontal gradient); all = the plane "
+            "itself. Seen from above, the silhouette's top edge there is the top face's far edge, behind the face "
+            "the point shows (20 cm box, cameras at 0.6 m: 0.4 m behind, under a pixel at >= 4 m), and it "
+            "dominates the radial motion near the image centre: with all the depth came out 2-6 % too large")
         track_max_travel_m: float = Field(
             1.0, ge=0, description="between two measurements (too short a baseline, a turn), report the last "
             "measured obstacle dead-reckoned by the odometry (method monocular:<method>+tracked) while the object is "
@@ -456,9 +466,24 @@ def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.where(ok, out, np.nan)
 
 
+def horizontal_gradient(plane: np.ndarray) -> np.ndarray:
+    """Central difference of a plane along u (0 in the first and the last column): the vertical
+    edges only, a horizontal edge gives 0.
+
+    Examples
+    --------
+    >>> horizontal_gradient(np.array([[0.0, 0.0, 2.0, 2.0]])).tolist()
+    [[0.0, 1.0, 1.0, 0.0]]
+    """
+    p = np.asarray(plane, np.float64)
+    g = np.zeros_like(p)
+    g[:, 1:-1] = 0.5 * (p[:, 2:] - p[:, :-2])
+    return g
+
+
 def radial_match(plane1: np.ndarray, plane2: np.ndarray, points2: np.ndarray, hfov_rad: float,
                  tilt_rad: float = 0.0, window: int = 9, min_scale: float = 0.2,
-                 subpixel: bool = True) -> tuple[np.ndarray, np.ndarray]:
+                 subpixel: bool = True, vertical: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Re-find second-capture points in the first capture along their radial epipolar lines.
 
     For a straight drive toward the scene (the paper's monocular set-up) a point at levelled
@@ -485,6 +510,11 @@ def radial_match(plane1: np.ndarray, plane2: np.ndarray, points2: np.ndarray, hf
         Smallest ``s`` searched.
     subpixel : bool
         Parabolic peak of the correlation over ``s``.
+    vertical : (N,) bool or None
+        Points matched on :func:`horizontal_gradient` of the planes, so that only vertical edges set
+        their scale: a window that holds edges at two depths (a box's top corner seen from above:
+        its horizontal edge is the top face's far edge, its vertical edge the front face's) is
+        otherwise matched on the mix.
 
     Returns
     -------
@@ -505,17 +535,22 @@ def radial_match(plane1: np.ndarray, plane2: np.ndarray, points2: np.ndarray, hf
     """
     p1 = np.asarray(plane1, np.float64)
     p2 = np.asarray(plane2, np.float64)
+    pts = np.asarray(points2, np.float64).reshape(-1, 2)
+    vert = np.zeros(len(pts), bool) if vertical is None else np.asarray(vertical, bool).reshape(-1)
+    if vert.shape != (len(pts),):
+        raise ValueError(f"radial_match: vertical has {vert.size} flags for {len(pts)} points")
+    g1, g2 = (horizontal_gradient(p1), horizontal_gradient(p2)) if vert.any() else (p1, p2)
     h, w = p2.shape
     k = pixel_scale(hfov_rad, w)
     half = int(window) // 2
     dv, du = np.mgrid[-half:half + 1, -half:half + 1]
     du, dv = du.ravel().astype(np.float64), dv.ravel().astype(np.float64)
-    pts = np.asarray(points2, np.float64).reshape(-1, 2)
     scale = np.full(len(pts), np.nan)
     score = np.full(len(pts), np.nan)
     for i, (u, v) in enumerate(pts):
+        f1, f2 = (g1, g2) if vert[i] else (p1, p2)
         uu, vv = u + du, v + dv
-        g = _bilinear(p2, uu, vv)
+        g = _bilinear(f2, uu, vv)
         if not np.isfinite(g).all():
             continue
         g = g - g.mean()
@@ -530,7 +565,7 @@ def radial_match(plane1: np.ndarray, plane2: np.ndarray, points2: np.ndarray, hf
             continue
         ss = 1.0 - steps / r_px
         u1, v1 = _unlevel(ss[:, None] * a[None], ss[:, None] * b[None], w, h, k, tilt_rad)
-        f = _bilinear(p1, u1, v1)
+        f = _bilinear(f1, u1, v1)
         with np.errstate(divide="ignore", invalid="ignore"):
             f = f - np.mean(f, axis=1, keepdims=True)  # rows with a sample outside the image stay NaN
             num = f @ g
@@ -547,6 +582,15 @@ def radial_match(plane1: np.ndarray, plane2: np.ndarray, points2: np.ndarray, hf
         scale[i] = 1.0 - (steps[j] + off) / r_px
         score[i] = r[j]
     return scale, score
+
+
+def _upper_half(mask: np.ndarray, points: np.ndarray, label: int = 0) -> np.ndarray:
+    """(N,) bool: the points above the middle row of the object's bbox in ``mask`` (the top
+    quadrants' region maxima; none without an object)."""
+    box = mask_bbox(mask, label)
+    if box is None:
+        return np.zeros(len(points), bool)
+    return np.asarray(points, np.float64)[:, 1] < 0.5 * (box[1] + box[3])
 
 
 def derotate_u(u: np.ndarray, dtheta: float, width: int, hfov_rad: float) -> np.ndarray:
@@ -606,7 +650,7 @@ def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float
             return {"valid": False, "reason": "no region maxima in the second capture"}
         pts2 = np.array([r2[r] for r in sorted(r2)], np.float64)
         sc, _ = radial_match(prev["plane"], cur["plane"], pts2, hfov_rad, tilt_rad, p.window, p.min_scale,
-                             p.subpixel)
+                             p.subpixel, _upper_half(cur["mask"], pts2, p.label) if p.top_edges == "vertical" else None)
         a2, b2 = _level(pts2[:, 0], pts2[:, 1], w, hgt, kk, tilt_rad)
         with np.errstate(invalid="ignore"):
             shift = (1.0 - sc) * np.hypot(a2, b2) / kk  # radial image motion, px

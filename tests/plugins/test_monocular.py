@@ -199,6 +199,94 @@ def test_plugin_radial_refine_recovers_depth_where_region_pairs_swap():
     assert not res["none"].valid or abs(res["none"].ranges[0] - z2) > 0.1 * z2
 
 
+# --- refine=radial at a box's top corner: two depths in one window (regression: Z 2-6 % too large) ---
+BOX_X, BOX_HEIGHT_M, BOX_LENGTH_M, CAM_Z_M = (-0.3, 0.1), 0.2, 0.4, 0.6
+
+
+def _box_render(z, tilt, ss=6):
+    """Cb-like plane of a box seen from a camera 0.6 m up, pitched down by tilt: front face at depth
+    z (m) spanning BOX_X (m, right positive) from the floor to 0.2 m, top face from z to z + 0.4 m
+    (3 levels brighter, as under the study's diffuse light), on a flat 128 background; each pixel
+    the mean of ss x ss ray casts (an anti-aliased render, closed form, independent of the plugin).
+    The camera lies between the box's side planes, so no side face is seen."""
+    k = 1.0 / F
+    off = (np.arange(ss) + 0.5) / ss - 0.5
+    vv, uu = np.mgrid[0:H, 0:W].astype(np.float64)
+    uu = (uu[..., None, None] + off[None, None, None, :]).reshape(H, W, -1)
+    vv = (vv[..., None, None] + off[None, None, :, None]).reshape(H, W, -1)
+    xn, yn = k * (uu - (W - 1) / 2), k * (vv - (H - 1) / 2)
+    den = math.cos(tilt) - yn * math.sin(tilt)
+    a, b = xn / den, (yn * math.cos(tilt) + math.sin(tilt)) / den  # levelled ray: right, down per forward
+    top_down = CAM_Z_M - BOX_HEIGHT_M
+    front = (a * z >= BOX_X[0]) & (a * z <= BOX_X[1]) & (b * z >= top_down) & (b * z <= CAM_Z_M)
+    with np.errstate(divide="ignore"):
+        t = np.where(b > 0, top_down / b, np.inf)  # depth where the ray meets the top face's plane
+    top = ~front & (t >= z) & (t <= z + BOX_LENGTH_M) & (a * t >= BOX_X[0]) & (a * t <= BOX_X[1])
+    return np.where(front, 100.0, np.where(top, 103.0, 128.0)).mean(axis=-1)
+
+
+def _box_left_corners(z, tilt):
+    """Pixels (u, v) nearest the front face's top-left and bottom-left corners at depth z."""
+    out = []
+    for down in (CAM_Z_M - BOX_HEIGHT_M, CAM_Z_M):
+        zc = z * math.cos(tilt) + down * math.sin(tilt)  # levelled (right, down, forward) -> pitched camera
+        yc = -z * math.sin(tilt) + down * math.cos(tilt)
+        out.append((round((W - 1) / 2 + F * BOX_X[0] / zc), round((H - 1) / 2 + F * yc / zc)))
+    return np.array(out, float)
+
+
+@pytest.mark.parametrize("z2", [3.0, 4.0, 5.0, 6.0])
+def test_radial_match_top_corner_measures_the_face_not_the_top_faces_far_edge(z2):
+    """Seen from above, a box's top corner holds the top face's far edge (0.4 m behind the face,
+    1-3 rows above it at 3-6 m) and the face's vertical edge: matched on the plane, the scale comes
+    out near the far edge's (Z too large, the study's +1.7 % mean bias); on the horizontal gradient
+    (vertical=True) only the vertical edge sets it. The bottom corner (one depth) is right either way."""
+    from plugins.stereo.monocular import radial_match
+    tilt, b = math.radians(10), z2 / 2  # the study's B = d / 2
+    p1, p2 = _box_render(z2 + b, tilt), _box_render(z2, tilt)
+    pts = _box_left_corners(z2, tilt)
+    err = {}
+    for vertical in (False, True):
+        s, _ = radial_match(p1, p2, pts, HFOV, tilt, 9, 0.2, subpixel=True, vertical=np.array([vertical, False]))
+        z = b * s / (1 - s)
+        err[vertical] = (z - z2) / z2
+        assert abs(err[vertical][1]) < 0.02  # bottom corner
+    assert err[False][0] > 0.02  # toward the far edge, z2 + 0.4 m
+    assert abs(err[True][0]) < 0.6 * err[False][0]
+
+
+def test_plugin_radial_top_edges():
+    """The stage matches its upper-half points on the vertical edges (top_edges: vertical, the
+    default); top_edges: all restores the plane, whose top-corner depth is near the far edge."""
+    from schemas.messages import Image
+    tilt, z2, b = math.radians(10), 5.0, 2.5
+    ctx = Context(robot={"camera": {"hfov_rad": HFOV, "x_m": 0.0, "tilt_rad": tilt}})
+
+    def capture(z):
+        p = _box_render(z, tilt)
+        bgr = np.full((H, W, 3), 128, np.uint8)
+        bgr[..., 0] = np.clip(np.round(2 * p - 128), 0, 255).astype(np.uint8)  # Cb = 64 + B / 2 = p
+        mask = np.where(p < 127.0, 100, 0).astype(np.uint8)
+        pts = _box_left_corners(z, tilt).astype(np.float32)
+        return Mask(data=mask), InterestPoints(points=pts, scores=np.ones(2, np.float32),
+                                               region=np.array([0, 2], np.int32)), Image(data=bgr)
+
+    depths = {}
+    for top_edges in ("vertical", "all"):
+        node = Monocular({"refine": "radial", "subpixel": True, "top_edges": top_edges, "min_shift_px": 2.0}, ctx)
+        node.setup()
+        m, ip, img = capture(z2 + b)
+        node.process(mask=m, points=ip, odom=Odometry(x=0.0), image=img)
+        m, ip, img = capture(z2)
+        est = node.process(mask=m, points=ip, odom=Odometry(x=b), image=img)["range"]
+        assert est.valid, est.reason
+        depths[top_edges] = np.asarray(est.depths)
+    assert depths["all"][1] == pytest.approx(depths["vertical"][1])  # the bottom corner: unchanged
+    assert abs(depths["vertical"][1] - z2) < 0.02 * z2
+    assert depths["all"][0] > 1.02 * z2
+    assert abs(depths["vertical"][0] - z2) < 0.6 * (depths["all"][0] - z2)
+
+
 def test_cb_plane_is_opencv_ycrcb():
     import cv2
     from plugins.stereo.monocular import cb_plane
