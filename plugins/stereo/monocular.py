@@ -20,9 +20,9 @@ Correspondence between the captures:
   maxima of the two captures are not generally the same physical corner (a quadrant's strongest
   Moravec corner changes with scale and with the box's top face), which this avoids. A window
   should hold one depth: seen from above, the silhouette's top edge at a top corner is the top
-  face's far edge, behind the face the point shows, so the points in the upper half of the
-  object's bbox are matched on the horizontal gradient (``top_edges: vertical``: only vertical
-  edges set their scale).
+  face's far edge, behind the face the point shows, so the points whose window holds a top edge
+  of the object (background above object in the mask) are matched on the horizontal gradient
+  (``top_edges: vertical``: only vertical edges set their scale).
 - ``subtraction`` (Fig. 24): the two thresholded images are XOR-ed; each row of the difference is
   line-scanned for runs, and a run bounded on one side by the old object and on the other by the
   new one gives one edge's old and new position (pixel boundaries, ``u -/+ 0.5``).
@@ -288,11 +288,17 @@ class Monocular(Plugin):
         window: int = Field(9, ge=3, description="refine=radial: correlation window side, px (paper Eq. 6: 9)")
         min_scale: float = Field(0.2, gt=0, lt=1, description="refine=radial: smallest Z2 / Z1 searched (B <= 4 Z2)")
         top_edges: Literal["vertical", "all"] = Field(
-            "vertical", description="refine=radial: what sets the scale of a point in the upper half of its object's "
-            "bbox: vertical = the vertical edges only (Eq. 6 on the plane's horizontal gradient); all = the plane "
-            "itself. Seen from above, the silhouette's top edge there is the top face's far edge, behind the face "
+            "vertical", description="refine=radial: what sets the scale of a point whose window holds a top edge of "
+            "the object (a column with background above object in the mask: a top corner): vertical = the vertical "
+            "edges only (Eq. 6 on the plane's horizontal gradient); all = the plane itself, as every other point. Seen "
+            "from above, the silhouette's top edge there is the top face's far edge, behind the face "
             "the point shows (20 cm box, cameras at 0.6 m: 0.4 m behind, under a pixel at >= 4 m), and it "
             "dominates the radial motion near the image centre: with all the depth came out 2-6 % too large")
+        top_width: int = Field(
+            7, ge=3, description="refine=radial, top_edges=vertical: window columns of those points (rows: "
+            "window). Columns farther from the vertical edge hold the top face's other edges (receding sides, a yawed "
+            "box's slanted far edge), at other depths; on the range study's 4 seeds 7 gave a sub-pixel mean signed "
+            "error of +0.3 %, 9 of +1.0 %, 5 of +0.1 % with a worse max")
         track_max_travel_m: float = Field(
             1.0, ge=0, description="between two measurements (too short a baseline, a turn), report the last "
             "measured obstacle dead-reckoned by the odometry (method monocular:<method>+tracked) while the object is "
@@ -483,7 +489,8 @@ def horizontal_gradient(plane: np.ndarray) -> np.ndarray:
 
 def radial_match(plane1: np.ndarray, plane2: np.ndarray, points2: np.ndarray, hfov_rad: float,
                  tilt_rad: float = 0.0, window: int = 9, min_scale: float = 0.2,
-                 subpixel: bool = True, vertical: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 subpixel: bool = True, vertical: np.ndarray | None = None,
+                 vertical_width: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Re-find second-capture points in the first capture along their radial epipolar lines.
 
     For a straight drive toward the scene (the paper's monocular set-up) a point at levelled
@@ -515,6 +522,8 @@ def radial_match(plane1: np.ndarray, plane2: np.ndarray, points2: np.ndarray, hf
         their scale: a window that holds edges at two depths (a box's top corner seen from above:
         its horizontal edge is the top face's far edge, its vertical edge the front face's) is
         otherwise matched on the mix.
+    vertical_width : int or None
+        Window columns of the ``vertical`` points (its rows stay ``window``); None = ``window``.
 
     Returns
     -------
@@ -543,12 +552,15 @@ def radial_match(plane1: np.ndarray, plane2: np.ndarray, points2: np.ndarray, hf
     h, w = p2.shape
     k = pixel_scale(hfov_rad, w)
     half = int(window) // 2
-    dv, du = np.mgrid[-half:half + 1, -half:half + 1]
-    du, dv = du.ravel().astype(np.float64), dv.ravel().astype(np.float64)
+    offsets = []  # (du, dv) of the window's pixels: plane points, vertical points
+    for hu in (half, half if vertical_width is None else int(vertical_width) // 2):
+        dv, du = np.mgrid[-half:half + 1, -hu:hu + 1]
+        offsets.append((du.ravel().astype(np.float64), dv.ravel().astype(np.float64)))
     scale = np.full(len(pts), np.nan)
     score = np.full(len(pts), np.nan)
     for i, (u, v) in enumerate(pts):
         f1, f2 = (g1, g2) if vert[i] else (p1, p2)
+        du, dv = offsets[int(vert[i])]
         uu, vv = u + du, v + dv
         g = _bilinear(f2, uu, vv)
         if not np.isfinite(g).all():
@@ -584,13 +596,27 @@ def radial_match(plane1: np.ndarray, plane2: np.ndarray, points2: np.ndarray, hf
     return scale, score
 
 
-def _upper_half(mask: np.ndarray, points: np.ndarray, label: int = 0) -> np.ndarray:
-    """(N,) bool: the points above the middle row of the object's bbox in ``mask`` (the top
-    quadrants' region maxima; none without an object)."""
-    box = mask_bbox(mask, label)
-    if box is None:
-        return np.zeros(len(points), bool)
-    return np.asarray(points, np.float64)[:, 1] < 0.5 * (box[1] + box[3])
+def holds_top_edge(mask: np.ndarray, points: np.ndarray, window: int, label: int = 0) -> np.ndarray:
+    """(N,) bool: the ``window`` x ``window`` box around each point holds a top edge of the object,
+    a column in which a background pixel lies right above an object pixel (a top corner's window;
+    not one on a vertical side, at a bottom corner or inside the object).
+
+    Examples
+    --------
+    >>> m = np.zeros((20, 20), np.uint8); m[5:15, 5:15] = 100
+    >>> holds_top_edge(m, np.array([[5.0, 5.0], [5.0, 10.0], [10.0, 14.0]]), 5).tolist()
+    [True, False, False]
+    """
+    m = np.asarray(mask)
+    obj = (m == label) if label else (m != 0)
+    h, w = obj.shape
+    half = int(window) // 2
+    out = np.zeros(len(points), bool)
+    for i, (u, v) in enumerate(np.asarray(points, np.float64).reshape(-1, 2)):
+        iu, iv = int(round(u)), int(round(v))
+        win = obj[max(iv - half, 0): min(iv + half + 1, h), max(iu - half, 0): min(iu + half + 1, w)]
+        out[i] = bool((~win[:-1] & win[1:]).any())
+    return out
 
 
 def derotate_u(u: np.ndarray, dtheta: float, width: int, hfov_rad: float) -> np.ndarray:
@@ -650,7 +676,9 @@ def monocular_range(prev: dict[str, Any], cur: dict[str, Any], baseline_m: float
             return {"valid": False, "reason": "no region maxima in the second capture"}
         pts2 = np.array([r2[r] for r in sorted(r2)], np.float64)
         sc, _ = radial_match(prev["plane"], cur["plane"], pts2, hfov_rad, tilt_rad, p.window, p.min_scale,
-                             p.subpixel, _upper_half(cur["mask"], pts2, p.label) if p.top_edges == "vertical" else None)
+                             p.subpixel,
+                             holds_top_edge(cur["mask"], pts2, p.window, p.label) if p.top_edges == "vertical" else None,
+                             p.top_width)
         a2, b2 = _level(pts2[:, 0], pts2[:, 1], w, hgt, kk, tilt_rad)
         with np.errstate(invalid="ignore"):
             shift = (1.0 - sc) * np.hypot(a2, b2) / kk  # radial image motion, px

@@ -256,8 +256,9 @@ def test_radial_match_top_corner_measures_the_face_not_the_top_faces_far_edge(z2
 
 
 def test_plugin_radial_top_edges():
-    """The stage matches its upper-half points on the vertical edges (top_edges: vertical, the
-    default); top_edges: all restores the plane, whose top-corner depth is near the far edge."""
+    """The stage matches a point whose window holds the object's top edge (the top corner) on the
+    vertical edges (top_edges: vertical, the default; 7 columns); top_edges: all restores the plane,
+    whose top-corner depth is near the far edge. The bottom corner is matched on the plane either way."""
     from schemas.messages import Image
     tilt, z2, b = math.radians(10), 5.0, 2.5
     ctx = Context(robot={"camera": {"hfov_rad": HFOV, "x_m": 0.0, "tilt_rad": tilt}})

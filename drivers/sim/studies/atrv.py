@@ -62,8 +62,8 @@ imported: they are reached through the plugin registry only.
    anti-aliased renders too): ``integer`` / ``subpixel`` = ``refine: radial``: each region maximum
    of the second capture re-found in the first capture along its epipolar line (the ray from the
    focus of expansion), zero-mean Eq. 6 on the Cb plane in 1-px steps / with the parabolic
-   sub-pixel peak (the points in the upper half of the bbox on its horizontal gradient: their
-   silhouette's top edge is the top face's far edge), Eq. 8 on the radial coordinate; ``region_pairs`` = the paper's pairing of the
+   sub-pixel peak (a point whose window holds the box's top edge on its horizontal gradient: that
+   edge is the top face's far edge), Eq. 8 on the radial coordinate; ``region_pairs`` = the paper's pairing of the
    two captures' region maxima by region index (a quadrant's strongest corner is often a different
    physical corner in the two captures: errors of 10-45 %); ``subtraction`` = the Fig. 24 image
    subtraction + line scan (pixel-boundary edges, median per edge; its ground truth is the median
