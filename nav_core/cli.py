@@ -363,6 +363,7 @@ def cmd_describe(args) -> int:
         extra = f"{p.policy}" + (f"[{p.depth}], oldest dropped" if p.policy == "fifo" else "")
         extra += ", required" if p.required else ", optional"
         extra += f", sync={p.sync}" if p.sync else ""
+        extra += f", {' or '.join(p.encodings)} only" if p.encodings else ""
         print(f"  {n}: {p.type.__name__} ({extra})  {p.description}")
     if not cls.inputs:
         print("  (none)")

@@ -393,6 +393,12 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
                 problems.append(Problem(m, f"type mismatch: {src}/{sport} emits {otype.__name__}, input {port!r} "
                                            f"accepts {inp.type.__name__}", nid, f"inputs.{port}"))
                 continue
+            got = _encoding_of(nodes[src], sport) if inp.encodings else None
+            if got is not None and got not in inp.encodings:
+                problems.append(Problem(m, f"encoding mismatch: {src}/{sport} gives {got} images with its params, "
+                                           f"input {port!r} of {node.plugin!r} takes {' or '.join(inp.encodings)}",
+                                        nid, f"inputs.{port}"))
+                continue
             node.inputs[port] = (src, sport)
             edges.append(Edge(src, sport, nid, port, otype.__name__, inp.policy))
         for port, inp in node.cls.inputs.items():
@@ -415,6 +421,17 @@ def _build_graph(doc: Document, registry: Registry | None, host: str | None, exe
         raise PipelineError(problems)
     host_dirs = {h: d for h in spec.hosts if (d := doc.dir_of("hosts", h, "zenoh_config")) is not None}
     return Graph(spec, nodes, edges, order, robot, base, doc, host_dirs)
+
+
+def _encoding_of(node: Node, port: str) -> str | None:
+    """The image encoding ``node``'s output ``port`` gives with its params, if its plugin says (and
+    its params validated); a plugin's own code raising is taken as not saying."""
+    if node.params is None:
+        return None
+    try:
+        return node.cls.output_encoding(port, node.params)
+    except Exception:  # noqa: BLE001 - third-party code: no claim, no check
+        return None
 
 
 def _check_params(node: Node, spec: PipelineSpec, robot: dict, base: Path, doc: Document,

@@ -155,6 +155,10 @@ class Input:
     required : a node does not run until every required input has data.
     sync : name of a sync group; inputs in one group are delivered together, matched by the
         plugin's ``sync_by`` (``"seq"`` or ``"stamp"`` within ``sync_tolerance_ns``).
+    encodings : the image encodings this port takes (``("bgr8",)`` for a colour stage), for an
+        Image or StereoPair input; empty = any. Checked before the run against the producer's
+        :meth:`Plugin.output_encoding` with its params (a camera set to ``grayscale: true``
+        feeding a colour threshold is a validation error at this input, not a failure at tick 0).
     """
 
     type: type[Message]
@@ -164,6 +168,7 @@ class Input:
     sync: str | None = None
     description: str = ""
     name: str = ""
+    encodings: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -367,6 +372,13 @@ class Plugin:
         """Write this node's report files into ``report_dir`` (with :func:`report_file`); return
         keys for summary.json. Called after the run, only if this node's ``setup()`` returned."""
         return {}
+
+    @classmethod
+    def output_encoding(cls, port: str, params: PluginParams) -> str | None:
+        """The image encoding (``"bgr8"``, ``"mono8"``) that output ``port`` gives with ``params``,
+        when it is known before the run; None = unknown or any (the default). Checked against the
+        consumers' :attr:`Input.encodings`."""
+        return None
 
     @classmethod
     def check_params(cls, params: PluginParams, ctx: Context) -> list[tuple[str, str]]:

@@ -79,6 +79,10 @@ class MujocoSim(Plugin):
     collision = Output(Collision, description="contact between the robot and the world")
 
     @classmethod
+    def output_encoding(cls, port: str, params: PluginParams) -> str | None:
+        return "bgr8" if port in ("image", "stereo") else None
+
+    @classmethod
     def check_params(cls, params: PluginParams, ctx: Context) -> list[tuple[str, str]]:
         """Besides the files existing: the world file and a node-level robot profile validate (as
         the run would load them, so `navflow check` finds a broken world at its line, one line per

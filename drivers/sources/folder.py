@@ -268,6 +268,10 @@ class ImageFolder(Plugin):
     odom = Output(Odometry, description="the robot's pose at the image, from the poses file (when poses is set)")
 
     @classmethod
+    def output_encoding(cls, port: str, params: PluginParams) -> str | None:
+        return ("mono8" if params.grayscale else "bgr8") if port in ("image", "stereo") else None
+
+    @classmethod
     def check_params(cls, params: PluginParams, ctx) -> list[tuple[str, str]]:
         """Besides the files existing: as many right files as left ones, and a poses file that
         parses and has one row per image (what setup would otherwise fail on)."""

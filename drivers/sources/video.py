@@ -19,6 +19,10 @@ class CaptureSource(Plugin):
 
     source = True
 
+    @classmethod
+    def output_encoding(cls, port: str, params: PluginParams) -> str | None:
+        return ("mono8" if params.grayscale else "bgr8") if port == "image" else None
+
     def teardown(self) -> None:
         cap = getattr(self, "cap", None)
         if cap is not None:

@@ -713,7 +713,7 @@ class Threshold(Plugin):
 
     Params = ThresholdParams
 
-    image = Input(Image, policy="fifo", depth=1, description="(H, W, 3) uint8 BGR camera image; the newest: frames that arrive while this stage is busy replace each other instead of queueing")
+    image = Input(Image, policy="fifo", depth=1, encodings=("bgr8",), description="(H, W, 3) uint8 BGR camera image; the newest: frames that arrive while this stage is busy replace each other instead of queueing")
     mask = Output(Mask, description="label image: red 255, green 200, blue 150, yellow 100")
 
     def process(self, image: Image) -> dict[str, Mask]:
@@ -726,7 +726,7 @@ class ThresholdStereo(Plugin):
 
     Params = ThresholdParams
 
-    stereo = Input(StereoPair, policy="fifo", depth=1, description="left/right (H, W, 3) uint8 BGR images; the newest: pairs that arrive while this stage is busy replace each other instead of queueing")
+    stereo = Input(StereoPair, policy="fifo", depth=1, encodings=("bgr8",), description="left/right (H, W, 3) uint8 BGR images; the newest: pairs that arrive while this stage is busy replace each other instead of queueing")
     masks = Output(StereoMasks, description="left/right label images")
 
     def process(self, stereo: StereoPair) -> dict[str, StereoMasks]:

@@ -89,6 +89,48 @@ def test_type_mismatch(write_yaml):
     assert "emits Image" in msg and "accepts Twist" in msg
 
 
+def test_an_image_encoding_the_input_does_not_take(write_yaml, tmp_path):
+    """A camera set to grayscale feeding the colour threshold passed `navflow check` and failed at
+    tick 0 ("colour threshold needs an (H, W, 3) uint8 BGR image"): now a problem at the input."""
+    import cv2
+    import numpy as np
+
+    from nav_core.registry import default_registry
+
+    for name in ("l0.png", "r0.png"):
+        cv2.imwrite(str(tmp_path / name), np.zeros((24, 32, 3), np.uint8))
+    p = write_yaml("enc.yaml", f"""
+        name: enc
+        nodes:
+          cam:
+            plugin: source.image_folder
+            params: {{pattern: "{tmp_path}/l*.png", right_pattern: "{tmp_path}/r*.png", grayscale: true}}
+          mono:
+            plugin: colour.threshold
+            inputs: {{image: cam/image}}
+          pair:
+            plugin: colour.threshold_stereo
+            inputs:
+              stereo: cam/stereo
+        """)
+    reg = default_registry()
+    ps = problems(p, reg=reg)
+    assert len(ps) == 2, ps
+    assert ps[0].startswith(f"{p}:8:") and "node 'mono'" in ps[0] and ps[0].endswith(
+        "encoding mismatch: cam/image gives mono8 images with its params, input 'image' of 'colour.threshold' "
+        "takes bgr8"), ps[0]
+    assert ps[1].startswith(f"{p}:12:") and "node 'pair'" in ps[1] and "cam/stereo gives mono8" in ps[1], ps[1]
+    build_graph(load_document(p, ["cam.params.grayscale=false"]), reg)  # colour frames: fine
+    video = write_yaml("v.yaml", """
+        name: v
+        nodes:
+          cam: {plugin: source.camera, params: {grayscale: true}}
+          grey: {plugin: features.moravec, inputs: {image: cam/image}}  # (its mask left unwired)
+        """)
+    found = problems(video, reg=reg)
+    assert not any("encoding mismatch" in m for m in found), found  # a port that takes any encoding
+
+
 def test_required_input_unconnected(write_yaml):
     p = write_yaml("p.yaml", """
         name: x
