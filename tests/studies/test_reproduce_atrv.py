@@ -95,6 +95,16 @@ def test_bad_only_is_a_usage_error(tmp_path, capsys):
     assert "foo" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("only", ["", ",", " , "])
+def test_an_empty_only_is_a_usage_error(tmp_path, capsys, only):
+    """An audit: `--only ''` (or `--only ,`) ran nothing, exit 0, and wrote `"experiments": [],
+    "complete": true`; it is a usage error, as `--only bogus` is, and nothing is written."""
+    assert atrv.main(["--only", only, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "argument --only: no experiment named" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
 def test_poses_are_seeded_and_visible():
     robot = atrv.load_graph(atrv.STUDIES / "atrv_range_rotated.yaml").robot
     a, b = atrv.range_poses(robot, 32, 3), atrv.range_poses(robot, 32, 3)

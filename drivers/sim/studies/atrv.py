@@ -1116,6 +1116,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{ap.prog}: error: argument --only: unknown experiment(s) {', '.join(bad)} (expected "
               f"{', '.join(EXPERIMENTS)})", file=sys.stderr)
         return 2
+    if not only:  # '--only ""' or '--only ,' ran nothing and said the study was complete
+        print(f"{ap.prog}: error: argument --only: no experiment named (got {args.only!r}; expected one or more "
+              f"of {', '.join(EXPERIMENTS)}, comma-separated)", file=sys.stderr)
+        return 2
     out = Path(args.out)
     try:
         if out.exists() and not out.is_dir():
