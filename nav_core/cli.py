@@ -241,6 +241,7 @@ def cmd_run(args) -> int:
 
 
 def _cmd_run(args) -> int:
+    from nav_core.errors import RunError
     from nav_core.run import executor_kind, run_graph
 
     graph = _load(args.pipeline, args, args.host)
@@ -277,6 +278,9 @@ def _cmd_run(args) -> int:
         result = run_graph(graph, executor=args.executor, host=args.host, frames=args.frames,
                            duration_s=args.duration, seed=args.seed, report_dir=args.report,
                            peer_timeout_s=args.peer_timeout, stall_timeout_s=args.stall_timeout)
+    except RunError as e:  # the run could not start (a full disk under --report): not a command-line error
+        _err(str(e))
+        return e.exit_code
     except (ValueError, OSError) as e:
         _err(str(e))
         return 2

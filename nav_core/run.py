@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from nav_core import gcpolicy
-from nav_core.errors import exception_text
+from nav_core.errors import RunError, exception_text
 from nav_core.executors.base import NodeFailed, RunResult, format_traceback
 from nav_core.graph import Graph, executor_of
 from nav_core.plugin import REPORT_LOG, ReportLog, report_file
@@ -169,6 +169,8 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
             probe = tempfile.NamedTemporaryFile(dir=rdir, prefix=".navflow-probe-", delete=True)
             probe.close()
         except OSError as e:  # before any node starts: nothing to tear down, nothing half-written
+            if e.errno in (errno.ENOSPC, errno.EDQUOT):  # the disk, not the command line: exit 1
+                raise RunError(f"report directory {rdir}: {e.strerror or e}") from None
             raise OSError(f"report directory {rdir}: {e.strerror or e}") from None
         lock = _lock_report_dir(rdir)
         _clear_earlier_report(rdir)
@@ -221,10 +223,20 @@ def _lock_report_dir(rdir: Path):
         except FileNotFoundError:
             pass
         f.close()
-    f.seek(0)
-    f.truncate()
-    f.write(f"{os.getpid()}\n")
-    f.flush()
+    try:
+        f.seek(0)
+        f.truncate()
+        f.write(f"{os.getpid()}\n")
+        f.flush()
+    except OSError as e:  # a full disk: no run starts, and no empty lock file is left behind
+        try:
+            path.unlink(missing_ok=True)
+        finally:
+            try:
+                f.close()
+            except OSError:  # (close flushes the pid again, and fails again)
+                pass
+        raise RunError(f"report directory {rdir}: cannot write {path}: {e.strerror or e}") from None
     return f
 
 

@@ -675,6 +675,36 @@ def test_an_unwritable_report_directory_is_refused_before_the_run(tmp_path, monk
         run_mod.run_graph(g, report_dir=tmp_path / "rep", progress=False)
 
 
+def test_a_full_disk_at_the_lock_is_one_line_exit_1_and_leaves_no_lock_file(tmp_path, monkeypatch, capsys):
+    """An audit, on a full file system: the pid written into .navflow-run.lock failed unwrapped
+    ("navflow: error: [Errno 28] No space left on device", exit 2, as if the command line were
+    wrong) and left the empty lock file behind. The full disk is simulated where the pid is flushed."""
+    import errno
+
+    from nav_core import run as run_mod
+    from nav_core.cli import main
+
+    class FullDisk:
+        def __init__(self, f):
+            self._f = f
+
+        def __getattr__(self, name):
+            return getattr(self._f, name)
+
+        def flush(self):
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    real_open = open
+    monkeypatch.setattr(run_mod, "open", lambda *a, **k: FullDisk(real_open(*a, **k)), raising=False)
+    rep = tmp_path / "rep"
+    counter = str(Path(__file__).resolve().parents[2] / "pipelines/examples/counter.yaml")
+    assert main(["run", counter, "--report", str(rep), "--frames", "3"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"navflow: error: report directory {rep}: cannot write {rep / run_mod.LOCK_NAME}: "
+                   f"No space left on device"], err
+    assert sorted(p.name for p in rep.iterdir()) == []  # no lock file, no summary.json
+
+
 class BareReturn(Relay):
     """Returns the message itself instead of {port: message} (a plugin author's slip)."""
 
