@@ -348,15 +348,33 @@ def make_context(graph: Graph, node: Node, seed: int, report_dir: Path | None, e
                    consumed_outputs=consumed, connected_inputs=wired, param_dirs=node.value_dirs())
 
 
+def node_seed(seed: int, node_id: str) -> int:
+    """The seed of node ``node_id`` in a run of ``seed`` (>= 0): a pure function of the two, and
+    distinct run seeds give a node distinct seeds.
+
+    Below 2**31 it is ``(seed * 1_000_003 + h(node_id)) % 2**31``, the derivation the documented
+    results were made with (a bijection of the seed there: 1_000_003 is odd). That alone aliased
+    every 2**31 (``--seed 2147483648`` ran as ``--seed 0``): the multiples of 2**31 in the seed are
+    kept on top, so a larger seed gets a seed of its own, >= 2**31 (numpy's generators take any
+    size of integer).
+
+    Examples
+    --------
+    >>> node_seed(0, "sim") != node_seed(2**31, "sim")
+    True
+    """
+    low = (seed * 1_000_003 + sum((i + 1) * ord(c) for i, c in enumerate(node_id))) % (2**31)
+    high = max(seed, 0) - max(seed, 0) % (2**31)  # (a negative seed, which the CLI refuses: as before)
+    return high + low
+
+
 def instantiate(graph: Graph, ids: list[str], seed: int, report_dir: Path | None, executor: str,
                 clock_ns, tapped: bool = False) -> dict[str, NodeRuntime]:
     gcpolicy.expect(ids)
     rts = {}
     for nid in ids:
         node = graph.nodes[nid]
-        # each node's seed differs but is a pure function of the run seed and the node id
-        nseed = (seed * 1_000_003 + sum((i + 1) * ord(c) for i, c in enumerate(nid))) % (2**31)
-        ctx = make_context(graph, node, nseed, report_dir, executor, clock_ns, tapped)
+        ctx = make_context(graph, node, node_seed(seed, nid), report_dir, executor, clock_ns, tapped)
         try:
             plugin = node.cls(node.params, ctx)
         except NODE_ERRORS as e:  # named like a failed setup, not a bare exception out of the CLI

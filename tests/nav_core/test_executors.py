@@ -43,6 +43,24 @@ def test_lockstep_is_deterministic_under_a_seed(write_yaml):
     assert a != c
 
 
+def test_seeds_do_not_alias_every_2_to_the_31(write_yaml, tmp_path):
+    """An audit: --seed 2147483648 gave output identical to --seed 0 (the node seed was taken
+    modulo 2**31). Seeds below 2**31 keep their streams (the documented results were made with
+    them), larger ones get their own, and summary.json records the seed given."""
+    from nav_core.executors.base import node_seed
+    from nav_core.run import run_graph
+
+    p = write_yaml("f.yaml", FRAMES)
+    zero, big, bigger = _frames(p, 0), _frames(p, 2**31), _frames(p, 2**32)
+    assert zero != big and big != bigger and zero != bigger
+    assert _frames(p, 2**31) == big  # still reproducible
+    # below 2**31 the derivation is the one every earlier run used
+    assert node_seed(7, "cam") == (7 * 1_000_003 + sum((i + 1) * ord(c) for i, c in enumerate("cam"))) % 2**31
+    assert len({node_seed(s, "cam") for s in (0, 1, 2**31 - 1, 2**31, 2**31 + 1, 2**32, 2**62)}) == 7
+    res = run_graph(graph(p), seed=2**31, report_dir=tmp_path / "rep", progress=False)
+    assert json.loads((tmp_path / "rep" / "summary.json").read_text())["seed"] == 2**31 == res.summary["seed"]
+
+
 def test_lockstep_closes_a_feedback_loop_through_a_latest_edge(write_yaml):
     p = write_yaml("loop.yaml", """
         name: loop
