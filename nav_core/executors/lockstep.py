@@ -58,10 +58,24 @@ class LockstepExecutor:
         self._deliver(nid, out)
 
     def step(self) -> bool:
-        """Run one tick. Returns False (and counts no tick) once every source has ended."""
+        """Run one tick. Returns False (and counts no tick) once every source has ended. A tick in
+        which a node ends the run (:class:`StopPipeline`: the simulator's time limit, the goal) ran,
+        the simulator stepped and recorded its pose in it: it counts (``ticks`` was one short)."""
         sources = [rt for rt in self.rts.values() if rt.node.is_source]
         if sources and all(rt.ended for rt in sources):
             return False
+        try:
+            emitted = self._run_tick()
+        except StopPipeline:
+            self.tick += 1
+            raise
+        if sources and not emitted and all(rt.ended for rt in sources):
+            return False
+        self.tick += 1
+        return True
+
+    def _run_tick(self) -> bool:
+        """Every node of one tick, in topological order; whether a source emitted."""
         emitted = False
         for nid in self.graph.order:
             rt = self.rts[nid]
@@ -82,10 +96,7 @@ class LockstepExecutor:
                     guard += 1
                     if guard > 10_000:
                         raise NodeFailed(nid, RuntimeError("node ran 10000 times in one tick (feedback storm?)"))
-        if sources and not emitted and all(rt.ended for rt in sources):
-            return False
-        self.tick += 1
-        return True
+        return emitted
 
     # manual stepping (studies, replays, tests): ``with ex: ex.step(); ...`` ---------------------
     def start(self) -> None:

@@ -326,7 +326,15 @@ class RealtimeExecutor:
         nxt = time.monotonic()
         while not self._stop.is_set():
             if rt.ready():
-                self._run_once(nid, rt)
+                try:
+                    self._run_once(nid, rt)
+                except StopPipeline:  # the tick that ended the run ran (the simulator stepped): it counts
+                    self._emitted[nid] += 1
+                    raise
+                except _Unwind:  # a consumer run inline on this thread ended the run (or failed: not counted)
+                    if self._code == 0:
+                        self._emitted[nid] += 1
+                    raise
                 self._emitted[nid] += 1
                 if max_emits is not None and self._emitted[nid] >= max_emits:
                     rt.ended = True

@@ -38,6 +38,9 @@ def test_a_run_into_a_box_reports_zero_clearance_and_whole_sim_time(tmp_path):
     s = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert s["exit_reason"] == "stopped: time limit" and s["collisions"] >= 1, s
     assert s["min_clearance_m"] == 0.0 and s["sim_time_s"] == 3.0, s
+    # every tick counted, the one that reached the time limit too (it said 59: one short of the steps)
+    rows = (tmp_path / "r" / "trajectory.csv").read_text().strip().splitlines()
+    assert s["ticks"] == 60 == len(rows) - 2 == round(s["sim_time_s"] / 0.05), s["ticks"]  # (a header, the start)
     # what was hit and how far from the goal the robot ended (the study's results had them, summary.json not)
     assert s["collided_with"] == ["ahead"], s
     last = (tmp_path / "r" / "trajectory.csv").read_text().strip().splitlines()[-1].split(",")

@@ -103,8 +103,14 @@ def test_stop_pipeline_is_a_normal_end(write_yaml):
           a: {plugin: core.counter}
           stop: {plugin: t.stopper, params: {at: 4}, inputs: {twist_in: a/twist}}
         """)
-    r = LockstepExecutor(graph(p)).run(frames=100)
-    assert r.exit_code == 0 and r.reason == "stopped: goal reached" and r.ticks == 4
+    ex = LockstepExecutor(graph(p))
+    r = ex.run(frames=100)
+    # the counter emitted v = 0..4: five ticks ran, the fifth ending the run (it said 4: the tick that
+    # stopped the run was not counted, and a simulator's time limit gave ticks one short of its steps)
+    assert r.exit_code == 0 and r.reason == "stopped: goal reached" and r.ticks == 5
+    assert r.ticks == r.metrics["a"]["msgs_out"] == r.metrics["stop"]["msgs_in"]
+    r = RealtimeExecutor(graph(p)).run(frames=100)
+    assert r.exit_code == 0 and r.reason == "stopped: goal reached" and r.ticks == 5
 
 
 def test_fifo_queue_drops_oldest_and_counts():
