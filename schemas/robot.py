@@ -397,7 +397,9 @@ class World(_Model):
     """A simulated world: arena, obstacles, target ball, chessboards, lighting, start and goal."""
 
     name: str = "world"
-    arena: Arena = Field(default_factory=Arena)
+    #: required: a world without one got a default 10 x 6 m room nobody chose (an empty world file
+    #: passed check and ran to exit 0 with the robot never moving)
+    arena: Arena = Field(description="the room: length_m, width_m, centre, walls")
     boxes: list[Box] = Field(default_factory=list)
     balls: list[Ball] = Field(default_factory=list)
     chessboards: list[Chessboard] = Field(default_factory=list)
@@ -456,7 +458,9 @@ def load_model_file(path: str | Path, model: type[BaseModel], what: str,
     ``check``: a further check of the validated model that needs what the file does not hold (the
     simulator's robot footprint against the world's start), returning ``(loc, message, value)``
     problems; they are reported at their ``loc`` in this file, with the model's own."""
-    from nav_core.errors import PipelineError
+    import yaml
+
+    from nav_core.errors import PipelineError, Problem
     from nav_core.graph import pydantic_problems
     from nav_core.loader import Document, parse_yaml
 
@@ -471,6 +475,11 @@ def load_model_file(path: str | Path, model: type[BaseModel], what: str,
         data, marks = parse_yaml(text, str(path))
     except PipelineError as e:
         raise ModelFileError(what, e.problems) from None
+    if data == {} and yaml.compose(text, Loader=yaml.SafeLoader) is None:  # nothing (or comments only): said
+        # once, not as one "field required" per required field
+        need = [f.alias or n for n, f in model.model_fields.items() if f.is_required()]
+        raise ModelFileError(what, [Problem(marks.get(()), f"the file is empty: a {what} needs at least "
+                                             f"{', '.join(f'{n}:' for n in need) or 'one key'}")])
     try:
         obj = model.model_validate(data)
         extra = check(obj) if check is not None else []

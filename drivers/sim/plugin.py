@@ -108,7 +108,15 @@ class MujocoSim(Plugin):
         else:
             found.append(("robot", "no robot profile: set params.robot or the pipeline's robot"))
         if "world" not in missing:
-            check = (lambda w: start_problems(w, robot)) if robot is not None else None
+            def check(w: World) -> list:
+                found_w = start_problems(w, robot) if robot is not None else []
+                if w.goal is None and params.goal is None and ctx.consumes("goal"):
+                    # the motion node waits for a goal before it moves: the run went to its time limit, exit 0
+                    found_w.append((("goal",), f"field required: this pipeline reads the simulator's goal output "
+                                    f"({ctx.node_id or 'sim'}/goal), and with no goal in the world nor in the "
+                                    f"node's params.goal the robot has nowhere to go and never moves; give "
+                                    f"goal: {{x: ..., y: ...}} (m)", {}))
+                return found_w
             try:
                 world = load_model_file(ctx.resolve(params.world), World, "world", check=check)
             except (OSError, ValueError) as e:

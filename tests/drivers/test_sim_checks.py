@@ -201,6 +201,7 @@ def test_a_robot_that_starts_in_a_box_or_a_wall_is_found_where_the_footprint_is_
         name: stuck
         arena: {length_m: 10.0, width_m: 6.0, centre: [3.5, 0.0]}
         start: [0.0, 2.9, 0.0]
+        goal: {x: 7.0, y: 0.0}
         boxes:
           - {name: on_start, preset: type_i, pose: [0.3, 2.5, 0.0]}
           - {name: clear, preset: type_i, pose: [3.0, 0.0, 0.0]}
@@ -223,6 +224,40 @@ def test_a_world_file_that_does_not_parse_is_reported_in_the_world_file(tmp_path
     write(tmp_path / "w.yaml", "name: x\nstart: [0, 0\n")
     (line,) = problems(sim_pipeline(tmp_path))
     assert line.startswith(f"{tmp_path / 'w.yaml'}:3:1: node 'sim' params.world: YAML syntax error"), line
+
+
+def test_an_empty_world_file_or_one_without_an_arena_is_an_error_in_the_world_file(tmp_path):
+    """An audit: an empty world file, or one with only name:, passed check and ran to exit 0 in a
+    default 10 x 6 m room nobody chose, with no goal (the robot never moved)."""
+    w = tmp_path / "w.yaml"
+    p = sim_pipeline(tmp_path)
+    for empty in ("", "# nothing yet\n"):
+        w.write_text(empty)
+        assert problems(p) == [f"{w}:1:1: node 'sim' params.world: the file is empty: a world needs at least arena:"]
+    write(w, """
+        # a world
+        name: bare
+        """)
+    assert problems(p) == [f"{w}:2:1: node 'sim' params.world: arena: field required"]
+    r = navflow("run", str(p), "--frames", "1")
+    assert (r.returncode, r.stderr) == (2, f"{w}:2:1: node 'sim' params.world: arena: field required\n"), r.stderr
+
+
+def test_a_world_without_a_goal_is_an_error_where_the_pipeline_reads_the_goal(tmp_path):
+    """The ATRV pipelines' motion node waits for sim/goal: a world without one ran to its time limit
+    standing still. A goal in the node's params does instead; a pipeline that reads no goal (the
+    range studies' worlds have none) needs none."""
+    w = write(tmp_path / "w.yaml", """
+        name: nowhere
+        arena: {length_m: 6.0, width_m: 4.0}
+        """)
+    p = sim_pipeline(tmp_path)
+    (line,) = problems(p)
+    assert line.startswith(f"{w}:1:1: node 'sim' params.world: goal: field required: this pipeline reads the "
+                           "simulator's goal output (sim/goal), and with no goal in the world nor in the node's "
+                           "params.goal the robot has nowhere to go and never moves"), line
+    load_graph(p, ["sim.params.goal=[2, 0]"])
+    load_graph(p, ["motion=null", "ranges=null", "sim.inputs.cmd_vel=null"])  # nothing reads sim/goal
 
 
 # --- 5. sensor rates on the lockstep clock --------------------------------------------------------------------

@@ -671,7 +671,8 @@ def test_check_finds_files_a_node_names_that_are_missing_or_broken(write_yaml, t
                             "dictionary"), ps
     assert len(ps) == 2 and all("\n" not in m for m in ps)
     ps = problems(p, ["sim.params.world=w.yaml"], default_registry())  # exists but is not a world: its own file:line
-    assert ps[0].startswith(f"{tmp_path / 'w.yaml'}:2:15: node 'sim' params.world: boxes.0.size.2: field required"), ps
+    assert ps[0] == f"{tmp_path / 'w.yaml'}:1:1: node 'sim' params.world: arena: field required", ps
+    assert ps[1].startswith(f"{tmp_path / 'w.yaml'}:2:15: node 'sim' params.world: boxes.0.size.2: field required"), ps
     (tmp_path / "worlds").mkdir()
     (tmp_path / "worlds" / "room_two.yaml").write_text((REPO / "pipelines/worlds/atrv_two_obstacles.yaml").read_text())
     ps = problems(p, ["sim.params.world=worlds/room_tow.yaml"], default_registry())  # a typo: the nearest name
@@ -1010,7 +1011,7 @@ def test_merged_keys_come_first_and_keep_their_own_lines(write_yaml):
         """)
     assert one(p).startswith(f"{p}:3:10: node 'a' params.count: ")
     # a path merged in an included file is relative to that file, as one written out there
-    write_yaml("base/worlds/w.yaml", "name: w\n")
+    write_yaml("base/worlds/w.yaml", "name: w\narena: {length_m: 4, width_m: 4}\n")  # (a world needs its room)
     write_yaml("base/b.yaml", """
         name: b
         clock: {rate_hz: 20}
