@@ -277,6 +277,36 @@ class RobotProfile(_Model):
 
 
 # --- world ------------------------------------------------------------------------------------
+def _non_finite(v: Any, loc: tuple[int | str, ...], into_dicts: bool) -> list[tuple[tuple[int | str, ...], float]]:
+    """``(loc, value)`` of every NaN or infinity in a raw value (a number, or lists of them; the
+    values of a mapping with ``into_dicts``: a model's own mapping is checked by the model)."""
+    if isinstance(v, float):
+        return [] if math.isfinite(v) else [(loc, v)]
+    if isinstance(v, (list, tuple)):
+        return [hit for i, x in enumerate(v) for hit in _non_finite(x, (*loc, i), False)]
+    if isinstance(v, dict) and into_dicts:
+        return [hit for k, x in v.items() for hit in _non_finite(x, (*loc, k), False)]
+    return []
+
+
+class _WorldModel(_Model):
+    """A part of a world: no number in it may be NaN or infinite. Every comparison with a NaN is
+    false, so a NaN pose passed as "overlaps the robot's footprint" and a NaN goal as "not inside
+    the arena"; refused here, at the number itself, the geometric checks never see it (the words
+    are the params check's, :class:`nav_core.plugin.PluginParams`)."""
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _finite(cls, v: Any, info: ValidationInfo) -> Any:
+        field = cls.model_fields.get(info.field_name or "")
+        into = field is not None and getattr(field.annotation, "__origin__", None) is dict
+        bad = _non_finite(v, (), into)
+        if bad:
+            raise located_error(cls.__name__, [(loc, f"{'NaN' if x != x else 'inf' if x > 0 else '-inf'} is not a number a world can take",
+                                                x) for loc, x in bad])
+        return v
+
+
 RGBA = tuple[float, float, float, float]
 FACE_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
@@ -290,7 +320,7 @@ BOX_PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
-class Box(_Model):
+class Box(_WorldModel):
     """A box obstacle. ``pose`` = [x, y, yaw] of its centre; it stands on the floor (+ ``z_m``)."""
 
     name: str
@@ -314,7 +344,7 @@ class Box(_Model):
         return data
 
 
-class Ball(_Model):
+class Ball(_WorldModel):
     """A sphere (the PatrolBot's pink target), optionally moving along waypoints (loops)."""
 
     name: str = "ball"
@@ -327,7 +357,7 @@ class Ball(_Model):
     loop: bool = True
 
 
-class Chessboard(_Model):
+class Chessboard(_WorldModel):
     """A flat calibration chessboard standing vertically; ``pose`` = [x, y, z, yaw] of its centre.
 
     The board's normal is its local +x axis: yaw = pi faces a camera looking along +x.
@@ -341,7 +371,7 @@ class Chessboard(_Model):
     border_squares: float = Field(1.0, ge=0, description="white margin, in squares")
 
 
-class Arena(_Model):
+class Arena(_WorldModel):
     """Rectangular room centred at ``centre``, with textured floor and walls."""
 
     length_m: Length = Field(10.0, gt=0, description="inner extent along x (m)")
@@ -371,14 +401,14 @@ class Arena(_Model):
                 f"width_m {self.width_m:g})")
 
 
-class Lighting(_Model):
+class Lighting(_WorldModel):
     """Lighting preset and scale: ``lab`` (even overhead), ``dim``, ``bright``, ``window`` (one side), ``diffuse`` (area lighting, faces within a few percent)."""
 
     preset: Literal["lab", "dim", "bright", "window", "diffuse"] = "lab"
     intensity: float = Field(1.0, ge=0, description="scale of every light's diffuse colour")
 
 
-class Variation(_Model):
+class Variation(_WorldModel):
     """Seeded random variation within stated bounds (uniform, +-value)."""
 
     light_scale: float = Field(0.0, ge=0, le=1, description="+- relative light intensity")
@@ -387,13 +417,13 @@ class Variation(_Model):
     yaw_rad: Angle = Field(0.0, ge=0, description="+- on obstacle yaw (rad)")
 
 
-class GoalSpec(_Model):
+class GoalSpec(_WorldModel):
     x: Length = 0.0
     y: Length = 0.0
     tolerance_m: Length = Field(0.2, gt=0)
 
 
-class World(_Model):
+class World(_WorldModel):
     """A simulated world: arena, obstacles, target ball, chessboards, lighting, start and goal."""
 
     name: str = "world"

@@ -260,6 +260,27 @@ def test_a_world_without_a_goal_is_an_error_where_the_pipeline_reads_the_goal(tm
     load_graph(p, ["motion=null", "ranges=null", "sim.inputs.cmd_vel=null"])  # nothing reads sim/goal
 
 
+def test_nan_or_inf_in_a_world_is_refused_at_the_number_before_any_geometry(tmp_path):
+    """An audit: a NaN box pose was reported as overlapping the robot's footprint at the start, a NaN
+    goal as not inside the arena (every comparison with NaN is false). Each non-finite number is
+    refused at its own line:col, in the params check's words, and the geometric checks do not run."""
+    w = write(tmp_path / "w.yaml", """
+        name: nan
+        arena: {length_m: .inf, width_m: 4.0}
+        start: [0.0, -.inf, 0.0]
+        goal: {x: .nan, y: 0.0}
+        boxes:
+          - {name: b, pose: [2.5, .nan, 0.0], faces: {+x: [1, 1, .NaN, 1]}}
+        """)
+    say = "is not a number a world can take"
+    assert problems(sim_pipeline(tmp_path)) == [
+        f"{at(w, '.inf,')}: node 'sim' params.world: arena.length_m: inf {say} (got inf)",
+        f"{at(w, '-.inf')}: node 'sim' params.world: start.1: -inf {say} (got -inf)",
+        f"{at(w, '.nan, y')}: node 'sim' params.world: goal.x: NaN {say} (got nan)",
+        f"{at(w, '.nan, 0.0]')}: node 'sim' params.world: boxes.0.pose.1: NaN {say} (got nan)",
+        f"{at(w, '.NaN')}: node 'sim' params.world: boxes.0.faces.+x.2: NaN {say} (got nan)"]
+
+
 # --- 5. sensor rates on the lockstep clock --------------------------------------------------------------------
 TICKS = "20 Hz tick (1 / params.dt = clock.rate_hz)"
 RATES = "use 20 Hz / n: 20, 10, 6.66667, 5, 4, ..."
