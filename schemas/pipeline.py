@@ -51,6 +51,15 @@ class ClockSpec(_Strict):
     # 1e9 Hz one every ns (above it the lockstep tick rounds to 0 ns and the clock stops)
     rate_hz: float = Field(10.0, ge=1e-6, le=1e9, description="ticks per second of logical (sim) time")
 
+    @field_validator("rate_hz", mode="before")
+    @classmethod
+    def _not_nan(cls, v: Any) -> Any:
+        # a NaN failed its bound as "should be less than or equal to 1000000000 (got nan)"; in the
+        # params check's words (nav_core.plugin.PluginParams)
+        if isinstance(v, float) and v != v or isinstance(v, str) and v.strip().lower().lstrip("+-") in ("nan", ".nan"):
+            raise ValueError("NaN is not a number a clock rate can take")
+        return v
+
 
 class PipelineSpec(_Strict):
     """A navflow pipeline: nodes wired by typed ports, a robot profile, optional host placement.

@@ -797,6 +797,17 @@ def test_a_nan_param_is_named_as_such(raw):
     assert str(prob).startswith("--set:1:28: node 'threshold' params.tolerance: NaN is not a number a param can take (got "), str(prob)
 
 
+@pytest.mark.parametrize("raw, got", [(".nan", "nan"), ("-.NaN", "'-.NaN'"), ("nan", "'nan'")])
+def test_a_nan_clock_rate_is_named_as_such(raw, got):
+    # it said "Input should be less than or equal to 1000000000 (got nan)"
+    from nav_core.graph import load_graph
+
+    with pytest.raises(PipelineError) as ei:
+        load_graph(REPO / "pipelines/atrv_rotated.yaml", [f"clock.rate_hz={raw}"])
+    assert [str(p) for p in ei.value.problems] == [
+        f"--set:1:15: clock.rate_hz: NaN is not a number a clock rate can take (got {got})"], ei.value.problems
+
+
 def test_a_nan_inside_a_param_is_refused_and_a_file_called_nan_is_not():
     from nav_core.graph import load_graph
 
