@@ -15,6 +15,7 @@ works.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -60,7 +61,21 @@ class Document:
 
 
 class _Loader(yaml.SafeLoader):
-    """SafeLoader that rejects duplicate keys (a common silent YAML mistake)."""
+    """SafeLoader that rejects duplicate keys (a common silent YAML mistake) and reads exponent
+    notation without a dot (``1e1``, ``2E-3``) as a number, as YAML 1.2 and JSON do: YAML 1.1 (PyYAML)
+    wants ``1.0e+1`` and read ``1e1`` as a string, so ``arena: {length_m: 1e1}`` was refused as
+    "expected a length" while ``clock.rate_hz: 1e300`` passed (pydantic converts the string)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
+
+
+def load_value(text: str) -> Any:
+    """One YAML value (a ``--set``'s), read as the files are (:class:`_Loader`)."""
+    return yaml.load(text, Loader=_Loader)
 
 
 def _mark(file: str, m: yaml.Mark) -> Mark:
@@ -304,7 +319,7 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
         if parts[0] == "robot" and len(parts) > 1 and isinstance(doc.data.get("robot"), str):
             doc.data["robot"] = {"profile": doc.data["robot"]}  # a profile path gains overrides
         try:
-            value = yaml.safe_load(raw) if raw.strip() else ""
+            value = load_value(raw) if raw.strip() else ""
         except yaml.YAMLError as e:  # str(e) spans lines (a snippet, a caret, '<unicode string>')
             m = getattr(e, "problem_mark", None)
             at = f" at column {m.column + 1} of the value" if m is not None else ""

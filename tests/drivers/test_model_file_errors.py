@@ -52,3 +52,20 @@ def test_a_duplicate_key_in_a_world_file_is_an_error_with_its_line(tmp_path):
         load_model_file(p, World, "world")
     line = [i for i, t in enumerate(p.read_text().splitlines(), 1) if t.startswith("start:")][1]
     assert str(ei.value) == f"world {p}:{line}:1: duplicate key 'start'", str(ei.value)
+
+
+def test_exponent_notation_without_a_dot_is_a_number_in_world_files_and_pipelines(tmp_path):
+    """An audit: YAML 1.1 reads `1e1` as a string, so `arena: {length_m: 1e1}` was refused as "expected
+    a length such as 0.45" while `clock.rate_hz: 1e300` passed (pydantic converted the string): every
+    file navflow reads, and a --set value, now read `1e1` and `2E-3` as numbers (YAML 1.2, JSON)."""
+    from nav_core.graph import load_graph
+    from nav_core.loader import parse_yaml
+
+    p = tmp_path / "w.yaml"
+    p.write_text("name: e\narena: {length_m: 1e1, width_m: 6E0, wall_thickness_m: 5e-2}\nstart: [-2e0, 0, 0]\n")
+    w = load_model_file(p, World, "world")
+    assert (w.arena.length_m, w.arena.width_m, w.arena.wall_thickness_m, w.start[0]) == (10.0, 6.0, 0.05, -2.0)
+    data, _ = parse_yaml("a: 2E-3\nb: +1e3\nc: 1\nd: 1e\ne: e5\nf: 0x1F\n", "x.yaml")
+    assert data == {"a": 0.002, "b": 1000.0, "c": 1, "d": "1e", "e": "e5", "f": 31}
+    g = load_graph(REPO / "pipelines/atrv_rotated.yaml", ["clock.rate_hz=2e1", "sim.params.max_time_s=5e0"])
+    assert g.spec.clock.rate_hz == 20.0 and g.nodes["sim"].params.max_time_s == 5.0
