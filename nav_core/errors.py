@@ -68,6 +68,23 @@ def nearest(name: str, choices) -> str | None:
     return near[0] if near else None
 
 
+def nearest_file(name: str, names) -> str | None:
+    """The file name among ``names`` closest to a misspelt file ``name``, or None. Whole names are
+    too alike to go by :func:`nearest` (a shared ``.yaml`` made 'negrate.yaml' "close" to
+    'nowhere.yaml'): the stems are compared, with a stricter ratio (>= 0.7), among the names of
+    ``name``'s suffix (and any of the same stem: 'w.yml' for 'w.yaml')."""
+    from pathlib import PurePath
+
+    want = PurePath(name)
+    stems: dict[str, str] = {}
+    for n in sorted(names, key=lambda n: PurePath(n).suffix.lower() != want.suffix.lower()):
+        q = PurePath(n)
+        if q.suffix.lower() == want.suffix.lower() or q.stem == want.stem:
+            stems.setdefault(q.stem, n)
+    near = difflib.get_close_matches(want.stem, list(stems), n=1, cutoff=0.7)
+    return stems[near[0]] if near else None
+
+
 def validation_message(err: dict[str, Any], model: type | None = None) -> str:
     """One pydantic error (an item of ``ValidationError.errors()``) as navflow words it, for the
     pipeline, node params and every YAML file validated against a model. An unknown field names

@@ -81,9 +81,9 @@ def missing_path(value: str, kind: str, base: Path) -> str | None:
     what = "is a directory, not a file" if full.is_dir() else "not found"
     hint = ""
     if not full.exists() and full.parent.is_dir():  # a typo: the nearest name in that folder
-        from nav_core.errors import nearest
+        from nav_core.errors import nearest_file
 
-        near = nearest(full.name, [q.name for q in full.parent.iterdir() if q.is_file()])
+        near = nearest_file(full.name, [q.name for q in full.parent.iterdir() if q.is_file()])
         if near:
             hint = f"; did you mean {str(Path(value).with_name(near))!r}?"
     return f"file {value!r} {what}" + ("" if p.is_absolute() and p == full else f" (looked for {full})") + \

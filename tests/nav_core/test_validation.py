@@ -797,6 +797,25 @@ def test_a_nan_param_is_named_as_such(raw):
     assert str(prob).startswith("--set:1:28: node 'threshold' params.tolerance: NaN is not a number a param can take (got "), str(prob)
 
 
+def test_a_missing_file_is_offered_a_near_name_only_when_it_is_near(write_yaml, tmp_path):
+    """An audit: a missing 'nowhere.yaml' got "did you mean 'negrate.yaml'?" (the shared '.yaml' made
+    whole names look alike); file names are compared by their stems, more strictly."""
+    from nav_core.errors import nearest_file
+    from nav_core.registry import default_registry
+
+    (tmp_path / "negrate.yaml").write_text("x: 1\n")
+    (tmp_path / "room_two.yaml").write_text("x: 1\n")
+    p = write_yaml("mine.yaml", f"include: {REPO / 'pipelines' / 'atrv_rotated.yaml'}\n")
+    ps = problems(p, ["sim.params.world=nowhere.yaml"], default_registry())
+    assert ps[0] == (f"--set:1:18: node 'sim' params.world: file 'nowhere.yaml' not found "
+                     f"(looked for {tmp_path / 'nowhere.yaml'})"), ps
+    ps = problems(p, ["sim.params.world=room_tow.yaml"], default_registry())
+    assert ps[0].endswith("; did you mean 'room_two.yaml'?"), ps
+    names = ["negrate.yaml", "room_two.yaml", "w.yml", "notes.txt"]
+    assert [nearest_file(n, names) for n in ("nowhere.yaml", "room_tow.yaml", "w.yaml", "notes.yaml")] == [
+        None, "room_two.yaml", "w.yml", "notes.txt"]  # (another suffix only for the same stem)
+
+
 @pytest.mark.parametrize("raw, got", [(".nan", "nan"), ("-.NaN", "'-.NaN'"), ("nan", "'nan'")])
 def test_a_nan_clock_rate_is_named_as_such(raw, got):
     # it said "Input should be less than or equal to 1000000000 (got nan)"
