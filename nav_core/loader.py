@@ -194,9 +194,12 @@ def _display(path: Path) -> str:
 
 
 def load_document(path: str | Path, overrides: list[str] | None = None, _stack: tuple[Path, ...] = (),
-                  overlays: list[str | Path] | None = None, _what: str = "pipeline file") -> Document:
+                  overlays: list[str | Path] | None = None, _what: str = "pipeline file",
+                  _included: tuple[str, Mark | None] | None = None) -> Document:
     """Load a pipeline YAML file with its includes, then ``overlays`` merged on top (``--overlay``
-    files: the same format, applied in order after the file itself), then ``--set`` overrides."""
+    files: the same format, applied in order after the file itself), then ``--set`` overrides.
+    ``_included``: the ``include:`` entry that names ``path`` and its mark, where a file that cannot
+    be read is reported (as one that is missing)."""
     path = Path(path)
     disp = _display(path)
     if path.is_dir():
@@ -206,6 +209,10 @@ def load_document(path: str | Path, overrides: list[str] | None = None, _stack: 
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as e:
+        why = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
+        if _included is not None:  # at the include: entry, as a missing included file is
+            inc, imark = _included
+            raise PipelineError([Problem(imark, f"cannot read included file {inc!r} ({disp}): {why}")]) from None
         raise PipelineError([Problem(None, f"cannot read {_what} {disp!r}: {e}")]) from None
     data, marks = parse_yaml(text, disp)
     if not isinstance(data, dict):
@@ -241,7 +248,7 @@ def load_document(path: str | Path, overrides: list[str] | None = None, _stack: 
             problems.append(Problem(imark, f"included file {inc!r} not found (looked for {_display(ipath)})"))
             continue
         try:
-            sub = load_document(ipath, None, _stack + (path,))
+            sub = load_document(ipath, None, _stack + (path,), _included=(inc, imark))
         except PipelineError as e:
             problems.extend(e.problems)
             continue

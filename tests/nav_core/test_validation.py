@@ -247,6 +247,26 @@ def test_missing_include_and_include_marks_point_into_the_included_file(write_ya
     assert msg.startswith(f"{top}:4:") and "node 'a' params.count" in msg, msg
 
 
+def test_an_unreadable_include_is_reported_at_its_include_entry(write_yaml, monkeypatch):
+    """An audit (chmod 000 base.yaml): "cannot read pipeline file '.../base.yaml': [Errno 13] ...",
+    with no place, where a missing include is named at its include: entry. Root reads any file, so
+    the refusal is simulated where the file is read."""
+    base = write_yaml("base.yaml", "name: base\nnodes:\n  a: {plugin: core.counter}\n")
+    top = write_yaml("top.yaml", """
+        name: top
+        include: [base.yaml]
+        """)
+    real = Path.read_text
+
+    def refuse(self, *a, **k):
+        if self.name == "base.yaml":
+            raise PermissionError(13, "Permission denied", str(self))
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(Path, "read_text", refuse)
+    assert one(top) == f"{top}:2:11: cannot read included file 'base.yaml' ({base}): Permission denied"
+
+
 def test_include_cycles_and_directories_are_named(write_yaml, tmp_path):
     """A two-file cycle used to say "'b.yaml' includes itself" and an included directory "not found"."""
     self_inc = write_yaml("s.yaml", """
