@@ -107,6 +107,8 @@ def read_image(path: str | Path, grayscale: bool = False) -> np.ndarray:
     if not p.is_file():
         raise FileNotFoundError(f"image file not found: {p}")
     raw = p.read_bytes()
+    if not raw:  # OpenCV says "(-215:Assertion failed) !buf.empty() in function 'imdecode_'"
+        raise ValueError(f"image file {p} is empty (0 bytes)")
     # libjpeg decodes a cut-off JPEG (grey from the cut down) and only prints "Premature end of JPEG file"
     if raw[:2] == b"\xff\xd8" and not _jpeg_has_end(raw):
         raise ValueError(f"image file {p} is truncated (its JPEG data has no end marker)")

@@ -286,6 +286,20 @@ def test_folder_names_a_cut_or_corrupt_png_in_one_line_without_libpng_s_own(tmp_
     assert node.process()["image"].data.shape == (48, 64, 3)
 
 
+def test_folder_names_an_empty_image_file_as_empty(tmp_path):
+    """An audit: a zero-byte image in the folder quoted OpenCV's "(-215:Assertion failed)
+    !buf.empty() in function 'imdecode_'"; it is the file that is empty."""
+    rng = np.random.default_rng(2)
+    (tmp_path / "a0.png").write_bytes(cv2.imencode(".png", rng.integers(0, 255, (8, 8, 3), np.uint8))[1].tobytes())
+    (tmp_path / "a1.png").write_bytes(b"")
+    node = ImageFolder({"pattern": "a*.png"}, Context(base_dir=tmp_path))
+    node.setup()
+    node.process()
+    with pytest.raises(ValueError) as ei:
+        node.process()
+    assert str(ei.value) == f"image file {tmp_path / 'a1.png'} is empty (0 bytes)", str(ei.value)
+
+
 @needs_data
 def test_every_opencv_doc_png_passes_the_png_walk():
     from drivers.sources.folder import _png_problem
