@@ -263,6 +263,12 @@ def _other_kind(data: Any) -> str | None:
     if "name" not in keys and "include" not in keys and isinstance(nodes, dict) and None in nodes.values():
         return ("this is an overlay (no name:, nodes removed with null), not a pipeline: give it to a pipeline with "
                 "--overlay, e.g. navflow check PIPELINE --overlay FILE")
+    if ("name" not in keys and "include" not in keys and isinstance(nodes, dict) and nodes
+            and all(isinstance(v, dict) and "plugin" not in v for v in nodes.values())):
+        # (pipelines/params/*.yaml): no node of its own; a pipeline needs a name and a plugin per node
+        return ("this is a part of a pipeline (no name:, and its nodes only set the params or inputs of nodes "
+                "another file defines), not a pipeline: a pipeline includes it (include: [FILE]) or takes it "
+                "with --overlay, e.g. navflow check PIPELINE --overlay FILE")
     return None
 
 

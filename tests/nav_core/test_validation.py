@@ -968,6 +968,9 @@ def test_a_null_that_removes_nothing_names_the_node(write_yaml):
     ("name: bot\ncamera: {rig: mono}\ndrive: {max_v: 1.0}\n", "this is a robot profile, not a pipeline"),
     ("name: w\narena: {length_m: 5}\nboxes: []\n", "this is a simulator world, not a pipeline"),
     ("nodes:\n  sim: null\n  cam: {plugin: core.counter}\n", "this is an overlay (no name:, nodes removed with null)"),
+    # a params fragment (pipelines/params/atrv_colour_bounds.yaml) said name: and plugin: field required
+    ("nodes:\n  threshold:\n    params: {ycbcr_red_cb_min: 130}\n", "this is a part of a pipeline (no name:, and "
+     "its nodes only set the params or inputs of nodes another file defines), not a pipeline: a pipeline includes it"),
 ])
 def test_a_file_that_is_not_a_pipeline_says_what_it_is(write_yaml, text, kind):
     """`navflow check` of a robot profile listed `nodes: field required`, `camera: unknown field (did you
