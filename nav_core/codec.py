@@ -546,7 +546,9 @@ def _plan2(cls: type[BaseModel]) -> _Plan2 | None:
 
     def walk(c: type[BaseModel], obj: str, path: str) -> str | None:
         d = c.__pydantic_decorators__
-        if (d.field_validators or d.model_validators or d.validators or d.root_validators or c.__private_attributes__
+        # the one model validator built without: Message._check_shapes, which _learn2 runs once per header
+        own = [v for v in d.model_validators.values() if v.func is not Message._check_shapes]
+        if (d.field_validators or own or d.validators or d.root_validators or c.__private_attributes__
                 or c.model_post_init is not BaseModel.model_post_init or c.__new__ is not object.__new__):
             return None  # building without pydantic would skip these
         me = f"o{counter['o']}"

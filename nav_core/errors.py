@@ -110,8 +110,12 @@ def validation_errors_text(exc: Any) -> str:
     parts = []
     for err in exc.errors():
         msg = err["msg"].removeprefix("Value error, ") if err["type"] == "value_error" else err["msg"]
+        got = err.get("input")
+        if isinstance(got, (str, int, float, bool)) and err["type"] not in ("missing", "extra_forbidden"):
+            text = repr(got)
+            msg += f" (got {text if len(text) <= 60 else text[:57] + '...'})"  # what was received, in short
         loc = ".".join(str(x) for x in err["loc"])
-        parts.append(f"{loc}: {msg}" if loc else msg)
+        parts.append(" ".join((f"{loc}: {msg}" if loc else msg).split()))
     return "; ".join(parts)
 
 

@@ -40,11 +40,12 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Callable, ClassVar, Literal
+from typing import IO, Annotated, Any, Callable, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 from schemas.messages import Message
+from schemas.numbers import non_finite_number
 
 #: ``json_schema_extra`` key marking a params field as a path (see :func:`path_param`)
 PATH_KIND = "navflow_path"
@@ -90,6 +91,17 @@ def missing_path(value: str, kind: str, base: Path) -> str | None:
         (cwd_hint or hint)
 
 
+def _odd(v: int) -> int:
+    if v % 2 == 0:
+        raise ValueError("must be odd: a window is centred on its pixel")
+    return v
+
+
+#: an int param that must be odd (a window's side: centred on its pixel, it has as many columns
+#: each side); an even one was taken as the next odd, or failed inside a kernel at the first frame
+OddInt = Annotated[int, AfterValidator(_odd)]
+
+
 class PluginParams(BaseModel):
     """Base of every plugin's ``Params``: unknown keys are errors, values are frozen, NaN is refused."""
 
@@ -111,10 +123,9 @@ class PluginParams(BaseModel):
 
 def _has_nan(v: Any, text: bool) -> bool:
     """A NaN float anywhere in ``v`` (lists, tuples, dicts), or with ``text`` the string 'nan'."""
-    if isinstance(v, float):
-        return v != v
-    if isinstance(v, str):
-        return text and v.strip().lower().lstrip("+-") in ("nan", ".nan")
+    if isinstance(v, (float, str)):
+        x = non_finite_number(v, text)
+        return x is not None and x != x
     if isinstance(v, (list, tuple)):
         return any(_has_nan(x, text) for x in v)
     if isinstance(v, dict):

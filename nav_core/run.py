@@ -125,7 +125,7 @@ def _collect_reports(ex, rdir: Path | None, summary: dict[str, Any], result: Run
                 called = True
                 json.dumps(_jsonable(got))  # a value JSON cannot take is this node's report error
             except Exception as e:  # a failing report must not hide the run's outcome
-                text = f"{exception_text(e)}"
+                text = exception_text(e)
                 _report_failed(summary, result, nid, what, f"a value JSON cannot hold: {text}" if called else text, e)
                 continue
             extra.update(got)
@@ -166,8 +166,9 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
         try:
             rdir.mkdir(parents=True, exist_ok=True)
             # writable? found now, not after the run (whose outcome would then be lost)
-            probe = tempfile.NamedTemporaryFile(dir=rdir, prefix=".navflow-probe-", delete=True)
-            probe.close()
+            with tempfile.NamedTemporaryFile(dir=rdir, prefix=".navflow-probe-", delete=True) as probe:
+                probe.write(b"\0")  # a byte, not only a name: an empty file is created on a full disk too
+                probe.flush()
         except OSError as e:  # before any node starts: nothing to tear down, nothing half-written
             if e.errno in (errno.ENOSPC, errno.EDQUOT):  # the disk, not the command line: exit 1
                 raise RunError(f"report directory {rdir}: {e.strerror or e}") from None

@@ -49,7 +49,9 @@ class Message(BaseModel):
         shape of the array at a dotted field path (``"left.data"``). The wire codec calls it once
         per header it learns (the shapes are in the header), so a remote producer's malformed
         message is a ``DecodeError``, counted and dropped; the types that override it also run it
-        as a model validator, so a local producer's is a ``ValueError`` where it is built.
+        as a model validator (``Message._check_shapes``, the one model validator the codec's format
+        2 builds without), so a local producer's is a ``ValueError`` where it is built. A type made
+        of such messages (StereoInterestPoints) is checked through its parts' validators locally.
         """
         return None
 
@@ -75,8 +77,9 @@ def _shape_at(msg: BaseModel, path: str) -> tuple[int, ...]:
     return tuple(obj.shape)
 
 
-def _wh(shape: tuple[int, ...]) -> str:
-    return f"{shape[1]}x{shape[0]}" + ("" if len(shape) == 2 else f"x{shape[2]}")
+def _wh(shape: tuple[int, ...], encoding: bool = False) -> str:
+    """``W x H`` of an image's shape, with ``encoding`` its mono8 / bgr8 (an (H, W, 3) image)."""
+    return f"{shape[1]}x{shape[0]}" + ((" mono8" if len(shape) == 2 else " bgr8") if encoding else "")
 
 
 def _lengths_problem(shape: Callable[[str], tuple[int, ...]], what: str, paths: tuple[str, ...],
@@ -120,8 +123,8 @@ class StereoPair(Message):
     def shape_problem(cls, shape):
         left, right = shape("left.data"), shape("right.data")
         if left != right:
-            return (f"StereoPair: the right image is {_wh(right)} but the left image is {_wh(left)}: the two "
-                    f"cameras of a pair must give images of one size and encoding")
+            return (f"StereoPair: the right image is {_wh(right, True)} but the left image is {_wh(left, True)}: the "
+                    f"two cameras of a pair must give images of one size and encoding")
         return None
 
     _shapes = model_validator(mode="after")(Message._check_shapes)

@@ -15,6 +15,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from schemas.numbers import non_finite_number
+
 SCHEMA_PATH = Path(__file__).with_name("pipeline.schema.json")
 
 
@@ -56,7 +58,8 @@ class ClockSpec(_Strict):
     def _not_nan(cls, v: Any) -> Any:
         # a NaN failed its bound as "should be less than or equal to 1000000000 (got nan)"; in the
         # params check's words (nav_core.plugin.PluginParams)
-        if isinstance(v, float) and v != v or isinstance(v, str) and v.strip().lower().lstrip("+-") in ("nan", ".nan"):
+        x = non_finite_number(v)
+        if x is not None and x != x:
             raise ValueError("NaN is not a number a clock rate can take")
         return v
 

@@ -26,6 +26,8 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationEr
     model_validator
 from pydantic_core import InitErrorDetails
 
+from schemas.numbers import non_finite_number
+
 _LENGTH_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "km": 1000.0}
 _ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0, "°": math.pi / 180.0}
 _QTY = re.compile(r"^\s*([-+]?\d*\.?\d+(?:[eE][-+]?\d+)?)\s*([a-zA-Z°]+)\s*$")
@@ -277,15 +279,18 @@ class RobotProfile(_Model):
 
 
 # --- world ------------------------------------------------------------------------------------
-def _non_finite(v: Any, loc: tuple[int | str, ...], into_dicts: bool) -> list[tuple[tuple[int | str, ...], float]]:
-    """``(loc, value)`` of every NaN or infinity in a raw value (a number, or lists of them; the
-    values of a mapping with ``into_dicts``: a model's own mapping is checked by the model)."""
-    if isinstance(v, float):
-        return [] if math.isfinite(v) else [(loc, v)]
+def _non_finite(v: Any, loc: tuple[int | str, ...], into_dicts: bool,
+                text: bool = True) -> list[tuple[tuple[int | str, ...], float]]:
+    """``(loc, value)`` of every NaN or infinity in a raw value (a number, a ``nan`` / ``inf`` text
+    pydantic would read as one unless the field takes ``text``, or lists of them; the values of a
+    mapping with ``into_dicts``: a model's own mapping is checked by the model)."""
+    if isinstance(v, (float, str)):
+        x = non_finite_number(v, text)
+        return [] if x is None else [(loc, x)]
     if isinstance(v, (list, tuple)):
-        return [hit for i, x in enumerate(v) for hit in _non_finite(x, (*loc, i), False)]
+        return [hit for i, x in enumerate(v) for hit in _non_finite(x, (*loc, i), False, text)]
     if isinstance(v, dict) and into_dicts:
-        return [hit for k, x in v.items() for hit in _non_finite(x, (*loc, k), False)]
+        return [hit for k, x in v.items() for hit in _non_finite(x, (*loc, k), False, text)]
     return []
 
 
@@ -300,7 +305,8 @@ class _WorldModel(_Model):
     def _finite(cls, v: Any, info: ValidationInfo) -> Any:
         field = cls.model_fields.get(info.field_name or "")
         into = field is not None and getattr(field.annotation, "__origin__", None) is dict
-        bad = _non_finite(v, (), into)
+        takes_text = field is None or "str" in str(field.annotation)  # a name may be 'nan'
+        bad = _non_finite(v, (), into, text=not takes_text)
         if bad:
             raise located_error(cls.__name__, [(loc, f"{'NaN' if x != x else 'inf' if x > 0 else '-inf'} is not a number a world can take",
                                                 x) for loc, x in bad])

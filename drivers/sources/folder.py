@@ -215,11 +215,19 @@ def load_camera_sidecar(path: str | Path) -> dict[str, Any]:
     ``height`` and any extra keys; errors name the file and the key."""
     import yaml
 
+    from nav_core.loader import load_value
+
     p = Path(path)
     try:
-        data = yaml.safe_load(p.read_text()) or {}
+        data = load_value(p.read_text()) or {}  # read as navflow reads every YAML file (1e-3 a number)
     except OSError as e:
         raise FileNotFoundError(f"camera sidecar {p}: {e.strerror}") from None
+    except UnicodeDecodeError as e:
+        raise ValueError(f"camera sidecar {p}: not UTF-8 text ({e.reason} at byte {e.start})") from None
+    except yaml.YAMLError as e:
+        m = getattr(e, "problem_mark", None)
+        at = f":{m.line + 1}:{m.column + 1}" if m is not None else ""
+        raise ValueError(f"camera sidecar {p}{at}: invalid YAML: {getattr(e, 'problem', None) or e}") from None
     if not isinstance(data, dict):
         raise ValueError(f"camera sidecar {p}: expected a mapping, got {type(data).__name__}")
     out = dict(data)

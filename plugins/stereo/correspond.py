@@ -49,7 +49,7 @@ import numpy as np
 from nav_core.jit import njit
 from pydantic import Field
 
-from nav_core.plugin import Input, Output, Plugin, PluginParams
+from nav_core.plugin import Input, OddInt, Output, Plugin, PluginParams
 from plugins.stereo.geometry import _as_u8, mask_bbox, region_maxima
 from schemas.messages import Correspondences, Header, Message, StereoInterestPoints, StereoMasks, StereoPair
 
@@ -945,7 +945,7 @@ class Correspond(Plugin):
             "regions", description="regions: pair quadrant maxima (run on the robot, §3.7); correlation: Eq. 6 search"
         )
         label: int = Field(0, ge=0, le=255, description="object label in the masks; 0 = any non-zero pixel")
-        window: int = Field(9, ge=1, le=31, description="side of the correlation window S, px (paper: 9x9)")
+        window: OddInt = Field(9, ge=1, le=31, description="side of the correlation window S, px, odd (paper: 9x9)")
         min_disparity: int = Field(
             -320, description="smallest d = u_left - u_right searched, px (toed-in rigs give d < 0 beyond convergence)"
         )

@@ -44,7 +44,7 @@ import numpy as np
 from nav_core.jit import njit
 from pydantic import Field
 
-from nav_core.plugin import Input, Output, Plugin, PluginParams
+from nav_core.plugin import Input, OddInt, Output, Plugin, PluginParams
 from plugins.stereo.geometry import centred, combine, gap_column, mask_bbox, pixel_scale, region_maxima, untilt_u
 from plugins.stereo.range_uncalibrated import free_space
 from schemas.messages import Header, Image, InterestPoints, Mask, Message, Odometry, RangeEstimate
@@ -285,7 +285,7 @@ class Monocular(Plugin):
                                 "second-capture region maximum in the first capture along its epipolar ray from the focus "
                                 "of expansion by zero-mean Eq. 6 on the image input's Cb plane (needs the image input)")
         subpixel: bool = Field(False, description="refine=radial: parabolic sub-pixel peak of the correlation over the scale")
-        window: int = Field(9, ge=3, description="refine=radial: correlation window side, px (paper Eq. 6: 9)")
+        window: OddInt = Field(9, ge=3, description="refine=radial: correlation window side, px, odd (paper Eq. 6: 9)")
         min_scale: float = Field(0.2, gt=0, lt=1, description="refine=radial: smallest Z2 / Z1 searched (B <= 4 Z2)")
         top_edges: Literal["vertical", "all"] = Field(
             "vertical", description="refine=radial: what sets the scale of a point whose window holds a top edge of "
@@ -294,7 +294,7 @@ class Monocular(Plugin):
             "from above, the silhouette's top edge there is the top face's far edge, behind the face "
             "the point shows (20 cm box, cameras at 0.6 m: 0.4 m behind, under a pixel at >= 4 m), and it "
             "dominates the radial motion near the image centre: with all the depth came out 2-6 % too large")
-        top_width: int = Field(
+        top_width: OddInt = Field(
             7, ge=3, description="refine=radial, top_edges=vertical: window columns of those points (rows: "
             "window). Columns farther from the vertical edge hold the top face's other edges (receding sides, a yawed "
             "box's slanted far edge), at other depths; on the range study's 4 seeds 7 gave a sub-pixel mean signed "

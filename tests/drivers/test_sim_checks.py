@@ -279,6 +279,20 @@ def test_nan_or_inf_in_a_world_is_refused_at_the_number_before_any_geometry(tmp_
         f"{at(w, '.nan, y')}: node 'sim' params.world: goal.x: NaN {say} (got nan)",
         f"{at(w, '.nan, 0.0]')}: node 'sim' params.world: boxes.0.pose.1: NaN {say} (got nan)",
         f"{at(w, '.NaN')}: node 'sim' params.world: boxes.0.faces.+x.2: NaN {say} (got nan)"]
+    # YAML 1.1 leaves nan / inf without a dot as text, which pydantic reads as the float: a check of
+    # floats alone let them through (a review); a name that reads 'nan' is a name
+    w2 = write(tmp_path / "w2.yaml", """
+        name: nan
+        arena: {length_m: 6.0, width_m: 4.0, floor_rgb: [nan, 0.5, 0.5]}
+        goal: {x: 4.0, y: 0.0}
+        boxes:
+          - {name: nan, pose: [2.5, 1.0, 0.0]}
+        balls:
+          - {position: [1.0, 1.5], speed_mps: -Infinity}
+        """)
+    assert problems(sim_pipeline(tmp_path, "w2.yaml")) == [
+        f"{at(w2, 'nan, 0.5')}: node 'sim' params.world: arena.floor_rgb.0: NaN {say} (got 'nan' = nan)",
+        f"{at(w2, '-Infinity')}: node 'sim' params.world: balls.0.speed_mps: -inf {say} (got '-Infinity' = -inf)"]
 
 
 # --- 5. sensor rates on the lockstep clock --------------------------------------------------------------------

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import cv2
@@ -36,6 +37,20 @@ def test_folder_pairs_with_sidecar(tmp_path):
     assert [o["image"].stamp_ns for o in outs[:3]] == [0, 500_000_000, 1_000_000_000]
     found, _ = cv2.findChessboardCorners(cv2.cvtColor(first.left.data, cv2.COLOR_BGR2GRAY), (9, 6))
     assert found
+
+
+def test_a_camera_sidecar_is_read_as_the_pipeline_files_are(tmp_path):
+    """Exponent notation is a number there too, and a malformed sidecar is one line at its line:col
+    (PyYAML's own error was four lines, out of setup)."""
+    from drivers.sources.folder import load_camera_sidecar
+
+    side = tmp_path / "cam.yaml"
+    side.write_text("width: 320\nheight: 240\nK: [[2.6e2, 0, 160], [0, 2.6e2, 120], [0, 0, 1]]\npixel_m: 6e-6\n")
+    cam = load_camera_sidecar(side)
+    assert cam["K"][0, 0] == 260.0 and cam["pixel_m"] == 6e-6
+    side.write_text("width: 320\nK: [[1, 0, 0], [0, 1, 0]\nheight: 240\n")
+    with pytest.raises(ValueError, match=rf"^camera sidecar {re.escape(str(side))}:3:1: invalid YAML: expected ',' or ']'[^\n]*$"):
+        load_camera_sidecar(side)
 
 
 @needs_data

@@ -100,6 +100,15 @@ def assert_same(a, b, path="msg"):
 ALL_TYPES = sorted(MESSAGE_TYPES)
 
 
+def test_every_type_but_the_labelled_masks_has_format_2():
+    """A type's own model validator turns format 2 off (building without pydantic would skip it):
+    Message._check_shapes is the one the codec runs itself, once per header. Adding it to six types
+    had sent them to format 1, 2-3x slower to decode, and unreadable to an older build's format 2."""
+    assert sorted(n for n, c in MESSAGE_TYPES.items() if _plan2(c) is None) == ["Mask", "StereoMasks"]
+    pair = StereoPair(left=Image(data=np.zeros((4, 5, 3), np.uint8)), right=Image(data=np.ones((4, 5, 3), np.uint8)))
+    assert encode(pair)[3] == 2
+
+
 @pytest.mark.parametrize("name", ALL_TYPES)
 def test_every_type_round_trips(name):
     cls = MESSAGE_TYPES[name]
@@ -113,7 +122,7 @@ def test_every_type_round_trips(name):
             buf = encode(msg, version=version)
             assert encode_into(msg, reused, version=version) is reused and reused == buf
             assert buf[:3] == MAGIC and buf[3] in FORMAT_VERSIONS
-            if version == 1 or _plan2(cls) is None:
+            if version == 1 or _plan2(cls) is None:  # (format 2 also falls back for a value it cannot carry)
                 assert buf[3] == 1
             out = decode(buf)
             assert_same(msg, out)
@@ -667,14 +676,16 @@ def test_arrays_that_do_not_go_together_are_refused_locally_and_on_the_wire(vers
     # a user's driver (or another program on the key) sent a 320x240 left and 160x120 right
     # image: the stereo chain measured a confident range from it ("valid": true)
     big, small = np.zeros((240, 320, 3), np.uint8), np.zeros((120, 160, 3), np.uint8)
-    with pytest.raises(ValueError, match=r"StereoPair: the right image is 160x120x3 but the left image is 320x240x3"):
+    with pytest.raises(ValueError, match=r"StereoPair: the right image is 160x120 bgr8 but the left image is 320x240 bgr8"):
         _pair_of(big, small)
-    with pytest.raises(ValueError, match=r"the right image is 320x240 but the left image is 320x240x3"):
+    with pytest.raises(ValueError, match=r"the right image is 320x240 mono8 but the left image is 320x240 bgr8"):
         _pair_of(big, big[..., 0])  # a mono right camera beside a colour left one
     foreign = StereoPair.model_construct(left=Image(data=big), right=Image(data=small))  # built without checks
+    buf = encode(foreign, version=version)
+    assert buf[3] == (2 if version is None else 1)
     for _ in range(2):  # the first decode learns the header, the second takes the cached path
-        with pytest.raises(DecodeError, match=r"StereoPair: the right image is 160x120x3 but the left image is 320x240x3"):
-            decode(encode(foreign, version=version))
+        with pytest.raises(DecodeError, match=r"StereoPair: the right image is 160x120 bgr8 but the left image is 320x240 bgr8"):
+            decode(buf)
     good = _pair_of(big, big)
     assert_same(good, decode(encode(good, version=version)))
     from schemas.messages import Correspondences, InterestPoints, SonarScan, StereoInterestPoints
@@ -691,5 +702,8 @@ def test_arrays_that_do_not_go_together_are_refused_locally_and_on_the_wire(vers
                                               region=np.zeros(0, np.int32), split_u=None)
     ok = InterestPoints(points=np.zeros((1, 2), f32), scores=np.zeros(1, f32))
     foreign_pts = StereoInterestPoints.model_construct(left=bad_left, right=ok)
-    with pytest.raises(DecodeError, match=r"^[^\n]*left: InterestPoints: scores has 1 entries but points has 3[^\n]*$"):
-        decode(encode(foreign_pts, version=version))  # one line, naming the side
+    # one line, naming the side: format 2 checks the shapes of the header ("StereoInterestPoints:
+    # left.scores ..."), format 1 validates the fields ("left: InterestPoints: scores ...")
+    with pytest.raises(DecodeError, match=r"^[^\n]*left(: InterestPoints: |\.)scores has 1 entries but (left\.)?points "
+                                          r"has 3[^\n]*$"):
+        decode(encode(foreign_pts, version=version))

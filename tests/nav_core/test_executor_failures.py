@@ -890,5 +890,30 @@ def test_a_message_built_with_fields_that_do_not_go_together_fails_its_node_in_o
     res = _run_bounded(ex, frames=50)
     assert res.exit_code == 1 and res.error_node == "cam", res.reason
     assert "\n" not in res.reason, res.reason
-    assert res.reason == ("node 'cam' failed: ValidationError: StereoPair: the right image is 160x120x3 but the left "
-                          "image is 320x240x3: the two cameras of a pair must give images of one size and encoding")
+    assert res.reason == ("node 'cam' failed: ValidationError: StereoPair: the right image is 160x120 bgr8 but the "
+                          "left image is 320x240 bgr8: the two cameras of a pair must give images of one size and encoding")
+
+
+def test_a_failure_is_worded_in_one_line_with_what_was_received():
+    """exception_text words every failure the run names: pydantic's text is four lines without it."""
+    from pydantic import BaseModel, field_validator
+
+    from nav_core.errors import exception_text
+    from schemas.messages import Twist
+
+    class Lines(BaseModel):
+        x: int
+
+        @field_validator("x")
+        @classmethod
+        def _two_lines(cls, v):
+            raise ValueError("line one\nline two")
+
+    with pytest.raises(Exception) as bad_type:
+        Twist(v="abc")
+    assert exception_text(bad_type.value) == ("ValidationError: Twist: v: Input should be a valid number, unable to "
+                                              "parse string as a number (got 'abc')")
+    with pytest.raises(Exception) as two_lines:
+        Lines(x=1)
+    assert exception_text(two_lines.value) == "ValidationError: Lines: x: line one line two (got 1)"
+    assert exception_text(RuntimeError("camera\n  gone")) == "RuntimeError: camera gone"

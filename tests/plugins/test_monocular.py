@@ -1,6 +1,9 @@
 """stereo.monocular against closed-form projections of a box edge at two robot positions."""
 
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +14,8 @@ from schemas.messages import InterestPoints, Mask, Odometry
 
 HFOV, W, H = math.radians(48.8), 320, 240
 F = (W / 2) / math.tan(HFOV / 2)
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _u(x_right, z):
@@ -397,3 +402,18 @@ def test_subtraction_with_vertical_edges_on_a_pitched_camera():
     assert not node.process(mask=Mask(data=_pitched_box_mask(3.0, tilt)), odom=Odometry(x=0.0))["range"].valid
     est = node.process(mask=Mask(data=_pitched_box_mask(2.0, tilt)), odom=Odometry(x=1.0))["range"]
     assert est.valid and est.ranges[0] == pytest.approx(2.0, rel=0.04), est.reason
+
+
+@pytest.mark.parametrize("pipeline, item", [("atrv_monocular", "mono.params.top_width=6"),
+                                            ("atrv_monocular", "mono.params.window=8"),
+                                            ("atrv_rotated", "correspond.params.window=4")])
+def test_an_even_window_is_refused_by_check(pipeline, item):
+    """An even window side was taken as the next odd one without a word (correspond's failed inside
+    its kernel at the first frame): refused where it is set."""
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "check", f"pipelines/{pipeline}.yaml", "--set", item],
+                       cwd=REPO, capture_output=True, text=True)
+    key, value = item.split("=")
+    node, _, field = key.split(".")
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.splitlines() == [f"--set:1:{len(key) + 2}: node '{node}' params.{field}: must be odd: a window is "
+                                     f"centred on its pixel (got {value})"], r.stderr
