@@ -83,15 +83,20 @@ def test_unknown_keys_are_reported_with_file_line_and_hint(tmp_path):
     assert lines[1].startswith(f"{f}:6: unknown zenoh config key 'transprt'") and "'transport'" in lines[1]
 
 
+def _refused(f, text: str) -> list[str]:
+    """The problem lines read_zenoh_config raises for ``text`` written to ``f``."""
+    f.write_text(text)
+    with pytest.raises(ZenohConfigError) as info:
+        read_zenoh_config(f)
+    return str(info.value).splitlines()
+
+
 def test_values_zenoh_refuses_are_named_at_their_line(tmp_path):
     # known keys with a wrong value passed `navflow check`; the run then failed with zenoh's own
     # words ("unknown variant `rooter` ...") and no line
     f = tmp_path / "zenoh.json5"
-    f.write_text('{\n  mode: "rooter",\n  scouting: { multicast: { enabled: "yes" } },\n'
-                 '  transport: { link: { tx: { lease: 3000 } } },\n}\n')
-    with pytest.raises(ZenohConfigError) as info:
-        read_zenoh_config(f)
-    lines = str(info.value).splitlines()  # after the colon, zenoh's own words (1.10: "unknown variant `rooter`, ...")
+    lines = _refused(f, '{\n  mode: "rooter",\n  scouting: { multicast: { enabled: "yes" } },\n'
+                        '  transport: { link: { tx: { lease: 3000 } } },\n}\n')  # then zenoh's own words
     assert len(lines) == 2, lines
     assert lines[0].startswith(f'{f}:2: zenoh refuses mode = "rooter": ') and len(lines[0]) > len(str(f)) + 40, lines
     assert lines[1].startswith(f'{f}:3: zenoh refuses scouting/multicast/enabled = "yes": '), lines
@@ -103,11 +108,8 @@ def test_numbers_zenoh_would_read_otherwise_are_refused_at_their_line(tmp_path):
     # zenoh 1.10 read lease: -5 as 0 without a word: `navflow check` passed and the split run's
     # hosts each reported the other "lost" within seconds, pointing at a dead host, not the file
     f = tmp_path / "zenoh.json5"
-    f.write_text("{\n  transport: {\n    link: {\n      tx: { lease: -5,\n            batch_size: 70000 },\n"
-                 "    },\n  },\n  scouting: { timeout: 2.5 },\n}\n")
-    with pytest.raises(ZenohConfigError) as info:
-        read_zenoh_config(f)
-    lines = str(info.value).splitlines()
+    lines = _refused(f, "{\n  transport: {\n    link: {\n      tx: { lease: -5,\n            batch_size: 70000 },\n"
+                        "    },\n  },\n  scouting: { timeout: 2.5 },\n}\n")
     assert len(lines) == 3, lines
     assert lines[0].startswith(f"{f}:4: zenoh would read transport/link/tx/lease = -5 as 0 "), lines
     assert lines[1].startswith(f"{f}:5: zenoh would read transport/link/tx/batch_size = 70000 as 65535 "), lines
