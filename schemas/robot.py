@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import re
 from pathlib import Path
-from typing import Annotated, Any, Callable, Literal
+from typing import Annotated, Any, Callable, ClassVar, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, \
     model_validator
@@ -83,7 +83,40 @@ def _deg(rad: float) -> str:
 
 
 class _Model(BaseModel):
+    """A part of a robot profile or a world: no number in it may be NaN or infinite (a NaN speed
+    limit or an infinite one was taken, and every bound compared false or passed), in the params
+    check's words (:class:`nav_core.plugin.PluginParams`), at the number itself."""
+
     model_config = ConfigDict(extra="forbid", frozen=True)
+    _kind: ClassVar[str] = "robot profile"
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _finite(cls, v: Any, info: ValidationInfo) -> Any:
+        field = cls.model_fields.get(info.field_name or "")
+        into = field is not None and getattr(field.annotation, "__origin__", None) is dict
+        takes_text = field is None or "str" in str(field.annotation)  # a name may be 'nan'
+        bad = _non_finite(v, (), into, text=not takes_text)
+        if bad:
+            raise located_error(cls.__name__, [
+                (loc, f"{'NaN' if x != x else 'inf' if x > 0 else '-inf'} is not a number a {cls._kind} can take", x)
+                for loc, x in bad])
+        return v
+
+
+def _non_finite(v: Any, loc: tuple[int | str, ...], into_dicts: bool,
+                text: bool = True) -> list[tuple[tuple[int | str, ...], float]]:
+    """``(loc, value)`` of every NaN or infinity in a raw value (a number, a ``nan`` / ``inf`` text
+    pydantic would read as one unless the field takes ``text``, or lists of them; the values of a
+    mapping with ``into_dicts``: a model's own mapping is checked by the model)."""
+    if isinstance(v, (float, str)):
+        x = non_finite_number(v, text)
+        return [] if x is None else [(loc, x)]
+    if isinstance(v, (list, tuple)):
+        return [hit for i, x in enumerate(v) for hit in _non_finite(x, (*loc, i), False, text)]
+    if isinstance(v, dict) and into_dicts:
+        return [hit for k, x in v.items() for hit in _non_finite(x, (*loc, k), False, text)]
+    return []
 
 
 # --- robot profile --------------------------------------------------------------------------
@@ -279,38 +312,12 @@ class RobotProfile(_Model):
 
 
 # --- world ------------------------------------------------------------------------------------
-def _non_finite(v: Any, loc: tuple[int | str, ...], into_dicts: bool,
-                text: bool = True) -> list[tuple[tuple[int | str, ...], float]]:
-    """``(loc, value)`` of every NaN or infinity in a raw value (a number, a ``nan`` / ``inf`` text
-    pydantic would read as one unless the field takes ``text``, or lists of them; the values of a
-    mapping with ``into_dicts``: a model's own mapping is checked by the model)."""
-    if isinstance(v, (float, str)):
-        x = non_finite_number(v, text)
-        return [] if x is None else [(loc, x)]
-    if isinstance(v, (list, tuple)):
-        return [hit for i, x in enumerate(v) for hit in _non_finite(x, (*loc, i), False, text)]
-    if isinstance(v, dict) and into_dicts:
-        return [hit for k, x in v.items() for hit in _non_finite(x, (*loc, k), False, text)]
-    return []
-
-
 class _WorldModel(_Model):
-    """A part of a world: no number in it may be NaN or infinite. Every comparison with a NaN is
-    false, so a NaN pose passed as "overlaps the robot's footprint" and a NaN goal as "not inside
-    the arena"; refused here, at the number itself, the geometric checks never see it (the words
-    are the params check's, :class:`nav_core.plugin.PluginParams`)."""
+    """A part of a world. Every comparison with a NaN is false, so a NaN pose passed as "overlaps the
+    robot's footprint" and a NaN goal as "not inside the arena": refused at the number itself
+    (:meth:`_Model._finite`), the geometric checks never see it."""
 
-    @field_validator("*", mode="before")
-    @classmethod
-    def _finite(cls, v: Any, info: ValidationInfo) -> Any:
-        field = cls.model_fields.get(info.field_name or "")
-        into = field is not None and getattr(field.annotation, "__origin__", None) is dict
-        takes_text = field is None or "str" in str(field.annotation)  # a name may be 'nan'
-        bad = _non_finite(v, (), into, text=not takes_text)
-        if bad:
-            raise located_error(cls.__name__, [(loc, f"{'NaN' if x != x else 'inf' if x > 0 else '-inf'} is not a number a world can take",
-                                                x) for loc, x in bad])
-        return v
+    _kind: ClassVar[str] = "world"
 
 
 RGBA = tuple[float, float, float, float]

@@ -210,6 +210,11 @@ def load_poses(path: str | Path) -> tuple[np.ndarray, list[str] | None]:
     return np.array(poses, np.float64), (files if fcol is not None else None)
 
 
+def _is_grey(img: np.ndarray) -> bool:
+    """Whether a BGR image's three channels are equal (a grey photo read as colour)."""
+    return img.ndim == 3 and bool(np.array_equal(img[..., 0], img[..., 1]) and np.array_equal(img[..., 1], img[..., 2]))
+
+
 def load_camera_sidecar(path: str | Path) -> dict[str, Any]:
     """Camera parameters from a YAML sidecar: ``K`` (3x3), ``dist`` (k1 k2 p1 p2 [k3]), ``width``,
     ``height`` and any extra keys; errors name the file and the key."""
@@ -365,6 +370,12 @@ class ImageFolder(Plugin):
         stamp = int(round(self.seq * 1e9 / p.rate_hz))
         left = read_image(self.left[i], p.grayscale)
         self._check_size(left, self.left[i])
+        if self.seq == 0 and not p.grayscale and _is_grey(left):
+            # read as BGR, a grey photo is three equal channels: every colour stage finds nothing in it,
+            # frame after frame, and the run ends "fine" with no range
+            self.ctx.warn(f"{self.left[i]} is a grey image (its three channels are equal): a colour threshold "
+                          f"finds no object in it; for grey photos set grayscale: true and use a pipeline without "
+                          f"colour stages")
         li = Image(header=Header(seq=self.seq, stamp_ns=stamp, frame_id="left"), data=left)
         out: dict[str, Any] = {"image": li}
         if self.right:

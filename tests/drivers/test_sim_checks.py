@@ -80,6 +80,13 @@ TOO_BIG = ("px: the simulator renders each camera into a GL framebuffer of the i
     ("robot.camera.width=20000", f"--set:1:20: robot.camera.width: width may be at most 4096 {TOO_BIG} (got 20000)"),
     ("robot.camera.height=100000",
      f"--set:1:21: robot.camera.height: height may be at most 4096 {TOO_BIG} (got 100000)"),
+    # an infinite speed limit passed (every bound > 0 holds for inf); a NaN failed as "greater than 0"
+    ("robot.drive.max_v=inf",
+     "--set:1:19: robot.drive.max_v: inf is not a number a robot profile can take (got 'inf' = inf)"),
+    ("robot.drive.max_omega=.nan",
+     "--set:1:23: robot.drive.max_omega: NaN is not a number a robot profile can take (got nan)"),
+    ("robot.camera.baseline_m=nan",
+     "--set:1:25: robot.camera.baseline_m: NaN is not a number a robot profile can take (got 'nan' = nan)"),
 ])
 def test_an_impossible_profile_value_is_one_line_at_its_set(item, line):
     assert problems(ROTATED, [item]) == [line]

@@ -39,6 +39,31 @@ def test_folder_pairs_with_sidecar(tmp_path):
     assert found
 
 
+def test_a_grey_photo_read_as_colour_is_warned_about_once(tmp_path, capsys):
+    """A folder of grey PNGs into a colour pipeline gave "no object pixels" on every frame and exit
+    0, without a word: the first frame's three equal channels are said once (not for a colour one)."""
+    grey = np.random.default_rng(0).integers(0, 256, (24, 32), dtype=np.uint8)
+    for i in range(3):
+        cv2.imwrite(str(tmp_path / f"g{i}.png"), grey)
+    node = ImageFolder({"pattern": str(tmp_path / "g*.png")}, Context(node_id="camera"))
+    node.setup()
+    for _ in range(3):
+        assert node.process()["image"].data.shape == (24, 32, 3)
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"navflow: warning: node 'camera': {tmp_path / 'g0.png'} is a grey image (its three channels are "
+                   "equal): a colour threshold finds no object in it; for grey photos set grayscale: true and use a "
+                   "pipeline without colour stages"], err
+    colour = np.dstack([grey, grey, 255 - grey])
+    cv2.imwrite(str(tmp_path / "c0.png"), colour)
+    node = ImageFolder({"pattern": str(tmp_path / "c*.png")}, Context(node_id="camera"))
+    node.setup()
+    node.process()
+    node = ImageFolder({"pattern": str(tmp_path / "g*.png"), "grayscale": True}, Context(node_id="camera"))
+    node.setup()
+    node.process()
+    assert capsys.readouterr().err == ""
+
+
 def test_a_camera_sidecar_is_read_as_the_pipeline_files_are(tmp_path):
     """Exponent notation is a number there too, and a malformed sidecar is one line at its line:col
     (PyYAML's own error was four lines, out of setup)."""
