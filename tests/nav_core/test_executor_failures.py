@@ -339,18 +339,16 @@ class StuckRelay(Relay):
         self.release.set()
 
 
-STUCK_REGISTRY = Registry(extra={"core.counter": Counter, "t.stuck": StuckRelay, "t.sink": MotionSink},
-                          use_entry_points=False)
-
-
-def _stuck_graph(write_yaml):
+def _stuck_graph(write_yaml, source=Counter, relay=StuckRelay):
+    """source ``a`` -> ``relay`` ``r`` (stuck in process()) -> motion sink ``motor``."""
+    reg = Registry(extra={"t.source": source, "t.relay": relay, "t.sink": MotionSink}, use_entry_points=False)
     return build_graph(load_document(write_yaml("s.yaml", """
         name: s
         nodes:
-          a: {plugin: core.counter, params: {rate_hz: 100}}
-          r: {plugin: t.stuck, inputs: {twist_in: a/twist}}
+          a: {plugin: t.source, params: {rate_hz: 100}}
+          r: {plugin: t.relay, inputs: {twist_in: a/twist}}
           motor: {plugin: t.sink, inputs: {cmd: r/twist_out}}
-        """)), STUCK_REGISTRY)
+        """)), reg)
 
 
 @pytest.mark.parametrize("inline", [True, False])
@@ -387,15 +385,7 @@ def test_after_a_stall_the_run_ends_without_waiting_for_the_stuck_call(write_yam
     ~6.2 s, waiting out the whole 5 s teardown budget for a call that ignores teardown, and the
     stall was said only in the run's last line. It is said when found, and the run ends once every
     other thread has (the call is still inside when run() returns)."""
-    reg = Registry(extra={"core.counter": Counter, "t.deaf": DeafRelay, "t.sink": MotionSink}, use_entry_points=False)
-    g = build_graph(load_document(write_yaml("d.yaml", """
-        name: d
-        nodes:
-          a: {plugin: core.counter, params: {rate_hz: 100}}
-          r: {plugin: t.deaf, inputs: {twist_in: a/twist}}
-          motor: {plugin: t.sink, inputs: {cmd: r/twist_out}}
-        """)), reg)
-    ex = RealtimeExecutor(g, inline=inline, stall_timeout_s=0.3)
+    ex = RealtimeExecutor(_stuck_graph(write_yaml, relay=DeafRelay), inline=inline, stall_timeout_s=0.3)
     res = _run_bounded(ex)
     assert res.exit_code == 1 and res.error_node == "r", res.reason
     assert ex.rts["r"].plugin.inside, "run() waited for the stuck call to return"
@@ -454,16 +444,7 @@ def test_after_a_stall_a_healthy_sources_teardown_still_finishes(write_yaml, inl
     """After a stall the stop waited only 0.5 s in all for the node threads (not the usual 5 s), so
     that the motion sink is stopped at once: the run returned, and navflow exited, while a healthy
     source was still in its teardown (cut off: a camera or a simulator never closed)."""
-    reg = Registry(extra={"t.slow_closing": SlowClosingCounter, "t.stuck": StuckRelay, "t.sink": MotionSink},
-                   use_entry_points=False)
-    g = build_graph(load_document(write_yaml("s.yaml", """
-        name: s
-        nodes:
-          a: {plugin: t.slow_closing, params: {rate_hz: 100}}
-          r: {plugin: t.stuck, inputs: {twist_in: a/twist}}
-          motor: {plugin: t.sink, inputs: {cmd: r/twist_out}}
-        """)), reg)
-    ex = RealtimeExecutor(g, inline=inline, stall_timeout_s=0.3)
+    ex = RealtimeExecutor(_stuck_graph(write_yaml, source=SlowClosingCounter), inline=inline, stall_timeout_s=0.3)
     res = _run_bounded(ex)
     assert res.exit_code == 1 and res.error_node == "r", res.reason
     assert ex.rts["motor"].plugin.last == 0.0  # the motion sink was stopped
