@@ -40,6 +40,7 @@ Colour = Literal["red", "green", "blue", "yellow"]
 #: Eq. 3's case order (the first matching case wins) and label values.
 COLOUR_ORDER: tuple[str, ...] = ("red", "green", "blue", "yellow")
 LABEL_VALUES: dict[str, int] = {"red": 255, "green": 200, "blue": 150, "yellow": 100}
+YELLOW = LABEL_VALUES["yellow"]
 
 # plane indices
 _Y, _CR, _CB = 0, 1, 2  # YCrCb planes, OpenCV's order
@@ -165,6 +166,19 @@ def _y601(b, g, r):
     return np.int32(s >> np.int32(14))
 
 
+@njit(cache=True, inline="always")
+def _cb601(b8, g8, r8):
+    """Cb of one BGR pixel (uint8 values) in OpenCV's 14-bit fixed point, Y computed, not stored;
+    every intermediate int32 (numba widens int32 arithmetic to int64 otherwise: half the SIMD width)."""
+    b = np.int32(b8)
+    s = np.int32(np.int32(np.int32(1868) * b) + np.int32(np.int32(9617) * np.int32(g8))
+                 + np.int32(np.int32(4899) * np.int32(r8)) + np.int32(8192))
+    y = np.int32(s >> np.int32(14))
+    c = np.int32(np.int32(np.int32(b - y) * np.int32(9241)) + np.int32(2105344))
+    c = np.int32(c >> np.int32(14))
+    return np.uint8(min(max(c, np.int32(0)), np.int32(255)))
+
+
 @njit(cache=True)
 def _cb_eq1_below(bgr, cb, words, limit, h_min, rowmin):
     """BGR -> Cb plane (OpenCV 14-bit fixed point; Y computed, not stored) and Eq. 1's
@@ -180,21 +194,13 @@ def _cb_eq1_below(bgr, cb, words, limit, h_min, rowmin):
     ``rowmin`` (H,) uint8 receives each row's minimum Cb when ``limit <= 128`` (for :func:`_cr_mean_at`).
     """
     h, w = bgr.shape[0], bgr.shape[1]
-    flat = bgr.reshape(h, w * 3)
     sub = np.zeros((4, 256), np.int32)
+    flat = bgr.reshape(h, w * 3)
     for i in range(h):  # conversion alone first: it vectorises best without the histogram code
         src = flat[i]
         o = cb[i]
         for j in range(w):
-            b = np.int32(src[3 * j])
-            g = np.int32(src[3 * j + 1])
-            r = np.int32(src[3 * j + 2])
-            s = np.int32(np.int32(np.int32(1868) * b) + np.int32(np.int32(9617) * g)
-                         + np.int32(np.int32(4899) * r) + np.int32(8192))
-            y = np.int32(s >> np.int32(14))
-            c = np.int32(np.int32(np.int32(b - y) * np.int32(9241)) + np.int32(2105344))
-            c = np.int32(c >> np.int32(14))
-            o[j] = np.uint8(min(max(c, np.int32(0)), np.int32(255)))
+            o[j] = _cb601(src[3 * j], src[3 * j + 1], src[3 * j + 2])
         pad = o[w:]
         for j in range(pad.shape[0]):
             pad[j] = np.uint8(255)
@@ -260,16 +266,21 @@ def _cb_eq1_below(bgr, cb, words, limit, h_min, rowmin):
 
 
 @njit(cache=True)
-def _yellow_mask(bgr, plane, words, out, limit, h_min, hue_check, tol, value):
+def _yellow_mask(bgr, limit, h_min, hue_check, tol, value):
     """The whole yellow-only YCbCr path in one call: Cb and Eq. 1's T (:func:`_cb_eq1_below`), the
     yellow hue check (:func:`_cr_mean_at`, :func:`_yellow_hue`), Eq. 2's strict band as inclusive
-    integers (:func:`_gt` / :func:`_lt`, as :func:`_ycbcr_rules`) and the labelling; returns T
-    (-1: nothing labelled).
+    integers (:func:`_gt` / :func:`_lt`, as :func:`_ycbcr_rules`) and the labelling; returns the
+    (H, W) uint8 mask and T (-1: nothing labelled).
 
-    ``plane`` is ``out`` when W % 8 == 0 (labelled in place), else a wider (H, Wp) buffer. Rows whose
-    recorded minimum Cb is above the band's upper bound hold no label and are only zeroed.
+    Cb goes into the mask itself when W % 8 == 0 (labelled in place), else into a wider (H, Wp)
+    buffer (uint64 words need Wp % 8 == 0). Rows whose recorded minimum Cb is above the band's
+    upper bound hold no label and are only zeroed. Everything is allocated here, so the call from
+    Python passes one array (each array argument costs the dispatcher ~0.2 us).
     """
-    h, w = out.shape
+    h, w = bgr.shape[0], bgr.shape[1]
+    out = np.empty((h, w), np.uint8)
+    plane = out if w % 8 == 0 else np.empty((h, w + 8 - w % 8), np.uint8)
+    words = plane.view(np.uint64)
     rowmin = np.zeros(h, np.uint8)  # 0 = not recorded (limit > 128): every row is labelled
     t = _cb_eq1_below(bgr, plane, words, limit, h_min, rowmin)
     if t >= 0 and hue_check:
@@ -294,7 +305,7 @@ def _yellow_mask(bgr, plane, words, out, limit, h_min, hue_check, tol, value):
             _band_row_inplace(o, lo, hi, value)
         else:
             _band_row(plane[i], o, lo, hi, value)
-    return t
+    return out, t
 
 
 @njit(cache=True)
@@ -618,9 +629,12 @@ def colour_planes(image: np.ndarray, space: str, want_hist: tuple[bool, bool, bo
 
 def _check_bgr(image: np.ndarray) -> np.ndarray:
     arr = np.asarray(image)
-    if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
+    if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != _UINT8:
         raise ValueError(f"colour threshold needs an (H, W, 3) uint8 BGR image, got {arr.dtype} {arr.shape}")
-    return np.ascontiguousarray(arr)
+    return arr if arr.flags.c_contiguous else np.ascontiguousarray(arr)
+
+
+_UINT8 = np.dtype(np.uint8)
 
 
 def threshold_image(image: np.ndarray, params: ThresholdParams | None = None, **overrides) -> np.ndarray:
@@ -650,6 +664,8 @@ def threshold_image(image: np.ndarray, params: ThresholdParams | None = None, **
     if overrides:
         p = ThresholdParams(**{**p.model_dump(), **overrides})
     bgr = _check_bgr(image)
+    if p.space == "ycbcr" and p.colours == ("yellow",):  # the default, per frame: the short path
+        return _yellow_ycbcr(bgr, p)
     out = np.empty(bgr.shape[:2], np.uint8)
     if p.space == "hsi":
         h_lo, h_hi, s_lo, s_hi, vals = _hsi_bounds(p)
@@ -657,7 +673,7 @@ def threshold_image(image: np.ndarray, params: ThresholdParams | None = None, **
         return out
     want = set(p.colours)
     if p.space == "ycbcr" and want == {"yellow"}:
-        return _yellow_ycbcr(bgr, p, out)
+        return _yellow_ycbcr(bgr, p)
     if p.space == "ycbcr":
         want_hist = (False, bool(want & {"red", "blue"}), bool(want & {"blue", "yellow"}))
         planes, hist = colour_planes(bgr, "ycbcr", want_hist)
@@ -678,7 +694,7 @@ def threshold_image(image: np.ndarray, params: ThresholdParams | None = None, **
     return out
 
 
-def _yellow_ycbcr(bgr: np.ndarray, p: ThresholdParams, out: np.ndarray) -> np.ndarray:
+def _yellow_ycbcr(bgr: np.ndarray, p: ThresholdParams) -> np.ndarray:
     """Eq. 1-2 for the single-colour (yellow) case: only Cb is computed, into ``out``.
 
     With a neutral band, a T at or above ``128 - band`` is rejected anyway, so only the bins
@@ -687,12 +703,8 @@ def _yellow_ycbcr(bgr: np.ndarray, p: ThresholdParams, out: np.ndarray) -> np.nd
     the full T lies at or above the limit, where the band check rejects it). One kernel call
     (:func:`_yellow_mask`) does T, the hue check and the band.
     """
-    limit = 256 if p.neutral_band is None else 128 - p.neutral_band
-    h, w = out.shape
-    plane = out if w % 8 == 0 else np.empty((h, w + 8 - w % 8), np.uint8)  # uint64 words need Wp % 8 == 0
-    _yellow_mask(bgr, plane, plane.view(np.uint64), out, limit, p.h, p.yellow_hue_check, p.tolerance,
-                 LABEL_VALUES["yellow"])
-    return out
+    band = p.neutral_band
+    return _yellow_mask(bgr, 256 if band is None else 128 - band, p.h, p.yellow_hue_check, p.tolerance, YELLOW)[0]
 
 
 def warmup() -> None:
