@@ -78,8 +78,10 @@ def start_problems(world: World, robot: RobotProfile) -> list[tuple[tuple[str | 
     world (:func:`schemas.robot.load_model_file`'s ``check``): its footprint at the start pose
     reaching into a wall or overlapping a box that stands in its height. Either is a contact from
     the first tick, and the simulator refuses every move that ends in contact, so the run would
-    last to its time limit without moving (one collision, path length 0). The nominal box poses
-    are checked; a world's ``variation.position_m`` may still move a box into the footprint.
+    last to its time limit without moving (one collision, path length 0). A box that takes part
+    in the world's variation is checked at the farthest the variation can move it: up to
+    ``sqrt(2) * position_m`` (x and y each drawn within +-position_m) plus ``r * yaw_rad`` at a
+    corner (r its half-diagonal), so that no seed puts it on the robot.
     """
     fp = robot.footprint
     x, y, yaw = world.start
@@ -97,12 +99,22 @@ def start_problems(world: World, robot: RobotProfile) -> list[tuple[tuple[str | 
         if d >= 0:
             found.append((("start",), f"{where} reaches {d:.3g} m into the wall at {wall}: {stuck}; move the start "
                                       f"inside the arena by at least that", list(world.start)))
+    var = world.variation
     for i, b in enumerate(world.boxes):
         if b.z_m >= fp.height_m:  # above the robot (as Simulator.clearance)
             continue
-        if polygon_distance(foot, rect_corners(b.pose[0], b.pose[1], b.pose[2], b.size[0], b.size[1])) <= 0.0:
+        d = polygon_distance(foot, rect_corners(b.pose[0], b.pose[1], b.pose[2], b.size[0], b.size[1]))
+        reach = (math.sqrt(2.0) * var.position_m + 0.5 * math.hypot(b.size[0], b.size[1]) * var.yaw_rad) if b.vary else 0.0
+        if d <= 0.0:
             found.append((("boxes", i, "pose"), f"box {b.name!r} overlaps {where}: {stuck}; move the box or the "
                                                 f"world's start", list(b.pose)))
+        elif d <= reach:
+            found.append((("boxes", i, "pose"), f"box {b.name!r} is {d:.3g} m from {where}, and the world's "
+                                                f"variation (position_m {var.position_m:g} m, yaw_rad "
+                                                f"{math.degrees(var.yaw_rad):g} deg) can move it {reach:.3g} m: some "
+                                                f"seeds would put it on the robot from the first tick; move the box or "
+                                                f"the world's start, reduce the variation, or give the box vary: false",
+                          list(b.pose)))
     return found
 
 

@@ -376,3 +376,41 @@ def test_a_deadband_alone_and_a_params_goal_outside_are_found():
     (line,) = problems(ROTATED, ["sim.params.goal=[50, 0]"])
     assert line.startswith("--set:1:17: node 'sim' params.goal: the goal (50, 0) is not inside the arena"), line
     load_graph(ROTATED, ["sim.params.goal=[3, 0]"])
+
+
+def test_a_box_the_world_variation_can_move_onto_the_start_is_found(tmp_path):
+    """start_problems checked the nominal poses only: a box 5 cm clear of the footprint in a world
+    with position_m: 0.1 passed check, and the seeds that moved it onto the robot ran to the time
+    limit without moving. Checked now at the farthest the variation can move it; vary: false, or a
+    box beyond that reach, passes."""
+    w = write(tmp_path / "w.yaml", """
+        name: near
+        arena: {length_m: 10.0, width_m: 6.0, centre: [3.5, 0.0]}
+        start: [0.0, 0.0, 0.0]
+        goal: {x: 7.0, y: 0.0}
+        variation: {position_m: 0.1, yaw_rad: "3 deg"}
+        boxes:
+          - {name: close, preset: type_i, pose: [0.0, 0.67, 0.0]}
+          - {name: far, preset: type_i, pose: [3.0, 0.0, 0.0]}
+        """)
+    p = sim_pipeline(tmp_path)
+    (line,) = problems(p)
+    where = "the robot's footprint at the start (0.78 x 0.54 m centred on (0, 0), yaw 0 deg)"
+    # clear by 0.67 - 0.27 - half the box's width; reach sqrt(2) * 0.1 + half-diagonal * 3 deg
+    assert line.startswith(f"{at(w, 'pose: [0.0, 0.67')}: node 'sim' params.world: boxes.0.pose: box 'close' is "), line
+    assert f"m from {where}, and the world's variation (position_m 0.1 m, yaw_rad 3 deg) can move it " in line, line
+    assert line.endswith("some seeds would put it on the robot from the first tick; move the box or the world's "
+                         "start, reduce the variation, or give the box vary: false"), line
+    from drivers.sim.world import rect_corners, polygon_distance, vary_world
+    from schemas.robot import World, load_model_file
+    world = load_model_file(w, World, "world")
+    foot = rect_corners(0.0, 0.0, 0.0, 0.78, 0.54)
+    hits = []
+    for seed in range(200):  # the check is not idle: some seeds do put the box on the robot
+        b = vary_world(world, seed).boxes[0]
+        hits.append(polygon_distance(foot, rect_corners(b.pose[0], b.pose[1], b.pose[2], b.size[0], b.size[1])) <= 0)
+    assert any(hits)
+    w.write_text(w.read_text().replace("pose: [0.0, 0.67, 0.0]}", "pose: [0.0, 0.67, 0.0], vary: false}"))
+    load_graph(p)
+    w.write_text(w.read_text().replace("pose: [0.0, 0.67, 0.0], vary: false}", "pose: [0.0, 0.9, 0.0]}"))
+    load_graph(p)
