@@ -78,10 +78,27 @@ def executor_kind(graph: Graph, executor: str | None = None, host: str | None = 
     return executor_of(graph.spec, executor, host)
 
 
+def check_executor(graph: Graph, executor: str | None = None, host: str | None = None) -> str:
+    """The executor kind a run uses, or ValueError (the CLI's exit 2) for a choice that cannot run:
+    the zenoh executor without ``--host``, a host the pipeline does not declare, an unknown
+    executor (a declared host without nodes is a validation error already). Called before a run touches its report directory, so a command-line
+    mistake never clears the previous run's report."""
+    kind = executor_kind(graph, executor, host)
+    if kind not in ("lockstep", "realtime", "zenoh"):
+        raise ValueError(f"unknown executor {kind!r} (lockstep, realtime, zenoh)")
+    if kind == "zenoh":
+        if not host:
+            raise ValueError(f"the zenoh executor needs --host NAME (one of the pipeline's hosts: "
+                             f"{', '.join(graph.spec.hosts) or 'none declared'})")
+        if host not in graph.spec.hosts:
+            raise ValueError(f"host {host!r} is not declared in the pipeline (hosts: {', '.join(graph.spec.hosts)})")
+    return kind
+
+
 def make_executor(graph: Graph, executor: str | None = None, host: str | None = None, seed: int = 0,
                   report_dir: Path | None = None, on_output: Callable[[str, str, Message], None] | None = None,
                   peer_timeout_s: float = 30.0, stall_timeout_s: float | None = None):
-    kind = executor_kind(graph, executor, host)
+    kind = check_executor(graph, executor, host)
     if kind == "lockstep":
         from nav_core.executors.lockstep import LockstepExecutor
         return LockstepExecutor(graph, seed=seed, report_dir=report_dir, on_output=on_output)
@@ -90,16 +107,11 @@ def make_executor(graph: Graph, executor: str | None = None, host: str | None = 
         return RealtimeExecutor(graph, seed=seed, report_dir=report_dir, on_output=on_output,
                                 stall_timeout_s=stall_timeout_s)
     if kind == "zenoh":
-        if not host:
-            raise ValueError(f"the zenoh executor needs --host NAME (one of the pipeline's hosts: "
-                             f"{', '.join(graph.spec.hosts) or 'none declared'})")
-        if host not in graph.spec.hosts:
-            raise ValueError(f"host {host!r} is not declared in the pipeline (hosts: {', '.join(graph.spec.hosts)})")
         from nav_core.transport.zenoh_transport import ZenohTransport
         transport = ZenohTransport.for_host(graph.spec.hosts, host, base_dir=graph.host_dirs.get(host, graph.base_dir))
         return RealtimeExecutor(graph, seed=seed, report_dir=report_dir, host=host, transport=transport,
                                 on_output=on_output, peer_timeout_s=peer_timeout_s, stall_timeout_s=stall_timeout_s)
-    raise ValueError(f"unknown executor {kind!r} (lockstep, realtime, zenoh)")
+    raise AssertionError(kind)  # check_executor knows every kind
 
 
 def _collect_reports(ex, rdir: Path | None, summary: dict[str, Any], result: RunResult) -> None:
@@ -160,6 +172,7 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
               peer_timeout_s: float = 30.0, stall_timeout_s: float | None = None) -> RunResult:
     rdir = Path(report_dir) if report_dir is not None else None
     lock = None
+    check_executor(graph, executor, host)  # a command-line mistake leaves the previous report alone
     if rdir is not None:
         if rdir.exists() and not rdir.is_dir():
             raise NotADirectoryError(f"report directory {rdir} is a file, not a directory")

@@ -843,6 +843,37 @@ def test_a_run_killed_before_its_summary_leaves_no_earlier_summary(write_yaml, t
     assert run.returncode == -signal.SIGKILL
     assert not (rep / "summary.json").exists() and (rep / "notes.txt").read_text() == "mine"
 
+
+@pytest.mark.parametrize("args, said", [
+    (["--executor", "zenoh"], "the zenoh executor needs --host NAME"),
+    (["--host", "nowhere"], "host 'nowhere' is not declared in "),
+])
+def test_a_command_line_mistake_leaves_the_previous_report_alone(write_yaml, tmp_path, args, said):
+    """An audit: `navflow run P --executor zenoh --report DIR` without --host (exit 2) had already
+    cleared DIR: the previous run's summary.json, trajectory and ranges were gone. The executor and
+    host are checked before the report directory is touched."""
+    import subprocess
+
+    path = write_yaml("two.yaml", """
+        name: two
+        hosts: {robot: {listen: ["tcp/127.0.0.1:7999"]}, base: {connect: ["tcp/127.0.0.1:7999"]}}
+        nodes:
+          a: {plugin: core.counter, host: robot, params: {count: 3}}
+          rec: {plugin: core.recorder, host: base, inputs: {msg: a/twist}}
+        """)
+    rep = tmp_path / "rep"
+    cli = [sys.executable, "-m", "nav_core.cli", "run", str(path)]
+    first = subprocess.run([*cli, "--executor", "lockstep", "--frames", "3", "--report", str(rep)], capture_output=True, text=True)
+    assert first.returncode == 0, first.stderr
+    before = {p.name: p.read_bytes() for p in rep.iterdir()}
+    assert "summary.json" in before
+    bad = subprocess.run([*cli, *args, "--frames", "3", "--report", str(rep)], capture_output=True, text=True)
+    assert bad.returncode == 2 and said in bad.stderr, bad.stderr
+    assert {p.name: p.read_bytes() for p in rep.iterdir()} == before
+    fresh = tmp_path / "fresh"
+    assert subprocess.run([*cli, *args, "--report", str(fresh)], capture_output=True, text=True).returncode == 2
+    assert not fresh.exists()  # no empty directory left either
+
 class MismatchedStereo(Counter):
     """A stereo driver whose right camera gives half-size frames (a user's driver plugin)."""
 
