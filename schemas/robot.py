@@ -284,6 +284,8 @@ class Sonar(_Model):
             bad = [i for i in getattr(self, name) if not 0 <= i < self.count]
             if bad:
                 raise ValueError(f"sonar.{name}: indices {bad} outside 0..{self.count - 1}")
+        if (why := unfired_front(self.schedule, self)) is not None:
+            raise ValueError(f"sonar.schedule {why}")
         return self
 
 
@@ -299,6 +301,22 @@ def schedule_problem(schedule: list[list[int]] | None, count: int) -> str | None
                 return f"sensor {i} is in slots {seen[i]} and {k}: each sensor fires once a scan"
             seen[i] = k
     return None
+
+
+def unfired_front(schedule: list[list[int]] | None, sonar: Any) -> str | None:
+    """Why a firing ``schedule`` leaves a front sonar of ``sonar`` (its ``front_left`` /
+    ``front_right``) unfired, or None. An unfired sensor's reading is invalid every scan, and the
+    motion algorithm reads an invalid front sonar as free space: the robot would drive into what
+    only that sensor could see. None (every sensor at once) fires them all."""
+    if schedule is None:
+        return None
+    fired = {i for group in schedule for i in group}
+    missing = sorted(i for i in {*sonar.front_left, *sonar.front_right} if i not in fired)
+    if not missing:
+        return None
+    return (f"never fires front sonar{'s' if len(missing) > 1 else ''} {missing} (sonar.front_left/front_right): "
+            f"an unfired sensor is invalid every scan, and the motion algorithm reads it as free space; "
+            f"put {'them' if len(missing) > 1 else 'it'} in a slot")
 
 
 class RobotProfile(_Model):

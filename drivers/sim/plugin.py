@@ -44,7 +44,7 @@ class MujocoSim(Plugin):
             None, gt=0, description="camera rate (Hz); None = the profile's fps. The sim's tick rate 1 / dt divided "
             "by a whole number (a frame every n ticks): 20, 10, 6.66667, 5, ... on a 20 Hz clock")
         sonar_rate_hz: float = Field(10.0, gt=0, description="sonar scan rate (Hz), 1 / dt over a whole number")
-        seed: int | None = Field(None, description="seed of world variation and sensor noise (None: the run's seed)")
+        seed: int | None = Field(None, ge=0, description="seed of world variation and sensor noise (None: the run's seed)")
         goal: tuple[float, float] | None = Field(None, description="goal (x, y) in m overriding the world's")
         goal_tolerance_m: float | None = Field(None, gt=0, description="arrival tolerance (m); None = the world's")
         max_time_s: float = Field(120.0, gt=0, description="sim time limit (s)")
@@ -58,7 +58,7 @@ class MujocoSim(Plugin):
             None, description="render gt_mask and gt_depth with each camera frame; None = when something reads "
             "either (a wired input, or an executor tapping every output: studies, tests): the renders cost more "
             "than the colour pair")
-        command_timeout_s: float = Field(0.5, gt=0, description="no fresh command for this long -> zero velocity")
+        command_timeout_s: float = Field(0.5, gt=0, le=5.0, description="no fresh command for this long -> zero velocity (s; at most 5: the robot would drive on a stopped controller's last command that long)")
         report_title: str | None = Field(None, description="a label for trajectory.png's title, e.g. the run's "
                                          "variant ('vision+sonar'); None: the world and the robot only")
         sonar_schedule: list[list[int]] | None = Field(
@@ -90,7 +90,7 @@ class MujocoSim(Plugin):
         clock (:meth:`_rate_problem`)."""
         found = super().check_params(params, ctx)
         from drivers.sim.world import start_problems
-        from schemas.robot import RobotProfile, World, load_model_file, load_robot_profile, schedule_problem
+        from schemas.robot import RobotProfile, World, load_model_file, load_robot_profile, schedule_problem, unfired_front
 
         missing = {name for name, _ in found}
         robot: RobotProfile | None = None
@@ -142,6 +142,8 @@ class MujocoSim(Plugin):
                 if why is not None:
                     found.append(("sonar_rate_hz", why))
                 if (why := schedule_problem(params.sonar_schedule, robot.sonar.count)) is not None:
+                    found.append(("sonar_schedule", why))
+                elif (why := unfired_front(params.sonar_schedule, robot.sonar)) is not None:
                     found.append(("sonar_schedule", why))
         return found
 

@@ -252,6 +252,11 @@ def motion_step(state: MotionState, odom: Odometry, goal: Goal, vision: Sighting
     return v, w, MotionState(phase="go_to_goal", goal_xy=gxy), f"d={dist:.2f} m e={err:.2f} rad"
 
 
+#: the longest a sensor's last message may steer the robot (s): a timeout is a safety bound, and
+#: 1e9 (accepted until session 15) let a frozen vision host's last range drive the robot into a box
+MAX_STALE_S = 5.0
+
+
 class AtrvMotion(Plugin):
     """ATRV-mini motion algorithm (Tsalatsanis 2007, Fig. 10): avoid with sonar and vision, then seek the goal.
 
@@ -273,9 +278,9 @@ class AtrvMotion(Plugin):
         stop_m: float | None = Field(0.3, gt=0, description="an obstacle nearer than this to a front sonar or the cameras (m) stops forward motion: the robot turns on the spot toward the free side until it is clear (not in the paper, whose avoidance keeps half speed whatever the range); None: the paper's rule")
         use_sonar: bool = Field(True, description="use the sonar ring")
         use_vision: bool = Field(True, description="use vision RangeEstimates")
-        sonar_timeout_s: float = Field(1.0, gt=0, description="a sonar scan older than this is ignored (s)")
-        range_timeout_s: float = Field(1.0, gt=0, description="a RangeEstimate older than this is ignored (s); the paper needs 0.43 s per measurement (Sec. 3.9)")
-        odom_timeout_s: float = Field(0.5, gt=0, description="odometry older than this (against the run clock) stops the robot (s)")
+        sonar_timeout_s: float = Field(1.0, gt=0, le=MAX_STALE_S, description="a sonar scan older than this is ignored (s; at most 5: the robot would drive on a stopped sensor's last scan that long)")
+        range_timeout_s: float = Field(1.0, gt=0, le=MAX_STALE_S, description="a RangeEstimate older than this is ignored (s; at most 5); the paper needs 0.43 s per measurement (Sec. 3.9)")
+        odom_timeout_s: float = Field(0.5, gt=0, le=MAX_STALE_S, description="odometry older than this (against the run clock) stops the robot (s; at most 5)")
         stop_when_blind: bool = Field(True, description="stop while any enabled sensor (use_vision / use_sonar with its input wired) is missing or stale: sonar alone misses the low boxes vision sees")
         goal_controller: str | None = path_param(None, description="fuzzy goal-controller YAML (relative to the YAML file that sets it); None: the default table")
         arrive_fraction: float = Field(0.5, gt=0, le=1, description="stop when the odometry puts the goal within this fraction of its tolerance, leaving the rest for odometry drift")
@@ -311,6 +316,17 @@ class AtrvMotion(Plugin):
                                   f"is only stopped for once it is seen"))
         left = p.sonar_left if p.sonar_left is not None else ctx.profile("sonar", "front_left")
         right = p.sonar_right if p.sonar_right is not None else ctx.profile("sonar", "front_right")
+        count = ctx.profile("sonar", "count")
+        for name, given in (("sonar_left", p.sonar_left), ("sonar_right", p.sonar_right)):
+            bad = [i for i in given or () if not (0 <= i < count if count is not None else i >= 0)]
+            if bad:  # a negative one read a sensor from the ring's other end (front-right for front-left)
+                ring = f"the robot profile's ring has {count} sonars (0..{count - 1})" if count is not None else "indices start at 0"
+                out.append((name, f"{name} {list(given)}: {bad} {'is not a sonar index' if len(bad) == 1 else 'are not sonar indices'}: {ring}"))
+        low = ctx.profile("sonar", "min_range_m")
+        if p.use_sonar and ctx.connected("sonar") and low is not None and p.sonar_detect_m <= low:
+            out.append(("sonar_detect_m", f"sonar_detect_m {p.sonar_detect_m:g} m is not above the robot profile's "
+                                          f"sonar.min_range_m {low:g} m: an echo nearer than min_range_m is invalid, "
+                                          f"so the sonars could never see an obstacle"))
         if p.use_sonar and ctx.connected("sonar") and not (left and right):
             out.append(("use_sonar", "use_sonar is on but no front sonar indices are known (set params sonar_left "
                                      "and sonar_right, give the robot profile sonar.front_left/front_right, or set "

@@ -47,7 +47,7 @@ from typing import Literal
 
 import numpy as np
 from nav_core.jit import njit
-from pydantic import Field
+from pydantic import Field, ValidationInfo, field_validator
 
 from nav_core.plugin import Input, OddInt, Output, Plugin, PluginParams
 from plugins.stereo.geometry import _as_u8, mask_bbox, region_maxima
@@ -950,6 +950,14 @@ class Correspond(Plugin):
             -320, description="smallest d = u_left - u_right searched, px (toed-in rigs give d < 0 beyond convergence)"
         )
         max_disparity: int = Field(320, description="largest d = u_left - u_right searched, px (clipped to the image)")
+
+        @field_validator("max_disparity")
+        @classmethod
+        def _range_not_empty(cls, v: int, info: ValidationInfo) -> int:
+            low = info.data.get("min_disparity")
+            if low is not None and v < low:  # match_points refused it at the first frame (exit 1)
+                raise ValueError(f"max_disparity {v} is below min_disparity {low}: no disparity would be searched")
+            return v
         dy_range: int = Field(2, ge=0, le=16, description="rows searched above and below the point, px (paper's d_y)")
         subpixel: bool = Field(False, description="parabola fit on the correlation peak in u")
         image: Literal["mask", "grey"] = Field(

@@ -414,3 +414,55 @@ def test_a_box_the_world_variation_can_move_onto_the_start_is_found(tmp_path):
     load_graph(p)
     w.write_text(w.read_text().replace("pose: [0.0, 0.67, 0.0], vary: false}", "pose: [0.0, 0.9, 0.0]}"))
     load_graph(p)
+
+
+# --- 4. sensor settings that would leave the robot blind, found at check ---------------------------------------------
+BLIND = "an unfired sensor is invalid every scan, and the motion algorithm reads it as free space"
+
+
+@pytest.mark.parametrize("override, where, says", [
+    # a front sonar that never fires is invalid every scan, which sonar_side / sonar_sighting read as free
+    ("sim.params.sonar_schedule=[[10]]", "--set:1:27: node 'sim' params.sonar_schedule",
+     f"never fires front sonars [0, 1, 2, 3, 20, 21, 22, 23] (sonar.front_left/front_right): {BLIND}; put them in a slot"),
+    ("sim.params.sonar_schedule=[[0, 1, 2, 3, 20, 21, 22], [4]]", "--set:1:27: node 'sim' params.sonar_schedule",
+     f"never fires front sonar [23] (sonar.front_left/front_right): {BLIND}; put it in a slot"),
+    ("robot.sonar.schedule=[[5]]", "--set:1:1: robot.sonar",
+     f"sonar.schedule never fires front sonars [0, 1, 2, 3, 20, 21, 22, 23] (sonar.front_left/front_right): {BLIND}; "
+     "put them in a slot"),
+    # every echo nearer than min_range_m is invalid: with it above sonar_detect_m no obstacle is ever seen
+    ("robot.sonar.min_range_m=1.5", "node 'motion' params.sonar_detect_m",
+     "sonar_detect_m 1 m is not above the robot profile's sonar.min_range_m 1.5 m: an echo nearer than "
+     "min_range_m is invalid, so the sonars could never see an obstacle"),
+    # 99 failed at tick 1 (exit 1); -1..-4 read sensors 23..20, the front-RIGHT ones, as front-left (exit 0)
+    ("motion.params.sonar_left=[0,1,99]", "--set:1:26: node 'motion' params.sonar_left",
+     "sonar_left [0, 1, 99]: [99] is not a sonar index: the robot profile's ring has 24 sonars (0..23)"),
+    ("motion.params.sonar_left=[-1,-2,-3,-4]", "--set:1:26: node 'motion' params.sonar_left",
+     "sonar_left [-1, -2, -3, -4]: [-1, -2, -3, -4] are not sonar indices: the robot profile's ring has 24 sonars (0..23)"),
+    # a timeout is a safety bound: 1e9 let a frozen vision host's last range drive the robot into a box
+    ("motion.params.range_timeout_s=1e9", "--set:1:31: node 'motion' params.range_timeout_s",
+     "Input should be less than or equal to 5 (got 1000000000.0)"),
+    ("sim.params.command_timeout_s=100", "--set:1:30: node 'sim' params.command_timeout_s",
+     "Input should be less than or equal to 5 (got 100)"),
+])
+def test_sensor_settings_that_would_leave_the_robot_blind_are_refused_at_check(override, where, says):
+    """An audit: each of these passed check, and a sonar-only run drove into boxes (collisions 2-4,
+    exit 0), failed at its first tick, or read the wrong side's sensors."""
+    r = navflow("check", str(ROTATED), "--set", override)
+    assert r.returncode == 2, r.stderr
+    (line,) = r.stderr.splitlines()
+    assert where in line and line.endswith(says), line
+
+
+@pytest.mark.parametrize("overrides, says", [
+    (["correspond.params.min_disparity=400", "correspond.params.max_disparity=-400"],
+     "--set:2:33: node 'correspond' params.max_disparity: max_disparity -400 is below min_disparity 400: no "
+     "disparity would be searched (got -400)"),
+    (["sim.params.seed=-5"], "--set:1:17: node 'sim' params.seed: Input should be greater than or equal to 0 (got -5)"),
+])
+def test_params_that_failed_at_the_first_tick_are_refused_at_check(overrides, says):
+    """An audit: both passed check and then failed the run (exit 1) with a message naming no param:
+    'ValueError: max_disparity -400 < min_disparity 400' from the first frame's match, and numpy's
+    'expected non-negative integer' from the simulator's setup."""
+    args = [a for o in overrides for a in ("--set", o)]
+    r = navflow("check", str(ROTATED), *args)
+    assert (r.returncode, r.stderr) == (2, says + "\n"), r.stderr
