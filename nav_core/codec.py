@@ -501,6 +501,15 @@ def _decode_known(mv: memoryview, scalars_json: bytes, data_start: int, known: t
 # choices), and the message is built directly from the values (they have the field types by
 # construction). Format 1 (JSON scalars) is still read, and written for the other types.
 _PREFIX2 = struct.Struct("<3sBIII")
+#: a message whose data section (its arrays) is at most this long has it checksummed too: the
+#: CRC-32 of the data section is the scalar block's last 4 bytes (so the prefix's CRC covers it),
+#: flagged by :data:`_ARRAYS_CRC` in the block length. A range estimate or a sonar scan whose array
+#: bytes were damaged decoded as valid (0.8 m read as 1.4e308 m: "no obstacle"). Larger sections
+#: (camera frames, masks, disparity maps) are left to the link's own checksums (TCP): a CRC-32 of
+#: a 230 KB frame costs ~45 us on each side of a hop, a pixel flip steers nothing by itself
+CRC_ARRAYS_MAX = 64 << 10
+_ARRAYS_CRC = 1 << 31
+_CRC4 = struct.Struct("<I")
 _CODES = {int: "q", float: "d", bool: "?", str: "s"}
 _BOUNDS = {"Ge": ">=", "Gt": ">", "Le": "<=", "Lt": "<"}
 
@@ -697,8 +706,31 @@ def _encode2(msg: Message, plan: _Plan2) -> list:
     block = plan.fmt.pack(*vals)
     if strs:
         block = b"".join((block, *strs))
-    parts: list[Any] = [_PREFIX2.pack(MAGIC, 2, len(head), len(block), zlib.crc32(block, hcrc)), head, block]
+    blen = len(block)
+    acrc = _data_crc(offsets, views)
+    if acrc is not None:
+        block += _CRC4.pack(acrc)
+        blen = len(block) | _ARRAYS_CRC
+    parts: list[Any] = [_PREFIX2.pack(MAGIC, 2, len(head), blen, zlib.crc32(block, hcrc)), head, block]
     return _data_parts(parts, _PREFIX2.size + len(head) + len(block), offsets, views)
+
+
+def _data_crc(offsets: tuple[int, ...], views: list) -> int | None:
+    """CRC-32 of the data section :func:`_data_parts` writes for ``views`` (each array at its
+    offset, zero gaps between), or None: no arrays, or more than :data:`CRC_ARRAYS_MAX` bytes."""
+    if not views:
+        return None
+    end = offsets[-1] + views[-1].nbytes
+    if end > CRC_ARRAYS_MAX:
+        return None
+    crc, pos = 0, 0
+    for off, arr in zip(offsets, views):
+        if off > pos:
+            crc = zlib.crc32(_PAD[:off - pos], crc)
+        if arr.nbytes:
+            crc = zlib.crc32(memoryview(arr).cast("B"), crc)
+        pos = off + arr.nbytes
+    return crc
 
 
 # registered class -> its format-2 plan, once :func:`_encode2` encoded one of its messages: the
@@ -737,6 +769,17 @@ def _encode2_into(msg: Message, plan: _Plan2, out: bytearray) -> bool:
     block = plan.fmt.pack(*vals)
     if strs:
         block = b"".join((block, *strs))
+    covered = bool(arrays) and data_len <= CRC_ARRAYS_MAX
+    if covered:  # the data section's CRC-32 ends the block (_data_crc: the same bytes as written below)
+        crc = 0
+        k = 0
+        for off, nb, gap in slots:
+            if gap:
+                crc = zlib.crc32(_PAD[:gap], crc)
+            if nb:
+                crc = zlib.crc32(memoryview(arrays[k]).cast("B"), crc)
+            k += 1
+        block += _CRC4.pack(crc)
     hlen, blen = len(head), len(block)
     pos = 16 + hlen + blen  # _PREFIX2.size
     if arrays:
@@ -750,7 +793,7 @@ def _encode2_into(msg: Message, plan: _Plan2, out: bytearray) -> bool:
     elif n < total:
         out.extend(bytes(total - n))
     with memoryview(out) as mv:
-        _PREFIX2.pack_into(mv, 0, MAGIC, 2, hlen, blen, zlib.crc32(block, hcrc))
+        _PREFIX2.pack_into(mv, 0, MAGIC, 2, hlen, blen | _ARRAYS_CRC if covered else blen, zlib.crc32(block, hcrc))
         mv[16:16 + hlen] = head
         mv[16 + hlen:pos] = block
         if arrays:
@@ -807,6 +850,9 @@ def _decode2b(b: bytes) -> Message:
     is one constructor call)."""
     n = len(b)
     _, _, hlen, blen, crc = _PREFIX2.unpack_from(b, 0)
+    covered = blen >= _ARRAYS_CRC  # the block ends with the data section's CRC-32
+    if covered:
+        blen -= _ARRAYS_CRC
     base = 16 + hlen  # _PREFIX2.size
     end = base + blen
     if hlen > MAX_HEADER_BYTES or blen > MAX_HEADER_BYTES or end > n:
@@ -830,6 +876,9 @@ def _decode2b(b: bytes) -> Message:
     data_start = (end + 7) & -8  # _align
     if entries and n < data_start + data_len:
         raise _fail(f"{n}-byte payload is shorter than its {data_start + data_len} bytes of header and arrays (truncated?)")
+    if covered:
+        end = _check_data_crc(b, blen, end, data_start, data_len)
+        blen -= 4
     vals, strs = _scalars2(b, plan, base, blen, end)
     if len(entries) == 1:  # one array (an Image): one constructor call, read-only (b is bytes)
         dt, shape, off, nb = entries[0]
@@ -841,11 +890,26 @@ def _decode2b(b: bytes) -> Message:
     return plan.build(vals, strs, arrays)
 
 
+def _check_data_crc(b: bytes | memoryview, blen: int, end: int, data_start: int, data_len: int) -> int:
+    """Check a covered payload's data section against the CRC-32 that ends its scalar block
+    (:data:`CRC_ARRAYS_MAX`); returns where the scalars end (before those 4 bytes)."""
+    if blen < 4:
+        raise _fail(f"scalar block of {blen} bytes cannot hold the arrays' checksum (corrupt payload)")
+    (want,) = _CRC4.unpack_from(b, end - 4)
+    got = zlib.crc32(memoryview(b)[data_start:data_start + data_len]) if data_len else 0
+    if got != want:
+        raise _fail("array data checksum mismatch (corrupt payload)")
+    return end - 4
+
+
 def _decode2(mv: memoryview) -> Message:
     n = len(mv)
     if n < _PREFIX2.size:
         raise _fail(f"{n} bytes is shorter than the {_PREFIX2.size}-byte prefix (truncated?)")
     _, _, hlen, blen, crc = _PREFIX2.unpack_from(mv, 0)
+    covered = blen >= _ARRAYS_CRC  # the block ends with the data section's CRC-32
+    if covered:
+        blen -= _ARRAYS_CRC
     end = _PREFIX2.size + hlen + blen
     if hlen > MAX_HEADER_BYTES or blen > MAX_HEADER_BYTES or end > n:
         raise _fail(f"header of {hlen} + {blen} bytes does not fit in a {n}-byte payload (truncated?)")
@@ -860,6 +924,9 @@ def _decode2(mv: memoryview) -> Message:
     if entries and n < data_start + data_len:
         raise _fail(f"{n}-byte payload is shorter than its {data_start + data_len} bytes of header and arrays (truncated?)")
     base = _PREFIX2.size + hlen
+    if covered:
+        end = _check_data_crc(mv, blen, end, data_start, data_len)
+        blen -= 4
     vals, strs = _scalars2(mv, plan, base, blen, end)
     data = mv[data_start:]
     arrays = [_array(data, dt, shape, off, nb) for dt, shape, off, nb in entries]

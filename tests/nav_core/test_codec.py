@@ -374,12 +374,23 @@ def test_known_layout_path_checks_like_the_full_path():
 
 # --- format 2 (binary scalars) -------------------------------------------------------------------
 def _v2_parts(buf: bytes):
+    """(header, scalar block, data section) of a format-2 payload; a block flagged as covered
+    (bit 31 of its length: small data sections) is returned without its last 4 bytes, the data
+    section's CRC-32."""
     hlen, blen = struct.unpack_from("<II", buf, 4)
+    covered = blen >= 1 << 31
+    blen &= (1 << 31) - 1
     head, block = buf[16 : 16 + hlen], buf[16 + hlen : 16 + hlen + blen]
-    return head, block, buf[(16 + hlen + blen + 7) & ~7 :]
+    data = buf[(16 + hlen + blen + 7) & ~7 :]
+    if covered:
+        assert struct.unpack("<I", block[-4:])[0] == zlib.crc32(data)
+        block = block[:-4]
+    return head, block, data
 
 
 def _v2_build(head: bytes, block: bytes, data: bytes) -> bytes:
+    """A format-2 payload without the data section's CRC (what builds before session 15 wrote, and
+    still read)."""
     pre = struct.pack("<3sBIII", MAGIC, 2, len(head), len(block), zlib.crc32(head + block)) + head + block
     return pre + bytes(-len(pre) % 8) + data
 
@@ -396,6 +407,8 @@ def test_format2_layout_is_the_documented_one():
                     "a": [["data", "|u1", [2, 3], 0, 6]]}
     assert head == json.dumps(meta, separators=(",", ":")).encode()
     assert block == struct.pack("<qqI", 7, -5, 3) + b"cam" and data == bytes(6)
+    hlen, blen = struct.unpack_from("<II", buf, 4)  # a 6-byte data section: checksummed too
+    assert blen == (len(block) + 4) | 1 << 31 and buf[16 + hlen + len(block):][:4] == struct.pack("<I", zlib.crc32(data))
     assert encode(msg) == buf  # the cached template gives the same bytes
 
 
@@ -650,6 +663,7 @@ def test_format2_truncation_under_a_known_header_is_named():
     buf = encode(msg)
     assert type(buf) is bytes and buf[3] == 2
     hlen, blen = struct.unpack_from("<II", buf, 4)
+    blen &= (1 << 31) - 1  # bit 31: the block ends with the data section's CRC-32
     need = ((16 + hlen + blen + 7) & ~7) + 60  # the documented layout: aligned data section, 60 bytes
     assert need == len(buf)
     for known in ("kept header", "layout cache"):
@@ -707,3 +721,35 @@ def test_arrays_that_do_not_go_together_are_refused_locally_and_on_the_wire(vers
     with pytest.raises(DecodeError, match=r"^[^\n]*left(: InterestPoints: |\.)scores has 1 entries but (left\.)?points "
                                           r"has 3[^\n]*$"):
         decode(encode(foreign_pts, version=version))
+
+
+def test_a_damaged_array_of_a_small_message_is_refused_and_a_frame_is_left_to_the_link():
+    """An audit flipped bits in the array bytes of encoded messages: ~340 of 3,000 damaged
+    RangeEstimates decoded as valid, one reading its 0.8 m obstacle as 1.4e308 m ('no obstacle')
+    with valid=True. A data section up to CRC_ARRAYS_MAX bytes is checksummed now (every bit of it);
+    a camera frame's is not (a CRC-32 of 230 KB costs ~45 us a side; TCP checks it on the wire), and
+    payloads without the checksum (earlier builds') still decode."""
+    from nav_core.codec import CRC_ARRAYS_MAX
+    from schemas.messages import RangeEstimate
+
+    m = RangeEstimate(header=Header(seq=1, stamp_ns=1, frame_id="x"), method="m", valid=True, ranges=np.array([0.8]),
+                      bearings=np.array([0.1]), lateral=np.array([0.0]), free_left_m=0.3, free_right_m=0.2,
+                      depths=np.array([0.8] * 4))
+    buf = encode(m)
+    assert bytes(encode_into(m, bytearray())) == buf  # the per-stream fast path writes the same checksum
+    head, block, data = _v2_parts(buf)
+    start = len(buf) - len(data)
+    for bit in range(len(data) * 8):
+        bad = bytearray(buf)
+        bad[start + bit // 8] ^= 1 << bit % 8
+        for payload in (bytes(bad), bad):  # the bytes path and the memoryview path
+            with pytest.raises(DecodeError, match="array data checksum mismatch"):
+                decode(payload)
+    old = decode(_v2_build(head, block, data))  # as a build before the checksum wrote it
+    assert np.array_equal(old.ranges, m.ranges) and old.valid
+    frame = Image(data=np.zeros((240, 320, 3), np.uint8))
+    assert frame.data.nbytes > CRC_ARRAYS_MAX
+    fb = bytearray(encode(frame))
+    assert struct.unpack_from("<I", fb, 8)[0] < 1 << 31  # not flagged
+    fb[-1] ^= 1
+    assert decode(bytes(fb)).data[-1, -1, -1] == 1
