@@ -187,6 +187,8 @@ def test_command_line_mistakes_are_one_line_each():
         # was "navflow: error: NotADirectoryError: [Errno 20] ..." with exit 1
         (("reproduce", "atrv", "--out", "README.md/x"), "navflow reproduce atrv: error: argument --out: README.md/x: Not a directory"),
         (("reproduce", "atrv", "--out", "README.md"), "navflow reproduce atrv: error: argument --out: README.md: is a file"),
+        # was taken as the current directory: results.json and the PNGs written there
+        (("reproduce", "atrv", "--out", ""), "navflow reproduce atrv: error: argument --out: an empty path"),
         # was "pipeline file 'nothere.yaml' not found"
         (("check", "pipelines/examples/counter.yaml", "--overlay", "nothere.yaml"), "overlay file 'nothere.yaml' not found"),
     ]

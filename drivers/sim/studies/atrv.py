@@ -1098,11 +1098,11 @@ def main(argv: list[str] | None = None) -> int:
     interrupted run (Ctrl-C: exit 130) keeps what it finished. With ``--only``, an earlier
     results.json in the same ``--out`` made with the same seed and size keeps its other experiments
     (``experiments`` lists every one present, ``ran`` this run's)."""
-    from nav_core.cli import ArgumentParser, non_negative_int, positive
+    from nav_core.cli import ArgumentParser, non_negative_int, path_arg, positive
 
     ap = ArgumentParser(prog="navflow reproduce atrv",
                         description="Reproduce the ATRV-mini paper's range, colour and navigation experiments")
-    ap.add_argument("--out", default="runs/reproduce_atrv",
+    ap.add_argument("--out", default="runs/reproduce_atrv", type=path_arg,
                     help="output directory for results.json and the PNGs (default: runs/reproduce_atrv, under the current directory)")
     ap.add_argument("--seed", type=non_negative_int, default=0, help="seed of the poses, world variation and sensor noise")
     ap.add_argument("--quick", action="store_true", help="a few points per experiment (for tests)")
