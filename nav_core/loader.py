@@ -64,7 +64,63 @@ class _Loader(yaml.SafeLoader):
     """SafeLoader that rejects duplicate keys (a common silent YAML mistake) and reads exponent
     notation without a dot (``1e1``, ``2E-3``) as a number, as YAML 1.2 and JSON do: YAML 1.1 (PyYAML)
     wants ``1.0e+1`` and read ``1e1`` as a string, so ``arena: {length_m: 1e1}`` was refused as
-    "expected a length" while ``clock.rate_hz: 1e300`` passed (pydantic converts the string)."""
+    "expected a length" while ``clock.rate_hz: 1e300`` passed (pydantic converts the string).
+
+    Composing counts what the aliases expand to (every ``*name`` is constructed again in full):
+    a recursive alias (``a: &a [*a]``), nesting deeper than :data:`MAX_DEPTH` levels or a document
+    that expands past :data:`MAX_NODES` nodes (a "billion laughs" of nested aliases) is refused at
+    the alias or node that crosses the limit. Without it they ended in a RecursionError with no
+    file:line, or took minutes and gigabytes of memory."""
+
+    def __init__(self, stream: Any) -> None:
+        super().__init__(stream)
+        self._depth = 0  # the level of the node being composed
+        self._reach = 0  # the deepest level the current node reaches, aliases expanded
+        self._total = 0  # nodes so far, aliases expanded
+        self._open: set[str] = set()  # anchors whose node is being composed
+        self._anchored: dict[str, tuple[int, int]] = {}  # anchor -> (its nodes, its height), expanded
+
+    def _grow(self, nodes: int, reach: int, mark: yaml.Mark, what: str) -> None:
+        self._total += nodes
+        self._reach = max(self._reach, reach)
+        if reach > MAX_DEPTH:
+            raise _Refused(None, None, f"{what} nests deeper than {MAX_DEPTH} levels (the nesting limit)", mark)
+        if self._total > MAX_NODES:
+            raise _Refused(None, None, f"{what} expands the document past {MAX_NODES:,} nodes (the alias "
+                                       f"expansion limit; an alias bomb?)", mark)
+
+    def compose_node(self, parent: Any, index: Any) -> yaml.Node:
+        event = self.peek_event()
+        level = self._depth + 1
+        if isinstance(event, yaml.AliasEvent):
+            name = event.anchor
+            if name in self._open:
+                raise _Refused(None, None, f"recursive alias *{name} inside the node &{name} anchors", event.start_mark)
+            if name in self._anchored:  # (an undefined alias: PyYAML's own error)
+                nodes, height = self._anchored[name]
+                self._grow(nodes, level + height, event.start_mark, f"alias *{name}")
+            return super().compose_node(parent, index)
+        self._grow(1, level, event.start_mark, "this node")
+        total, reach = self._total, self._reach
+        self._depth, self._reach = level, level
+        if event.anchor is not None:
+            self._open.add(event.anchor)
+        node = super().compose_node(parent, index)
+        if event.anchor is not None:
+            self._open.discard(event.anchor)
+            self._anchored[event.anchor] = (self._total - total + 1, self._reach - level)
+        self._depth, self._reach = level - 1, max(reach, self._reach)
+        return node
+
+
+#: how deep a YAML document may nest (aliases expanded); real pipelines nest under 10 levels
+MAX_DEPTH = 100
+#: how many nodes a YAML document may expand to (aliases expanded); real pipelines have a few hundred
+MAX_NODES = 1_000_000
+
+
+class _Refused(yaml.composer.ComposerError):
+    """A document past a limit of :class:`_Loader` (not a syntax error)."""
 
 
 _Loader.add_implicit_resolver(
@@ -152,7 +208,8 @@ def parse_yaml(text: str, file: str) -> tuple[Any, dict[KeyPath, Mark]]:
     except yaml.MarkedYAMLError as e:
         m = e.problem_mark or e.context_mark
         where = _mark(file, m) if m else Mark(file, 1, 1)
-        raise PipelineError([Problem(where, f"YAML syntax error: {e.problem or e.context}")]) from None
+        kind = "YAML error" if isinstance(e, _Refused) else "YAML syntax error"
+        raise PipelineError([Problem(where, f"{kind}: {e.problem or e.context}")]) from None
     except yaml.YAMLError as e:
         raise PipelineError([Problem(Mark(file, 1, 1), f"YAML error: {e}")]) from None
     marks: dict[KeyPath, Mark] = {}

@@ -224,6 +224,45 @@ def test_yaml_syntax_error_and_duplicate_key(write_yaml):
     assert one(d).startswith(f"{d}:4:3: duplicate key 'a'")
 
 
+def _check_line(path, *args, timeout=60):
+    """`navflow check path ...`: (exit code, stderr), under 2 GB of address space (an alias bomb used 5.9)."""
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "check", str(path), *args], capture_output=True,
+                       text=True, timeout=timeout, preexec_fn=limit)
+    return r.returncode, r.stderr
+
+
+def test_a_recursive_alias_or_too_deep_nesting_is_one_line_at_its_place(write_yaml):
+    # each was "navflow: error: RecursionError: maximum recursion depth exceeded", exit 1, no file:line
+    p = write_yaml("p.yaml", "name: x\na: &a [*a]\n")
+    assert _check_line(p) == (2, f"{p}:2:8: YAML error: recursive alias *a inside the node &a anchors\n")
+    rc, err = _check_line("pipelines/atrv_rotated.yaml", "--set", "motion.params.max_v=&a [*a]")
+    assert rc == 2 and err == ("--set:1:1: override 'motion.params.max_v=&a [*a]': value is not valid YAML "
+                               "(recursive alias *a inside the node &a anchors at column 5 of the value)\n"), err
+    d = write_yaml("d.yaml", "name: x\nx-deep: " + "[" * 5000 + "]" * 5000 + "\n")
+    assert _check_line(d) == (2, f"{d}:2:108: YAML error: this node nests deeper than 100 levels (the nesting limit)\n")
+    # what the aliases expand to counts: 30 aliases of an anchor 90 deep
+    c = write_yaml("c.yaml", "x-0: &a0 " + "[" * 90 + "]" * 90 + "\n"
+                   + "".join(f"x-{i}: &a{i} [*a{i - 1}]\n" for i in range(1, 30)))
+    assert _check_line(c) == (2, f"{c}:11:13: YAML error: alias *a9 nests deeper than 100 levels (the nesting limit)\n")
+
+
+def test_an_alias_bomb_is_refused_at_the_alias_that_crosses_the_node_budget(write_yaml):
+    # "billion laughs" (x- keys are ignored by the pipeline but constructed): 407 bytes took 98 s and 5.9 GB
+    text = "x-0: &a0 [lol]\n" + "".join(f"x-{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]\n" for i in range(1, 8))
+    p = write_yaml("p.yaml", text)
+    rc, err = _check_line(p, timeout=30)
+    assert rc == 2 and err.count("\n") == 1, err
+    assert err.startswith(f"{p}:7:") and "alias *a5 expands the document past 1,000,000 nodes" in err, err
+    # the same bomb in a --set value
+    value = "[&a0 [lol], " + ", ".join(f"&a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 8)) + "]"
+    rc, err = _check_line("pipelines/atrv_rotated.yaml", "--set", f"motion.params.max_v={value}", timeout=30)
+    assert rc == 2 and err.count("\n") == 1 and err.startswith("--set:1:1: ") and "1,000,000 nodes" in err, err
+
+
 def test_missing_include_and_include_marks_point_into_the_included_file(write_yaml):
     p = write_yaml("p.yaml", """
         name: x
