@@ -201,6 +201,12 @@ def _construct(node: yaml.Node, file: str, path: KeyPath, marks: dict, problems:
     return loader.construct_object(node, deep=True)
 
 
+def _first_line(e: yaml.YAMLError) -> str:
+    """What is wrong, without the rest of PyYAML's text (it spans lines: ``in "<unicode string>", line
+    3, column 45:``, the line, a caret), which the file:line:col in front of it already says."""
+    return getattr(e, "problem", None) or str(e).splitlines()[0]
+
+
 def parse_yaml(text: str, file: str) -> tuple[Any, dict[KeyPath, Mark]]:
     """Parse YAML text into data and marks. Raises PipelineError on syntax errors."""
     try:
@@ -210,8 +216,11 @@ def parse_yaml(text: str, file: str) -> tuple[Any, dict[KeyPath, Mark]]:
         where = _mark(file, m) if m else Mark(file, 1, 1)
         kind = "YAML error" if isinstance(e, _Refused) else "YAML syntax error"
         raise PipelineError([Problem(where, f"{kind}: {e.problem or e.context}")]) from None
-    except yaml.YAMLError as e:
-        raise PipelineError([Problem(Mark(file, 1, 1), f"YAML error: {e}")]) from None
+    except yaml.YAMLError as e:  # a character YAML does not allow (ReaderError: a position, no mark)
+        pos = getattr(e, "position", None)
+        where = (Mark(file, text.count("\n", 0, pos) + 1, pos - text.rfind("\n", 0, pos))
+                 if isinstance(pos, int) and 0 <= pos <= len(text) else Mark(file, 1, 1))
+        raise PipelineError([Problem(where, f"YAML error: {_first_line(e)}")]) from None
     marks: dict[KeyPath, Mark] = {}
     problems: list[Problem] = []
     if root is None:
@@ -220,7 +229,8 @@ def parse_yaml(text: str, file: str) -> tuple[Any, dict[KeyPath, Mark]]:
         data = _construct(root, file, (), marks, problems)
     except yaml.YAMLError as e:
         m = getattr(e, "problem_mark", None)
-        raise PipelineError([Problem(_mark(file, m) if m else Mark(file, 1, 1), f"YAML error: {e}")]) from None
+        where = _mark(file, m) if m else Mark(file, 1, 1)
+        raise PipelineError([Problem(where, f"YAML error: {_first_line(e)}")]) from None
     if problems:
         raise PipelineError(problems)
     return data, marks

@@ -224,6 +224,16 @@ def test_yaml_syntax_error_and_duplicate_key(write_yaml):
     assert one(d).startswith(f"{d}:4:3: duplicate key 'a'")
 
 
+def test_an_unknown_tag_or_a_character_yaml_refuses_is_one_line_at_its_place(write_yaml):
+    # PyYAML's text followed: 'in "<unicode string>", line 3, column 45:', the line and a caret (4 lines);
+    # a control character was at 1:1 whatever its line
+    p = write_yaml("p.yaml", 'name: x\nnodes:\n  a: {plugin: core.counter, params: {count: !!python/object:os.system "x"}}\n')
+    assert one(p) == (f"{p}:3:45: YAML error: could not determine a constructor for the tag "
+                      f"'tag:yaml.org,2002:python/object:os.system'")
+    c = write_yaml("c.yaml", "name: x\nnodes: \x01\n")
+    assert one(c) == f"{c}:2:8: YAML error: unacceptable character #x0001: special characters are not allowed"
+
+
 def _check_line(path, *args, timeout=60):
     """`navflow check path ...`: (exit code, stderr), under 2 GB of address space (an alias bomb used 5.9)."""
     import resource
