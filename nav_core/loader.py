@@ -16,6 +16,7 @@ works.
 from __future__ import annotations
 
 import re
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -260,6 +261,24 @@ def _display(path: Path) -> str:
         return str(path)
 
 
+def _is_fifo(path: Path) -> bool:
+    try:
+        return stat.S_ISFIFO(path.stat().st_mode)
+    except OSError:
+        return False
+
+
+def _kind(path: Path) -> str | None:
+    """What ``path`` is when it is there but is neither a regular file, a pipe nor a folder (``/dev/null``
+    was "not found"), or None when it is not there."""
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        return None
+    return ("a character device" if stat.S_ISCHR(mode) else "a block device" if stat.S_ISBLK(mode) else
+            "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+
+
 def load_document(path: str | Path, overrides: list[str] | None = None, _stack: tuple[Path, ...] = (),
                   overlays: list[str | Path] | None = None, _what: str = "pipeline file",
                   _included: tuple[str, Mark | None] | None = None) -> Document:
@@ -271,8 +290,10 @@ def load_document(path: str | Path, overrides: list[str] | None = None, _stack: 
     disp = _display(path)
     if path.is_dir():
         raise PipelineError([Problem(None, f"{_what} {disp!r} is a directory, not a YAML file")])
-    if not path.is_file():
-        raise PipelineError([Problem(None, f"{_what} {disp!r} not found")])
+    if not path.is_file() and not _is_fifo(path):  # a pipe (`<(cat p.yaml)`) is read, once
+        what = _kind(path)
+        why = f"is {what}, not a YAML file" if what else "not found"
+        raise PipelineError([Problem(None, f"{_what} {disp!r} {why}")])
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as e:
@@ -311,8 +332,10 @@ def load_document(path: str | Path, overrides: list[str] | None = None, _stack: 
             problems.append(Problem(imark, f"included path {inc!r} is a directory, not a YAML file "
                                            f"({_display(ipath)})"))
             continue
-        if not ipath.is_file():
-            problems.append(Problem(imark, f"included file {inc!r} not found (looked for {_display(ipath)})"))
+        if not ipath.is_file() and not _is_fifo(ipath):
+            what = _kind(ipath)
+            why = f"is {what}, not a YAML file" if what else "not found"
+            problems.append(Problem(imark, f"included file {inc!r} {why} (looked for {_display(ipath)})"))
             continue
         try:
             sub = load_document(ipath, None, _stack + (path,), _included=(inc, imark))

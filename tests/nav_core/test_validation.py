@@ -394,6 +394,18 @@ def test_cli_check_exit_code_and_lines(write_yaml):
     assert r.returncode == 2 and r.stderr.strip().endswith(f"pipeline file '{p.parent}' is a directory, not a YAML file")
 
 
+def test_cli_check_names_what_a_path_that_is_not_a_file_is_and_reads_a_pipe():
+    # /dev/null and a process substitution (`<(cat p.yaml)`, a pipe) were "pipeline file ... not found"
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "check", "/dev/null"], capture_output=True, text=True)
+    assert (r.returncode, r.stderr) == (2, "pipeline file '/dev/null' is a character device, not a YAML file\n")
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "check", "pipelines/examples/counter.yaml",
+                        "--overlay", "/dev/zero"], capture_output=True, text=True)
+    assert (r.returncode, r.stderr) == (2, "overlay file '/dev/zero' is a character device, not a YAML file\n")
+    r = subprocess.run(["bash", "-c", f"'{sys.executable}' -m nav_core.cli check <(cat pipelines/examples/counter.yaml)"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.endswith(": ok (3 nodes, 2 edges)\n"), (r.stdout, r.stderr)
+
+
 def test_cli_check_does_not_import_heavy_libraries():
     code = ("import sys; from nav_core.cli import main; rc = main(['check', 'pipelines/examples/counter.yaml', 'pipelines/atrv_rotated.yaml', 'pipelines/atrv_monocular.yaml']);"
             "print(sorted(m for m in ('numba', 'cv2', 'zenoh', 'mujoco') if m in sys.modules)); sys.exit(rc)")
