@@ -340,6 +340,9 @@ class Plugin:
     sync_tolerance_ns: ClassVar[int] = 0
     inputs: ClassVar[dict[str, Input]] = {}
     outputs: ClassVar[dict[str, Output]] = {}
+    #: messages this node took from its inputs and then discarded itself (a recorder past its
+    #: ``keep``): summary.json counts them in the node's ``dropped``, and apart as ``dropped_by_node``
+    dropped_by_node: int = 0
 
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)

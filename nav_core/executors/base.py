@@ -386,6 +386,9 @@ def instantiate(graph: Graph, ids: list[str], seed: int, report_dir: Path | None
 def metrics_of(rts: dict[str, NodeRuntime]) -> dict[str, dict[str, Any]]:
     out = {nid: rt.stats.summary(rt.queues) for nid, rt in rts.items()}
     for nid, rt in rts.items():
+        # what a node discarded itself (a recorder past its keep) is lost as a full queue's is
+        out[nid]["dropped_by_node"] = rt.plugin.dropped_by_node
+        out[nid]["dropped"] += rt.plugin.dropped_by_node
         if rt.is_source:  # periods a real-time source could not keep (0 under lockstep: no clock to miss)
             out[nid]["ticks_skipped"] = rt.stats.ticks_skipped
     return out

@@ -95,23 +95,34 @@ def scalar_fields(msg: Message) -> dict[str, Any]:
 
 
 class Recorder(Plugin):
-    """A sink that keeps every message it receives and writes them as JSON lines to the report.
+    """A sink that keeps the first ``keep`` messages it receives and writes them as JSON lines to
+    the report.
 
     The file is ``<report>/<node id>.jsonl``: one object per message with its header and scalar
-    fields (arrays of more than 64 elements are summarised by dtype and shape).
+    fields (arrays of more than 64 elements are summarised by dtype and shape). It is written
+    whole after the run (:func:`report_file`), never half. Messages past ``keep`` are not
+    recorded: the first one is a warning on stderr, and summary.json counts them all in the
+    node's ``dropped`` (``dropped_by_node``).
     """
 
     class Params(PluginParams):
-        keep: int = Field(100_000, ge=1, description="messages kept in memory")
+        keep: int = Field(100_000, ge=1, description="messages kept in memory (later ones are counted "
+                                                      "as dropped, with a warning)")
 
     msg = Input(Message, policy="fifo", depth=1024, description="any message type")
 
     def setup(self) -> None:
         self.received: list[Message] = []
+        self.dropped_by_node = 0
 
     def process(self, msg: Message) -> None:
         if len(self.received) < self.params.keep:
             self.received.append(msg)
+            return None
+        if not self.dropped_by_node:
+            self.ctx.warn(f"keep is {self.params.keep} messages: later ones are not recorded (counted as "
+                          f"dropped in summary.json); raise params.keep to record them all")
+        self.dropped_by_node += 1
         return None
 
     def report(self, report_dir: Path) -> dict[str, Any]:

@@ -256,6 +256,21 @@ def test_report_summary_json(write_yaml, tmp_path):
     assert res.summary == s
 
 
+def test_a_recorder_past_its_keep_counts_and_warns_what_it_did_not_record(write_yaml, tmp_path, capsys):
+    """User audit: a recorder with keep=5 of 12 messages wrote 5 lines, exit 0, no warning, and its
+    node's summary said dropped 0. The 7 past keep are dropped in its summary, with one warning."""
+    p = write_yaml("f.yaml", FRAMES)
+    res = run_graph(graph(p, ["log.params.keep=5"]), report_dir=tmp_path / "rep", progress=False)
+    assert res.exit_code == 0, res.reason
+    s = json.loads((tmp_path / "rep" / "summary.json").read_text())
+    assert len((tmp_path / "rep" / "log.jsonl").read_text().splitlines()) == 5
+    assert s["nodes"]["log"]["msgs_in"] == 12
+    assert s["nodes"]["log"]["dropped"] == 7 and s["nodes"]["log"]["dropped_by_node"] == 7
+    assert s["nodes"]["cam"]["dropped_by_node"] == 0
+    warnings = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
+    assert len(warnings) == 1 and "node 'log'" in warnings[0] and "keep is 5" in warnings[0]
+
+
 def test_node_stats_memory_is_bounded_and_mean_max_exact():
     """A long run keeps at most TIMES_KEPT processing times; mean and max still cover every call."""
     from nav_core.executors.base import TIMES_KEPT, NodeStats
