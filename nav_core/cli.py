@@ -233,6 +233,39 @@ def _interrupt_once():
         STOP.clear()
 
 
+@contextlib.contextmanager
+def sigterm_as_interrupt():
+    """During a study (``navflow reproduce``), SIGTERM stops it as Ctrl-C does: the first one is
+    recorded in ``STOP`` and raises KeyboardInterrupt (a run inside ends with 143, see
+    ``STOP.interrupted()``); later ones are ignored, so the interrupted study's results are written
+    whole. Without it SIGTERM (kill, systemd, docker stop) ended the study at once (-15): no
+    ``interrupted`` in results.json, its files unlisted and a report directory's lock left behind.
+    SIGINT keeps Python's own handler; a SIGTERM the process inherited as ignored stays ignored."""
+    import signal
+    import threading
+
+    from nav_core.stop import STOP
+
+    if threading.current_thread() is not threading.main_thread():  # only the main thread sets handlers
+        yield
+        return
+
+    def handler(signum, frame):
+        if STOP.request(signum):
+            raise KeyboardInterrupt
+
+    STOP.clear()
+    prev = signal.getsignal(signal.SIGTERM)
+    if prev is not signal.SIG_IGN:
+        signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        if prev is not signal.SIG_IGN:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if prev is None else prev)
+        STOP.clear()
+
+
 def cmd_run(args) -> int:
     # the signal handlers from the start: a SIGTERM while the pipeline loads (0.1-0.3 s) used to end
     # the process with no line and no report; now the run stops before its first tick and says so

@@ -187,10 +187,11 @@ def run_graph(graph: Graph, *, executor: str | None = None, host: str | None = N
                 raise RunError(f"report directory {rdir}: {e.strerror or e}") from None
             raise OSError(f"report directory {rdir}: {e.strerror or e}") from None
         lock = _lock_report_dir(rdir)
-        _clear_earlier_report(rdir)
     log = ReportLog()
     REPORT_LOG[0] = log
     try:
+        if rdir is not None:  # in the try: an interrupt while it clears still removes the lock
+            _clear_earlier_report(rdir)
         return _run_graph(graph, rdir, log, executor=executor, host=host, frames=frames,
                           duration_s=duration_s, seed=seed, progress=progress, on_output=on_output,
                           peer_timeout_s=peer_timeout_s, stall_timeout_s=stall_timeout_s)

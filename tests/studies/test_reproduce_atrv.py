@@ -341,3 +341,40 @@ def test_files_a_run_removes_are_only_its_own_and_unchanged(tmp_path, monkeypatc
     assert not (out / "nav").exists() and not (out / "colour_grid.png").exists()
     assert (out / "worlds" / "atrv_colours_mine.yaml").read_text() == "mine"
     assert (out / "worlds" / "atrv_colours_lab.yaml").read_text() == "edited"
+
+
+def test_sigterm_stops_the_study_like_ctrl_c_with_exit_143(tmp_path):
+    """User audit: SIGTERM (kill, systemd, docker stop) ended `navflow reproduce atrv` at once (-15,
+    no message): results.json had no "interrupted" and listed none of the files written, and the
+    navigation run's .navflow-run.lock stayed in its half-done folder. Now it stops as Ctrl-C does,
+    with exit 143."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "o"
+    lock = out / "nav" / "atrv_two_obstacles" / "sonar" / ".navflow-run.lock"
+    p = subprocess.Popen([sys.executable, "-m", "nav_core.cli", "reproduce", "atrv", "--quick", "--only", "nav",
+                          "--out", str(out)], cwd=Path(__file__).resolve().parents[2],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        # the second navigation run holds its report folder (its pid in the lock): the signal comes
+        # while it runs, after the first one's files were written
+        deadline = time.monotonic() + 300  # a hang guard, not a timing assertion
+        while not (lock.is_file() and lock.read_text().strip()):
+            assert p.poll() is None and time.monotonic() < deadline, p.communicate(timeout=60)
+            time.sleep(0.02)
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 143, (p.returncode, err)
+    assert "interrupted (SIGTERM): finished experiments (none)" in err, err
+    r = json.loads((out / "results.json").read_text())
+    assert r["interrupted"] is True and r["complete"] is False and "nav" not in r
+    on_disk = sorted(f.relative_to(out).as_posix() for f in out.rglob("*") if f.is_file())
+    assert sorted(r["files"]["nav"]) == [f for f in on_disk if f != "results.json"]
+    assert "nav/atrv_two_obstacles/vision_sonar/trajectory.png" in r["files"]["nav"]
+    assert not list(out.rglob(".navflow-run.lock"))

@@ -1095,10 +1095,11 @@ def main(argv: list[str] | None = None) -> int:
     """``navflow reproduce atrv [--out DIR] [--seed N] [--quick] [--only range,two,colour,nav]``.
 
     results.json is written after each experiment (``complete`` false until the last one), so an
-    interrupted run (Ctrl-C: exit 130) keeps what it finished. With ``--only``, an earlier
+    interrupted run (Ctrl-C: exit 130; SIGTERM: 143) keeps what it finished. With ``--only``, an earlier
     results.json in the same ``--out`` made with the same seed and size keeps its other experiments
     (``experiments`` lists every one present, ``ran`` this run's)."""
-    from nav_core.cli import ArgumentParser, non_negative_int, path_arg, positive
+    from nav_core.cli import ArgumentParser, non_negative_int, path_arg, positive, sigterm_as_interrupt
+    from nav_core.stop import STOP
 
     ap = ArgumentParser(prog="navflow reproduce atrv",
                         description="Reproduce the ATRV-mini paper's range, colour and navigation experiments")
@@ -1142,20 +1143,22 @@ def main(argv: list[str] | None = None) -> int:
         results["wall_s"] = time.perf_counter() - t0
         write_json(out / "results.json", results)
 
-    try:
-        _experiments(args, only, out, results, save)
-    except KeyboardInterrupt:
-        results["interrupted"] = True
-        for exp in [e for e in EXPERIMENTS if e in only]:  # what the one running wrote so far: a later run removes it
-            if exp not in results["ran"]:
-                results["files"][exp] = _written(out, exp, None)
-                break
+    with sigterm_as_interrupt():  # SIGTERM stops the study as Ctrl-C does, with exit 143
+        try:
+            _experiments(args, only, out, results, save)
+        except KeyboardInterrupt:
+            reason, code = STOP.interrupted()
+            results["interrupted"] = True
+            for exp in [e for e in EXPERIMENTS if e in only]:  # what the one running wrote so far: a later run removes it
+                if exp not in results["ran"]:
+                    results["files"][exp] = _written(out, exp, None)
+                    break
+            save(None)
+            done = ", ".join(results["ran"]) or "none"
+            print(f"{reason}: finished experiments ({done}) are in {out / 'results.json'}", file=sys.stderr)
+            return code
+        results["complete"] = True
         save(None)
-        done = ", ".join(results["ran"]) or "none"
-        print(f"interrupted: finished experiments ({done}) are in {out / 'results.json'}", file=sys.stderr)
-        return 130
-    results["complete"] = True
-    save(None)
     print(f"results: {out / 'results.json'} ({results['wall_s']:.0f} s)")
     return 0
 
