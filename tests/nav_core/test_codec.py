@@ -311,16 +311,19 @@ def test_byte_flips_raise_decode_error_or_decode(msg, version, data):
     if orig[3] == 1:
         (hlen,) = struct.unpack_from("<I", orig, 4)
         checked = 12 + hlen
+        unchecked = range(checked, len(orig))  # the alignment padding and the arrays
     else:
         hlen, blen = struct.unpack_from("<II", orig, 4)
-        checked = 16 + hlen + blen  # prefix, header and scalar block are CRC-checked
-    touched_header = buf[:checked] != orig[:checked]
+        covered = blen >= 1 << 31  # a small data section: its CRC-32 ends the scalar block
+        checked = 16 + hlen + (blen & ((1 << 31) - 1))  # prefix, header and scalar block are CRC-checked
+        unchecked = range(checked, ((checked + 7) & ~7) if covered else len(orig))
+    flipped = [i for i in range(len(orig)) if buf[i] != orig[i]]
     try:
         out = decode(bytes(buf))
     except DecodeError:
         return
-    # a flip can only go unnoticed in the (unchecksummed) array payload or the alignment padding
-    assert not touched_header
+    # a flip can only go unnoticed in the alignment padding, or in a large (unchecksummed) data section
+    assert all(i in unchecked for i in flipped), (flipped, unchecked)
     assert type(out) is type(msg)
 
 
