@@ -199,7 +199,15 @@ def _construct(node: yaml.Node, file: str, path: KeyPath, marks: dict, problems:
     if isinstance(node, yaml.SequenceNode):
         return [_construct(v, file, path + (str(i),), marks, problems, built) for i, v in enumerate(node.value)]
     loader = _Loader("")
-    return loader.construct_object(node, deep=True)
+    try:
+        return loader.construct_object(node, deep=True)
+    except yaml.YAMLError:
+        raise
+    except (ValueError, TypeError, AttributeError, OverflowError) as e:  # a tag its value does not fit:
+        why = f" ({e})" if isinstance(e, (ValueError, OverflowError)) else ""  # not PyYAML's internals
+        problems.append(Problem(_mark(file, node.start_mark),  # '!!int abc', '!!timestamp abc'
+                                f"{node.value!r} is not a valid {node.tag.rsplit(':', 1)[-1]}{why}"))
+        return None
 
 
 def _first_line(e: yaml.YAMLError) -> str:
@@ -422,6 +430,10 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
             at = f" at column {m.column + 1} of the value" if m is not None else ""
             why = getattr(e, "problem", None) or str(e).splitlines()[0]
             problems.append(Problem(where, f"override {item!r}: value is not valid YAML ({why}{at})"))
+            continue
+        except (ValueError, TypeError, AttributeError, OverflowError) as e:  # '!!int abc', '!!timestamp abc'
+            why = f" ({e})" if isinstance(e, (ValueError, OverflowError)) else ""  # not PyYAML's internals
+            problems.append(Problem(where, f"override {item!r}: the value does not fit its tag{why}"))
             continue
         if value is None and parts[0] == "nodes" and (len(parts) == 2 or (len(parts) == 4 and parts[2] == "inputs")):
             why = _remove(doc, parts)  # as `sim: null` in an overlay: the node (or the wire) goes

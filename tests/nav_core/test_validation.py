@@ -234,6 +234,19 @@ def test_an_unknown_tag_or_a_character_yaml_refuses_is_one_line_at_its_place(wri
     assert one(c) == f"{c}:2:8: YAML error: unacceptable character #x0001: special characters are not allowed"
 
 
+def test_a_tag_its_value_does_not_fit_is_one_line_at_its_place(write_yaml):
+    # '!!int abc' and '!!timestamp abc' ended in "navflow: error: ValueError: invalid literal for
+    # int() ..." (or an AttributeError from PyYAML's internals), exit 1, no line, in a file and in --set
+    p = write_yaml("p.yaml", "name: x\nnodes:\n  a: {plugin: core.counter, params: {count: !!int abc}}\n")
+    assert one(p) == f"{p}:3:45: 'abc' is not a valid int (invalid literal for int() with base 10: 'abc')"
+    t = write_yaml("t.yaml", "name: x\nnodes:\n  a: {plugin: core.counter, params: {count: !!timestamp abc}}\n")
+    assert one(t) == f"{t}:3:45: 'abc' is not a valid timestamp"
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "check", "pipelines/atrv_rotated.yaml", "--set",
+                        "motion.params.max_v=!!int abc"], capture_output=True, text=True)
+    assert (r.returncode, r.stderr) == (2, "--set:1:1: override 'motion.params.max_v=!!int abc': the value does not "
+                                           "fit its tag (invalid literal for int() with base 10: 'abc')\n")
+
+
 def _check_line(path, *args, timeout=60):
     """`navflow check path ...`: (exit code, stderr), under 2 GB of address space (an alias bomb used 5.9)."""
     import resource
