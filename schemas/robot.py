@@ -328,6 +328,42 @@ class RobotProfile(_Model):
     camera: Camera = Field(default_factory=Camera)
     sonar: Sonar | None = None
 
+    #: how far beyond the footprint a sensor may sit (m): a ring or a camera on the body's edge
+    ON_BODY_M: ClassVar[float] = 0.1
+
+    @staticmethod
+    def _body(info: ValidationInfo) -> tuple[float, float, str] | None:
+        """(half length, half width, the wording) of the footprint grown by ON_BODY_M, or None."""
+        fp, m = info.data.get("footprint"), RobotProfile.ON_BODY_M
+        if fp is None:
+            return None
+        return (fp.length_m / 2 + m, fp.width_m / 2 + m,
+                f"the robot's footprint ({fp.length_m:g} x {fp.width_m:g} m, centred on the base frame) by more "
+                f"than {m:g} m: a sensor sits on the body")
+
+    @field_validator("camera")
+    @classmethod
+    def _camera_on_the_body(cls, cam: "Camera", info: ValidationInfo) -> "Camera":
+        """A camera 100 m ahead, or a 50 m baseline, passed: the simulator rendered from there."""
+        body = cls._body(info)
+        half_b = cam.baseline_m / 2 if cam.rig != "mono" else 0.0
+        if body is not None and (abs(cam.x_m) > body[0] or half_b > body[1]):
+            raise ValueError(f"the cameras at x = {cam.x_m:g} m, y = +-{half_b:g} m lie outside {body[2]} (check "
+                             f"camera.x_m / camera.baseline_m)")
+        return cam
+
+    @field_validator("sonar")
+    @classmethod
+    def _sonar_on_the_body(cls, sonar: "Sonar | None", info: ValidationInfo) -> "Sonar | None":
+        """A sonar ring of radius 3 m passed: the simulator cast its rays from 3 m out, and a
+        sonar-only run drove into boxes nearer than that."""
+        body = cls._body(info)
+        for i, (x, y, _) in enumerate(sonar.poses if sonar is not None and body is not None else ()):
+            if abs(x) > body[0] or abs(y) > body[1]:
+                raise ValueError(f"sonar {i} at ({x:.3g}, {y:.3g}) m lies outside {body[2]} (check sonar.poses / "
+                                 f"sonar.ring_radius_m)")
+        return sonar
+
 
 # --- world ------------------------------------------------------------------------------------
 class _WorldModel(_Model):

@@ -443,6 +443,12 @@ BLIND = "an unfired sensor is invalid every scan, and the motion algorithm reads
      "Input should be less than or equal to 5 (got 1000000000.0)"),
     ("sim.params.command_timeout_s=100", "--set:1:30: node 'sim' params.command_timeout_s",
      "Input should be less than or equal to 5 (got 100)"),
+    # sensors off the body: the simulator cast the sonar rays from 3 m out, rendered from 100 m ahead
+    ("robot.sonar.ring_radius_m=3", "--set:1:1: robot.sonar: sonar 0 at (2.97, 0.392) m lies outside the robot's "
+     "footprint (0.78 x 0.54 m, centred on the base frame) by more than 0.1 m",
+     "a sensor sits on the body (check sonar.poses / sonar.ring_radius_m)"),
+    ("robot.camera.x_m=100", "--set:1:1: robot.camera: the cameras at x = 100 m, y = +-0.225 m lie outside",
+     "a sensor sits on the body (check camera.x_m / camera.baseline_m)"),
 ])
 def test_sensor_settings_that_would_leave_the_robot_blind_are_refused_at_check(override, where, says):
     """An audit: each of these passed check, and a sonar-only run drove into boxes (collisions 2-4,
