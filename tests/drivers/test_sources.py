@@ -473,3 +473,22 @@ def test_folder_image_over_the_pixel_limit_is_named(tmp_path):
     (tmp_path / "bomb.png").write_bytes(png)
     with pytest.raises(ValueError, match=f"cannot decode image file {tmp_path / 'bomb.png'}"):
         read_image(tmp_path / "bomb.png")
+
+
+def test_a_still_image_given_as_a_video_plays_one_frame_and_says_so(tmp_path, capfd):
+    """An audit: source.video with path: a PNG played one frame and ended (exit 0) without a word."""
+    png = tmp_path / "photo.png"
+    assert cv2.imwrite(str(png), np.full((24, 32, 3), 90, np.uint8))
+    node = VideoSource({"path": str(png)}, Context(node_id="cam"))
+    node.setup()
+    assert node.process()["image"].data.shape == (24, 32, 3)
+    with pytest.raises(EndOfStream):
+        node.process()
+    node.teardown()
+    warns = [ln for ln in capfd.readouterr().err.splitlines() if ln.startswith("navflow: warning:")]
+    assert warns == [f"navflow: warning: node 'cam': {png} is a still image: it plays as one frame "
+                     f"(source.image_folder reads a folder of photos)"]
+    node = VideoSource({"path": str(DATA / "vtest.avi")}, Context(node_id="cam"))  # a video: no warning
+    node.setup()
+    node.teardown()
+    assert "warning" not in capfd.readouterr().err
