@@ -294,8 +294,10 @@ def _cmd_run(args) -> int:
             return 2
         if graph.spec.executor == "zenoh" and executor_kind(graph, args.executor, args.host) == "realtime" \
                 and args.executor is None:
-            print(f"navflow: note: no --host: every host's nodes ({', '.join(graph.spec.hosts)}) run in this "
-                  f"process, on the realtime executor", file=sys.stderr)
+            hosts = graph.spec.hosts
+            what = f"every host's nodes ({', '.join(hosts)})" if hosts else "the pipeline declares no hosts: every node"
+            print(f"navflow: note: no --host: {what} run{'s' if not hosts else ''} in this process, on the realtime "
+                  f"executor", file=sys.stderr)
         if args.frames is not None and args.host is not None:
             from nav_core.graph import placed_on
 

@@ -81,6 +81,11 @@ def test_a_split_pipeline_without_host_runs_whole_here_and_host_with_another_exe
                                         "process, on the realtime executor"), r.stderr
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["executor"] == "realtime" and {"sim", "motion", "threshold", "range"} <= set(s["nodes"])
+    # a pipeline made zenoh by --set but with no hosts said "every host's nodes () run in this process"
+    r = navflow("run", "pipelines/examples/counter.yaml", "--set", "executor=zenoh", "--frames", "2")
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.splitlines()[0] == ("navflow: note: no --host: the pipeline declares no hosts: every node runs "
+                                        "in this process, on the realtime executor"), r.stderr
     # --host with lockstep ran every node here, silently
     r = navflow("run", "pipelines/atrv_rotated_split.yaml", "--host", "robot", "--executor", "lockstep")
     assert r.returncode == 2 and r.stderr.splitlines() == [
