@@ -113,7 +113,10 @@ def pydantic_problems(err: ValidationError, doc: Document, prefix: tuple[str, ..
         if isinstance(raw, str) and isinstance(e.get("input"), float) and msg.endswith(f"(got {e['input']!r})"):
             # a value given with a unit ("190 deg"): the text as written beside what it converted to
             msg = msg[: -len(f"(got {e['input']!r})")] + f"(got {raw!r} = {e['input']:.6g})"
-        out.append(Problem(doc.mark(*prefix, *loc), msg, node, fld))
+        who = node
+        if node is None and not prefix and not field_prefix and len(loc) >= 3 and loc[0] == "nodes":
+            who, fld = loc[1], _loc_field(loc[2:])  # a node's own field: "node 'sim' params", not "nodes.sim.params"
+        out.append(Problem(doc.mark(*prefix, *loc), msg, who, fld))
     return out
 
 

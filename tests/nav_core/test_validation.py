@@ -234,6 +234,13 @@ def test_an_unknown_tag_or_a_character_yaml_refuses_is_one_line_at_its_place(wri
     assert one(c) == f"{c}:2:8: YAML error: unacceptable character #x0001: special characters are not allowed"
 
 
+def test_a_node_s_own_field_is_worded_as_the_node_s_in_the_spec_check_too():
+    # '--set sim.params=null' said "nodes.sim.params: ..." where every other check says "node 'sim' params"
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "check", "pipelines/atrv_rotated.yaml", "--set",
+                        "sim.params=null"], capture_output=True, text=True)
+    assert (r.returncode, r.stderr) == (2, "--set:1:12: node 'sim' params: Input should be a valid dictionary (got None)\n")
+
+
 def test_a_tag_its_value_does_not_fit_is_one_line_at_its_place(write_yaml):
     # '!!int abc' and '!!timestamp abc' ended in "navflow: error: ValueError: invalid literal for
     # int() ..." (or an AttributeError from PyYAML's internals), exit 1, no line, in a file and in --set
@@ -495,7 +502,7 @@ def test_set_that_creates_a_node_or_key_points_at_the_set_not_the_file(write_yam
     msg = one(p, ["a.params.count=2", "ghost.params.count=3"])
     assert msg.startswith("--set:2:") and "'ghost' is neither a node of this pipeline nor a pipeline field" in msg, msg
     msg = one(p, ["nodes.ghost.params.count=3"])
-    assert msg.startswith("--set:1:") and "nodes.ghost.plugin: field required" in msg, msg
+    assert msg.startswith("--set:1:") and "node 'ghost' plugin: field required" in msg, msg
 
 
 def test_set_on_a_misspelt_node_names_the_node_meant(write_yaml):
@@ -854,7 +861,7 @@ def test_an_overlay_s_misspelt_node_names_the_node_meant(tmp_path):
     with pytest.raises(PipelineError) as ei:
         load_graph(REPO / "pipelines/atrv_rotated.yaml", overlays=[ov])
     assert [str(p) for p in ei.value.problems] == [
-        f"{ov}:2:3: nodes.thresh.plugin: field required (a new node needs a plugin; did you mean node 'threshold'?)"]
+        f"{ov}:2:3: node 'thresh' plugin: field required (a new node needs a plugin; did you mean node 'threshold'?)"]
 
 
 def test_a_node_or_an_input_set_to_null_is_removed_as_in_an_overlay():
