@@ -362,6 +362,15 @@ def load_document(path: str | Path, overrides: list[str] | None = None, _stack: 
     mmarks[()] = marks.get((), Mark(disp, 1, 1))
     for ov in overlays or ():
         sub = load_document(ov, None, _stack + (path,), _what="overlay file")
+        keys = set(sub.data) if isinstance(sub.data, dict) else set()
+        other = None if "nodes" in keys else (
+            "a robot profile, not an overlay: a pipeline names it with robot: <path> (or --set robot=<path>)"
+            if keys & {"camera", "drive", "sonar", "footprint"} else
+            "a simulator world, not an overlay: a sim.mujoco node takes it as params.world (or --set "
+            "sim.params.world=<path>)"
+            if keys & {"arena", "boxes", "balls", "chessboards", "start", "lighting"} else None)
+        if other is not None:  # its fields were four 'unknown field' lines, one per section
+            raise PipelineError([Problem(sub.marks.get((), Mark(str(ov), 1, 1)), f"this is {other}")])
         merged = _merge(merged, sub.data)
         mmarks.update({k: v for k, v in sub.marks.items() if k != ()})
         files.extend(sub.files)

@@ -852,6 +852,19 @@ def test_a_set_key_with_an_empty_part_is_refused(write_yaml, item, why):
     assert problems(write_yaml("p.yaml", ONE_COUNTER), [item]) == [f"--set:1:1: {why}"]
 
 
+@pytest.mark.parametrize("overlay, says", [
+    ("pipelines/robots/atrv_mini.yaml", "pipelines/robots/atrv_mini.yaml:7:1: this is a robot profile, not an overlay: "
+     "a pipeline names it with robot: <path> (or --set robot=<path>)"),
+    ("pipelines/worlds/atrv_range.yaml", "pipelines/worlds/atrv_range.yaml:4:1: this is a simulator world, not an "
+     "overlay: a sim.mujoco node takes it as params.world (or --set sim.params.world=<path>)"),
+])
+def test_a_profile_or_a_world_given_as_an_overlay_is_one_line_saying_what_it_is(overlay, says):
+    # a robot profile as --overlay gave four "unknown field" lines (footprint, drive, camera, sonar)
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "check", "pipelines/atrv_rotated.yaml", "--overlay",
+                        overlay], capture_output=True, text=True)
+    assert (r.returncode, r.stderr) == (2, says + "\n")
+
+
 def test_an_overlay_s_misspelt_node_names_the_node_meant(tmp_path):
     # it said only "nodes.thresh.plugin: field required"
     from nav_core.graph import load_graph
