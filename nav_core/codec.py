@@ -24,9 +24,10 @@ The header is a small self-describing JSON object::
      "a": [["data", "|u1", [240, 320, 3], 0, 230400]]}   # path, dtype, shape, offset, nbytes
 
 Nested models (``StereoPair.left`` is an :class:`~schemas.messages.Image` with its own Header)
-flatten recursively; an array path joins field names with dots (``"left.data"``). Only the small
-header is CRC-protected: the pixel payload is protected by the transport (TCP, shared memory), and
-checksumming 230 KB would cost more than the copy itself.
+flatten recursively; an array path joins field names with dots (``"left.data"``). Format 1
+CRC-protects the header only; format 2 the header and scalars, and the arrays too when they take
+at most :data:`CRC_ARRAYS_MAX` bytes (range estimates, sonar scans). A frame's pixels are left to
+the transport (TCP, shared memory): checksumming 230 KB would cost more than the copy itself.
 
 Decoding maps arrays with :func:`numpy.frombuffer` onto the payload (zero copy, read-only), checks
 each array's dtype and shape against its field's :class:`~schemas.ndarray.ArraySpec` exactly (no
@@ -66,7 +67,10 @@ MAGIC = b"NVF"
 #: the format written for types with plain scalars (see "format 2" below); format 1 (JSON scalars)
 #: is written for the others and read always
 FORMAT_VERSION = 2
-FORMAT_VERSIONS = (1, 2)
+#: 3 is format 2 whose scalar block ends with the CRC-32 of its arrays (a small data section,
+#: :data:`CRC_ARRAYS_MAX`): written for those since session 15; a build that reads only 1 and 2
+#: then says "wire format version 3" instead of misreading the payload
+FORMAT_VERSIONS = (1, 2, 3)
 _PREFIX = struct.Struct("<3sBII")  # format 1: magic, version, header length, header crc32
 _ALIGN = 8
 _PAD = bytes(_ALIGN)
@@ -344,13 +348,16 @@ def decode(buf: bytes | bytearray | memoryview) -> Message:
         or of another ``schema_version``, or its arrays do not match the fields' specs.
     """
     try:
-        if type(buf) is bytes and buf[3:4] == b"\x02" and len(buf) >= 16 and buf[:3] == MAGIC:
-            return _decode2b(buf)  # format 2 in bytes (every zenoh sample): the short path
+        if type(buf) is bytes and buf[3:4] in _V23 and len(buf) >= 16 and buf[:3] == MAGIC:
+            return _decode2b(buf)  # format 2 or 3 in bytes (every zenoh sample): the short path
         return _decode(buf)
     except DecodeError:
         raise
     except Exception as e:  # any other failure on foreign bytes is a malformed payload (numpy's dtype
         raise _fail(f"malformed payload ({type(e).__name__}: {e})") from e  # parser raises SyntaxError)
+
+
+_V23 = (b"\x02", b"\x03")
 
 
 def _decode(buf: bytes | bytearray | memoryview) -> Message:
@@ -368,10 +375,10 @@ def _decode(buf: bytes | bytearray | memoryview) -> Message:
     magic, version, hlen, crc = _PREFIX.unpack_from(mv, 0)
     if magic != MAGIC:
         raise _fail(f"bad magic {bytes(magic)!r}, expected {MAGIC!r} (not a navflow message)")
-    if version == 2:
+    if version == 2 or version == 3:
         return _decode2(mv)
     if version != 1:
-        raise _fail(f"wire format version {version}, this build reads versions 1 and 2")
+        raise _fail(f"wire format version {version}, this build reads versions 1, 2 and 3")
     if hlen > MAX_HEADER_BYTES or _PREFIX.size + hlen > n:
         raise _fail(f"header of {hlen} bytes does not fit in a {n}-byte payload (truncated?)")
     head = mv[_PREFIX.size : _PREFIX.size + hlen]
@@ -503,12 +510,11 @@ def _decode_known(mv: memoryview, scalars_json: bytes, data_start: int, known: t
 _PREFIX2 = struct.Struct("<3sBIII")
 #: a message whose data section (its arrays) is at most this long has it checksummed too: the
 #: CRC-32 of the data section is the scalar block's last 4 bytes (so the prefix's CRC covers it),
-#: flagged by :data:`_ARRAYS_CRC` in the block length. A range estimate or a sonar scan whose array
+#: and the version byte is 3. A range estimate or a sonar scan whose array
 #: bytes were damaged decoded as valid (0.8 m read as 1.4e308 m: "no obstacle"). Larger sections
 #: (camera frames, masks, disparity maps) are left to the link's own checksums (TCP): a CRC-32 of
 #: a 230 KB frame costs ~45 us on each side of a hop, a pixel flip steers nothing by itself
 CRC_ARRAYS_MAX = 64 << 10
-_ARRAYS_CRC = 1 << 31
 _CRC4 = struct.Struct("<I")
 _CODES = {int: "q", float: "d", bool: "?", str: "s"}
 _BOUNDS = {"Ge": ">=", "Gt": ">", "Le": "<=", "Lt": "<"}
@@ -706,12 +712,11 @@ def _encode2(msg: Message, plan: _Plan2) -> list:
     block = plan.fmt.pack(*vals)
     if strs:
         block = b"".join((block, *strs))
-    blen = len(block)
     acrc = _data_crc(offsets, views)
     if acrc is not None:
         block += _CRC4.pack(acrc)
-        blen = len(block) | _ARRAYS_CRC
-    parts: list[Any] = [_PREFIX2.pack(MAGIC, 2, len(head), blen, zlib.crc32(block, hcrc)), head, block]
+    parts: list[Any] = [_PREFIX2.pack(MAGIC, 2 if acrc is None else 3, len(head), len(block), zlib.crc32(block, hcrc)),
+                        head, block]
     return _data_parts(parts, _PREFIX2.size + len(head) + len(block), offsets, views)
 
 
@@ -793,7 +798,7 @@ def _encode2_into(msg: Message, plan: _Plan2, out: bytearray) -> bool:
     elif n < total:
         out.extend(bytes(total - n))
     with memoryview(out) as mv:
-        _PREFIX2.pack_into(mv, 0, MAGIC, 2, hlen, blen | _ARRAYS_CRC if covered else blen, zlib.crc32(block, hcrc))
+        _PREFIX2.pack_into(mv, 0, MAGIC, 3 if covered else 2, hlen, blen, zlib.crc32(block, hcrc))
         mv[16:16 + hlen] = head
         mv[16 + hlen:pos] = block
         if arrays:
@@ -849,10 +854,8 @@ def _decode2b(b: bytes) -> Message:
     costs ~10x what it costs in a loop: it is written for few steps (one array, the usual Image,
     is one constructor call)."""
     n = len(b)
-    _, _, hlen, blen, crc = _PREFIX2.unpack_from(b, 0)
-    covered = blen >= _ARRAYS_CRC  # the block ends with the data section's CRC-32
-    if covered:
-        blen -= _ARRAYS_CRC
+    _, version, hlen, blen, crc = _PREFIX2.unpack_from(b, 0)
+    covered = version == 3  # the block ends with the data section's CRC-32
     base = 16 + hlen  # _PREFIX2.size
     end = base + blen
     if hlen > MAX_HEADER_BYTES or blen > MAX_HEADER_BYTES or end > n:
@@ -906,10 +909,8 @@ def _decode2(mv: memoryview) -> Message:
     n = len(mv)
     if n < _PREFIX2.size:
         raise _fail(f"{n} bytes is shorter than the {_PREFIX2.size}-byte prefix (truncated?)")
-    _, _, hlen, blen, crc = _PREFIX2.unpack_from(mv, 0)
-    covered = blen >= _ARRAYS_CRC  # the block ends with the data section's CRC-32
-    if covered:
-        blen -= _ARRAYS_CRC
+    _, version, hlen, blen, crc = _PREFIX2.unpack_from(mv, 0)
+    covered = version == 3  # the block ends with the data section's CRC-32
     end = _PREFIX2.size + hlen + blen
     if hlen > MAX_HEADER_BYTES or blen > MAX_HEADER_BYTES or end > n:
         raise _fail(f"header of {hlen} + {blen} bytes does not fit in a {n}-byte payload (truncated?)")

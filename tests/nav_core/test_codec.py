@@ -106,7 +106,7 @@ def test_every_type_but_the_labelled_masks_has_format_2():
     had sent them to format 1, 2-3x slower to decode, and unreadable to an older build's format 2."""
     assert sorted(n for n, c in MESSAGE_TYPES.items() if _plan2(c) is None) == ["Mask", "StereoMasks"]
     pair = StereoPair(left=Image(data=np.zeros((4, 5, 3), np.uint8)), right=Image(data=np.ones((4, 5, 3), np.uint8)))
-    assert encode(pair)[3] == 2
+    assert encode(pair)[3] == 3  # format 2 with its small data section's CRC-32
 
 
 @pytest.mark.parametrize("name", ALL_TYPES)
@@ -314,8 +314,8 @@ def test_byte_flips_raise_decode_error_or_decode(msg, version, data):
         unchecked = range(checked, len(orig))  # the alignment padding and the arrays
     else:
         hlen, blen = struct.unpack_from("<II", orig, 4)
-        covered = blen >= 1 << 31  # a small data section: its CRC-32 ends the scalar block
-        checked = 16 + hlen + (blen & ((1 << 31) - 1))  # prefix, header and scalar block are CRC-checked
+        covered = orig[3] == 3  # a small data section: its CRC-32 ends the scalar block
+        checked = 16 + hlen + blen  # prefix, header and scalar block are CRC-checked
         unchecked = range(checked, ((checked + 7) & ~7) if covered else len(orig))
     flipped = [i for i in range(len(orig)) if buf[i] != orig[i]]
     try:
@@ -377,12 +377,10 @@ def test_known_layout_path_checks_like_the_full_path():
 
 # --- format 2 (binary scalars) -------------------------------------------------------------------
 def _v2_parts(buf: bytes):
-    """(header, scalar block, data section) of a format-2 payload; a block flagged as covered
-    (bit 31 of its length: small data sections) is returned without its last 4 bytes, the data
-    section's CRC-32."""
+    """(header, scalar block, data section) of a format-2 payload; the block of a format-3 one
+    (a small data section) is returned without its last 4 bytes, the data section's CRC-32."""
     hlen, blen = struct.unpack_from("<II", buf, 4)
-    covered = blen >= 1 << 31
-    blen &= (1 << 31) - 1
+    covered = buf[3] == 3
     head, block = buf[16 : 16 + hlen], buf[16 + hlen : 16 + hlen + blen]
     data = buf[(16 + hlen + blen + 7) & ~7 :]
     if covered:
@@ -392,8 +390,8 @@ def _v2_parts(buf: bytes):
 
 
 def _v2_build(head: bytes, block: bytes, data: bytes) -> bytes:
-    """A format-2 payload without the data section's CRC (what builds before session 15 wrote, and
-    still read)."""
+    """A format-2 payload: no CRC of the data section (every build writes it for large data
+    sections, builds before session 15 for all, and this one reads it)."""
     pre = struct.pack("<3sBIII", MAGIC, 2, len(head), len(block), zlib.crc32(head + block)) + head + block
     return pre + bytes(-len(pre) % 8) + data
 
@@ -403,7 +401,7 @@ def test_format2_layout_is_the_documented_one():
 
     msg = Image(header=Header(seq=7, stamp_ns=-5, frame_id="cam"), data=np.zeros((2, 3), np.uint8))
     buf = encode(msg)
-    assert buf[3] == FORMAT_VERSION == 2
+    assert buf[3] == 3  # format 2 with the CRC of its small data section
     head, block, data = _v2_parts(buf)
     meta = json.loads(head)
     assert meta == {"t": "Image", "v": 1, "f": [["header.seq", "q"], ["header.stamp_ns", "q"], ["header.frame_id", "s"]],
@@ -411,7 +409,7 @@ def test_format2_layout_is_the_documented_one():
     assert head == json.dumps(meta, separators=(",", ":")).encode()
     assert block == struct.pack("<qqI", 7, -5, 3) + b"cam" and data == bytes(6)
     hlen, blen = struct.unpack_from("<II", buf, 4)  # a 6-byte data section: checksummed too
-    assert blen == (len(block) + 4) | 1 << 31 and buf[16 + hlen + len(block):][:4] == struct.pack("<I", zlib.crc32(data))
+    assert blen == len(block) + 4 and buf[16 + hlen + len(block):][:4] == struct.pack("<I", zlib.crc32(data))
     assert encode(msg) == buf  # the cached template gives the same bytes
 
 
@@ -630,7 +628,7 @@ def test_unaligned_array_offset_is_refused(version):
 
     msg = Image(header=Header(seq=2), data=np.arange(60, dtype=np.uint8).reshape(4, 5, 3))
     buf = encode(msg, version=version)
-    assert buf[3] == (version or 2)
+    assert buf[3] == (version or 3)  # 60 array bytes: format 3 (format 2 with their CRC-32)
 
     def with_offset(off: int) -> bytes:
         if version == 1:
@@ -664,9 +662,8 @@ def test_format2_truncation_under_a_known_header_is_named():
 
     msg = Image(header=Header(seq=3, frame_id="cam"), data=np.arange(60, dtype=np.uint8).reshape(4, 5, 3))
     buf = encode(msg)
-    assert type(buf) is bytes and buf[3] == 2
+    assert type(buf) is bytes and buf[3] == 3  # format 2 with its small data section's CRC-32
     hlen, blen = struct.unpack_from("<II", buf, 4)
-    blen &= (1 << 31) - 1  # bit 31: the block ends with the data section's CRC-32
     need = ((16 + hlen + blen + 7) & ~7) + 60  # the documented layout: aligned data section, 60 bytes
     assert need == len(buf)
     for known in ("kept header", "layout cache"):
@@ -753,6 +750,6 @@ def test_a_damaged_array_of_a_small_message_is_refused_and_a_frame_is_left_to_th
     frame = Image(data=np.zeros((240, 320, 3), np.uint8))
     assert frame.data.nbytes > CRC_ARRAYS_MAX
     fb = bytearray(encode(frame))
-    assert struct.unpack_from("<I", fb, 8)[0] < 1 << 31  # not flagged
+    assert fb[3] == 2  # format 2: no checksum of the pixels
     fb[-1] ^= 1
     assert decode(bytes(fb)).data[-1, -1, -1] == 1

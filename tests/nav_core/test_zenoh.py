@@ -295,14 +295,16 @@ def test_a_listen_port_in_use_is_one_line_naming_the_host_and_the_report_keeps_i
 
 
 def _with_dtype(payload: bytes, dtype: str) -> bytes:
-    """``payload`` (format 1 or 2) with its first array's dtype string replaced, CRC recomputed."""
+    """``payload`` (format 1, 2 or 3) with its first array's dtype string replaced, CRC recomputed
+    (as format 1 or 2)."""
     import struct
     import zlib
 
     ver = payload[3]
-    if ver == 2:
+    if ver in (2, 3):  # 3: the block ends with the CRC-32 of the (small) data section, left out here
         hlen, blen = struct.unpack_from("<II", payload, 4)
         head, block, rest = payload[16:16 + hlen], payload[16 + hlen:16 + hlen + blen], payload[16 + hlen + blen:]
+        block = block[:-4] if ver == 3 else block
         meta = json.loads(head)
         meta["a"][0][1] = dtype
         head = json.dumps(meta).encode()
