@@ -363,7 +363,9 @@ def load_document(path: str | Path, overrides: list[str] | None = None, _stack: 
     for ov in overlays or ():
         sub = load_document(ov, None, _stack + (path,), _what="overlay file")
         keys = set(sub.data) if isinstance(sub.data, dict) else set()
-        other = None if "nodes" in keys else (
+        from schemas.pipeline import PipelineSpec
+
+        other = None if keys & (set(PipelineSpec.model_fields) - {"name"}) else (  # a profile and a world have a name too
             "a robot profile, not an overlay: a pipeline names it with robot: <path> (or --set robot=<path>)"
             if keys & {"camera", "drive", "sonar", "footprint"} else
             "a simulator world, not an overlay: a sim.mujoco node takes it as params.world (or --set "

@@ -347,9 +347,10 @@ class RobotProfile(_Model):
         """A camera 100 m ahead, or a 50 m baseline, passed: the simulator rendered from there."""
         body = cls._body(info)
         half_b = cam.baseline_m / 2 if cam.rig != "mono" else 0.0
-        if body is not None and (abs(cam.x_m) > body[0] or half_b > body[1]):
-            raise ValueError(f"the cameras at x = {cam.x_m:g} m, y = +-{half_b:g} m lie outside {body[2]} (check "
-                             f"camera.x_m / camera.baseline_m)")
+        if body is not None and (abs(cam.x_m) > body[0] or abs(cam.y_m) + half_b > body[1]):
+            where = f"{cam.y_m:g} +- {half_b:g}" if cam.y_m else f"+-{half_b:g}"
+            raise ValueError(f"the cameras at x = {cam.x_m:g} m, y = {where} m lie outside {body[2]} (check "
+                             f"camera.x_m / camera.y_m / camera.baseline_m)")
         return cam
 
     @field_validator("sonar")

@@ -59,7 +59,8 @@ class VideoSource(CaptureSource):
         self.path = path
         self.seq = 0
         self._checked_end = False
-        if cv2.haveImageReader(str(path)):  # a photo opens as a one-frame "video": the run ended after it, silently
+        if cv2.haveImageReader(str(path)) and (self.declared or 0) <= 1:  # a photo opens as a one-frame "video" (an
+            # animated GIF has an image reader too, and its frames): the run ended after it, silently
             self.ctx.warn(f"{path} is a still image: it plays as one frame{' repeated' if self.params.loop else ''} "
                           f"(source.image_folder reads a folder of photos)")
 

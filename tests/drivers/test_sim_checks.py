@@ -448,7 +448,9 @@ BLIND = "an unfired sensor is invalid every scan, and the motion algorithm reads
      "footprint (0.78 x 0.54 m, centred on the base frame) by more than 0.1 m",
      "a sensor sits on the body (check sonar.poses / sonar.ring_radius_m)"),
     ("robot.camera.x_m=100", "--set:1:1: robot.camera: the cameras at x = 100 m, y = +-0.225 m lie outside",
-     "a sensor sits on the body (check camera.x_m / camera.baseline_m)"),
+     "a sensor sits on the body (check camera.x_m / camera.y_m / camera.baseline_m)"),
+    ("robot.camera.y_m=50", "--set:1:1: robot.camera: the cameras at x = 0.2 m, y = 50 +- 0.225 m lie outside",
+     "a sensor sits on the body (check camera.x_m / camera.y_m / camera.baseline_m)"),
 ])
 def test_sensor_settings_that_would_leave_the_robot_blind_are_refused_at_check(override, where, says):
     """An audit: each of these passed check, and a sonar-only run drove into boxes (collisions 2-4,

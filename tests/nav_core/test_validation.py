@@ -865,6 +865,14 @@ def test_a_profile_or_a_world_given_as_an_overlay_is_one_line_saying_what_it_is(
     assert (r.returncode, r.stderr) == (2, says + "\n")
 
 
+def test_an_overlay_with_a_stray_profile_key_is_still_an_overlay(write_yaml):
+    # a review: any overlay without nodes but with a profile key was called a robot profile
+    ov = write_yaml("ov.yaml", "executor: realtime\nsonar: 1\n")
+    r = subprocess.run([sys.executable, "-m", "nav_core.cli", "check", "pipelines/atrv_rotated.yaml", "--overlay",
+                        str(ov)], capture_output=True, text=True)
+    assert (r.returncode, r.stderr) == (2, f"{ov}:2:8: sonar: unknown field (not in the model); check the spelling\n")
+
+
 def test_an_overlay_s_misspelt_node_names_the_node_meant(tmp_path):
     # it said only "nodes.thresh.plugin: field required"
     from nav_core.graph import load_graph
