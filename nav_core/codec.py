@@ -745,7 +745,7 @@ _FAST2: dict[type, _Plan2] = {}
 
 def _remember2(plan: _Plan2, cls: type, views: list, head: bytes, hcrc: int, offsets: tuple[int, ...]) -> None:
     """Keep the layout just encoded as the plan's one-entry memo: ``(dtypes, shapes, strides,
-    header, header CRC, [(array offset, nbytes, zero bytes before it)], data bytes)``. A later
+    header, header CRC, [(array offset, nbytes, zero bytes before it)], data bytes, array offsets)``. A later
     message whose arrays have the same dtype objects, shapes and C-contiguous strides has this
     exact header (:func:`_encode2_into` checks that per message)."""
     if any(not v.flags.c_contiguous for v in views):
@@ -755,7 +755,7 @@ def _remember2(plan: _Plan2, cls: type, views: list, head: bytes, hcrc: int, off
         slots.append((off, v.nbytes, off - pos))
         pos = off + v.nbytes
     plan.memo = (tuple(v.dtype for v in views), tuple(v.shape for v in views), tuple(v.strides for v in views),
-                 head, hcrc, tuple(slots), pos)
+                 head, hcrc, tuple(slots), pos, tuple(offsets))
     _FAST2[cls] = plan
 
 
@@ -763,7 +763,7 @@ def _encode2_into(msg: Message, plan: _Plan2, out: bytearray) -> bool:
     """Write ``msg`` into ``out`` exactly as ``encode`` would, if its array layout is the plan's
     memo (False, nothing written, otherwise): straight into the buffer, no list of parts."""
     vals, strs, arrays = plan.extract(msg)
-    dtypes, shapes, strides, head, hcrc, slots, data_len = plan.memo
+    dtypes, shapes, strides, head, hcrc, slots, data_len, offsets = plan.memo
     k = 0
     for a in arrays:  # same dtype object, shape and strides: the same C-contiguous layout
         if a.dtype is not dtypes[k] or a.shape != shapes[k] or a.strides != strides[k]:
@@ -774,17 +774,10 @@ def _encode2_into(msg: Message, plan: _Plan2, out: bytearray) -> bool:
     block = plan.fmt.pack(*vals)
     if strs:
         block = b"".join((block, *strs))
-    covered = bool(arrays) and data_len <= CRC_ARRAYS_MAX
-    if covered:  # the data section's CRC-32 ends the block (_data_crc: the same bytes as written below)
-        crc = 0
-        k = 0
-        for off, nb, gap in slots:
-            if gap:
-                crc = zlib.crc32(_PAD[:gap], crc)
-            if nb:
-                crc = zlib.crc32(memoryview(arrays[k]).cast("B"), crc)
-            k += 1
-        block += _CRC4.pack(crc)
+    acrc = _data_crc(offsets, arrays)  # of the same bytes as written below, or None (format 2)
+    covered = acrc is not None
+    if covered:  # the data section's CRC-32 ends the block
+        block += _CRC4.pack(acrc)
     hlen, blen = len(head), len(block)
     pos = 16 + hlen + blen  # _PREFIX2.size
     if arrays:

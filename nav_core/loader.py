@@ -203,11 +203,20 @@ def _construct(node: yaml.Node, file: str, path: KeyPath, marks: dict, problems:
         return loader.construct_object(node, deep=True)
     except yaml.YAMLError:
         raise
-    except (ValueError, TypeError, AttributeError, OverflowError) as e:  # a tag its value does not fit:
-        why = f" ({e})" if isinstance(e, (ValueError, OverflowError)) else ""  # not PyYAML's internals
-        problems.append(Problem(_mark(file, node.start_mark),  # '!!int abc', '!!timestamp abc'
-                                f"{node.value!r} is not a valid {node.tag.rsplit(':', 1)[-1]}{why}"))
+    except _TAG_MISFIT as e:  # a tag its value does not fit
+        problems.append(Problem(_mark(file, node.start_mark),
+                                f"{node.value!r} is not a valid {node.tag.rsplit(':', 1)[-1]}{_misfit_why(e)}"))
         return None
+
+
+#: what a tag whose value does not fit it raises from PyYAML's constructors ('!!int abc': ValueError,
+#: '!!timestamp abc': AttributeError from its internals)
+_TAG_MISFIT = (ValueError, TypeError, AttributeError, OverflowError)
+
+
+def _misfit_why(e: BaseException) -> str:
+    """`` (the reason)`` of a tag misfit where it is the user's (int(), float()), else nothing."""
+    return f" ({e})" if isinstance(e, (ValueError, OverflowError)) else ""
 
 
 def _first_line(e: yaml.YAMLError) -> str:
@@ -439,12 +448,10 @@ def apply_overrides(doc: Document, overrides: list[str]) -> None:
         except yaml.YAMLError as e:  # str(e) spans lines (a snippet, a caret, '<unicode string>')
             m = getattr(e, "problem_mark", None)
             at = f" at column {m.column + 1} of the value" if m is not None else ""
-            why = getattr(e, "problem", None) or str(e).splitlines()[0]
-            problems.append(Problem(where, f"override {item!r}: value is not valid YAML ({why}{at})"))
+            problems.append(Problem(where, f"override {item!r}: value is not valid YAML ({_first_line(e)}{at})"))
             continue
-        except (ValueError, TypeError, AttributeError, OverflowError) as e:  # '!!int abc', '!!timestamp abc'
-            why = f" ({e})" if isinstance(e, (ValueError, OverflowError)) else ""  # not PyYAML's internals
-            problems.append(Problem(where, f"override {item!r}: the value does not fit its tag{why}"))
+        except _TAG_MISFIT as e:  # '!!int abc', '!!timestamp abc'
+            problems.append(Problem(where, f"override {item!r}: the value does not fit its tag{_misfit_why(e)}"))
             continue
         if value is None and parts[0] == "nodes" and (len(parts) == 2 or (len(parts) == 4 and parts[2] == "inputs")):
             why = _remove(doc, parts)  # as `sim: null` in an overlay: the node (or the wire) goes

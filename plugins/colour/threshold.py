@@ -671,9 +671,7 @@ def threshold_image(image: np.ndarray, params: ThresholdParams | None = None, **
         h_lo, h_hi, s_lo, s_hi, vals = _hsi_bounds(p)
         _hsi_label(bgr, h_lo, h_hi, s_lo, s_hi, vals, out)
         return out
-    want = set(p.colours)
-    if p.space == "ycbcr" and want == {"yellow"}:
-        return _yellow_ycbcr(bgr, p)
+    want = set(p.colours)  # colours never repeat (ThresholdParams): yellow alone took the short path
     if p.space == "ycbcr":
         want_hist = (False, bool(want & {"red", "blue"}), bool(want & {"blue", "yellow"}))
         planes, hist = colour_planes(bgr, "ycbcr", want_hist)
@@ -695,7 +693,7 @@ def threshold_image(image: np.ndarray, params: ThresholdParams | None = None, **
 
 
 def _yellow_ycbcr(bgr: np.ndarray, p: ThresholdParams) -> np.ndarray:
-    """Eq. 1-2 for the single-colour (yellow) case: only Cb is computed, into ``out``.
+    """Eq. 1-2 for the single-colour (yellow) case: only Cb is computed, into the mask returned.
 
     With a neutral band, a T at or above ``128 - band`` is rejected anyway, so only the bins
     below it are counted; T and the band are then those :func:`_ycbcr_rules` gives on the full
